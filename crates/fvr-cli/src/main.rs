@@ -1,0 +1,50 @@
+//! `fvr`: Fourier volume rendering from the command line. A thin layer over the library
+//! crates: argument parsing, file handling, progress and timing messages.
+
+mod common;
+mod demo;
+mod phantom;
+mod render;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "fvr",
+    version,
+    about = "Fourier volume rendering: X-ray-like projections and contours of CT/MRI volumes"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render projections of a volume through its Fourier transform.
+    Render(render::RenderArgs),
+    /// Render the same view by marching rays through the volume (the spatial-domain check).
+    Reference(render::ReferenceArgs),
+    /// Write a test volume with a known answer.
+    Phantom(phantom::PhantomArgs),
+    /// Render the built-in Shepp–Logan phantom as a turntable: no input needed.
+    Demo(demo::DemoArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(a) => render::run_render(a),
+        Command::Reference(a) => render::run_reference(a),
+        Command::Phantom(a) => phantom::run(a),
+        Command::Demo(a) => demo::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("fvr: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,331 @@
+//! The coordinate contract of `formats/geometry.md`: camera bases for views and the pixel grid
+//! of the output image.
+//!
+//! Every stage that maps between the volume, the view and the image goes through this crate,
+//! so that the Fourier projector and the spatial reference agree by construction on where a
+//! pixel is, and differ only in how they integrate.
+
+use std::fmt;
+
+/// A 3-vector in world units.
+pub type Vec3 = [f64; 3];
+
+/// Dot product.
+#[inline]
+pub fn dot(a: Vec3, b: Vec3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Cross product a × b.
+#[inline]
+pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// Euclidean length.
+#[inline]
+pub fn norm(a: Vec3) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Errors in view or image parameters.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GeometryError {
+    #[error("{what} must be a non-zero, finite vector, got {value:?}")]
+    BadVector { what: &'static str, value: Vec3 },
+    #[error("image size must be at least 1x1, got {0}x{1}")]
+    BadSize(usize, usize),
+    #[error("pixel size must be finite and positive, got {0}")]
+    BadPixel(f64),
+    #[error("cannot parse {what} from {text:?}: {why}")]
+    Parse {
+        what: &'static str,
+        text: String,
+        why: String,
+    },
+}
+
+fn normalized(v: Vec3, what: &'static str) -> Result<Vec3, GeometryError> {
+    let n = norm(v);
+    if !n.is_finite() || n == 0.0 || v.iter().any(|c| !c.is_finite()) {
+        return Err(GeometryError::BadVector { what, value: v });
+    }
+    Ok([v[0] / n, v[1] / n, v[2] / n])
+}
+
+/// The orthonormal camera basis of one view.
+///
+/// `forward` is the direction the rays travel, `right` grows with the column index and `up`
+/// points to row 0 of the image. By construction
+/// `right = normalize(forward × up_hint)` and `up = right × forward`, so (right, up, −forward)
+/// is right-handed: a viewer looking along `forward` sees `right` to the right and `up` upward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ViewBasis {
+    pub forward: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+    /// The up hint actually used (the default or the user's, normalised), kept so image headers
+    /// can record the view exactly as it was asked for.
+    pub up_hint: Vec3,
+}
+
+/// Default up hint: +y.
+pub const DEFAULT_UP: Vec3 = [0.0, 1.0, 0.0];
+/// Up hint used when the direction is parallel to the default (or to the given) up: +z.
+pub const FALLBACK_UP: Vec3 = [0.0, 0.0, 1.0];
+
+/// |sin| of the angle below which a direction counts as parallel to the up hint.
+const PARALLEL_TOLERANCE: f64 = 1e-9;
+
+impl ViewBasis {
+    /// The basis for rays travelling along `dir` with the up hint `up` (default +y; +z when
+    /// `dir` is parallel to the hint).
+    pub fn new(dir: Vec3, up: Option<Vec3>) -> Result<Self, GeometryError> {
+        let forward = normalized(dir, "view direction")?;
+        let hint = match up {
+            Some(u) => normalized(u, "up vector")?,
+            None => DEFAULT_UP,
+        };
+        let mut r = cross(forward, hint);
+        let mut used = hint;
+        if norm(r) < PARALLEL_TOLERANCE {
+            used = FALLBACK_UP;
+            r = cross(forward, used);
+            if norm(r) < PARALLEL_TOLERANCE {
+                // Only reachable with a user-given up hint parallel to dir and dir along z.
+                used = DEFAULT_UP;
+                r = cross(forward, used);
+            }
+        }
+        let right = normalized(r, "right vector")?;
+        let upv = cross(right, forward);
+        Ok(ViewBasis {
+            forward,
+            right,
+            up: upv,
+            up_hint: used,
+        })
+    }
+}
+
+/// The pixel grid of an output image: `width`×`height` square pixels of side `pixel` world
+/// units, column index along `right`, row 0 at the top (largest `up`), the world origin at
+/// pixel centre ((W−1)/2, (H−1)/2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImageGrid {
+    pub width: usize,
+    pub height: usize,
+    pub pixel: f64,
+}
+
+impl ImageGrid {
+    pub fn new(width: usize, height: usize, pixel: f64) -> Result<Self, GeometryError> {
+        if width == 0 || height == 0 {
+            return Err(GeometryError::BadSize(width, height));
+        }
+        if !pixel.is_finite() || pixel <= 0.0 {
+            return Err(GeometryError::BadPixel(pixel));
+        }
+        Ok(ImageGrid {
+            width,
+            height,
+            pixel,
+        })
+    }
+
+    /// The default grid for a volume of the given extent (Nd·sd per axis) and spacing: pixel =
+    /// the smallest spacing, and a square image wide enough for the projection of the whole box
+    /// in every view (its diagonal), plus one pixel so the interpolated support fits too.
+    pub fn default_for(
+        extent: Vec3,
+        spacing: Vec3,
+        pixel: Option<f64>,
+    ) -> Result<Self, GeometryError> {
+        let p = pixel.unwrap_or_else(|| spacing.iter().cloned().fold(f64::INFINITY, f64::min));
+        if !p.is_finite() || p <= 0.0 {
+            return Err(GeometryError::BadPixel(p));
+        }
+        let n = (norm(extent) / p).ceil() as usize + 1;
+        ImageGrid::new(n, n, p)
+    }
+
+    /// Offset of pixel column `col` from the image centre along `right`, in world units.
+    #[inline]
+    pub fn x_of_col(&self, col: usize) -> f64 {
+        (col as f64 - (self.width as f64 - 1.0) / 2.0) * self.pixel
+    }
+
+    /// Offset of pixel row `row` from the image centre along `up`, in world units (row 0 is
+    /// the top, so this decreases with `row`).
+    #[inline]
+    pub fn y_of_row(&self, row: usize) -> f64 {
+        ((self.height as f64 - 1.0) / 2.0 - row as f64) * self.pixel
+    }
+
+    /// World position of the centre of pixel (col, row) on the plane through the origin.
+    #[inline]
+    pub fn world_of_pixel(&self, basis: &ViewBasis, col: usize, row: usize) -> Vec3 {
+        let x = self.x_of_col(col);
+        let y = self.y_of_row(row);
+        std::array::from_fn(|d| x * basis.right[d] + y * basis.up[d])
+    }
+}
+
+/// Parses `X,Y,Z` into a vector (used for `--dir`, `--up`, `--light`).
+pub fn parse_vec3(text: &str, what: &'static str) -> Result<Vec3, GeometryError> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let err = |why: String| GeometryError::Parse {
+        what,
+        text: text.to_string(),
+        why,
+    };
+    if parts.len() != 3 {
+        return Err(err(format!(
+            "expected three comma-separated numbers, got {}",
+            parts.len()
+        )));
+    }
+    let mut v = [0.0; 3];
+    for (d, p) in parts.iter().enumerate() {
+        v[d] = p
+            .parse::<f64>()
+            .map_err(|e| err(format!("{p:?} is not a number ({e})")))?;
+        if !v[d].is_finite() {
+            return Err(err(format!("{p:?} is not finite")));
+        }
+    }
+    Ok(v)
+}
+
+/// An image size as given on the command line: `W` (square) or `WxH`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImageSize {
+    pub width: usize,
+    pub height: usize,
+}
+
+impl std::str::FromStr for ImageSize {
+    type Err = GeometryError;
+    fn from_str(text: &str) -> Result<Self, GeometryError> {
+        let err = |why: &str| GeometryError::Parse {
+            what: "image size",
+            text: text.to_string(),
+            why: why.to_string(),
+        };
+        let (w, h) = match text.split_once(['x', 'X']) {
+            Some((w, h)) => (w, h),
+            None => (text, text),
+        };
+        let w: usize = w
+            .trim()
+            .parse()
+            .map_err(|_| err("expected W or WxH with positive integers"))?;
+        let h: usize = h
+            .trim()
+            .parse()
+            .map_err(|_| err("expected W or WxH with positive integers"))?;
+        if w == 0 || h == 0 {
+            return Err(err("width and height must be at least 1"));
+        }
+        if w > 65536 || h > 65536 {
+            return Err(err("width and height are limited to 65536"));
+        }
+        Ok(ImageSize {
+            width: w,
+            height: h,
+        })
+    }
+}
+
+impl fmt::Display for ImageSize {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}x{}", self.width, self.height)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: Vec3, b: Vec3) -> bool {
+        (0..3).all(|d| (a[d] - b[d]).abs() < 1e-12)
+    }
+
+    #[test]
+    fn minus_z_gives_plus_x_right_and_plus_y_up() {
+        let b = ViewBasis::new([0.0, 0.0, -1.0], None).unwrap();
+        assert!(close(b.right, [1.0, 0.0, 0.0]), "{:?}", b.right);
+        assert!(close(b.up, [0.0, 1.0, 0.0]), "{:?}", b.up);
+    }
+
+    #[test]
+    fn direction_parallel_to_up_falls_back_to_z() {
+        let b = ViewBasis::new([0.0, -3.0, 0.0], None).unwrap();
+        assert_eq!(b.up_hint, FALLBACK_UP);
+        // f = -y, hint +z: r = f × z = (-y) × z = -x; u = r × f = (-x) × (-y) = +z.
+        assert!(close(b.right, [-1.0, 0.0, 0.0]), "{:?}", b.right);
+        assert!(close(b.up, [0.0, 0.0, 1.0]), "{:?}", b.up);
+    }
+
+    #[test]
+    fn basis_is_orthonormal_and_right_handed_for_oblique_views() {
+        for dir in [[1.0, 2.0, 3.0], [-0.3, 0.1, 0.9], [1e-8, 1.0, 0.0]] {
+            let b = ViewBasis::new(dir, Some([0.2, 1.0, -0.1])).unwrap();
+            for (a, c) in [(b.right, b.up), (b.up, b.forward), (b.right, b.forward)] {
+                assert!(dot(a, c).abs() < 1e-12);
+            }
+            for v in [b.right, b.up, b.forward] {
+                assert!((norm(v) - 1.0).abs() < 1e-12);
+            }
+            // right × up = −forward
+            let c = cross(b.right, b.up);
+            assert!(close(c, [-b.forward[0], -b.forward[1], -b.forward[2]]));
+        }
+    }
+
+    #[test]
+    fn zero_and_nan_vectors_are_errors() {
+        assert!(ViewBasis::new([0.0, 0.0, 0.0], None).is_err());
+        assert!(ViewBasis::new([f64::NAN, 0.0, 1.0], None).is_err());
+        assert!(ViewBasis::new([0.0, 0.0, 1.0], Some([0.0, 0.0, 0.0])).is_err());
+    }
+
+    #[test]
+    fn origin_projects_to_the_pixel_centre() {
+        for (w, h) in [(5, 4), (6, 7), (1, 1)] {
+            let g = ImageGrid::new(w, h, 0.5).unwrap();
+            let cx = (w as f64 - 1.0) / 2.0;
+            let cy = (h as f64 - 1.0) / 2.0;
+            assert_eq!(g.x_of_col(0), -cx * 0.5);
+            assert_eq!(g.y_of_row(0), cy * 0.5, "row 0 is the top");
+            assert!(g.y_of_row(h - 1) <= 0.0);
+        }
+    }
+
+    #[test]
+    fn parses_sizes_and_vectors() {
+        assert_eq!(
+            "64".parse::<ImageSize>().unwrap(),
+            ImageSize {
+                width: 64,
+                height: 64
+            }
+        );
+        assert_eq!(
+            "3x5".parse::<ImageSize>().unwrap(),
+            ImageSize {
+                width: 3,
+                height: 5
+            }
+        );
+        assert!("0x5".parse::<ImageSize>().is_err());
+        assert!("ax5".parse::<ImageSize>().is_err());
+        assert_eq!(parse_vec3("1, 2,-3", "dir").unwrap(), [1.0, 2.0, -3.0]);
+        assert!(parse_vec3("1,2", "dir").is_err());
+        assert!(parse_vec3("1,2,inf", "dir").is_err());
+    }
+}

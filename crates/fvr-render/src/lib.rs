@@ -1,0 +1,324 @@
+//! The slicer and projector: the central slice of a half spectrum perpendicular to the view,
+//! sampled by kernel interpolation, weighted per band, and inverse-transformed to an image.
+//!
+//! By the Fourier projection-slice theorem the 2D spectrum of the projection along `forward`
+//! is the 3D spectrum on the plane through the origin spanned by `right` and `up`. The image
+//! is the band-limited, periodic reconstruction of that projection on an Mx×My grid of the
+//! output's pixel size, cropped to W×H (see [`image_fft_sizes`] for how Mx, My are chosen).
+
+use fvr_geometry::{ImageGrid, ViewBasis};
+use fvr_spectrum::{fast_size, SpectrumSource};
+use rayon::prelude::*;
+use realfft::RealFftPlanner;
+use rustfft::num_complex::Complex32;
+use rustfft::FftPlanner;
+use std::f64::consts::PI;
+use std::sync::Arc;
+use std::sync::Mutex;
+
+/// A rendered image, row-major, row 0 at the top.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rendered {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<f32>,
+}
+
+/// |component| above which a camera axis counts as aligned with a volume axis.
+const ALIGNED: f64 = 1.0 - 1e-12;
+
+/// Extra samples of image period beyond the projected support, so the periodic copies of a
+/// projection's tails stay out of the crop.
+const PERIOD_MARGIN: usize = 4;
+
+/// The image FFT size along one image axis (`axis` = right or up).
+///
+/// The image period M·p must hold the crop and the projected support without overlap of the
+/// periodic copies: M ≥ W/2 + S/(2p) + margin, S = Σ_d |axis_d|·(N_d + 1)·s_d. When the axis is
+/// a volume axis d and n_d·s_d/p is a whole number that satisfies this, that number is used:
+/// then every slice sample lands on a grid point of the stored spectrum, and axis-aligned views
+/// involve no interpolation at all.
+fn fft_size_along(
+    axis: [f64; 3],
+    extent: usize,
+    pixel: f64,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    padded: [usize; 3],
+) -> usize {
+    let support: f64 = (0..3)
+        .map(|d| axis[d].abs() * (dims[d] + 1) as f64 * spacing[d])
+        .sum();
+    let need = (extent as f64 / 2.0 + support / (2.0 * pixel)).ceil() as usize + PERIOD_MARGIN;
+    let need = need.max(extent);
+    if let Some(d) = (0..3).find(|&d| axis[d].abs() >= ALIGNED) {
+        let m = padded[d] as f64 * spacing[d] / pixel;
+        if (m - m.round()).abs() < 1e-9 && m.round() as usize >= need {
+            return m.round() as usize;
+        }
+    }
+    fast_size(need)
+}
+
+/// The image FFT sizes (Mx, My) for a view.
+pub fn image_fft_sizes(
+    src: &dyn SpectrumSource,
+    basis: &ViewBasis,
+    grid: &ImageGrid,
+) -> (usize, usize) {
+    let m = src.meta();
+    (
+        fft_size_along(
+            basis.right,
+            grid.width,
+            grid.pixel,
+            m.dims,
+            m.spacing,
+            m.padded,
+        ),
+        fft_size_along(
+            basis.up,
+            grid.height,
+            grid.pixel,
+            m.dims,
+            m.spacing,
+            m.padded,
+        ),
+    )
+}
+
+/// Renders views of spectra; holds the FFT plans so repeated views of one size plan once.
+#[derive(Default)]
+pub struct Projector {
+    plans: Mutex<Plans>,
+}
+
+struct Plans {
+    complex: FftPlanner<f32>,
+    real: RealFftPlanner<f32>,
+}
+
+impl Default for Plans {
+    fn default() -> Self {
+        Plans {
+            complex: FftPlanner::new(),
+            real: RealFftPlanner::new(),
+        }
+    }
+}
+
+impl Projector {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn plan(
+        &self,
+        mx: usize,
+        my: usize,
+    ) -> (
+        Arc<dyn rustfft::Fft<f32>>,
+        Arc<dyn realfft::ComplexToReal<f32>>,
+    ) {
+        let mut p = self.plans.lock().unwrap_or_else(|e| e.into_inner());
+        (p.complex.plan_fft_inverse(my), p.real.plan_fft_inverse(mx))
+    }
+
+    /// The projection for `basis` on `grid` of Σ_b weights[b]·band_b.
+    ///
+    /// For X-ray mode pass one band with weight 1: each pixel is then the line integral of ρ in
+    /// world units.
+    pub fn render(
+        &self,
+        src: &dyn SpectrumSource,
+        weights: &[f32],
+        basis: &ViewBasis,
+        grid: &ImageGrid,
+    ) -> Rendered {
+        let meta = src.meta();
+        assert_eq!(weights.len(), meta.bands, "one weight per band");
+        let (mx, my) = image_fft_sizes(src, basis, grid);
+        let hx = mx / 2 + 1;
+        let p = grid.pixel;
+
+        // Phase that moves the result from the spectrum grid's origin to the world origin
+        // (centre offset e of the voxels) and from the FFT's sample 0 to the crop's centre
+        // (half-pixel offset δ when W or H is even): exp(2πi(ξ1·α + ξ2·β)).
+        let e = meta.centre_offset();
+        let cxi = ((grid.width - 1) / 2) as f64;
+        let cyi = ((grid.height - 1) / 2) as f64;
+        let dx = (cxi - (grid.width as f64 - 1.0) / 2.0) * p;
+        let dy = (cyi - (grid.height as f64 - 1.0) / 2.0) * p;
+        let alpha = dx
+            - (0..3)
+                .map(|d| basis.right[d] * meta.spacing[d] * e[d])
+                .sum::<f64>();
+        let beta = dy
+            - (0..3)
+                .map(|d| basis.up[d] * meta.spacing[d] * e[d])
+                .sum::<f64>();
+
+        let voxel_volume: f64 = meta.spacing.iter().product();
+        let scale = voxel_volume / (mx as f64 * my as f64 * p * p);
+
+        // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
+        let mut slice = vec![Complex32::new(0.0, 0.0); hx * my];
+        slice.par_chunks_mut(my).enumerate().for_each(|(a, col)| {
+            let mut sampler = Sampler::new(src);
+            let xi1 = a as f64 / (mx as f64 * p);
+            let mut at = |bs: f64| {
+                let xi2 = bs / (my as f64 * p);
+                let k: [f64; 3] = std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d]);
+                let v = sampler.sample(k, weights);
+                let (s, c) = (2.0 * PI * (xi1 * alpha + xi2 * beta)).sin_cos();
+                v * Complex32::new((c * scale) as f32, (s * scale) as f32)
+            };
+            for (b, out) in col.iter_mut().enumerate() {
+                *out = if my % 2 == 0 && b == my / 2 {
+                    // The Nyquist row stands for +My/2 and −My/2 at once: the band-limited
+                    // reconstruction takes the mean of both. (The Nyquist column a = Mx/2 needs
+                    // no such care: the real inverse FFT keeps only its real part, which is the
+                    // same mean by Hermitian symmetry.)
+                    let half = (my / 2) as f64;
+                    (at(half) + at(-half)) * 0.5
+                } else {
+                    let bs = if b < my.div_ceil(2) {
+                        b as isize
+                    } else {
+                        b as isize - my as isize
+                    };
+                    at(bs as f64)
+                };
+            }
+        });
+
+        let (ifft_y, c2r) = self.plan(mx, my);
+        // Inverse along the b (up) axis, contiguous per column.
+        slice.par_chunks_mut(my).for_each_init(
+            || vec![Complex32::new(0.0, 0.0); ifft_y.get_inplace_scratch_len()],
+            |scratch, col| ifft_y.process_with_scratch(col, scratch),
+        );
+        // c2r along a for the H rows the crop needs.
+        let mut data = vec![0.0f32; grid.width * grid.height];
+        data.par_chunks_mut(grid.width).enumerate().for_each_init(
+            || {
+                (
+                    c2r.make_input_vec(),
+                    c2r.make_output_vec(),
+                    c2r.make_scratch_vec(),
+                )
+            },
+            |(input, output, scratch), (row, out)| {
+                let j = grid.height - 1 - row; // rows counted from the bottom (growing along up)
+                let my_idx = (j as isize - cyi as isize).rem_euclid(my as isize) as usize;
+                for a in 0..hx {
+                    input[a] = slice[a * my + my_idx];
+                }
+                input[0].im = 0.0;
+                if mx % 2 == 0 {
+                    input[hx - 1].im = 0.0;
+                }
+                // The DC and Nyquist imaginary parts are zeroed above, so the only error realfft
+                // can report is impossible here.
+                let _ = c2r.process_with_scratch(input, output, scratch);
+                for (col, o) in out.iter_mut().enumerate() {
+                    let mx_idx = (col as isize - cxi as isize).rem_euclid(mx as isize) as usize;
+                    *o = output[mx_idx];
+                }
+            },
+        );
+        Rendered {
+            width: grid.width,
+            height: grid.height,
+            data,
+        }
+    }
+}
+
+/// Samples a spectrum at arbitrary frequencies with its kernel.
+struct Sampler<'a> {
+    src: &'a dyn SpectrumSource,
+    width: usize,
+    wx: Vec<f32>,
+    wy: Vec<f32>,
+    wz: Vec<f32>,
+    acc: Vec<Complex32>,
+}
+
+impl<'a> Sampler<'a> {
+    fn new(src: &'a dyn SpectrumSource) -> Self {
+        let m = src.meta();
+        let w = m.kernel.width();
+        Sampler {
+            src,
+            width: w,
+            wx: vec![0.0; w],
+            wy: vec![0.0; w],
+            wz: vec![0.0; w],
+            acc: vec![Complex32::new(0.0, 0.0); m.bands],
+        }
+    }
+
+    /// Σ_b weights[b]·G_b(κ) at world frequency `k` (cycles per world unit), G the DTFT of the
+    /// voxels relative to the padded grid's origin; zero outside the voxel grid's band
+    /// (|k_d·s_d| > ½), where the volume as a band-limited function has no content.
+    #[inline]
+    fn sample(&mut self, k: [f64; 3], weights: &[f32]) -> Complex32 {
+        let m = self.src.meta();
+        let mut g = [0.0f64; 3];
+        for d in 0..3 {
+            let kappa = k[d] * m.spacing[d];
+            if kappa.abs() > 0.5 + 1e-12 {
+                return Complex32::new(0.0, 0.0);
+            }
+            g[d] = kappa * m.padded[d] as f64;
+        }
+        // Only kx ≥ 0 is stored: G(−κ) = conj G(κ) for a real volume.
+        let conj = g[0] < 0.0;
+        if conj {
+            g = [-g[0], -g[1], -g[2]];
+        }
+        let kernel = m.kernel;
+        let fx = kernel.weights(g[0], &mut self.wx);
+        let fy = kernel.weights(g[1], &mut self.wy);
+        let fz = kernel.weights(g[2], &mut self.wz);
+        let bands = m.bands;
+        let h = m.halo() as i64;
+        let [_, n1, n2] = m.padded;
+        self.acc
+            .iter_mut()
+            .for_each(|a| *a = Complex32::new(0.0, 0.0));
+        for tz in 0..self.width {
+            let wz = self.wz[tz];
+            if wz == 0.0 {
+                continue;
+            }
+            let z = (fz + tz as i64).rem_euclid(n2 as i64) as usize;
+            for ty in 0..self.width {
+                let wyz = self.wy[ty] * wz;
+                if wyz == 0.0 {
+                    continue;
+                }
+                let y = (fy + ty as i64).rem_euclid(n1 as i64) as usize;
+                let row = self.src.row(y, z);
+                let c0 = (fx + h) as usize;
+                let taps = &row[c0 * bands..(c0 + self.width) * bands];
+                for (tx, tap) in taps.chunks_exact(bands).enumerate() {
+                    let w = self.wx[tx] * wyz;
+                    for (a, v) in self.acc.iter_mut().zip(tap) {
+                        *a += v * w;
+                    }
+                }
+            }
+        }
+        let mut v = Complex32::new(0.0, 0.0);
+        for (a, w) in self.acc.iter().zip(weights) {
+            v += a * *w;
+        }
+        if conj {
+            v.conj()
+        } else {
+            v
+        }
+    }
+}

@@ -1,0 +1,155 @@
+//! X-ray projections from the Fourier path against exact answers: voxel sums for
+//! axis-aligned views and the closed-form projection of Gaussian mixtures for oblique ones.
+
+use fvr_geometry::{ImageGrid, ViewBasis};
+use fvr_phantom::GaussianMixture;
+use fvr_render::Projector;
+use fvr_spectrum::{forward_volume, KernelChoice};
+use fvr_volume::Volume;
+
+fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
+    let den: f64 = b.iter().map(|y| y * y).sum();
+    (num / den).sqrt()
+}
+
+/// The exact line integral along axis `axis` (±1) of the voxel samples, as an image in the
+/// orientation of the contract for the view along that axis.
+fn axis_sums(vol: &Volume, basis: &ViewBasis, grid: &ImageGrid) -> Vec<f64> {
+    let dims = vol.dims();
+    let sp = vol.spacing();
+    let f = basis.forward;
+    let ax = (0..3).find(|&d| f[d].abs() > 0.5).unwrap();
+    let mut out = vec![0.0; grid.width * grid.height];
+    for row in 0..grid.height {
+        for col in 0..grid.width {
+            let x = grid.world_of_pixel(basis, col, row);
+            // Voxel indices of the two other axes at this pixel.
+            let mut idx = [0usize; 3];
+            let mut ok = true;
+            for d in 0..3 {
+                if d == ax {
+                    continue;
+                }
+                let fi = x[d] / sp[d] + (dims[d] as f64 - 1.0) / 2.0;
+                let r = fi.round();
+                if (fi - r).abs() > 1e-6 || r < 0.0 || r >= dims[d] as f64 {
+                    ok = false;
+                }
+                idx[d] = r.max(0.0) as usize;
+            }
+            if !ok {
+                continue;
+            }
+            let mut s = 0.0;
+            for t in 0..dims[ax] {
+                idx[ax] = t;
+                s += vol.get(idx[0], idx[1], idx[2]) as f64;
+            }
+            out[col + grid.width * row] = s * sp[ax];
+        }
+    }
+    out
+}
+
+#[test]
+fn axis_aligned_views_equal_voxel_sums() {
+    let dims = [31, 40, 27];
+    let sp = [1.0, 1.0, 1.0];
+    let vol = GaussianMixture::seeded(dims, sp, 11)
+        .sample(dims, sp)
+        .unwrap();
+    // A speckle on top of the blobs, so the test also sees high frequencies.
+    let mut vol = vol;
+    for (n, v) in vol.data_mut().iter_mut().enumerate() {
+        *v += ((n * 7919) % 13) as f32 * 0.01;
+    }
+    let projector = Projector::new();
+    // Linear interpolation is exact on grid points, but its sinc² correction (applied to the
+    // volume) is then not undone, so only the deapodized kernels are exact on axis.
+    for interp in [
+        fvr_spectrum::DEFAULT_KERNEL,
+        KernelChoice::ExpSemicircle { width: 8 },
+    ] {
+        let spec = forward_volume(&vol, 2.0, interp).unwrap();
+        for dir in [
+            [1.0, 0.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, -1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.0, 0.0, -1.0],
+        ] {
+            let basis = ViewBasis::new(dir, None).unwrap();
+            // Pixel centres on voxel centres: sizes with the parity of the axes they run along,
+            // and a margin of a few pixels around the volume.
+            let along = |v: [f64; 3]| (0..3).find(|&d| v[d].abs() > 0.5).unwrap();
+            let grid = ImageGrid::new(dims[along(basis.right)] + 6, dims[along(basis.up)] + 8, 1.0)
+                .unwrap();
+            let img = projector.render(&spec, &[1.0], &basis, &grid);
+            let want = axis_sums(&vol, &basis, &grid);
+            let err = rel_l2(&img.data, &want);
+            let max_abs = img
+                .data
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (*a as f64 - b).abs())
+                .fold(0.0, f64::max);
+            let peak = want.iter().cloned().fold(0.0, f64::max);
+            println!(
+                "{interp} dir {dir:?}: rel L2 {err:.2e}, max {:.2e}",
+                max_abs / peak
+            );
+            assert!(
+                err < 1e-5 && max_abs < 1e-5 * peak,
+                "{interp} {dir:?}: {err} {max_abs}"
+            );
+        }
+    }
+}
+
+#[test]
+fn oblique_gaussians_match_the_closed_form() {
+    let dims = [44, 52, 38];
+    let sp = [1.0, 0.9, 1.2];
+    let mix = GaussianMixture::seeded(dims, sp, 5);
+    let vol = mix.sample(dims, sp).unwrap();
+    let projector = Projector::new();
+    for (interp, pad, bar) in [
+        (KernelChoice::ExpSemicircle { width: 6 }, 2.0, 2e-5),
+        (KernelChoice::ExpSemicircle { width: 8 }, 2.0, 2e-6),
+        (KernelChoice::ExpSemicircle { width: 6 }, 1.25, 2e-4),
+        (KernelChoice::Linear, 2.0, 5e-2),
+    ] {
+        let spec = forward_volume(&vol, pad, interp).unwrap();
+        for dir in [[1.0, 2.0, 3.0], [-0.4, 0.3, -0.8], [0.7, -0.7, 0.1]] {
+            let basis = ViewBasis::new(dir, None).unwrap();
+            let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
+            let img = projector.render(&spec, &[1.0], &basis, &grid);
+            let want = mix.project(&basis, &grid);
+            let err = rel_l2(&img.data, &want);
+            println!("{interp} pad {pad} dir {dir:?}: rel L2 {err:.2e}");
+            assert!(err < bar, "{interp} pad {pad} {dir:?}: {err}");
+        }
+    }
+}
+
+#[test]
+fn image_sum_equals_the_volume_integral() {
+    let dims = [33, 28, 30];
+    let sp = [1.0, 1.1, 0.8];
+    let vol = GaussianMixture::seeded(dims, sp, 2)
+        .sample(dims, sp)
+        .unwrap();
+    let spec = forward_volume(&vol, 2.0, fvr_spectrum::DEFAULT_KERNEL).unwrap();
+    let projector = Projector::new();
+    for dir in [[0.3, 0.2, 1.0], [0.0, 0.0, 1.0], [-1.0, 1.0, 1.0]] {
+        let basis = ViewBasis::new(dir, None).unwrap();
+        let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
+        let img = projector.render(&spec, &[1.0], &basis, &grid);
+        let sum: f64 = img.data.iter().map(|&v| v as f64).sum::<f64>() * grid.pixel * grid.pixel;
+        let rel = (sum - vol.integral()).abs() / vol.integral();
+        println!("dir {dir:?}: sum rel err {rel:.2e}");
+        assert!(rel < 1e-4, "{dir:?}: {rel}");
+    }
+}

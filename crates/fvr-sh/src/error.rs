@@ -1,0 +1,66 @@
+//! The crate's error type.
+
+use thiserror::Error;
+
+/// Errors reported by `fvr-sh`.
+///
+/// Programming errors on hot paths (an output buffer that is too short for
+/// [`crate::real_sh_all`]) panic instead; everything a caller can get wrong from user input
+/// (operator strings, tolerances, slab ranges) is reported here.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ShError {
+    /// A gradient-operator string did not parse (see [`crate::GradientOperator`]).
+    #[error("invalid gradient operator '{input}': {reason}")]
+    ParseGradientOperator {
+        /// The string as given.
+        input: String,
+        /// What was wrong with it.
+        reason: String,
+    },
+    /// A Gaussian derivative width that is not a finite positive number of voxels (or is
+    /// so large that the kernel would be absurd).
+    #[error("gaussian sigma must be finite, positive and at most {max} voxels, got {sigma}")]
+    InvalidSigma {
+        /// The rejected σ.
+        sigma: f64,
+        /// The largest accepted σ.
+        max: f64,
+    },
+    /// A tolerance that is negative or not a number.
+    #[error("energy tolerance must be a finite number >= 0, got {0}")]
+    InvalidTolerance(f64),
+    /// The tolerance cannot be met with any band limit up to the given one.
+    #[error("captured energy fraction 1 - {tol} is not reached for any L <= {max_lmax}")]
+    ToleranceUnreachable {
+        /// The requested tolerance.
+        tol: f64,
+        /// The largest band limit that was tried.
+        max_lmax: usize,
+    },
+    /// A z range that is empty, reversed or outside the volume.
+    #[error("invalid z range {start}..{end} for a volume with {nz} slices")]
+    InvalidSlab {
+        /// Range start.
+        start: usize,
+        /// Range end (exclusive).
+        end: usize,
+        /// Number of z slices of the volume.
+        nz: usize,
+    },
+    /// A band (l, m) with |m| > l, or l beyond [`crate::MAX_LMAX`].
+    #[error("invalid band (l = {l}, m = {m})")]
+    InvalidBand {
+        /// Degree.
+        l: usize,
+        /// Order.
+        m: isize,
+    },
+    /// An output buffer of the wrong length.
+    #[error("output buffer has {got} elements, expected {expected}")]
+    OutputLength {
+        /// Length passed in.
+        got: usize,
+        /// Length required.
+        expected: usize,
+    },
+}

@@ -1,0 +1,361 @@
+//! The in-core forward transform: deapodize, centre in a zero-padded grid, 3D real-to-complex
+//! FFT (x by realfft, then y and z by rustfft in tiles of columns), and pack into the
+//! band-interleaved half spectrum with its halo.
+
+use crate::{HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
+use rayon::prelude::*;
+use realfft::RealFftPlanner;
+use rustfft::num_complex::Complex32;
+use rustfft::FftPlanner;
+
+/// Columns gathered per strided FFT pass: DESIGN-NOTES measured 4–16 as best on this machine
+/// (fewer columns waste the cache line, more thrash the L1).
+const TILE: usize = 8;
+
+/// Largest padded grid accepted in core (2^33 complex values, 64 GiB).
+const MAX_PADDED: u64 = 1 << 33;
+
+/// Smallest n ≥ `min` of the form 2^a·3^b·5^c (sizes rustfft transforms fastest).
+pub fn fast_size(min: usize) -> usize {
+    let mut n = min.max(1);
+    loop {
+        let mut m = n;
+        for p in [2, 3, 5] {
+            while m % p == 0 {
+                m /= p;
+            }
+        }
+        if m == 1 {
+            return n;
+        }
+        n += 1;
+    }
+}
+
+/// How voxels map into the padded grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PaddedLayout {
+    pub dims: [usize; 3],
+    pub padded: [usize; 3],
+}
+
+impl PaddedLayout {
+    /// The padded sizes for `pad` (≥ 1): the next fast size ≥ ⌈pad·N⌉, and at least 2 so every
+    /// axis has a non-zero frequency.
+    pub fn new(dims: [usize; 3], pad: f64) -> Result<Self, SpectrumError> {
+        if !pad.is_finite() || pad < 1.0 {
+            return Err(SpectrumError::BadPad(pad));
+        }
+        let padded: [usize; 3] =
+            std::array::from_fn(|d| fast_size(((dims[d] as f64 * pad).ceil() as usize).max(2)));
+        let total = padded.iter().map(|&n| n as u64).product::<u64>();
+        if total > MAX_PADDED {
+            return Err(SpectrumError::TooLarge(padded[0], padded[1], padded[2]));
+        }
+        Ok(PaddedLayout { dims, padded })
+    }
+
+    /// Padded grid index of voxel `i` along axis `d` (voxel i at signed index i − ⌊N/2⌋).
+    #[inline]
+    pub fn grid_index(&self, d: usize, i: usize) -> usize {
+        let n = self.padded[d] as isize;
+        (i as isize - (self.dims[d] / 2) as isize).rem_euclid(n) as usize
+    }
+
+    /// The voxel at padded grid index `g` along axis `d`, if any.
+    #[inline]
+    pub fn voxel_index(&self, d: usize, g: usize) -> Option<usize> {
+        let c = self.dims[d] / 2;
+        let j = if g + c < self.dims[d] {
+            g as isize
+        } else {
+            g as isize - self.padded[d] as isize
+        };
+        let i = j + c as isize;
+        (0..self.dims[d] as isize)
+            .contains(&i)
+            .then_some(i as usize)
+    }
+}
+
+/// A raw pointer that may be shared between rayon tasks which write disjoint elements.
+#[derive(Clone, Copy)]
+struct SharedMut(*mut Complex32);
+// SAFETY: only used by `fft_along_z`, whose tasks touch pairwise disjoint index sets.
+unsafe impl Send for SharedMut {}
+unsafe impl Sync for SharedMut {}
+
+/// Forward-transforms `bands` real volumes of `dims` into one band-interleaved half spectrum.
+///
+/// `fill_plane(k, out)` writes z-plane `k` of every band, band-major (`bands` blocks of
+/// Nx·Ny samples, x fastest); it is called once per plane, from several threads at once, so
+/// the bands can be generated plane by plane (e.g. spherical-harmonic volumes from one
+/// gradient evaluation) rather than held whole. Every voxel is multiplied by the kernel's
+/// deapodization before the transform.
+pub fn forward_bands<F>(
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    pad: f64,
+    kernel: Kernel,
+    bands: usize,
+    fill_plane: F,
+) -> Result<HalfSpectrum, SpectrumError>
+where
+    F: Fn(usize, &mut [f32]) + Sync,
+{
+    let layout = PaddedLayout::new(dims, pad)?;
+    let meta = SpectrumMeta {
+        dims,
+        spacing,
+        padded: layout.padded,
+        pad,
+        kernel,
+        bands,
+    };
+    let [_, n1, n2] = layout.padded;
+    let mut halves = transform_planes(&layout, kernel, bands, fill_plane);
+    let mut out = vec![Complex32::new(0.0, 0.0); meta.row_len() * bands * n1 * n2];
+    for (band, half) in halves.iter_mut().enumerate() {
+        fft_along_z(&layout, half);
+        pack_band(&meta, half, band, &mut out);
+        *half = Vec::new(); // free as we go: peak memory is the halves plus the output
+    }
+    Ok(HalfSpectrum::from_parts(meta, out))
+}
+
+/// Pass 1 for all bands: per padded z-plane, fill, deapodize, r2c along x and c2c along y.
+/// Returns one `[z][y][x]` array with ⌊n0/2⌋+1 columns per band.
+fn transform_planes(
+    layout: &PaddedLayout,
+    kernel: Kernel,
+    bands: usize,
+    fill_plane: impl Fn(usize, &mut [f32]) + Sync,
+) -> Vec<Vec<Complex32>> {
+    let [nx, ny, _] = layout.dims;
+    let [n0, n1, n2] = layout.padded;
+    let hx = n0 / 2 + 1;
+    let deapod: [Vec<f64>; 3] =
+        std::array::from_fn(|d| kernel.deapodization(layout.dims[d], layout.padded[d]));
+    let r2c = RealFftPlanner::<f32>::new().plan_fft_forward(n0);
+    let fft_y = FftPlanner::<f32>::new().plan_fft_forward(n1);
+    let mut halves: Vec<Vec<Complex32>> = (0..bands)
+        .map(|_| vec![Complex32::new(0.0, 0.0); hx * n1 * n2])
+        .collect();
+    // One list of plane slices per z, holding that plane of every band.
+    let mut per_plane: Vec<Vec<&mut [Complex32]>> =
+        (0..n2).map(|_| Vec::with_capacity(bands)).collect();
+    for half in halves.iter_mut() {
+        for (gz, plane) in half.chunks_mut(hx * n1).enumerate() {
+            per_plane[gz].push(plane);
+        }
+    }
+    per_plane
+        .into_par_iter()
+        .enumerate()
+        .for_each(|(gz, mut planes)| {
+            let Some(k) = layout.voxel_index(2, gz) else {
+                return;
+            };
+            let mut voxels = vec![0.0f32; bands * nx * ny];
+            fill_plane(k, &mut voxels);
+            let mut line = r2c.make_input_vec();
+            let mut spec = r2c.make_output_vec();
+            let mut scratch = r2c.make_scratch_vec();
+            let wz = deapod[2][k];
+            for (band, plane) in planes.iter_mut().enumerate() {
+                let vb = &voxels[band * nx * ny..(band + 1) * nx * ny];
+                for j in 0..ny {
+                    let gy = layout.grid_index(1, j);
+                    line.iter_mut().for_each(|v| *v = 0.0);
+                    let wyz = deapod[1][j] * wz;
+                    for i in 0..nx {
+                        line[layout.grid_index(0, i)] =
+                            (vb[i + nx * j] as f64 * deapod[0][i] * wyz) as f32;
+                    }
+                    r2c.process_with_scratch(&mut line, &mut spec, &mut scratch)
+                        .expect("buffer sizes come from the plan");
+                    plane[gy * hx..(gy + 1) * hx].copy_from_slice(&spec);
+                }
+                fft_columns(plane, hx, n1, fft_y.as_ref());
+            }
+        });
+    halves
+}
+
+/// Pass 2: in-place c2c FFT along z of one band, over tiles of x columns, one y at a time.
+fn fft_along_z(layout: &PaddedLayout, half: &mut [Complex32]) {
+    let [n0, n1, n2] = layout.padded;
+    let hx = n0 / 2 + 1;
+    let fft_z = FftPlanner::<f32>::new().plan_fft_forward(n2);
+    let ptr = SharedMut(half.as_mut_ptr());
+    let tiles = hx.div_ceil(TILE);
+    (0..n1 * tiles).into_par_iter().for_each_init(
+        || {
+            (
+                vec![Complex32::new(0.0, 0.0); TILE * n2],
+                vec![Complex32::new(0.0, 0.0); fft_z.get_inplace_scratch_len()],
+            )
+        },
+        |(buf, scratch), task| {
+            let y = task / tiles;
+            let x0 = (task % tiles) * TILE;
+            let w = TILE.min(hx - x0);
+            let p = ptr;
+            // SAFETY: task (y, x0) reads and writes exactly the elements
+            // (z·n1 + y)·hx + x0 + t for t < w and all z < n2, all inside `half`; distinct
+            // tasks differ in y or in the x range, so no element is touched by two tasks, and
+            // `half` is borrowed mutably for the whole loop.
+            unsafe {
+                for z in 0..n2 {
+                    let base = (z * n1 + y) * hx + x0;
+                    for t in 0..w {
+                        buf[t * n2 + z] = *p.0.add(base + t);
+                    }
+                }
+            }
+            fft_z.process_with_scratch(&mut buf[..w * n2], scratch);
+            // SAFETY: as above.
+            unsafe {
+                for z in 0..n2 {
+                    let base = (z * n1 + y) * hx + x0;
+                    for t in 0..w {
+                        *p.0.add(base + t) = buf[t * n2 + z];
+                    }
+                }
+            }
+        },
+    );
+}
+
+/// In-place c2c FFT along y of a `[y][x]` plane with `hx` columns, in tiles of columns.
+fn fft_columns(plane: &mut [Complex32], hx: usize, n1: usize, fft: &dyn rustfft::Fft<f32>) {
+    let mut buf = vec![Complex32::new(0.0, 0.0); TILE * n1];
+    let mut scratch = vec![Complex32::new(0.0, 0.0); fft.get_inplace_scratch_len()];
+    for x0 in (0..hx).step_by(TILE) {
+        let w = TILE.min(hx - x0);
+        for y in 0..n1 {
+            for t in 0..w {
+                buf[t * n1 + y] = plane[y * hx + x0 + t];
+            }
+        }
+        fft.process_with_scratch(&mut buf[..w * n1], &mut scratch);
+        for y in 0..n1 {
+            for t in 0..w {
+                plane[y * hx + x0 + t] = buf[t * n1 + y];
+            }
+        }
+    }
+}
+
+/// Copies one band into the interleaved output, filling the halo columns from Hermitian
+/// symmetry (F(−k) = conj F(k)) and periodicity.
+fn pack_band(meta: &SpectrumMeta, half: &[Complex32], band: usize, out: &mut [Complex32]) {
+    let [n0, n1, n2] = meta.padded;
+    let hx = n0 / 2 + 1;
+    let h = meta.halo() as isize;
+    let row_len = meta.row_len();
+    let bands = meta.bands;
+    out.par_chunks_mut(row_len * bands * n1)
+        .enumerate()
+        .for_each(|(gz, plane)| {
+            for gy in 0..n1 {
+                let row = &mut plane[gy * row_len * bands..(gy + 1) * row_len * bands];
+                for c in 0..row_len {
+                    let kx = (c as isize - h).rem_euclid(n0 as isize) as usize;
+                    let v = if kx < hx {
+                        half[(gz * n1 + gy) * hx + kx]
+                    } else {
+                        let my = (n1 - gy) % n1;
+                        let mz = (n2 - gz) % n2;
+                        half[(mz * n1 + my) * hx + (n0 - kx)].conj()
+                    };
+                    row[c * bands + band] = v;
+                }
+            }
+        });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SpectrumSource;
+
+    #[test]
+    fn fast_sizes() {
+        assert_eq!(fast_size(1), 1);
+        assert_eq!(fast_size(7), 8);
+        assert_eq!(fast_size(62), 64);
+        assert_eq!(fast_size(250), 250);
+        assert_eq!(fast_size(251), 256);
+    }
+
+    #[test]
+    fn layout_round_trips_voxel_indices() {
+        for (n, pad) in [(31usize, 2.0), (40, 1.0), (1, 2.0), (2, 1.25), (27, 1.5)] {
+            let l = PaddedLayout::new([n, n, n], pad).unwrap();
+            for i in 0..n {
+                assert_eq!(l.voxel_index(0, l.grid_index(0, i)), Some(i));
+            }
+            let used = (0..l.padded[0])
+                .filter(|&g| l.voxel_index(0, g).is_some())
+                .count();
+            assert_eq!(used, n);
+        }
+        assert!(PaddedLayout::new([4, 4, 4], 0.5).is_err());
+        assert!(PaddedLayout::new([4, 4, 4], f64::NAN).is_err());
+    }
+
+    /// The stored spectrum equals a brute-force DTFT of the deapodized, centred volume at every
+    /// stored frequency, halo included.
+    #[test]
+    fn matches_brute_force_dft_including_halo() {
+        let dims = [5, 4, 3];
+        let vals: Vec<f32> = (0..60).map(|i| ((i * 37 % 11) as f32) - 4.0).collect();
+        let kernel = Kernel::exp_semicircle(4, 2.0);
+        let spec = forward_bands(dims, [1.0; 3], 2.0, kernel, 1, |k, out| {
+            out.copy_from_slice(&vals[k * 20..(k + 1) * 20]);
+        })
+        .unwrap();
+        let meta = spec.meta().clone();
+        let layout = PaddedLayout::new(dims, 2.0).unwrap();
+        let de: [Vec<f64>; 3] =
+            std::array::from_fn(|d| kernel.deapodization(dims[d], meta.padded[d]));
+        let h = meta.halo() as isize;
+        for gz in 0..meta.padded[2] {
+            for gy in 0..meta.padded[1] {
+                let row = spec.row(gy, gz);
+                for (c, &got) in row.iter().enumerate() {
+                    let kx = c as isize - h;
+                    let (mut re, mut im) = (0.0f64, 0.0f64);
+                    for k in 0..3 {
+                        for j in 0..4 {
+                            for i in 0..5 {
+                                let v = vals[i + 5 * (j + 4 * k)] as f64
+                                    * de[0][i]
+                                    * de[1][j]
+                                    * de[2][k];
+                                let g = [
+                                    layout.grid_index(0, i),
+                                    layout.grid_index(1, j),
+                                    layout.grid_index(2, k),
+                                ];
+                                let ph = -2.0
+                                    * std::f64::consts::PI
+                                    * (kx as f64 * g[0] as f64 / meta.padded[0] as f64
+                                        + gy as f64 * g[1] as f64 / meta.padded[1] as f64
+                                        + gz as f64 * g[2] as f64 / meta.padded[2] as f64);
+                                re += v * ph.cos();
+                                im += v * ph.sin();
+                            }
+                        }
+                    }
+                    let scale = 1.0 + (re * re + im * im).sqrt();
+                    assert!(
+                        ((got.re as f64 - re).abs() + (got.im as f64 - im).abs()) < 1e-4 * scale,
+                        "k=({kx},{gy},{gz}) got {got} want {re}+{im}i"
+                    );
+                }
+            }
+        }
+    }
+}

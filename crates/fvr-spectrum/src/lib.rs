@@ -1,0 +1,134 @@
+//! Spectra of volumes: the deapodized, zero-padded forward 3D FFT and the in-memory half
+//! spectrum the slicer reads.
+//!
+//! A real volume has a Hermitian spectrum, F(−k) = conj F(k), so only the half kx ≥ 0 is kept.
+//! Rows along x carry a halo of `kernel.halo()` extra columns on both sides (filled from the
+//! symmetry and the periodicity) so that the slicer's kernel taps never need a special case at
+//! kx = 0 or at the Nyquist column. Several bands (the density, or the spherical-harmonic
+//! volumes V_lm) are stored interleaved, all bands of one frequency contiguous, so one kernel
+//! tap is one short contiguous read and the per-view band weights become a dot product.
+//!
+//! Later issues add the out-of-core transform and the memory-mapped, compressed store; both
+//! implement [`SpectrumSource`], the interface the slicer reads through.
+
+pub mod fft;
+pub mod kernel;
+
+pub use fft::{fast_size, forward_bands, PaddedLayout};
+pub use kernel::{Kernel, KernelChoice, DEFAULT_KERNEL};
+use rustfft::num_complex::Complex32;
+
+/// Errors while building spectra.
+#[derive(Debug, thiserror::Error)]
+pub enum SpectrumError {
+    #[error("pad factor must be a finite number ≥ 1, got {0}")]
+    BadPad(f64),
+    #[error("padded size {0}x{1}x{2} is too large")]
+    TooLarge(usize, usize, usize),
+    #[error("band {0} has {1} samples, expected {2}")]
+    BandSize(usize, usize, usize),
+}
+
+/// Everything the slicer needs to know about a spectrum besides its samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpectrumMeta {
+    /// Voxels per axis of the original volume.
+    pub dims: [usize; 3],
+    /// Voxel spacing in world units.
+    pub spacing: [f64; 3],
+    /// Padded FFT size per axis.
+    pub padded: [usize; 3],
+    /// The pad factor asked for (each `padded[d]` is the next fast size ≥ pad·dims[d]).
+    pub pad: f64,
+    /// The kernel whose deapodization was applied to the volume before the FFT.
+    pub kernel: Kernel,
+    /// Number of interleaved bands.
+    pub bands: usize,
+}
+
+impl SpectrumMeta {
+    /// Extra columns stored on each side of the half spectrum's x range.
+    pub fn halo(&self) -> usize {
+        self.kernel.halo()
+    }
+
+    /// Stored x columns per row: ⌊nx/2⌋ + 1 plus the halo on both sides.
+    pub fn row_len(&self) -> usize {
+        self.padded[0] / 2 + 1 + 2 * self.halo()
+    }
+
+    /// Offset of the voxel centres from the padded grid's origin, per axis, in voxels: voxel i
+    /// sits at signed grid index i − ⌊N/2⌋ while its world position is (i − (N−1)/2)·s, so the
+    /// grid origin lies ⌊N/2⌋ − (N−1)/2 ∈ {0, ½} voxels from the world origin.
+    pub fn centre_offset(&self) -> [f64; 3] {
+        std::array::from_fn(|d| (self.dims[d] / 2) as f64 - (self.dims[d] as f64 - 1.0) / 2.0)
+    }
+}
+
+/// Read access to a half spectrum, whatever holds it (memory, or later a memory-mapped store).
+pub trait SpectrumSource: Sync {
+    /// The layout and provenance of the spectrum.
+    fn meta(&self) -> &SpectrumMeta;
+
+    /// One stored row along x at (ky, kz) (indices in 0..padded), all bands interleaved:
+    /// `row_len() × bands` values, column `c` holding kx = c − halo.
+    fn row(&self, ky: usize, kz: usize) -> &[Complex32];
+}
+
+/// A half spectrum held in memory.
+#[derive(Clone, Debug)]
+pub struct HalfSpectrum {
+    meta: SpectrumMeta,
+    data: Vec<Complex32>,
+}
+
+impl HalfSpectrum {
+    /// Wraps samples laid out as described in [`SpectrumSource::row`], z slowest.
+    pub fn from_parts(meta: SpectrumMeta, data: Vec<Complex32>) -> Self {
+        assert_eq!(
+            data.len(),
+            meta.row_len() * meta.bands * meta.padded[1] * meta.padded[2],
+            "half spectrum size"
+        );
+        HalfSpectrum { meta, data }
+    }
+
+    /// All samples.
+    pub fn data(&self) -> &[Complex32] {
+        &self.data
+    }
+}
+
+impl SpectrumSource for HalfSpectrum {
+    fn meta(&self) -> &SpectrumMeta {
+        &self.meta
+    }
+
+    #[inline]
+    fn row(&self, ky: usize, kz: usize) -> &[Complex32] {
+        let len = self.meta.row_len() * self.meta.bands;
+        let start = (kz * self.meta.padded[1] + ky) * len;
+        &self.data[start..start + len]
+    }
+}
+
+/// The single-band (X-ray) half spectrum of a volume.
+pub fn forward_volume(
+    volume: &fvr_volume::Volume,
+    pad: f64,
+    kernel: KernelChoice,
+) -> Result<HalfSpectrum, SpectrumError> {
+    let dims = volume.dims();
+    let plane = dims[0] * dims[1];
+    let data = volume.data();
+    forward_bands(
+        dims,
+        volume.spacing(),
+        pad,
+        kernel.kernel(pad),
+        1,
+        |k, out| {
+            out.copy_from_slice(&data[k * plane..(k + 1) * plane]);
+        },
+    )
+}

@@ -1,0 +1,59 @@
+//! Helpers shared by the end-to-end tests: running the binary, scratch directories, the
+//! optional `../shared` data.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `fvr` binary cargo built for these tests.
+pub fn fvr() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_fvr"))
+}
+
+/// Runs `fvr` with `args`; returns the output.
+pub fn run(args: &[&str]) -> Output {
+    fvr().args(args).output().expect("the fvr binary runs")
+}
+
+/// Runs `fvr` and panics with its stderr unless it succeeds.
+pub fn run_ok(args: &[&str]) -> Output {
+    let out = run(args);
+    assert!(
+        out.status.success(),
+        "fvr {:?} failed:\n{}",
+        args,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// A fresh scratch directory under the target directory, removed and recreated per call.
+pub fn scratch(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// `../shared/data` relative to the repository root, if present.
+pub fn shared_data() -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping: ../shared/data is absent");
+        None
+    }
+}
+
+/// Relative L2 distance of `a` from `b`.
+pub fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
+    let den: f64 = b.iter().map(|y| y * y).sum();
+    (num / den).sqrt()
+}
+
+pub fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}

@@ -1,0 +1,95 @@
+//! Bad input: a clear error naming the problem, a non-zero exit, no panic, and no output file.
+
+mod common;
+use common::*;
+use std::path::Path;
+
+fn assert_fails(args: &[&str], needle: &str, out: &Path) {
+    let o = run(args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "fvr {args:?} succeeded");
+    assert!(!err.contains("panicked"), "fvr {args:?} panicked:\n{err}");
+    assert!(
+        err.to_lowercase().contains(&needle.to_lowercase()),
+        "fvr {args:?}: expected {needle:?} in:\n{err}"
+    );
+    assert!(!out.exists(), "fvr {args:?} left {} behind", out.display());
+    let stray: Vec<_> = std::fs::read_dir(out.parent().unwrap())
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(stray.is_empty(), "temporary files left: {stray:?}");
+}
+
+fn write_nrrd(path: &Path, header: &str, payload: &[u8]) {
+    let mut bytes = header.as_bytes().to_vec();
+    bytes.extend_from_slice(payload);
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn bad_inputs_fail_cleanly() {
+    let dir = scratch("e2e-errors");
+    let out = dir.join("out.exr");
+    let o = s(&out);
+
+    let missing = dir.join("missing.nrrd");
+    assert_fails(&["render", s(&missing), "-o", o], "missing.nrrd", &out);
+
+    let truncated = dir.join("truncated.nrrd");
+    write_nrrd(
+        &truncated,
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 4 4 4\nencoding: raw\nendian: little\n\n",
+        &[0u8; 100],
+    );
+    assert_fails(&["render", s(&truncated), "-o", o], "truncated.nrrd", &out);
+
+    let huge = dir.join("huge.nrrd");
+    write_nrrd(
+        &huge,
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 100000 100000 100000\nencoding: raw\nendian: little\n\n",
+        &[0u8; 64],
+    );
+    assert_fails(&["render", s(&huge), "-o", o], "huge.nrrd", &out);
+
+    let unknown = dir.join("unknown.nrrd");
+    write_nrrd(
+        &unknown,
+        "NRRD0004\ntype: quaternion\ndimension: 3\nsizes: 2 2 2\nencoding: raw\nendian: little\n\n",
+        &[0u8; 64],
+    );
+    assert_fails(&["render", s(&unknown), "-o", o], "quaternion", &out);
+
+    let good = dir.join("good.nrrd");
+    run_ok(&["phantom", "sphere", "--size", "8", "-o", s(&good)]);
+    assert_fails(
+        &["render", s(&good), "-o", o, "--dir", "0,0,0"],
+        "direction",
+        &out,
+    );
+    assert_fails(&["render", s(&good), "-o", o, "--up", "0,0,0"], "up", &out);
+    assert_fails(&["render", s(&good), "-o", o, "--pad", "0.5"], "pad", &out);
+    assert_fails(
+        &["render", s(&good), "-o", o, "--interp", "cubicx"],
+        "interp",
+        &out,
+    );
+    assert_fails(
+        &["render", s(&good), "-o", o, "--size", "0x4"],
+        "size",
+        &out,
+    );
+    assert_fails(
+        &["reference", s(&good), "-o", o, "--dir", "0,0,0"],
+        "direction",
+        &out,
+    );
+    let nodir = dir.join("no/such/dir/out.exr");
+    assert_fails(
+        &["render", s(&good), "-o", s(&nodir)],
+        "does not exist",
+        &nodir,
+    );
+}

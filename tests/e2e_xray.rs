@@ -1,0 +1,269 @@
+//! End to end: phantoms written by `fvr phantom`, projected by `fvr render` and
+//! `fvr reference`, read back from EXR and compared with exact answers.
+
+mod common;
+use common::*;
+use fvr_geometry::{ImageGrid, ViewBasis};
+use fvr_phantom::GaussianMixture;
+use std::path::Path;
+
+fn read_y(path: &Path) -> (fvr_exr::Image, Vec<(String, fvr_exr::AttrValue)>) {
+    fvr_exr::read_exr(path).expect("EXR reads back")
+}
+
+fn attr<'a>(attrs: &'a [(String, fvr_exr::AttrValue)], name: &str) -> &'a fvr_exr::AttrValue {
+    &attrs
+        .iter()
+        .find(|(n, _)| n == name)
+        .unwrap_or_else(|| panic!("attribute {name} missing"))
+        .1
+}
+
+#[test]
+fn oblique_gaussians_match_the_closed_form_through_the_cli() {
+    let dir = scratch("e2e-gauss");
+    let vol = dir.join("g.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "40x44x36",
+        "--spacing",
+        "1,1,1.25",
+        "--seed",
+        "4",
+        "-o",
+        s(&vol),
+    ]);
+    let mix = GaussianMixture::seeded([40, 44, 36], [1.0, 1.0, 1.25], 4);
+    for (cmd, bar) in [("render", 1e-4), ("reference", 1e-2)] {
+        let out = dir.join(format!("{cmd}.exr"));
+        run_ok(&[
+            cmd,
+            s(&vol),
+            "-o",
+            s(&out),
+            "--dir",
+            "1,-2,0.5",
+            "--up",
+            "0,0,1",
+            "--size",
+            "80x70",
+            "--pixel",
+            "1.1",
+            "-q",
+        ]);
+        let (img, attrs) = read_y(&out);
+        let basis = ViewBasis::new([1.0, -2.0, 0.5], Some([0.0, 0.0, 1.0])).unwrap();
+        let grid = ImageGrid::new(80, 70, 1.1).unwrap();
+        let want = mix.project(&basis, &grid);
+        let err = rel_l2(&img.data, &want);
+        eprintln!("{cmd}: relative L2 {err:.2e}");
+        assert!(err < bar, "{cmd}: {err}");
+        assert_eq!(
+            attr(&attrs, "fvrMode"),
+            &fvr_exr::AttrValue::Text("xray".into())
+        );
+        assert_eq!(attr(&attrs, "fvrPixelSize"), &fvr_exr::AttrValue::F64(1.1));
+        let f = basis.forward;
+        assert_eq!(
+            attr(&attrs, "fvrDir"),
+            &fvr_exr::AttrValue::V3F([f[0] as f32, f[1] as f32, f[2] as f32])
+        );
+    }
+}
+
+/// A blob in the +x, +y corner seen along −z lands right (r = +x) and top (u = +y).
+#[test]
+fn image_orientation_follows_the_contract() {
+    let dir = scratch("e2e-orient");
+    let dims = [24, 20, 16];
+    let vol =
+        fvr_volume::Volume::from_fn(
+            dims,
+            [1.0; 3],
+            |i, j, _| if i >= 16 && j >= 14 { 1.0 } else { 0.0 },
+        )
+        .unwrap();
+    let path = dir.join("corner.nrrd");
+    fvr_volume::nrrd::write(&path, &vol).unwrap();
+    let out = dir.join("corner.exr");
+    run_ok(&[
+        "render",
+        s(&path),
+        "-o",
+        s(&out),
+        "--dir",
+        "0,0,-1",
+        "--size",
+        "24x20",
+        "-q",
+    ]);
+    let (img, _) = read_y(&out);
+    let at = |c: usize, r: usize| img.data[c + img.width * r];
+    // Top-right pixel (row 0 is the top) holds the full column sum 16; bottom-left is empty.
+    assert!((at(20, 2) - 16.0).abs() < 1e-3, "{}", at(20, 2));
+    assert!(at(3, 17).abs() < 1e-3, "{}", at(3, 17));
+    // Along +z the same blob is at the left (r = +z × +y... = −x) and still on top.
+    run_ok(&[
+        "render",
+        s(&path),
+        "-o",
+        s(&out),
+        "--dir",
+        "0,0,1",
+        "--size",
+        "24x20",
+        "-q",
+    ]);
+    let (img, _) = read_y(&out);
+    let at = |c: usize, r: usize| img.data[c + img.width * r];
+    assert!((at(3, 2) - 16.0).abs() < 1e-3, "{}", at(3, 2));
+    assert!(at(20, 2).abs() < 1e-3);
+}
+
+#[test]
+fn whole_image_sums_to_the_volume_integral() {
+    let dir = scratch("e2e-sum");
+    let vol_path = dir.join("s.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "33x30x27",
+        "--spacing",
+        "0.9,1,1.1",
+        "--seed",
+        "9",
+        "-o",
+        s(&vol_path),
+    ]);
+    let vol = fvr_volume::open_lps(&vol_path).unwrap();
+    let out = dir.join("s.exr");
+    run_ok(&[
+        "render",
+        s(&vol_path),
+        "-o",
+        s(&out),
+        "--dir",
+        "0.3,1,-0.6",
+        "-q",
+    ]);
+    let (img, attrs) = read_y(&out);
+    let fvr_exr::AttrValue::F64(pixel) = attr(&attrs, "fvrPixelSize") else {
+        panic!()
+    };
+    let sum: f64 = img.data.iter().map(|&v| v as f64).sum::<f64>() * pixel * pixel;
+    let rel = (sum - vol.integral()).abs() / vol.integral();
+    assert!(rel < 1e-4, "{rel}");
+}
+
+#[test]
+fn png_preview_and_exr_are_written() {
+    let dir = scratch("e2e-png");
+    let vol = dir.join("p.nrrd");
+    run_ok(&["phantom", "sphere", "--size", "20", "-o", s(&vol)]);
+    let out = dir.join("p.exr");
+    let png = dir.join("p.png");
+    run_ok(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&out),
+        "--png",
+        s(&png),
+        "--interp",
+        "linear",
+        "--pad",
+        "1.5",
+        "-q",
+    ]);
+    let (_, attrs) = read_y(&out);
+    assert_eq!(
+        attr(&attrs, "fvrInterp"),
+        &fvr_exr::AttrValue::Text("linear".into())
+    );
+    assert_eq!(attr(&attrs, "fvrPad"), &fvr_exr::AttrValue::F64(1.5));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+/// An independent reader (PyPI OpenEXR) sees the same pixels and attributes. `.ci/run`
+/// installs it and sets FVR_REQUIRE_OPENEXR=1, so there the check cannot be skipped.
+#[test]
+fn independent_reader_agrees() {
+    let required = std::env::var("FVR_REQUIRE_OPENEXR").as_deref() == Ok("1");
+    let available = std::process::Command::new("python3")
+        .args(["-c", "import OpenEXR, numpy"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !available {
+        assert!(
+            !required,
+            "FVR_REQUIRE_OPENEXR=1 but python3 cannot import OpenEXR and numpy"
+        );
+        eprintln!("skipping: python3 OpenEXR is not installed");
+        return;
+    }
+    let dir = scratch("e2e-indep");
+    let vol = dir.join("g.nrrd");
+    run_ok(&["phantom", "gaussians", "--size", "24", "-o", s(&vol)]);
+    let out = dir.join("g.exr");
+    run_ok(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&out),
+        "--dir",
+        "1,1,1",
+        "--size",
+        "37x29",
+        "-q",
+    ]);
+    let (img, _) = read_y(&out);
+    let raw = dir.join("g.f32");
+    std::fs::write(
+        &raw,
+        img.data
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<u8>>(),
+    )
+    .unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/check_exr.py");
+    let status = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&out)
+        .args([
+            "--expect-raw",
+            s(&raw),
+            "--width",
+            "37",
+            "--height",
+            "29",
+            "--attr",
+            "fvrMode=xray",
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success(), "check_exr.py rejected {}", out.display());
+}
+
+#[test]
+fn demo_writes_a_turntable() {
+    let dir = scratch("e2e-demo");
+    let out = run_ok(&["demo", "--out", s(&dir), "--size", "24", "--views", "3"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.lines().count(), 3, "{stdout}");
+    for v in 0..3 {
+        let exr = dir.join(format!("shepp-logan.{v:04}.exr"));
+        let (img, attrs) = read_y(&exr);
+        assert!(img.data.iter().all(|x| x.is_finite()));
+        assert!(img.data.iter().cloned().fold(0.0, f32::max) > 1.0);
+        assert_eq!(attr(&attrs, "fvrFrame"), &fvr_exr::AttrValue::I32(v));
+        assert!(dir.join(format!("shepp-logan.{v:04}.png")).exists());
+    }
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("forward FFT"), "{stderr}");
+}

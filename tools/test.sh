@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The project's test command (README: "Run the tests"; .ci/run calls exactly this).
+# Installs what the tests need, then: formatting, lints, and the whole test suite.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# The independent EXR reader (PyPI OpenEXR) that the end-to-end tests compare against.
+if ! python3 -c "import OpenEXR, numpy" 2>/dev/null; then
+    python3 -m pip install --quiet --disable-pip-version-check "OpenEXR>=3.3" numpy
+fi
+export FVR_REQUIRE_OPENEXR=1
+
+cargo fmt --all --check
+cargo clippy --workspace --all-targets --release -- -D warnings
+cargo test --workspace --release
