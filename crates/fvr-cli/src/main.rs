@@ -1,6 +1,7 @@
 //! `fvr`: Fourier volume rendering from the command line. A thin layer over the library
 //! crates: argument parsing, file handling, progress and timing messages.
 
+mod coeffs;
 mod common;
 mod demo;
 mod phantom;
@@ -30,6 +31,8 @@ enum Command {
     Phantom(phantom::PhantomArgs),
     /// Render the built-in Shepp–Logan phantom as a turntable: no input needed.
     Demo(demo::DemoArgs),
+    /// Print the spherical-harmonic coefficients of a transfer function.
+    Coeffs(coeffs::CoeffsArgs),
 }
 
 fn main() -> ExitCode {
@@ -39,6 +42,7 @@ fn main() -> ExitCode {
         Command::Reference(a) => render::run_reference(a),
         Command::Phantom(a) => phantom::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Coeffs(a) => coeffs::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

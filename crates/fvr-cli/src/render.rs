@@ -4,10 +4,15 @@ use crate::common::{
     check_output_path, check_pad, load_volume, view_attributes, write_outputs, OutputArgs,
     Stopwatch, ViewArgs,
 };
-use anyhow::Result;
+use anyhow::{bail, Context, Result};
 use fvr_exr::{AttrValue, Image};
-use fvr_render::Projector;
-use fvr_spectrum::{forward_volume, KernelChoice, SpectrumSource, DEFAULT_KERNEL};
+use fvr_geometry::{parse_vec3, ViewBasis};
+use fvr_render::{Projector, RenderMode};
+use fvr_sh::{lmax_for_tolerance, GradientOperator, Transfer};
+use fvr_spectrum::{
+    forward_sh_bands, forward_volume, KernelChoice, SpectrumSource, DEFAULT_KERNEL,
+};
+use fvr_volume::Volume;
 use std::path::PathBuf;
 
 /// What a pixel measures.
@@ -15,13 +20,136 @@ use std::path::PathBuf;
 pub enum Mode {
     /// Line integral of the density (an X-ray-like projection).
     Xray,
+    /// Contours: boundaries seen edge-on, weighted by |∇ρ|² (Nagy, Novotni & Klein).
+    Contour,
+    /// Diffuse shading of boundaries by a directional light, weighted by |∇ρ|².
+    Shaded,
 }
 
-impl Mode {
-    fn name(&self) -> &'static str {
-        match self {
-            Mode::Xray => "xray",
+/// Default captured-energy tolerance of the contour series: 0.1 keeps L = 4 (15 spectra) at
+/// the paper's k = 8, which captures 94.70 % of sin^16's energy.
+pub const DEFAULT_CONTOUR_TOLERANCE: f64 = 0.1;
+/// Default degree of the clamped-cosine series: L = 2 captures 99.2 % of its energy (the
+/// irradiance result of Ramamoorthi & Hanrahan).
+pub const DEFAULT_SHADED_LMAX: usize = 2;
+
+/// Mode parameters shared by `render` and `reference`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ModeArgs {
+    #[arg(long, value_enum, default_value = "xray")]
+    pub mode: Mode,
+    /// Contour sharpness k of sin^{2k}θ (contour mode).
+    #[arg(long, default_value_t = 8)]
+    pub k: u32,
+    /// Highest spherical-harmonic degree L (contour and shaded modes).
+    #[arg(long, conflicts_with = "tolerance")]
+    pub lmax: Option<usize>,
+    /// Choose the smallest L whose series captures ≥ 1 − T of the transfer function's energy
+    /// (default 0.1 for contours).
+    #[arg(long, allow_negative_numbers = true)]
+    pub tolerance: Option<f64>,
+    /// Direction toward the light, X,Y,Z (shaded mode; default: from the camera, −dir).
+    #[arg(long, allow_hyphen_values = true)]
+    pub light: Option<String>,
+    /// Gradient operator: central, sobel or gaussian:σ (σ in voxels).
+    #[arg(long, default_value = "central")]
+    pub gradient: GradientOperator,
+}
+
+impl ModeArgs {
+    /// The render mode, its degree chosen and logged.
+    pub fn mode(&self, basis: &ViewBasis, quiet: bool) -> Result<RenderMode> {
+        if self.k > 1000 {
+            bail!("--k must be at most 1000, got {}", self.k);
         }
+        if let Some(t) = self.tolerance {
+            if !(t.is_finite() && t > 0.0) {
+                bail!("--tolerance must be a positive number, got {t}");
+            }
+        }
+        if self.lmax.is_some_and(|l| l > 64) {
+            bail!(
+                "--lmax above 64 is not supported (it needs {} spectra)",
+                (65 * 66) / 2
+            );
+        }
+        self.gradient.validate().context("--gradient")?;
+        let pick =
+            |transfer: Transfer, default_tol: Option<f64>, default_l: usize| -> Result<usize> {
+                Ok(match (self.lmax, self.tolerance.or(default_tol)) {
+                    (Some(l), _) => l,
+                    (None, Some(t)) => lmax_for_tolerance(transfer, t)?,
+                    (None, None) => default_l,
+                })
+            };
+        let mode = match self.mode {
+            Mode::Xray => RenderMode::Xray,
+            Mode::Contour => {
+                let transfer = Transfer::Contour { k: self.k };
+                let lmax = pick(transfer, Some(DEFAULT_CONTOUR_TOLERANCE), 4)?;
+                RenderMode::Contour { k: self.k, lmax }
+            }
+            Mode::Shaded => {
+                let light = match &self.light {
+                    Some(l) => parse_vec3(l, "--light")?,
+                    None => [-basis.forward[0], -basis.forward[1], -basis.forward[2]],
+                };
+                let n = fvr_geometry::norm(light);
+                if !(n.is_finite() && n > 0.0) {
+                    bail!("--light must be a non-zero direction, got {light:?}");
+                }
+                let lmax = pick(Transfer::ClampedCosine, None, DEFAULT_SHADED_LMAX)?;
+                RenderMode::Shaded {
+                    light: [light[0] / n, light[1] / n, light[2] / n],
+                    lmax,
+                }
+            }
+        };
+        if let Some(series) = mode.series() {
+            let lmax = series.lmax();
+            if !quiet {
+                eprintln!(
+                    "fvr: {} series to degree L = {lmax}: {} spectra, capturing {:.2} % of the transfer function's energy{}",
+                    mode.name(),
+                    mode.bands().len(),
+                    100.0 * series.captured_fraction(lmax),
+                    match (self.lmax, self.tolerance) {
+                        (Some(_), _) => " (--lmax)".to_string(),
+                        (None, Some(t)) => format!(" (smallest L within --tolerance {t})"),
+                        (None, None) if self.mode == Mode::Contour => {
+                            format!(" (default tolerance {DEFAULT_CONTOUR_TOLERANCE})")
+                        }
+                        _ => " (default)".to_string(),
+                    }
+                );
+            }
+        }
+        Ok(mode)
+    }
+
+    /// EXR attributes naming the mode's parameters.
+    pub fn attributes(&self, mode: &RenderMode) -> Vec<(String, AttrValue)> {
+        let mut a = vec![("fvrMode".to_string(), AttrValue::Text(mode.name().into()))];
+        match mode {
+            RenderMode::Xray => {}
+            RenderMode::Contour { k, lmax } => {
+                a.push(("fvrK".into(), AttrValue::I32(*k as i32)));
+                a.push(("fvrLmax".into(), AttrValue::I32(*lmax as i32)));
+                a.push((
+                    "fvrGradient".into(),
+                    AttrValue::Text(self.gradient.to_string()),
+                ));
+            }
+            RenderMode::Shaded { light, lmax } => {
+                a.push(("fvrLight".into(), AttrValue::V3F(light.map(|v| v as f32))));
+                a.push(("fvrLmax".into(), AttrValue::I32(*lmax as i32)));
+                a.push((
+                    "fvrGradient".into(),
+                    AttrValue::Text(self.gradient.to_string()),
+                ));
+            }
+        }
+        a
     }
 }
 
@@ -31,8 +159,8 @@ pub struct RenderArgs {
     pub input: PathBuf,
     #[command(flatten)]
     pub out: OutputArgs,
-    #[arg(long, value_enum, default_value = "xray")]
-    pub mode: Mode,
+    #[command(flatten)]
+    pub mode: ModeArgs,
     #[command(flatten)]
     pub view: ViewArgs,
     /// Zero-padding factor of the 3D FFT (≥ 1; non-integers allowed).
@@ -50,21 +178,34 @@ pub struct RenderArgs {
 pub fn run_render(a: RenderArgs) -> Result<()> {
     check_pad(a.pad)?;
     let basis = a.view.basis()?;
+    let mode = a.mode.mode(&basis, a.quiet)?;
     check_output_path(&a.out.output)?;
     let mut clock = Stopwatch::new(a.quiet);
     let vol = load_volume(&a.input)?;
     let grid = a.view.grid(&vol)?;
     clock.lap(&format!("read {}", a.input.display()));
-    let spec = forward_volume(&vol, a.pad, a.interp)?;
+    let spec = match &mode {
+        RenderMode::Xray => forward_volume(&vol, a.pad, a.interp)?,
+        _ => forward_sh_bands(&vol, &a.mode.gradient, &mode.sh_pairs(), a.pad, a.interp)?,
+    };
     let p = spec.meta().padded;
-    clock.lap(&format!("forward FFT {}x{}x{}", p[0], p[1], p[2]));
-    let img = Projector::new().render(&spec, &[1.0], &basis, &grid);
+    clock.lap(&format!(
+        "forward FFT of {} band(s), {}x{}x{}",
+        spec.meta().band_count(),
+        p[0],
+        p[1],
+        p[2]
+    ));
+    let weights = mode
+        .weights(&basis, &spec.meta().bands)
+        .expect("the spectrum was built for this mode");
+    let img = Projector::new().render(&spec, &weights, &basis, &grid);
     clock.lap(&format!(
         "slice + inverse FFT {}x{}",
         grid.width, grid.height
     ));
     let mut attrs = view_attributes(&basis, &grid);
-    attrs.push(("fvrMode".into(), AttrValue::Text(a.mode.name().into())));
+    attrs.extend(a.mode.attributes(&mode));
     attrs.push(("fvrPad".into(), AttrValue::F64(a.pad)));
     attrs.push(("fvrInterp".into(), AttrValue::Text(a.interp.to_string())));
     attrs.push(("fvrMethod".into(), AttrValue::Text("fourier".into())));
@@ -87,10 +228,14 @@ pub struct ReferenceArgs {
     pub input: PathBuf,
     #[command(flatten)]
     pub out: OutputArgs,
-    #[arg(long, value_enum, default_value = "xray")]
-    pub mode: Mode,
+    #[command(flatten)]
+    pub mode: ModeArgs,
     #[command(flatten)]
     pub view: ViewArgs,
+    /// Integrate the untruncated transfer function (|∇ρ|²·sin^{2k}θ or the exact clamped
+    /// cosine) instead of the series the Fourier path uses.
+    #[arg(long)]
+    pub exact: bool,
     /// Ray-marching step in voxels of the smallest spacing (at most 0.25).
     #[arg(long, default_value_t = 0.25)]
     pub step: f64,
@@ -98,25 +243,57 @@ pub struct ReferenceArgs {
     pub quiet: bool,
 }
 
+/// The per-voxel field whose line integral a mode renders, for one view.
+fn mode_field(
+    vol: &Volume,
+    mode: &RenderMode,
+    op: &GradientOperator,
+    basis: &ViewBasis,
+    exact: bool,
+) -> Result<Volume> {
+    let Some(series) = mode.series() else {
+        return Ok(vol.clone());
+    };
+    let field = match mode {
+        RenderMode::Shaded { light, .. } => {
+            fvr_reference::transfer_field(vol, op, &series, *light, true, exact)?
+        }
+        _ => fvr_reference::transfer_field(vol, op, &series, basis.forward, false, exact)?,
+    };
+    Ok(field)
+}
+
 pub fn run_reference(a: ReferenceArgs) -> Result<()> {
     if !(a.step > 0.0 && a.step <= fvr_reference::MAX_STEP_VOXELS) {
-        anyhow::bail!(
+        bail!(
             "--step must be in (0, {}] voxels, got {}",
             fvr_reference::MAX_STEP_VOXELS,
             a.step
         );
     }
     let basis = a.view.basis()?;
+    let mode = a.mode.mode(&basis, a.quiet)?;
     check_output_path(&a.out.output)?;
     let mut clock = Stopwatch::new(a.quiet);
     let vol = load_volume(&a.input)?;
     let grid = a.view.grid(&vol)?;
     clock.lap(&format!("read {}", a.input.display()));
-    let img = fvr_reference::project(&vol, &basis, &grid, a.step);
+    let field = mode_field(&vol, &mode, &a.mode.gradient, &basis, a.exact)?;
+    let img = fvr_reference::project(&field, &basis, &grid, a.step);
     clock.lap(&format!("ray marching {}x{}", grid.width, grid.height));
     let mut attrs = view_attributes(&basis, &grid);
-    attrs.push(("fvrMode".into(), AttrValue::Text(a.mode.name().into())));
-    attrs.push(("fvrMethod".into(), AttrValue::Text("reference".into())));
+    attrs.extend(a.mode.attributes(&mode));
+    attrs.push((
+        "fvrMethod".into(),
+        AttrValue::Text(
+            if a.exact {
+                "reference-exact"
+            } else {
+                "reference"
+            }
+            .into(),
+        ),
+    ));
     attrs.push(("fvrStep".into(), AttrValue::F64(a.step)));
     let data = img.iter().map(|&v| v as f32).collect();
     write_outputs(

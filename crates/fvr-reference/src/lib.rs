@@ -8,6 +8,7 @@
 //! integral is exactly the voxel sum times the spacing.
 
 use fvr_geometry::{ImageGrid, Vec3, ViewBasis};
+use fvr_sh::{GradientOperator, TransferSeries};
 use fvr_volume::Volume;
 use rayon::prelude::*;
 
@@ -112,6 +113,38 @@ pub fn project(vol: &Volume, basis: &ViewBasis, grid: &ImageGrid, step_voxels: f
             }
         });
     out
+}
+
+/// The per-voxel field whose line integral the SH modes render, for one direction `dir`
+/// (the view for contours, the light for shading): |g|²·Σ_{l≤L} f_l0·Y_l0(θ) with the
+/// series truncated as the Fourier path truncates it, or with `exact` the untruncated
+/// |g|²·f(θ), θ the angle between g and `dir`. g is the gradient by `op`, negated when
+/// `outward` (shading lights the outward normal −∇ρ of a bright object).
+pub fn transfer_field(
+    vol: &Volume,
+    op: &GradientOperator,
+    series: &TransferSeries,
+    dir: Vec3,
+    outward: bool,
+    exact: bool,
+) -> Result<Volume, fvr_sh::ShError> {
+    let nz = vol.dims()[2];
+    let grads = fvr_sh::gradient_slab_f64(vol, op, 0..nz)?;
+    let sign = if outward { -1.0 } else { 1.0 };
+    let lmax = series.lmax();
+    let data = grads
+        .iter()
+        .map(|g| {
+            let g = [sign * g[0], sign * g[1], sign * g[2]];
+            let v = if exact {
+                fvr_sh::exact_transfer_value(series.kind(), g, dir)
+            } else {
+                fvr_sh::truncated_contour_value(series, lmax, g, dir)
+            };
+            v as f32
+        })
+        .collect();
+    Ok(Volume::new(vol.dims(), vol.spacing(), data).expect("same shape as the input"))
 }
 
 #[cfg(test)]

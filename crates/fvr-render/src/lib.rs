@@ -6,6 +6,9 @@
 //! is the band-limited, periodic reconstruction of that projection on an Mx×My grid of the
 //! output's pixel size, cropped to W×H (see [`image_fft_sizes`] for how Mx, My are chosen).
 
+pub mod mode;
+pub use mode::RenderMode;
+
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_spectrum::{fast_size, SpectrumSource};
 use rayon::prelude::*;
@@ -61,8 +64,8 @@ fn fft_size_along(
 }
 
 /// The image FFT sizes (Mx, My) for a view.
-pub fn image_fft_sizes(
-    src: &dyn SpectrumSource,
+pub fn image_fft_sizes<S: SpectrumSource + ?Sized>(
+    src: &S,
     basis: &ViewBasis,
     grid: &ImageGrid,
 ) -> (usize, usize) {
@@ -128,15 +131,15 @@ impl Projector {
     ///
     /// For X-ray mode pass one band with weight 1: each pixel is then the line integral of ρ in
     /// world units.
-    pub fn render(
+    pub fn render<S: SpectrumSource + ?Sized>(
         &self,
-        src: &dyn SpectrumSource,
+        src: &S,
         weights: &[f32],
         basis: &ViewBasis,
         grid: &ImageGrid,
     ) -> Rendered {
         let meta = src.meta();
-        assert_eq!(weights.len(), meta.bands, "one weight per band");
+        assert_eq!(weights.len(), meta.band_count(), "one weight per band");
         let (mx, my) = image_fft_sizes(src, basis, grid);
         let hx = mx / 2 + 1;
         let p = grid.pixel;
@@ -236,8 +239,8 @@ impl Projector {
 }
 
 /// Samples a spectrum at arbitrary frequencies with its kernel.
-struct Sampler<'a> {
-    src: &'a dyn SpectrumSource,
+struct Sampler<'a, S: SpectrumSource + ?Sized> {
+    src: &'a S,
     width: usize,
     wx: Vec<f32>,
     wy: Vec<f32>,
@@ -245,8 +248,8 @@ struct Sampler<'a> {
     acc: Vec<Complex32>,
 }
 
-impl<'a> Sampler<'a> {
-    fn new(src: &'a dyn SpectrumSource) -> Self {
+impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
+    fn new(src: &'a S) -> Self {
         let m = src.meta();
         let w = m.kernel.width();
         Sampler {
@@ -255,7 +258,7 @@ impl<'a> Sampler<'a> {
             wx: vec![0.0; w],
             wy: vec![0.0; w],
             wz: vec![0.0; w],
-            acc: vec![Complex32::new(0.0, 0.0); m.bands],
+            acc: vec![Complex32::new(0.0, 0.0); m.band_count()],
         }
     }
 
@@ -282,7 +285,7 @@ impl<'a> Sampler<'a> {
         let fx = kernel.weights(g[0], &mut self.wx);
         let fy = kernel.weights(g[1], &mut self.wy);
         let fz = kernel.weights(g[2], &mut self.wz);
-        let bands = m.bands;
+        let bands = m.band_count();
         let h = m.halo() as i64;
         let [_, n1, n2] = m.padded;
         self.acc

@@ -2,7 +2,7 @@
 //! FFT (x by realfft, then y and z by rustfft in tiles of columns), and pack into the
 //! band-interleaved half spectrum with its halo.
 
-use crate::{HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
+use crate::{Band, HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
 use rayon::prelude::*;
 use realfft::RealFftPlanner;
 use rustfft::num_complex::Complex32;
@@ -97,7 +97,7 @@ pub fn forward_bands<F>(
     spacing: [f64; 3],
     pad: f64,
     kernel: Kernel,
-    bands: usize,
+    bands: &[Band],
     fill_plane: F,
 ) -> Result<HalfSpectrum, SpectrumError>
 where
@@ -110,11 +110,11 @@ where
         padded: layout.padded,
         pad,
         kernel,
-        bands,
+        bands: bands.to_vec(),
     };
     let [_, n1, n2] = layout.padded;
-    let mut halves = transform_planes(&layout, kernel, bands, fill_plane);
-    let mut out = vec![Complex32::new(0.0, 0.0); meta.row_len() * bands * n1 * n2];
+    let mut halves = transform_planes(&layout, kernel, bands.len(), fill_plane);
+    let mut out = vec![Complex32::new(0.0, 0.0); meta.row_len() * bands.len() * n1 * n2];
     for (band, half) in halves.iter_mut().enumerate() {
         fft_along_z(&layout, half);
         pack_band(&meta, half, band, &mut out);
@@ -254,7 +254,7 @@ fn pack_band(meta: &SpectrumMeta, half: &[Complex32], band: usize, out: &mut [Co
     let hx = n0 / 2 + 1;
     let h = meta.halo() as isize;
     let row_len = meta.row_len();
-    let bands = meta.bands;
+    let bands = meta.band_count();
     out.par_chunks_mut(row_len * bands * n1)
         .enumerate()
         .for_each(|(gz, plane)| {
@@ -312,7 +312,7 @@ mod tests {
         let dims = [5, 4, 3];
         let vals: Vec<f32> = (0..60).map(|i| ((i * 37 % 11) as f32) - 4.0).collect();
         let kernel = Kernel::exp_semicircle(4, 2.0);
-        let spec = forward_bands(dims, [1.0; 3], 2.0, kernel, 1, |k, out| {
+        let spec = forward_bands(dims, [1.0; 3], 2.0, kernel, &[Band::Density], |k, out| {
             out.copy_from_slice(&vals[k * 20..(k + 1) * 20]);
         })
         .unwrap();

@@ -13,10 +13,12 @@
 
 pub mod fft;
 pub mod kernel;
+pub mod sh_bands;
 
 pub use fft::{fast_size, forward_bands, PaddedLayout};
 pub use kernel::{Kernel, KernelChoice, DEFAULT_KERNEL};
 use rustfft::num_complex::Complex32;
+pub use sh_bands::{forward_sh_bands, sh_band};
 
 /// Errors while building spectra.
 #[derive(Debug, thiserror::Error)]
@@ -25,8 +27,8 @@ pub enum SpectrumError {
     BadPad(f64),
     #[error("padded size {0}x{1}x{2} is too large")]
     TooLarge(usize, usize, usize),
-    #[error("band {0} has {1} samples, expected {2}")]
-    BandSize(usize, usize, usize),
+    #[error("cannot build the bands: {0}")]
+    Bands(String),
 }
 
 /// Everything the slicer needs to know about a spectrum besides its samples.
@@ -42,11 +44,37 @@ pub struct SpectrumMeta {
     pub pad: f64,
     /// The kernel whose deapodization was applied to the volume before the FFT.
     pub kernel: Kernel,
-    /// Number of interleaved bands.
-    pub bands: usize,
+    /// What each interleaved band holds, in storage order.
+    pub bands: Vec<Band>,
+}
+
+/// What one band of a spectrum is the transform of.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Band {
+    /// The density ρ itself (X-ray mode).
+    Density,
+    /// The spherical-harmonic volume V_lm = |∇ρ|²·Y_lm(∇ρ/|∇ρ|) (contour and shaded modes).
+    Sh { l: u16, m: i16 },
+    /// The first moment x_d·ρ along world axis d (depth cueing).
+    Moment { axis: u8 },
+}
+
+impl std::fmt::Display for Band {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Band::Density => write!(f, "density"),
+            Band::Sh { l, m } => write!(f, "sh({l},{m})"),
+            Band::Moment { axis } => write!(f, "moment({})", ["x", "y", "z"][*axis as usize % 3]),
+        }
+    }
 }
 
 impl SpectrumMeta {
+    /// Number of interleaved bands.
+    pub fn band_count(&self) -> usize {
+        self.bands.len()
+    }
+
     /// Extra columns stored on each side of the half spectrum's x range.
     pub fn halo(&self) -> usize {
         self.kernel.halo()
@@ -65,14 +93,20 @@ impl SpectrumMeta {
     }
 }
 
-/// Read access to a half spectrum, whatever holds it (memory, or later a memory-mapped store).
+/// Read access to a half spectrum, whatever holds it: memory, or a memory-mapped, compressed
+/// store whose rows live in a brick cache (then `Row` is a handle that keeps its brick alive).
 pub trait SpectrumSource: Sync {
+    /// A borrowed row.
+    type Row<'a>: std::ops::Deref<Target = [Complex32]>
+    where
+        Self: 'a;
+
     /// The layout and provenance of the spectrum.
     fn meta(&self) -> &SpectrumMeta;
 
     /// One stored row along x at (ky, kz) (indices in 0..padded), all bands interleaved:
-    /// `row_len() × bands` values, column `c` holding kx = c − halo.
-    fn row(&self, ky: usize, kz: usize) -> &[Complex32];
+    /// `row_len() × band_count()` values, column `c` holding kx = c − halo.
+    fn row(&self, ky: usize, kz: usize) -> Self::Row<'_>;
 }
 
 /// A half spectrum held in memory.
@@ -87,7 +121,7 @@ impl HalfSpectrum {
     pub fn from_parts(meta: SpectrumMeta, data: Vec<Complex32>) -> Self {
         assert_eq!(
             data.len(),
-            meta.row_len() * meta.bands * meta.padded[1] * meta.padded[2],
+            meta.row_len() * meta.band_count() * meta.padded[1] * meta.padded[2],
             "half spectrum size"
         );
         HalfSpectrum { meta, data }
@@ -100,13 +134,15 @@ impl HalfSpectrum {
 }
 
 impl SpectrumSource for HalfSpectrum {
+    type Row<'a> = &'a [Complex32];
+
     fn meta(&self) -> &SpectrumMeta {
         &self.meta
     }
 
     #[inline]
     fn row(&self, ky: usize, kz: usize) -> &[Complex32] {
-        let len = self.meta.row_len() * self.meta.bands;
+        let len = self.meta.row_len() * self.meta.band_count();
         let start = (kz * self.meta.padded[1] + ky) * len;
         &self.data[start..start + len]
     }
@@ -126,7 +162,7 @@ pub fn forward_volume(
         volume.spacing(),
         pad,
         kernel.kernel(pad),
-        1,
+        &[Band::Density],
         |k, out| {
             out.copy_from_slice(&data[k * plane..(k + 1) * plane]);
         },

@@ -1,4 +1,131 @@
-//! DOCS_PLACEHOLDER
+//! Volume ingest: the in-memory [`Volume`] every later stage consumes, the readers and writers
+//! of the file formats scans arrive in, and their orientation into one patient frame.
+//!
+//! A [`Volume`] is a dense grid of `f32` samples, x fastest, then y, then z, with the voxel
+//! spacing in world units (millimetres for medical data). Where the volume sits in the world is
+//! fixed by `formats/geometry.md`: voxel centres are centred on the origin, so a volume carries
+//! no origin of its own.
+//!
+//! # Reading
+//!
+//! Every reader returns a [`Scan`]: the [`Volume`] in the file's own index order (spacing of
+//! each axis = length of its world step), plus the header's facts — the stored scalar type
+//! ([`Scan::scalar_type`], [`Scan::type_name`]), the index-to-world matrix
+//! ([`Scan::index_to_world`], columns = world step of each index axis, in the file's frame),
+//! the origin (world position of voxel (0,0,0)), the declared frame ([`Space`]), the files read
+//! and the reader's name. [`open`] picks the reader from the extension (`.nrrd`, `.nhdr`,
+//! `.nii`, `.nii.gz`, `.hdr`/`.img`, `.mha`, `.mhd`) or else the file's magic; [`open_lps`]
+//! also applies [`Scan::into_lps`].
+//!
+//! All scalar types (u8, i8, i16, u16, i32, u32, i64, u64, f32, f64) are converted to `f32` on
+//! load (i32/u32/i64/u64 values beyond 2^24 round to the nearest `f32`).
+//!
+//! ## Safety rules common to all readers
+//!
+//! Bad input gives [`VolumeError::Format`] naming the file and the problem — never a panic and
+//! never an allocation sized by an unchecked header claim:
+//!
+//! - the voxel count is computed with checked arithmetic and refused above [`MAX_VOXELS`];
+//! - raw data: each data file's size is checked against the bytes the header implies before the
+//!   sample buffer is allocated (a file too short is an error; extra trailing bytes are
+//!   ignored);
+//! - compressed data (gzip, zlib): refused at once if the stored bytes could not expand to the
+//!   claimed size (DEFLATE expands at most ~1032:1); otherwise decompressed incrementally,
+//!   reading exactly the expected byte count, with the buffer grown only as data arrives; a
+//!   stream that ends early, is corrupt, or is cut before its checksum is an error;
+//! - text headers are limited to 1 MiB ([`nrrd`]: without the blank line that ends it;
+//!   [`metaimage`]: without `ElementDataFile`);
+//! - a missing data file named by a header is a `Format` error naming both files; a missing
+//!   top-level file is [`VolumeError::Io`].
+//!
+//! ## NRRD ([`nrrd::read`])
+//!
+//! Magics `NRRD0001`…`NRRD0005`; attached headers (data after the first blank line) and
+//! detached headers with `data file: NAME` (relative to the header's folder, or absolute),
+//! `data file: LIST [subdim]` (file names on the following lines) and
+//! `data file: FORMAT MIN MAX STEP [subdim]` (printf `%d`/`%i`/`%u` with flags, width,
+//! precision; negative steps allowed). Without a subdim the files share the samples evenly, in
+//! whole slices. Encodings `raw`, `gzip`/`gz`, `ascii`/`text`/`txt`, `hex` (bzip2 is refused).
+//! Every type name of the format (`uchar`, `unsigned char`, `uint8`, `uint8_t`, `signed char`,
+//! `int8`, `short`, `short int`, `signed short`, `int16`, `ushort`, `uint16`, `int`,
+//! `signed int`, `int32`, `uint`, `uint32`, `longlong`, `long long`, `int64`, `ulonglong`,
+//! `uint64`, `float`, `double`, …); `endian: little|big` (required for multi-byte types except
+//! text). `line skip` (lines of the stored file, before decompression) and `byte skip` (after the
+//! line skip; of the decompressed stream for gzip; `-1` = the data are the file's last bytes,
+//! raw only), applied to every data file. Geometry: `space` (`RAS`/`LAS`/`LPS` and their long
+//! and `-time` forms, `scanner-xyz`, `3D-right-handed`, `3D-left-handed`), `space dimension`,
+//! `space directions` (with `none` for non-spatial axes), `space origin`, `kinds`, `spacings`
+//! (used when there are no space directions; `nan` = 1, negative = reversed axis). Comments,
+//! `key:=value` lines and other fields (`content`, `units`, `centers`, `thicknesses`, `min`, …)
+//! are ignored; a field given twice is an error. `dimension` 3; 2 is read as one slice
+//! (nz = 1; the added axis has the direction of the cross product of the in-plane axes and the
+//! smaller in-plane spacing); 4 only when one axis has size 1 (a non-spatial axis — direction
+//! `none` or a non-spatial kind such as `list`, `vector`, `time`, `RGB-color` — of size 1, or a
+//! size-1 axis when there are four spatial ones). A non-spatial axis of size > 1 (multi-component
+//! data) is refused. [`nrrd::write`] writes `NRRD0004`, `type: float`, `dimension: 3`, `sizes`,
+//! `spacings`, `kinds: domain domain domain`, `endian: little`, `encoding: raw`, attached data,
+//! atomically (`<path>.tmp-<pid>` then rename; the temporary file is removed on error).
+//! `formats/nrrd-subset.md` lists the same in the project's format notes.
+//!
+//! ## NIfTI-1 ([`nifti::read`])
+//!
+//! `.nii`, `.nii.gz` (magic `n+1`) and `.hdr`/`.img` pairs (magic `ni1`, either name opens the
+//! pair, `.img.gz` allowed); byte order detected from `sizeof_hdr` = 348; datatypes uint8,
+//! int8, int16, uint16, int32, uint32, int64, uint64, float32, float64; `scl_slope`/`scl_inter`
+//! applied (slope 0 or non-finite: none); `vox_offset`; `dim[0]` 2 to 7 with every axis past the
+//! third of size 1. Geometry in RAS: the sform when `sform_code > 0`, else the qform (quaternion,
+//! `pixdim`, `qfac = pixdim[0]`) when `qform_code > 0`, else `pixdim` alone with an unknown
+//! frame. Metres and micrometres (`xyzt_units`) are converted to millimetres. Refused: NIfTI-2,
+//! ANALYZE 7.5 without magic, binary/complex/RGB/float128 datatypes. [`nifti::write`] writes a
+//! single-file little-endian float32 NIfTI-1 (`.nii`, gzip for `.gz`) with `pixdim` only.
+//!
+//! ## MetaImage ([`metaimage::read`])
+//!
+//! `.mha` with `ElementDataFile = LOCAL` and `.mhd` with a detached file, `LIST [subdim]` or a
+//! `FORMAT MIN MAX STEP [subdim]` pattern; `NDims` 2 to 4 (the 4th axis of size 1), `DimSize`,
+//! `ElementSpacing` (else `ElementSize`), `ElementType` `MET_UCHAR`, `MET_CHAR`, `MET_SHORT`,
+//! `MET_USHORT`, `MET_INT`, `MET_UINT`, `MET_LONG`/`MET_ULONG` (32-bit), `MET_LONG_LONG`,
+//! `MET_ULONG_LONG`, `MET_FLOAT`, `MET_DOUBLE`; `ElementByteOrderMSB`/`BinaryDataByteOrderMSB`;
+//! `BinaryData = False` (text); `CompressedData = True` (zlib or gzip stream); `HeaderSize`
+//! (bytes skipped in each detached data file, `-1` = data at the end, raw only);
+//! `TransformMatrix`/`Orientation`/`Rotation` (the first `NDims` values are the direction of
+//! index axis 0, as ITK reads them) and `Offset`/`Position`/`Origin`, in LPS.
+//! `AnatomicalOrientation` is kept in [`Scan::fields`] but not used. Multi-channel data is
+//! refused. [`metaimage::write`] writes `MET_FLOAT` `.mha` or `.mhd` + `.raw`.
+//!
+//! ## Raw ([`read_raw`])
+//!
+//! The caller gives dims, [`ScalarType`], [`Endian`], spacing and a header skip (`-1`: the data
+//! are the file's last bytes); the scan has an identity orientation and an unknown frame.
+//! [`write_raw`] writes little-endian `f32`.
+//!
+//! # The LPS rule
+//!
+//! The project's patient frame is LPS, DICOM's: +x toward the patient's **L**eft, +y toward
+//! **P**osterior, +z toward **S**uperior. [`Scan::to_lps`] (also [`to_lps`],
+//! [`Scan::into_lps`], [`open_lps`]) returns the volume with its index axes permuted and
+//! reversed so that **index x increases toward Left, y toward Posterior, z toward Superior**,
+//! and the spacing of each output axis is that of the file axis that became it. Exactly:
+//!
+//! 1. `T`, the signed permutation from the file's frame to LPS ([`Space::to_lps_matrix`]): for a
+//!    patient frame, world axis d pointing toward L/R becomes ±x, P/A ±y, S/I ±z (RAS, NIfTI's
+//!    frame: x and y negated; LPS, MetaImage's and DICOM's: identity). Frames without
+//!    anatomical meaning (NRRD `scanner-xyz`, `3D-right-handed`, or no `space`; NIfTI without
+//!    qform/sform; raw) are **taken as LPS** (identity).
+//! 2. `M' = T · index_to_world`; for each file index axis c, `u = M'[:, c] / |M'[:, c]|` and
+//!    `r` = the LPS axis of `u`'s largest component.
+//! 3. If for some axis `sqrt(1 − u_r²)` (the sine of its angle to the patient axis) exceeds
+//!    [`OBLIQUE_TOLERANCE`] = 1e-3 (≈ 0.057°), the scan is oblique and refused with a `Format`
+//!    error naming the file (resampling is not implemented); two axes along the same patient
+//!    axis are refused as degenerate. Smaller obliquity is ignored (the axes are snapped).
+//! 4. File axis c becomes output axis r, reversed when `u_r < 0`; `dims[r] = N_c`,
+//!    `spacing[r] = |M[:, c]|`. Samples are moved, never interpolated.
+//!
+//! So output voxel (a, b, c) is the sample whose LPS position (in the file's world) is
+//! `corner + (a·sx, b·sy, c·sz)`, with `corner` the voxel centre nearest the patient's right,
+//! anterior, inferior. The geometry contract then centres the volume on the origin; the LPS
+//! position of that centre in the scanner's world is [`Scan::centre_lps`], and
+//! [`Scan::lps_mapping`] reports the permutation, reversals and obliquity.
 
 mod axes;
 mod error;

@@ -1,6 +1,6 @@
 //! NRRD reading and writing (see the crate docs and `formats/nrrd-subset.md` for coverage).
 //!
-//! [`write`] stores a [`Volume`] as `NRRD0004`, `type: float`, `encoding: raw`,
+//! [`write()`] stores a [`Volume`] as `NRRD0004`, `type: float`, `encoding: raw`,
 //! `endian: little`, attached data, `spacings` per axis, atomically. [`read`] reads attached
 //! and detached headers, every scalar type, raw/gzip/ascii/hex encodings, both byte orders and
 //! the full orientation information.

@@ -1,0 +1,88 @@
+//! `fvr coeffs`: the transfer coefficients f_l0 and how much of the function they capture.
+
+use anyhow::{bail, Result};
+use fvr_sh::{lmax_for_tolerance, Transfer, TransferSeries};
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TransferName {
+    /// sin^{2k} θ (contours).
+    Contour,
+    /// max(cos θ, 0) (diffuse shading).
+    Shaded,
+}
+
+#[derive(clap::Args)]
+pub struct CoeffsArgs {
+    /// Which transfer function.
+    #[arg(long, value_enum, default_value = "contour")]
+    pub transfer: TransferName,
+    /// Contour sharpness k.
+    #[arg(long, default_value_t = 8)]
+    pub k: u32,
+    /// Highest degree L.
+    #[arg(long, conflicts_with = "tolerance")]
+    pub lmax: Option<usize>,
+    /// The smallest L capturing ≥ 1 − T of the energy.
+    #[arg(long)]
+    pub tolerance: Option<f64>,
+    /// One JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(a: CoeffsArgs) -> Result<()> {
+    if a.k > 1000 {
+        bail!("--k must be at most 1000, got {}", a.k);
+    }
+    let transfer = match a.transfer {
+        TransferName::Contour => Transfer::Contour { k: a.k },
+        TransferName::Shaded => Transfer::ClampedCosine,
+    };
+    let lmax = match (a.lmax, a.tolerance) {
+        (Some(l), _) => l,
+        (None, Some(t)) => lmax_for_tolerance(transfer, t)?,
+        (None, None) => 4,
+    };
+    if lmax > fvr_sh::MAX_LMAX {
+        bail!("--lmax must be at most {}", fvr_sh::MAX_LMAX);
+    }
+    let series = TransferSeries::new(transfer, lmax);
+    let energy = series.energy();
+    let captured = series.captured(lmax);
+    let fraction = series.captured_fraction(lmax);
+    let bands = fvr_sh::needed_bands(&series, lmax).len();
+    if a.json {
+        let coeffs: Vec<serde_json::Value> = (0..=lmax)
+            .map(|l| serde_json::json!({"l": l, "f_l0": series.coeff(l)}))
+            .collect();
+        let out = serde_json::json!({
+            "transfer": match transfer { Transfer::Contour { .. } => "contour", Transfer::ClampedCosine => "shaded" },
+            "k": matches!(transfer, Transfer::Contour { .. }).then_some(a.k),
+            "lmax": lmax,
+            "coefficients": coeffs,
+            "energy": energy,
+            "captured": captured,
+            "captured_fraction": fraction,
+            "residual": energy - captured,
+            "spectra": bands,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    match transfer {
+        Transfer::Contour { k } => {
+            println!("transfer sin^{}(θ) (contour, k = {k}), L = {lmax}", 2 * k)
+        }
+        Transfer::ClampedCosine => println!("transfer max(cos θ, 0) (diffuse shading), L = {lmax}"),
+    }
+    println!("{:>4}  {:>24}", "l", "f_l0");
+    for l in 0..=lmax {
+        println!("{l:>4}  {:>24.16e}", series.coeff(l));
+    }
+    println!("energy F = ∫ f² dΩ      = {energy:.12}");
+    println!("captured Σ f_l0² (l ≤ L) = {captured:.12}");
+    println!("captured fraction       = {:.2} %", 100.0 * fraction);
+    println!("residual F − captured   = {:.12}", energy - captured);
+    println!("spectra needed          = {bands}");
+    Ok(())
+}

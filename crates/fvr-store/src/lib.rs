@@ -1,0 +1,1 @@
+//! Memory-mapped, compressed spectrum stores (see formats/spectrum.md). Work in progress.

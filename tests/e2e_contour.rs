@@ -1,0 +1,177 @@
+//! End to end: contour and shaded modes, band selection by tolerance, `fvr coeffs`.
+
+mod common;
+use common::*;
+
+fn stderr_of(args: &[&str]) -> String {
+    String::from_utf8_lossy(&run_ok(args).stderr).into_owned()
+}
+
+#[test]
+fn coeffs_prints_the_papers_numbers() {
+    let out = run_ok(&["coeffs", "--k", "8", "--lmax", "4", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let close = |key: &str, want: f64, tol: f64| {
+        let got = v[key].as_f64().unwrap();
+        assert!((got - want).abs() < tol, "{key}: {got} vs {want}");
+    };
+    close("energy", 2.720966694, 1e-9);
+    close("captured", 2.576686223, 1e-9);
+    close("captured_fraction", 0.9470, 5e-5);
+    assert_eq!(v["spectra"].as_u64(), Some(15));
+    let f = &v["coefficients"];
+    assert!((f[0]["f_l0"].as_f64().unwrap() - 1.0618358752497).abs() < 1e-12);
+    assert!((f[2]["f_l0"].as_f64().unwrap() + 0.9997209254764).abs() < 1e-12);
+    let text = String::from_utf8_lossy(&run_ok(&["coeffs", "--k", "8", "--lmax", "4"]).stdout)
+        .into_owned();
+    assert!(text.contains("94.70 %"), "{text}");
+    assert!(text.contains("2.720966694"), "{text}");
+}
+
+#[test]
+fn tolerance_chooses_the_degree_and_says_so() {
+    let dir = scratch("e2e-tol");
+    let vol = dir.join("g.nrrd");
+    run_ok(&["phantom", "gaussians", "--size", "16", "-o", s(&vol)]);
+    let out = dir.join("c.exr");
+    // Captured fractions at k = 8: L = 4 94.70 %, L = 6 99.21 % (ERRATA.md).
+    let e = stderr_of(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&out),
+        "--mode",
+        "contour",
+        "--k",
+        "8",
+        "--tolerance",
+        "0.06",
+    ]);
+    assert!(e.contains("L = 4: 15 spectra"), "{e}");
+    let e = stderr_of(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&out),
+        "--mode",
+        "contour",
+        "--k",
+        "8",
+        "--tolerance",
+        "0.01",
+    ]);
+    assert!(e.contains("L = 6: 28 spectra"), "{e}");
+    let (_, attrs) = fvr_exr::read_exr(&out).unwrap();
+    let get = |n: &str| attrs.iter().find(|(k, _)| k == n).map(|(_, v)| v.clone());
+    assert_eq!(
+        get("fvrMode"),
+        Some(fvr_exr::AttrValue::Text("contour".into()))
+    );
+    assert_eq!(get("fvrLmax"), Some(fvr_exr::AttrValue::I32(6)));
+    assert_eq!(get("fvrK"), Some(fvr_exr::AttrValue::I32(8)));
+}
+
+#[test]
+fn contour_and_shaded_cli_agree_with_their_references_on_axis() {
+    let dir = scratch("e2e-contour");
+    let vol = dir.join("g.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "32",
+        "--seed",
+        "5",
+        "-o",
+        s(&vol),
+    ]);
+    for mode in ["contour", "shaded"] {
+        let f = dir.join(format!("{mode}-f.exr"));
+        let r = dir.join(format!("{mode}-r.exr"));
+        let common = [
+            "--mode",
+            mode,
+            "--dir",
+            "0,0,-1",
+            "--size",
+            "40",
+            "-q",
+            "--light",
+            "0.3,0.4,0.866",
+        ];
+        let mut a = vec!["render", s(&vol), "-o", s(&f)];
+        a.extend(common);
+        run_ok(&a);
+        let mut b = vec!["reference", s(&vol), "-o", s(&r)];
+        b.extend(common);
+        run_ok(&b);
+        let (fi, _) = fvr_exr::read_exr(&f).unwrap();
+        let (ri, _) = fvr_exr::read_exr(&r).unwrap();
+        let want: Vec<f64> = ri.data.iter().map(|&v| v as f64).collect();
+        let err = rel_l2(&fi.data, &want);
+        assert!(err < 1e-4, "{mode}: {err}");
+        assert!(want.iter().cloned().fold(0.0, f64::max) > 0.0);
+    }
+    // The exact (untruncated) reference differs from the truncated one by the truncation error.
+    let t = dir.join("t.exr");
+    let x = dir.join("x.exr");
+    run_ok(&[
+        "reference",
+        s(&vol),
+        "-o",
+        s(&t),
+        "--mode",
+        "contour",
+        "--dir",
+        "1,1,1",
+        "-q",
+    ]);
+    run_ok(&[
+        "reference",
+        s(&vol),
+        "-o",
+        s(&x),
+        "--mode",
+        "contour",
+        "--dir",
+        "1,1,1",
+        "--exact",
+        "-q",
+    ]);
+    let (ti, _) = fvr_exr::read_exr(&t).unwrap();
+    let (xi, _) = fvr_exr::read_exr(&x).unwrap();
+    let xw: Vec<f64> = xi.data.iter().map(|&v| v as f64).collect();
+    let err = rel_l2(&ti.data, &xw);
+    assert!(err > 1e-3 && err < 0.5, "truncation error {err}");
+}
+
+#[test]
+fn bad_mode_parameters_fail_cleanly() {
+    let dir = scratch("e2e-contour-bad");
+    let vol = dir.join("g.nrrd");
+    run_ok(&["phantom", "sphere", "--size", "8", "-o", s(&vol)]);
+    let out = dir.join("o.exr");
+    for (args, needle) in [
+        (vec!["--mode", "contour", "--tolerance", "-1"], "tolerance"),
+        (vec!["--mode", "contour", "--k", "5000"], "--k"),
+        (
+            vec!["--mode", "contour", "--gradient", "gaussian:-2"],
+            "gradient",
+        ),
+        (vec!["--mode", "shaded", "--light", "0,0,0"], "light"),
+        (
+            vec!["--mode", "contour", "--lmax", "4", "--tolerance", "0.1"],
+            "cannot be used with",
+        ),
+    ] {
+        let mut a = vec!["render", s(&vol), "-o", s(&out)];
+        a.extend(args.iter());
+        let o = run(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(needle) && !err.contains("panicked"),
+            "{args:?}: {err}"
+        );
+        assert!(!out.exists());
+    }
+}
