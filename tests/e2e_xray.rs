@@ -257,13 +257,104 @@ fn demo_writes_a_turntable() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(stdout.lines().count(), 3, "{stdout}");
     for v in 0..3 {
-        let exr = dir.join(format!("shepp-logan.{v:04}.exr"));
-        let (img, attrs) = read_y(&exr);
-        assert!(img.data.iter().all(|x| x.is_finite()));
-        assert!(img.data.iter().cloned().fold(0.0, f32::max) > 1.0);
-        assert_eq!(attr(&attrs, "fvrFrame"), &fvr_exr::AttrValue::I32(v));
-        assert!(dir.join(format!("shepp-logan.{v:04}.png")).exists());
+        for mode in ["xray", "contour"] {
+            let exr = dir.join(format!("shepp-logan-{mode}.{v:04}.exr"));
+            let (img, attrs) = read_y(&exr);
+            assert!(img.data.iter().all(|x| x.is_finite()));
+            assert!(img.data.iter().cloned().fold(0.0, f32::max) > 0.0);
+            assert_eq!(attr(&attrs, "fvrFrame"), &fvr_exr::AttrValue::I32(v));
+            assert_eq!(
+                attr(&attrs, "fvrMode"),
+                &fvr_exr::AttrValue::Text(mode.into())
+            );
+            assert!(dir.join(format!("shepp-logan-{mode}.{v:04}.png")).exists());
+        }
     }
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("forward FFT"), "{stderr}");
+}
+
+/// A turntable writes OUT.0000.exr … in order, each frame's header naming its own view, and the
+/// frames match single renders of the same views.
+#[test]
+fn turntable_sequence_reads_back_in_order() {
+    let dir = scratch("e2e-turntable");
+    let vol = dir.join("g.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "20x22x18",
+        "--seed",
+        "3",
+        "-o",
+        s(&vol),
+    ]);
+    let out = dir.join("turn.exr");
+    let png = dir.join("turn.png");
+    run_ok(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&out),
+        "--png",
+        s(&png),
+        "--turntable",
+        "5",
+        "--elevation",
+        "20",
+        "-q",
+    ]);
+    let views = fvr_geometry::turntable(5, [0.0, 0.0, 1.0], 20.0).unwrap();
+    for (i, v) in views.iter().enumerate() {
+        let frame = dir.join(format!("turn.{i:04}.exr"));
+        let (img, attrs) = read_y(&frame);
+        let f = v.forward;
+        assert_eq!(
+            attr(&attrs, "fvrDir"),
+            &fvr_exr::AttrValue::V3F([f[0] as f32, f[1] as f32, f[2] as f32])
+        );
+        assert_eq!(attr(&attrs, "fvrFrame"), &fvr_exr::AttrValue::I32(i as i32));
+        assert_eq!(attr(&attrs, "fvrFrameCount"), &fvr_exr::AttrValue::I32(5));
+        assert!(dir.join(format!("turn.{i:04}.png")).exists());
+        let single = dir.join("single.exr");
+        let d = format!("{},{},{}", f[0], f[1], f[2]);
+        run_ok(&[
+            "render",
+            s(&vol),
+            "-o",
+            s(&single),
+            "--dir",
+            &d,
+            "--up",
+            "0,0,1",
+            "-q",
+        ]);
+        let (one, _) = read_y(&single);
+        let want: Vec<f64> = one.data.iter().map(|&x| x as f64).collect();
+        assert!(rel_l2(&img.data, &want) < 1e-5, "frame {i}");
+    }
+    assert!(!dir.join("turn.0005.exr").exists());
+    // A views file gives the same kind of sequence.
+    let list = dir.join("views.txt");
+    std::fs::write(&list, "# two views\n0,0,-1\n1,0,0,0,0,1\n").unwrap();
+    let seq = dir.join("list.exr");
+    run_ok(&["render", s(&vol), "-o", s(&seq), "--views", s(&list), "-q"]);
+    let (_, a1) = read_y(&dir.join("list.0001.exr"));
+    assert_eq!(
+        attr(&a1, "fvrDir"),
+        &fvr_exr::AttrValue::V3F([1.0, 0.0, 0.0])
+    );
+    assert_eq!(
+        attr(&a1, "fvrUp"),
+        &fvr_exr::AttrValue::V3F([0.0, 0.0, 1.0])
+    );
+    let bad = dir.join("bad.txt");
+    std::fs::write(&bad, "0,0,-1\n1,2\n").unwrap();
+    let o = run(&["render", s(&vol), "-o", s(&seq), "--views", s(&bad)]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("bad.txt") && e.contains("line 2"),
+        "{e}"
+    );
 }

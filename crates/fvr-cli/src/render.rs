@@ -153,6 +153,59 @@ impl ModeArgs {
     }
 }
 
+/// Several views in one pass over the spectrum.
+#[derive(clap::Args, Clone, Debug)]
+pub struct BatchArgs {
+    /// Render N views circling --axis (a turntable) into OUT.0000.exr, OUT.0001.exr, …
+    #[arg(long, conflicts_with = "views")]
+    pub turntable: Option<usize>,
+    /// Turntable axis X,Y,Z (also the up hint of every frame); default +z (superior in LPS).
+    #[arg(long, default_value = "0,0,1", allow_hyphen_values = true)]
+    pub axis: String,
+    /// Turntable elevation above the plane perpendicular to the axis, in degrees.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub elevation: f64,
+    /// A file of views, one `dx,dy,dz[,ux,uy,uz]` per line, rendered as an image sequence.
+    #[arg(long)]
+    pub views: Option<PathBuf>,
+}
+
+impl BatchArgs {
+    /// The views of a batch, or None for a single view.
+    pub fn views(&self) -> Result<Option<Vec<ViewBasis>>> {
+        if let Some(n) = self.turntable {
+            if n == 0 || n > 100_000 {
+                bail!("--turntable must be in 1..=100000, got {n}");
+            }
+            let axis = parse_vec3(&self.axis, "--axis")?;
+            return Ok(Some(fvr_geometry::turntable(n, axis, self.elevation)?));
+        }
+        if let Some(path) = &self.views {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("{}: cannot read the views file", path.display()))?;
+            let v = fvr_geometry::parse_views(&text)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            return Ok(Some(v));
+        }
+        Ok(None)
+    }
+}
+
+/// `OUT.exr` → `OUT.0007.exr` (the numbering compositing tools expect for sequences).
+pub fn frame_path(path: &std::path::Path, frame: usize) -> PathBuf {
+    let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
+    let stem = match &ext {
+        Some(_) => path.with_extension(""),
+        None => path.to_path_buf(),
+    };
+    let mut name = stem.into_os_string();
+    name.push(format!(".{frame:04}"));
+    if let Some(e) = ext {
+        name.push(format!(".{e}"));
+    }
+    PathBuf::from(name)
+}
+
 #[derive(clap::Args)]
 pub struct RenderArgs {
     /// Input volume (NRRD, NIfTI, MetaImage).
@@ -163,11 +216,13 @@ pub struct RenderArgs {
     pub mode: ModeArgs,
     #[command(flatten)]
     pub view: ViewArgs,
+    #[command(flatten)]
+    pub batch: BatchArgs,
     /// Zero-padding factor of the 3D FFT (≥ 1; non-integers allowed).
     #[arg(long, default_value_t = 2.0)]
     pub pad: f64,
-    /// Frequency-domain interpolation: es[:W] (exponential of semicircle, width W; default
-    /// es:7) or linear (trilinear with sinc² correction).
+    /// Frequency-domain interpolation: nearest, linear, cubic, kaiser-bessel[:W] or es[:W]
+    /// (exponential of semicircle, the default, width 7), each with its deapodization.
     #[arg(long, default_value_t = DEFAULT_KERNEL)]
     pub interp: KernelChoice,
     /// No timing messages.
@@ -175,10 +230,19 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
+/// One finished frame on its way to disk.
+struct Frame {
+    exr: PathBuf,
+    png: Option<PathBuf>,
+    image: Image,
+    attrs: Vec<(String, AttrValue)>,
+}
+
 pub fn run_render(a: RenderArgs) -> Result<()> {
     check_pad(a.pad)?;
-    let basis = a.view.basis()?;
-    let mode = a.mode.mode(&basis, a.quiet)?;
+    let single = a.view.basis()?;
+    let batch = a.batch.views()?;
+    let mode = a.mode.mode(&single, a.quiet)?;
     check_output_path(&a.out.output)?;
     let mut clock = Stopwatch::new(a.quiet);
     let vol = load_volume(&a.input)?;
@@ -196,29 +260,82 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         p[1],
         p[2]
     ));
-    let weights = mode
-        .weights(&basis, &spec.meta().bands)
-        .expect("the spectrum was built for this mode");
-    let img = Projector::new().render(&spec, &weights, &basis, &grid);
+    let views = batch.clone().unwrap_or_else(|| vec![single]);
+    let count = views.len();
+    let projector = Projector::new();
+    // Frames are written on their own thread while the next ones render, so EXR compression
+    // does not add to the render time of a sequence.
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Frame>(2);
+    let compression = a.out.exr_compression;
+    let writer = std::thread::spawn(move || -> Result<f64> {
+        let mut seconds = 0.0;
+        for f in rx {
+            let t = std::time::Instant::now();
+            fvr_exr::write_exr(&f.exr, &f.image, &f.attrs, compression)?;
+            if let Some(png) = &f.png {
+                fvr_exr::write_png_preview(png, &f.image, &fvr_exr::PreviewOptions::default())?;
+            }
+            seconds += t.elapsed().as_secs_f64();
+        }
+        Ok(seconds)
+    });
+    let (mut slice_s, mut ifft_s) = (0.0, 0.0);
+    for (i, basis) in views.iter().enumerate() {
+        let mode = match (&mode, &a.mode.light) {
+            // A headlight follows the camera from frame to frame.
+            (RenderMode::Shaded { lmax, .. }, None) => RenderMode::Shaded {
+                light: basis.forward.map(|v| -v),
+                lmax: *lmax,
+            },
+            _ => mode.clone(),
+        };
+        let weights = mode
+            .weights(basis, &spec.meta().bands)
+            .expect("the spectrum was built for this mode");
+        let img = projector.render(&spec, &weights, basis, &grid);
+        slice_s += img.slice_seconds;
+        ifft_s += img.ifft_seconds;
+        let mut attrs = view_attributes(basis, &grid);
+        attrs.extend(a.mode.attributes(&mode));
+        attrs.push(("fvrPad".into(), AttrValue::F64(a.pad)));
+        attrs.push(("fvrInterp".into(), AttrValue::Text(a.interp.to_string())));
+        attrs.push(("fvrMethod".into(), AttrValue::Text("fourier".into())));
+        let (exr, png) = if batch.is_some() {
+            attrs.push(("fvrFrame".into(), AttrValue::I32(i as i32)));
+            attrs.push(("fvrFrameCount".into(), AttrValue::I32(count as i32)));
+            (
+                frame_path(&a.out.output, i),
+                a.out.png.as_ref().map(|p| frame_path(p, i)),
+            )
+        } else {
+            (a.out.output.clone(), a.out.png.clone())
+        };
+        let frame = Frame {
+            exr,
+            png,
+            image: Image {
+                width: img.width,
+                height: img.height,
+                data: img.data,
+            },
+            attrs,
+        };
+        if tx.send(frame).is_err() {
+            break; // the writer stopped on an error, reported below
+        }
+    }
+    drop(tx);
+    let write_s = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the EXR writer thread panicked"))??;
     clock.lap(&format!(
-        "slice + inverse FFT {}x{}",
-        grid.width, grid.height
+        "{count} view(s) of {}x{}: {:.2} ms slice + {:.2} ms inverse FFT per view; writing {:.2} ms per view (overlapped)",
+        grid.width,
+        grid.height,
+        slice_s * 1e3 / count as f64,
+        ifft_s * 1e3 / count as f64,
+        write_s * 1e3 / count as f64
     ));
-    let mut attrs = view_attributes(&basis, &grid);
-    attrs.extend(a.mode.attributes(&mode));
-    attrs.push(("fvrPad".into(), AttrValue::F64(a.pad)));
-    attrs.push(("fvrInterp".into(), AttrValue::Text(a.interp.to_string())));
-    attrs.push(("fvrMethod".into(), AttrValue::Text("fourier".into())));
-    write_outputs(
-        &a.out,
-        Image {
-            width: img.width,
-            height: img.height,
-            data: img.data,
-        },
-        &attrs,
-    )?;
-    clock.lap(&format!("wrote {}", a.out.output.display()));
     Ok(())
 }
 

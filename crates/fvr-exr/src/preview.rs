@@ -6,8 +6,8 @@ use crate::atomic::write_atomically;
 use crate::{ExrError, Image};
 
 /// Negative values down to this fraction of the white point count as ringing, not content,
-/// and are shown black.
-pub const RINGING: f32 = 0.02;
+/// and are shown black (contour images of sharp phantoms reach −5 % of their peak).
+pub const RINGING: f32 = 0.25;
 
 /// Parameters of the preview tone mapping (see [`ToneMap`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,9 +123,10 @@ impl ToneMap {
         let n = finite.len();
         let rank = ((p / 100.0 * n as f64).ceil() as usize).clamp(1, n);
         let (_, &mut pct, _) = finite.select_nth_unstable_by(rank - 1, f32::total_cmp);
-        // Band-limited reconstructions ring slightly below zero around sharp edges: negatives
-        // smaller than RINGING of the white point are not content, and mapping them to black
-        // would turn an empty background grey.
+        // Band-limited reconstructions ring below zero around sharp edges, and a truncated
+        // spherical-harmonic series (contour images) has negative lobes: negatives smaller
+        // than RINGING of the white point are not content, and mapping them to black would
+        // turn an empty background grey.
         let lo = if min < 0.0 && (pct <= 0.0 || -min > RINGING * pct) {
             min
         } else {

@@ -175,6 +175,83 @@ impl ImageGrid {
     }
 }
 
+/// The views of a turntable: `n` directions circling `axis` at `elevation_deg` above the plane
+/// perpendicular to it, each with `axis` as its up hint:
+/// the camera of frame i sits at cos(e)·(cos θᵢ·e₁ + sin θᵢ·e₂) + sin(e)·a with θᵢ = 2πi/n,
+/// e₁ the unit vector of −y perpendicular to a (−z if a ∥ y) and e₂ = a × e₁, and the rays
+/// travel from the camera through the origin. For a = +z (superior in LPS) frame 0 is the
+/// anterior–posterior view and frame n/4 the left lateral.
+pub fn turntable(
+    n: usize,
+    axis: Vec3,
+    elevation_deg: f64,
+) -> Result<Vec<ViewBasis>, GeometryError> {
+    let a = normalized(axis, "turntable axis")?;
+    if !elevation_deg.is_finite() || elevation_deg.abs() >= 90.0 {
+        return Err(GeometryError::Parse {
+            what: "elevation",
+            text: elevation_deg.to_string(),
+            why: "must be strictly between -90 and 90 degrees".into(),
+        });
+    }
+    let project = |v: Vec3| -> Vec3 {
+        let d = dot(v, a);
+        [v[0] - d * a[0], v[1] - d * a[1], v[2] - d * a[2]]
+    };
+    let mut e1 = project([0.0, -1.0, 0.0]);
+    if norm(e1) < 1e-6 {
+        e1 = project([0.0, 0.0, -1.0]);
+    }
+    let e1 = normalized(e1, "turntable reference")?;
+    let e2 = cross(a, e1);
+    let (se, ce) = elevation_deg.to_radians().sin_cos();
+    (0..n)
+        .map(|i| {
+            let (s, c) = (2.0 * std::f64::consts::PI * i as f64 / n as f64).sin_cos();
+            let cam: Vec3 = std::array::from_fn(|d| ce * (c * e1[d] + s * e2[d]) + se * a[d]);
+            ViewBasis::new([-cam[0], -cam[1], -cam[2]], Some(a))
+        })
+        .collect()
+}
+
+/// Parses a views file: one view per line, `dx,dy,dz` or `dx,dy,dz,ux,uy,uz`; blank lines and
+/// lines starting with `#` are skipped. Errors name the line.
+pub fn parse_views(text: &str) -> Result<Vec<ViewBasis>, String> {
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let nums: Vec<f64> = line
+            .split(',')
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| {
+                format!(
+                    "line {}: expected numbers separated by commas, got {line:?}",
+                    n + 1
+                )
+            })?;
+        let (dir, up) = match nums.as_slice() {
+            [x, y, z] => ([*x, *y, *z], None),
+            [x, y, z, a, b, c] => ([*x, *y, *z], Some([*a, *b, *c])),
+            _ => {
+                return Err(format!(
+                    "line {}: expected 3 or 6 numbers, got {}",
+                    n + 1,
+                    nums.len()
+                ))
+            }
+        };
+        out.push(ViewBasis::new(dir, up).map_err(|e| format!("line {}: {e}", n + 1))?);
+    }
+    if out.is_empty() {
+        return Err("no views in the file".into());
+    }
+    Ok(out)
+}
+
 /// Parses `X,Y,Z` into a vector (used for `--dir`, `--up`, `--light`).
 pub fn parse_vec3(text: &str, what: &'static str) -> Result<Vec3, GeometryError> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
@@ -304,6 +381,41 @@ mod tests {
             assert_eq!(g.y_of_row(0), cy * 0.5, "row 0 is the top");
             assert!(g.y_of_row(h - 1) <= 0.0);
         }
+    }
+
+    #[test]
+    fn turntable_about_z_starts_anterior_posterior() {
+        let views = turntable(4, [0.0, 0.0, 1.0], 0.0).unwrap();
+        assert!(
+            close(views[0].forward, [0.0, 1.0, 0.0]),
+            "{:?}",
+            views[0].forward
+        );
+        assert!(
+            close(views[1].forward, [-1.0, 0.0, 0.0]),
+            "{:?}",
+            views[1].forward
+        );
+        assert!(close(views[0].up, [0.0, 0.0, 1.0]));
+        let tilted = turntable(3, [0.0, 1.0, 0.0], 30.0).unwrap();
+        for v in &tilted {
+            assert!(
+                (dot(v.forward, [0.0, 1.0, 0.0]) + 0.5).abs() < 1e-12,
+                "elevation 30°"
+            );
+        }
+        assert!(turntable(2, [0.0; 3], 0.0).is_err());
+        assert!(turntable(2, [0.0, 0.0, 1.0], 90.0).is_err());
+    }
+
+    #[test]
+    fn parses_views_files() {
+        let v = parse_views("# views\n0,0,-1\n\n1,0,0,0,0,1\n").unwrap();
+        assert_eq!(v.len(), 2);
+        assert_eq!(v[1].up_hint, [0.0, 0.0, 1.0]);
+        assert!(parse_views("1,2\n").unwrap_err().contains("line 1"));
+        assert!(parse_views("0,0,0\n").unwrap_err().contains("line 1"));
+        assert!(parse_views("").is_err());
     }
 
     #[test]

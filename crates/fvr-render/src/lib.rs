@@ -25,6 +25,10 @@ pub struct Rendered {
     pub width: usize,
     pub height: usize,
     pub data: Vec<f32>,
+    /// Seconds spent sampling the slice (interpolation and band weighting).
+    pub slice_seconds: f64,
+    /// Seconds spent in the inverse 2D FFT and the crop.
+    pub ifft_seconds: f64,
 }
 
 /// |component| above which a camera axis counts as aligned with a volume axis.
@@ -164,10 +168,12 @@ impl Projector {
         let voxel_volume: f64 = meta.spacing.iter().product();
         let scale = voxel_volume / (mx as f64 * my as f64 * p * p);
 
+        let started = std::time::Instant::now();
+        let table = KernelTable::new(meta.kernel);
         // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
         let mut slice = vec![Complex32::new(0.0, 0.0); hx * my];
         slice.par_chunks_mut(my).enumerate().for_each(|(a, col)| {
-            let mut sampler = Sampler::new(src);
+            let mut sampler = Sampler::new(src, &table);
             let xi1 = a as f64 / (mx as f64 * p);
             let mut at = |bs: f64| {
                 let xi2 = bs / (my as f64 * p);
@@ -195,6 +201,8 @@ impl Projector {
             }
         });
 
+        let slice_seconds = started.elapsed().as_secs_f64();
+        let started = std::time::Instant::now();
         let (ifft_y, c2r) = self.plan(mx, my);
         // Inverse along the b (up) axis, contiguous per column.
         slice.par_chunks_mut(my).for_each_init(
@@ -234,7 +242,66 @@ impl Projector {
             width: grid.width,
             height: grid.height,
             data,
+            slice_seconds,
+            ifft_seconds: started.elapsed().as_secs_f64(),
         }
+    }
+}
+
+/// Kernel weights by table lookup: the Kaiser–Bessel and exponential-of-semicircle kernels
+/// cost a Bessel series or an exp and a sqrt per tap, which would dominate the slicer. ψ is
+/// tabulated at TABLE_STEPS points per grid unit and interpolated linearly: the error is
+/// below 1e-7 of the peak (h²/8·max|ψ''| with h = 1/4096), under f32 resolution.
+pub struct KernelTable {
+    kernel: fvr_spectrum::Kernel,
+    values: Vec<f32>,
+    peak: f32,
+}
+
+const TABLE_STEPS: f64 = 4096.0;
+
+impl KernelTable {
+    pub fn new(kernel: fvr_spectrum::Kernel) -> Self {
+        let values = match kernel {
+            fvr_spectrum::Kernel::KaiserBessel { .. }
+            | fvr_spectrum::Kernel::ExpSemicircle { .. } => {
+                let half = kernel.width() as f64 / 2.0;
+                let n = (half * TABLE_STEPS).ceil() as usize + 2;
+                // Normalised to a peak of 1 (a Kaiser–Bessel peak I₀(β) is ~1e5); `weights`
+                // multiplies the peak back.
+                let peak = kernel.value(0.0);
+                (0..n)
+                    .map(|i| (kernel.value(i as f64 / TABLE_STEPS) / peak) as f32)
+                    .collect()
+            }
+            _ => Vec::new(),
+        };
+        KernelTable {
+            kernel,
+            values,
+            peak: kernel.value(0.0) as f32,
+        }
+    }
+
+    /// As [`fvr_spectrum::Kernel::weights`], from the table where there is one.
+    #[inline]
+    fn weights(&self, g: f64, w: &mut [f32]) -> i64 {
+        if self.values.is_empty() {
+            return self.kernel.weights(g, w);
+        }
+        let first = self.kernel.first_tap(g);
+        let peak = self.peak;
+        for (t, wt) in w.iter_mut().enumerate() {
+            let x = (g - (first + t as i64) as f64).abs() * TABLE_STEPS;
+            let i = x as usize;
+            *wt = if i + 1 < self.values.len() {
+                let f = (x - i as f64) as f32;
+                (self.values[i] * (1.0 - f) + self.values[i + 1] * f) * peak
+            } else {
+                0.0
+            };
+        }
+        first
     }
 }
 
@@ -242,6 +309,7 @@ impl Projector {
 struct Sampler<'a, S: SpectrumSource + ?Sized> {
     src: &'a S,
     width: usize,
+    table: &'a KernelTable,
     wx: Vec<f32>,
     wy: Vec<f32>,
     wz: Vec<f32>,
@@ -249,11 +317,12 @@ struct Sampler<'a, S: SpectrumSource + ?Sized> {
 }
 
 impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
-    fn new(src: &'a S) -> Self {
+    fn new(src: &'a S, table: &'a KernelTable) -> Self {
         let m = src.meta();
         let w = m.kernel.width();
         Sampler {
             src,
+            table,
             width: w,
             wx: vec![0.0; w],
             wy: vec![0.0; w],
@@ -281,10 +350,9 @@ impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
         if conj {
             g = [-g[0], -g[1], -g[2]];
         }
-        let kernel = m.kernel;
-        let fx = kernel.weights(g[0], &mut self.wx);
-        let fy = kernel.weights(g[1], &mut self.wy);
-        let fz = kernel.weights(g[2], &mut self.wz);
+        let fx = self.table.weights(g[0], &mut self.wx);
+        let fy = self.table.weights(g[1], &mut self.wy);
+        let fz = self.table.weights(g[2], &mut self.wz);
         let bands = m.band_count();
         let h = m.halo() as i64;
         let [_, n1, n2] = m.padded;

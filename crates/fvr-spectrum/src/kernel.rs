@@ -17,16 +17,49 @@ use std::str::FromStr;
 /// The interpolation kernel family.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Kernel {
+    /// Nearest grid point (width 1), ψ = box, ψ̂(ξ) = sinc(ξ). Fast and poor.
+    Nearest,
     /// Trilinear interpolation (width 2), ψ(z) = max(1 − |z|, 0), ψ̂(ξ) = sinc²(ξ).
     Linear,
+    /// The cubic B-spline (width 4), ψ̂(ξ) = sinc⁴(ξ). Not interpolating, which does not matter
+    /// here: the deapodization divides by ψ̂ whatever the kernel is.
+    Cubic,
+    /// Kaiser–Bessel, ψ(z) = I₀(β·√(1 − (2z/W)²)) for |z| ≤ W/2, with the closed-form transform
+    /// ψ̂(ξ) = W·sinh(√(β² − (πWξ)²))/√(β² − (πWξ)²) (Jackson et al. 1991).
+    KaiserBessel { width: usize, beta: f64 },
     /// The "exponential of semicircle" kernel of FINUFFT (Barnett et al. 2019),
     /// ψ(z) = exp(β·(√(1 − (2z/W)²) − 1)) for |z| < W/2. Its transform has no closed form and is
     /// computed by quadrature.
     ExpSemicircle { width: usize, beta: f64 },
 }
 
-/// Smallest and largest accepted width of the exponential-of-semicircle kernel.
+/// Smallest and largest accepted width of the Kaiser–Bessel and exponential-of-semicircle
+/// kernels.
 pub const ES_WIDTH_RANGE: (usize, usize) = (2, 16);
+
+/// I₀(x), the modified Bessel function of the first kind, by its power series (all terms
+/// positive, so no cancellation; converges for the x ≤ ~60 kernels use).
+fn bessel_i0(x: f64) -> f64 {
+    let q = x * x / 4.0;
+    let mut term = 1.0;
+    let mut sum = 1.0;
+    let mut k = 1.0;
+    while term > 1e-17 * sum {
+        term *= q / (k * k);
+        sum += term;
+        k += 1.0;
+    }
+    sum
+}
+
+fn sinc(x: f64) -> f64 {
+    if x == 0.0 {
+        1.0
+    } else {
+        let a = PI * x;
+        a.sin() / a
+    }
+}
 
 impl Kernel {
     /// The exponential-of-semicircle kernel of width `width` for oversampling `sigma` (the pad
@@ -40,11 +73,25 @@ impl Kernel {
         Kernel::ExpSemicircle { width, beta }
     }
 
+    /// The Kaiser–Bessel kernel of width `width` for oversampling `sigma`, with the shape
+    /// parameter of Beatty, Nishimura & Pauly (2005): β = π·√(W²/σ²·(σ − ½)² − 0.8).
+    pub fn kaiser_bessel(width: usize, sigma: f64) -> Kernel {
+        let sigma = sigma.max(1.0);
+        let w = width as f64;
+        let b2 = (w * w / (sigma * sigma)) * (sigma - 0.5).powi(2) - 0.8;
+        Kernel::KaiserBessel {
+            width,
+            beta: PI * b2.max(0.25).sqrt(),
+        }
+    }
+
     /// Number of grid points the kernel touches per axis.
     pub fn width(&self) -> usize {
         match self {
+            Kernel::Nearest => 1,
             Kernel::Linear => 2,
-            Kernel::ExpSemicircle { width, .. } => *width,
+            Kernel::Cubic => 4,
+            Kernel::KaiserBessel { width, .. } | Kernel::ExpSemicircle { width, .. } => *width,
         }
     }
 
@@ -57,10 +104,38 @@ impl Kernel {
     /// ψ(z).
     #[inline]
     pub fn value(&self, z: f64) -> f64 {
+        let a = z.abs();
         match *self {
-            Kernel::Linear => (1.0 - z.abs()).max(0.0),
+            Kernel::Nearest => {
+                if a < 0.5 {
+                    1.0
+                } else if a == 0.5 {
+                    0.5
+                } else {
+                    0.0
+                }
+            }
+            Kernel::Linear => (1.0 - a).max(0.0),
+            Kernel::Cubic => {
+                if a < 1.0 {
+                    (4.0 - 6.0 * a * a + 3.0 * a * a * a) / 6.0
+                } else if a < 2.0 {
+                    (2.0 - a).powi(3) / 6.0
+                } else {
+                    0.0
+                }
+            }
+            Kernel::KaiserBessel { width, beta } => {
+                let t = 2.0 * a / width as f64;
+                let s = 1.0 - t * t;
+                if s < 0.0 {
+                    0.0
+                } else {
+                    bessel_i0(beta * s.sqrt())
+                }
+            }
             Kernel::ExpSemicircle { width, beta } => {
-                let t = 2.0 * z / width as f64;
+                let t = 2.0 * a / width as f64;
                 let s = 1.0 - t * t;
                 if s <= 0.0 {
                     0.0
@@ -74,12 +149,20 @@ impl Kernel {
     /// ψ̂(ξ) = ∫ ψ(z)·e^{−2πiξz} dz (ψ is even, so the transform is real).
     pub fn fourier(&self, xi: f64) -> f64 {
         match *self {
-            Kernel::Linear => {
-                if xi == 0.0 {
-                    1.0
+            Kernel::Nearest => sinc(xi),
+            Kernel::Linear => sinc(xi).powi(2),
+            Kernel::Cubic => sinc(xi).powi(4),
+            Kernel::KaiserBessel { width, beta } => {
+                let w = width as f64;
+                let d = beta * beta - (PI * w * xi).powi(2);
+                if d > 0.0 {
+                    let r = d.sqrt();
+                    w * r.sinh() / r
+                } else if d < 0.0 {
+                    let r = (-d).sqrt();
+                    w * r.sin() / r
                 } else {
-                    let a = PI * xi;
-                    (a.sin() / a).powi(2)
+                    w
                 }
             }
             Kernel::ExpSemicircle { width, beta } => {
@@ -102,26 +185,24 @@ impl Kernel {
         }
     }
 
-    /// Writes the first grid index and the `width()` weights for a sample at grid coordinate
-    /// `g`: the sample is Σ_t weights[t]·F[first + t].
+    /// The first grid index touched by a sample at grid coordinate `g`: the sample is
+    /// Σ_t ψ(g − (first + t))·F[first + t] for t < width().
     #[inline]
-    pub fn weights(&self, g: f64, weights: &mut [f32]) -> i64 {
-        match *self {
-            Kernel::Linear => {
-                let f = g.floor();
-                let t = g - f;
-                weights[0] = (1.0 - t) as f32;
-                weights[1] = t as f32;
-                f as i64
-            }
-            Kernel::ExpSemicircle { width, .. } => {
-                let first = (g - width as f64 / 2.0).ceil();
-                for (t, w) in weights.iter_mut().enumerate().take(width) {
-                    *w = self.value(g - (first + t as f64)) as f32;
-                }
-                first as i64
-            }
+    pub fn first_tap(&self, g: f64) -> i64 {
+        match self {
+            Kernel::Nearest => (g + 0.5).floor() as i64,
+            _ => (g - self.width() as f64 / 2.0).ceil() as i64,
         }
+    }
+
+    /// Writes the `width()` weights for a sample at grid coordinate `g` and returns the first
+    /// grid index (see [`Kernel::first_tap`]). Evaluates ψ directly; the slicer uses a table.
+    pub fn weights(&self, g: f64, weights: &mut [f32]) -> i64 {
+        let first = self.first_tap(g);
+        for (t, w) in weights.iter_mut().enumerate().take(self.width()) {
+            *w = self.value(g - (first + t as i64) as f64) as f32;
+        }
+        first
     }
 
     /// The deapodization factors 1/ψ̂(j/n) for the voxels of one axis of `len` voxels placed
@@ -132,21 +213,38 @@ impl Kernel {
             .map(|i| 1.0 / self.fourier((i as f64 - c) / padded as f64))
             .collect()
     }
+
+    /// The kernel family as stored in manifests: a store built for one family serves only
+    /// requests for the same family and width (the deapodization is baked into it).
+    pub fn family(&self) -> KernelChoice {
+        match *self {
+            Kernel::Nearest => KernelChoice::Nearest,
+            Kernel::Linear => KernelChoice::Linear,
+            Kernel::Cubic => KernelChoice::Cubic,
+            Kernel::KaiserBessel { width, .. } => KernelChoice::KaiserBessel { width },
+            Kernel::ExpSemicircle { width, .. } => KernelChoice::ExpSemicircle { width },
+        }
+    }
 }
 
 impl fmt::Display for Kernel {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Kernel::Linear => write!(f, "linear"),
-            Kernel::ExpSemicircle { width, beta } => write!(f, "es:{width} (beta {beta:.4})"),
+            Kernel::KaiserBessel { beta, .. } | Kernel::ExpSemicircle { beta, .. } => {
+                write!(f, "{} (beta {beta:.4})", self.family())
+            }
+            _ => write!(f, "{}", self.family()),
         }
     }
 }
 
 /// The kernel as the user names it (`--interp`); the shape parameter follows from the pad.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum KernelChoice {
+    Nearest,
     Linear,
+    Cubic,
+    KaiserBessel { width: usize },
     ExpSemicircle { width: usize },
 }
 
@@ -157,14 +255,17 @@ pub const DEFAULT_KERNEL: KernelChoice = KernelChoice::ExpSemicircle {
     width: DEFAULT_ES_WIDTH,
 };
 
-/// Width of `es` when none is given.
+/// Width of `es` and `kaiser-bessel` when none is given.
 pub const DEFAULT_ES_WIDTH: usize = 7;
 
 impl KernelChoice {
     /// The concrete kernel for a pad factor.
     pub fn kernel(&self, pad: f64) -> Kernel {
         match *self {
+            KernelChoice::Nearest => Kernel::Nearest,
             KernelChoice::Linear => Kernel::Linear,
+            KernelChoice::Cubic => Kernel::Cubic,
+            KernelChoice::KaiserBessel { width } => Kernel::kaiser_bessel(width, pad),
             KernelChoice::ExpSemicircle { width } => Kernel::exp_semicircle(width, pad),
         }
     }
@@ -173,7 +274,10 @@ impl KernelChoice {
 impl fmt::Display for KernelChoice {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            KernelChoice::Nearest => write!(f, "nearest"),
             KernelChoice::Linear => write!(f, "linear"),
+            KernelChoice::Cubic => write!(f, "cubic"),
+            KernelChoice::KaiserBessel { width } => write!(f, "kaiser-bessel:{width}"),
             KernelChoice::ExpSemicircle { width } => write!(f, "es:{width}"),
         }
     }
@@ -183,29 +287,37 @@ impl FromStr for KernelChoice {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         let s = s.trim();
-        if s == "linear" || s == "trilinear" {
-            return Ok(KernelChoice::Linear);
+        match s {
+            "nearest" => return Ok(KernelChoice::Nearest),
+            "linear" | "trilinear" => return Ok(KernelChoice::Linear),
+            "cubic" => return Ok(KernelChoice::Cubic),
+            _ => {}
         }
         let (name, width) = match s.split_once(':') {
             Some((n, w)) => (n, Some(w)),
             None => (s, None),
         };
-        if matches!(name, "es" | "exp-semicircle" | "kaiser-bessel") {
-            let width = match width {
-                None => DEFAULT_ES_WIDTH,
-                Some(w) => w
-                    .parse::<usize>()
-                    .map_err(|_| format!("kernel width {w:?} is not a whole number"))?,
-            };
-            let (lo, hi) = ES_WIDTH_RANGE;
-            if !(lo..=hi).contains(&width) {
-                return Err(format!("kernel width {width} is outside {lo}..={hi}"));
+        let width = match width {
+            None => DEFAULT_ES_WIDTH,
+            Some(w) => w
+                .parse::<usize>()
+                .map_err(|_| format!("kernel width {w:?} is not a whole number"))?,
+        };
+        let (lo, hi) = ES_WIDTH_RANGE;
+        let check = |width: usize| {
+            if (lo..=hi).contains(&width) {
+                Ok(width)
+            } else {
+                Err(format!("kernel width {width} is outside {lo}..={hi}"))
             }
-            return Ok(KernelChoice::ExpSemicircle { width });
+        };
+        match name {
+            "es" | "exp-semicircle" => Ok(KernelChoice::ExpSemicircle { width: check(width)? }),
+            "kb" | "kaiser-bessel" => Ok(KernelChoice::KaiserBessel { width: check(width)? }),
+            _ => Err(format!(
+                "unknown interpolation {s:?}: expected nearest, linear, cubic, kaiser-bessel[:W] or es[:W] (W in {lo}..={hi})"
+            )),
         }
-        Err(format!(
-            "unknown interpolation {s:?}: expected linear or es[:W] (W in 2..=16)"
-        ))
     }
 }
 
@@ -237,6 +349,33 @@ mod tests {
     }
 
     #[test]
+    fn closed_form_transforms_match_brute_force_quadrature() {
+        for k in [
+            Kernel::Nearest,
+            Kernel::Linear,
+            Kernel::Cubic,
+            Kernel::kaiser_bessel(6, 2.0),
+            Kernel::kaiser_bessel(4, 1.25),
+        ] {
+            let half = k.width() as f64 / 2.0;
+            for xi in [0.0, 0.1, 0.3, 0.45] {
+                let n = 400_000;
+                let h = 2.0 * half / n as f64;
+                let mut s = 0.0;
+                for i in 0..n {
+                    let z = -half + (i as f64 + 0.5) * h;
+                    s += k.value(z) * (2.0 * PI * xi * z).cos() * h;
+                }
+                let q = k.fourier(xi);
+                assert!(
+                    (s - q).abs() < 1e-6 * q.abs().max(1e-3),
+                    "{k} xi {xi}: {s} vs {q}"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn weights_cover_the_support() {
         let k = Kernel::exp_semicircle(6, 2.0);
         let mut w = [0.0f32; 6];
@@ -263,5 +402,12 @@ mod tests {
         );
         assert!("es:1".parse::<KernelChoice>().is_err());
         assert!("cubicx".parse::<KernelChoice>().is_err());
+        assert_eq!(
+            "kaiser-bessel:6".parse::<KernelChoice>().unwrap(),
+            KernelChoice::KaiserBessel { width: 6 }
+        );
+        for k in ["nearest", "linear", "cubic", "kaiser-bessel:5", "es:9"] {
+            assert_eq!(k.parse::<KernelChoice>().unwrap().to_string(), k);
+        }
     }
 }
