@@ -358,3 +358,77 @@ fn turntable_sequence_reads_back_in_order() {
         "{e}"
     );
 }
+
+#[test]
+fn depth_cue_with_zero_slope_is_plain_xray() {
+    let dir = scratch("e2e-depthcue");
+    let vol = dir.join("g.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "24",
+        "--seed",
+        "2",
+        "-o",
+        s(&vol),
+    ]);
+    let plain = dir.join("plain.exr");
+    let cued = dir.join("cued.exr");
+    let sloped = dir.join("sloped.exr");
+    run_ok(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&plain),
+        "--dir",
+        "1,0.5,0.2",
+        "-q",
+    ]);
+    run_ok(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&cued),
+        "--dir",
+        "1,0.5,0.2",
+        "--depth-cue",
+        "1,0",
+        "-q",
+    ]);
+    run_ok(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&sloped),
+        "--dir",
+        "1,0.5,0.2",
+        "--depth-cue",
+        "1,-0.05",
+        "-q",
+    ]);
+    let (p, _) = read_y(&plain);
+    let (c, attrs) = read_y(&cued);
+    let (sl, _) = read_y(&sloped);
+    let want: Vec<f64> = p.data.iter().map(|&v| v as f64).collect();
+    assert!(rel_l2(&c.data, &want) < 1e-6);
+    assert!(
+        rel_l2(&sl.data, &want) > 1e-3,
+        "the slope changes the image"
+    );
+    assert_eq!(
+        attr(&attrs, "fvrDepthCue"),
+        &fvr_exr::AttrValue::V2F([1.0, 0.0])
+    );
+    let o = run(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&plain),
+        "--mode",
+        "contour",
+        "--depth-cue",
+        "1,1",
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("xray only"));
+}

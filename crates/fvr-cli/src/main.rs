@@ -1,9 +1,12 @@
 //! `fvr`: Fourier volume rendering from the command line. A thin layer over the library
 //! crates: argument parsing, file handling, progress and timing messages.
 
+mod bench;
 mod coeffs;
 mod common;
 mod demo;
+mod info;
+mod ingest;
 mod phantom;
 mod render;
 
@@ -33,6 +36,12 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Print the spherical-harmonic coefficients of a transfer function.
     Coeffs(coeffs::CoeffsArgs),
+    /// Time views rendered from a prepared spectrum (per stage, frames per second).
+    Bench(bench::BenchArgs),
+    /// Read any supported volume (NRRD, NIfTI, MetaImage, DICOM, raw) into a .fvol store.
+    Ingest(ingest::IngestArgs),
+    /// Print the header of a volume, .fvol store or EXR image.
+    Info(info::InfoArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +52,9 @@ fn main() -> ExitCode {
         Command::Phantom(a) => phantom::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Coeffs(a) => coeffs::run(a),
+        Command::Bench(a) => bench::run(a),
+        Command::Ingest(a) => ingest::run(a),
+        Command::Info(a) => info::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -51,6 +51,10 @@ pub struct ModeArgs {
     /// Direction toward the light, X,Y,Z (shaded mode; default: from the camera, −dir).
     #[arg(long, allow_hyphen_values = true)]
     pub light: Option<String>,
+    /// Depth cueing A,B (xray mode): weight every sample by A + B·s, s its signed distance
+    /// along the view from the plane through the origin (world units).
+    #[arg(long, allow_hyphen_values = true)]
+    pub depth_cue: Option<String>,
     /// Gradient operator: central, sobel or gaussian:σ (σ in voxels).
     #[arg(long, default_value = "central")]
     pub gradient: GradientOperator,
@@ -82,8 +86,28 @@ impl ModeArgs {
                     (None, None) => default_l,
                 })
             };
+        if self.depth_cue.is_some() && self.mode != Mode::Xray {
+            bail!("--depth-cue applies to --mode xray only");
+        }
         let mode = match self.mode {
-            Mode::Xray => RenderMode::Xray,
+            Mode::Xray => match &self.depth_cue {
+                None => RenderMode::Xray,
+                Some(text) => {
+                    let parts: Vec<f64> = text
+                        .split(',')
+                        .map(|p| p.trim().parse::<f64>())
+                        .collect::<Result<_, _>>()
+                        .ok()
+                        .filter(|v: &Vec<f64>| v.len() == 2 && v.iter().all(|x| x.is_finite()))
+                        .with_context(|| {
+                            format!("--depth-cue {text:?}: expected A,B (two numbers)")
+                        })?;
+                    RenderMode::DepthCued {
+                        a: parts[0],
+                        b: parts[1],
+                    }
+                }
+            },
             Mode::Contour => {
                 let transfer = Transfer::Contour { k: self.k };
                 let lmax = pick(transfer, Some(DEFAULT_CONTOUR_TOLERANCE), 4)?;
@@ -129,27 +153,30 @@ impl ModeArgs {
 
     /// EXR attributes naming the mode's parameters.
     pub fn attributes(&self, mode: &RenderMode) -> Vec<(String, AttrValue)> {
-        let mut a = vec![("fvrMode".to_string(), AttrValue::Text(mode.name().into()))];
+        let mut attrs = vec![("fvrMode".to_string(), AttrValue::Text(mode.name().into()))];
         match mode {
             RenderMode::Xray => {}
+            RenderMode::DepthCued { a, b } => {
+                attrs.push(("fvrDepthCue".into(), AttrValue::V2F([*a as f32, *b as f32])));
+            }
             RenderMode::Contour { k, lmax } => {
-                a.push(("fvrK".into(), AttrValue::I32(*k as i32)));
-                a.push(("fvrLmax".into(), AttrValue::I32(*lmax as i32)));
-                a.push((
+                attrs.push(("fvrK".into(), AttrValue::I32(*k as i32)));
+                attrs.push(("fvrLmax".into(), AttrValue::I32(*lmax as i32)));
+                attrs.push((
                     "fvrGradient".into(),
                     AttrValue::Text(self.gradient.to_string()),
                 ));
             }
             RenderMode::Shaded { light, lmax } => {
-                a.push(("fvrLight".into(), AttrValue::V3F(light.map(|v| v as f32))));
-                a.push(("fvrLmax".into(), AttrValue::I32(*lmax as i32)));
-                a.push((
+                attrs.push(("fvrLight".into(), AttrValue::V3F(light.map(|v| v as f32))));
+                attrs.push(("fvrLmax".into(), AttrValue::I32(*lmax as i32)));
+                attrs.push((
                     "fvrGradient".into(),
                     AttrValue::Text(self.gradient.to_string()),
                 ));
             }
         }
-        a
+        attrs
     }
 }
 
@@ -230,6 +257,21 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
+/// The in-core spectrum a mode needs: exactly its bands, nothing more.
+pub fn build_spectrum(
+    vol: &Volume,
+    mode: &RenderMode,
+    gradient: &GradientOperator,
+    pad: f64,
+    interp: KernelChoice,
+) -> Result<fvr_spectrum::HalfSpectrum> {
+    Ok(match mode {
+        RenderMode::Xray => forward_volume(vol, pad, interp)?,
+        RenderMode::DepthCued { .. } => fvr_spectrum::forward_moment_bands(vol, pad, interp)?,
+        _ => forward_sh_bands(vol, gradient, &mode.sh_pairs(), pad, interp)?,
+    })
+}
+
 /// One finished frame on its way to disk.
 struct Frame {
     exr: PathBuf,
@@ -248,10 +290,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let vol = load_volume(&a.input)?;
     let grid = a.view.grid(&vol)?;
     clock.lap(&format!("read {}", a.input.display()));
-    let spec = match &mode {
-        RenderMode::Xray => forward_volume(&vol, a.pad, a.interp)?,
-        _ => forward_sh_bands(&vol, &a.mode.gradient, &mode.sh_pairs(), a.pad, a.interp)?,
-    };
+    let spec = build_spectrum(&vol, &mode, &a.mode.gradient, a.pad, a.interp)?;
     let p = spec.meta().padded;
     clock.lap(&format!(
         "forward FFT of {} band(s), {}x{}x{}",
@@ -368,6 +407,13 @@ fn mode_field(
     basis: &ViewBasis,
     exact: bool,
 ) -> Result<Volume> {
+    if let RenderMode::DepthCued { a, b } = *mode {
+        let dims = vol.dims();
+        return Ok(Volume::from_fn(dims, vol.spacing(), |i, j, k| {
+            let s = fvr_geometry::dot(vol.voxel_centre(i, j, k), basis.forward);
+            ((a + b * s) * vol.get(i, j, k) as f64) as f32
+        })?);
+    }
     let Some(series) = mode.series() else {
         return Ok(vol.clone());
     };

@@ -17,6 +17,16 @@ pub enum PhantomKind {
     Sphere,
 }
 
+impl std::fmt::Display for PhantomKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            PhantomKind::SheppLogan => "shepp-logan",
+            PhantomKind::Gaussians => "gaussians",
+            PhantomKind::Sphere => "sphere",
+        })
+    }
+}
+
 impl FromStr for PhantomKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {

@@ -34,6 +34,10 @@ pub struct Rendered {
 /// |component| above which a camera axis counts as aligned with a volume axis.
 const ALIGNED: f64 = 1.0 - 1e-12;
 
+/// Slice columns (a) and rows (b) sampled together; see `Projector::render`.
+const TILE_A: usize = 8;
+const TILE_B: usize = 8;
+
 /// Extra samples of image period beyond the projected support, so the periodic copies of a
 /// projection's tails stay out of the crop.
 const PERIOD_MARGIN: usize = 4;
@@ -170,36 +174,72 @@ impl Projector {
 
         let started = std::time::Instant::now();
         let table = KernelTable::new(meta.kernel);
+        // The phase is separable, exp(2πi·ξ1·α)·exp(2πi·ξ2·β): one factor per column and one
+        // per row instead of a sin/cos per sample. The scale rides on the column factor.
+        let phase = |t: f64| {
+            let (s, c) = (2.0 * PI * t).sin_cos();
+            Complex32::new(c as f32, s as f32)
+        };
+        let row_phases: Vec<Complex32> = (0..my)
+            .map(|b| {
+                let bs = if b < my.div_ceil(2) {
+                    b as f64
+                } else {
+                    b as f64 - my as f64
+                };
+                phase(bs / (my as f64 * p) * beta)
+            })
+            .collect();
         // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
         let mut slice = vec![Complex32::new(0.0, 0.0); hx * my];
-        slice.par_chunks_mut(my).enumerate().for_each(|(a, col)| {
-            let mut sampler = Sampler::new(src, &table);
-            let xi1 = a as f64 / (mx as f64 * p);
-            let mut at = |bs: f64| {
-                let xi2 = bs / (my as f64 * p);
-                let k: [f64; 3] = std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d]);
-                let v = sampler.sample(k, weights);
-                let (s, c) = (2.0 * PI * (xi1 * alpha + xi2 * beta)).sin_cos();
-                v * Complex32::new((c * scale) as f32, (s * scale) as f32)
-            };
-            for (b, out) in col.iter_mut().enumerate() {
-                *out = if my % 2 == 0 && b == my / 2 {
-                    // The Nyquist row stands for +My/2 and −My/2 at once: the band-limited
-                    // reconstruction takes the mean of both. (The Nyquist column a = Mx/2 needs
-                    // no such care: the real inverse FFT keeps only its real part, which is the
-                    // same mean by Hermitian symmetry.)
-                    let half = (my / 2) as f64;
-                    (at(half) + at(-half)) * 0.5
-                } else {
-                    let bs = if b < my.div_ceil(2) {
-                        b as isize
-                    } else {
-                        b as isize - my as isize
-                    };
-                    at(bs as f64)
-                };
-            }
-        });
+        // Work in tiles of TILE_A columns × TILE_B rows: neighbouring samples of the plane share
+        // most of their kernel taps, so a tile's taps stay in cache while it is sampled, whatever
+        // the view's orientation relative to the stored rows.
+        slice
+            .par_chunks_mut(TILE_A * my)
+            .enumerate()
+            .for_each(|(group, cols)| {
+                let mut sampler = Sampler::new(src, &table);
+                let a0 = group * TILE_A;
+                let ncols = cols.len() / my;
+                let col_phases: Vec<Complex32> = (0..ncols)
+                    .map(|t| phase((a0 + t) as f64 / (mx as f64 * p) * alpha) * scale as f32)
+                    .collect();
+                for b0 in (0..my).step_by(TILE_B) {
+                    for (t, col) in cols.chunks_mut(my).enumerate() {
+                        let xi1 = (a0 + t) as f64 / (mx as f64 * p);
+                        let mut at = |bs: f64, b: usize| {
+                            let xi2 = bs / (my as f64 * p);
+                            let k: [f64; 3] =
+                                std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d]);
+                            let row_phase = if b < my {
+                                row_phases[b]
+                            } else {
+                                phase(xi2 * beta)
+                            };
+                            sampler.sample(k, weights) * (col_phases[t] * row_phase)
+                        };
+                        let b1 = (b0 + TILE_B).min(my);
+                        for (b, out) in col.iter_mut().enumerate().take(b1).skip(b0) {
+                            *out = if my % 2 == 0 && b == my / 2 {
+                                // The Nyquist row stands for +My/2 and −My/2 at once: the
+                                // band-limited reconstruction takes the mean of both. (The
+                                // Nyquist column a = Mx/2 needs no such care: the real inverse
+                                // FFT keeps only its real part, the same mean by symmetry.)
+                                let half = (my / 2) as f64;
+                                (at(half, usize::MAX) + at(-half, b)) * 0.5
+                            } else {
+                                let bs = if b < my.div_ceil(2) {
+                                    b as f64
+                                } else {
+                                    b as f64 - my as f64
+                                };
+                                at(bs, b)
+                            };
+                        }
+                    }
+                }
+            });
 
         let slice_seconds = started.elapsed().as_secs_f64();
         let started = std::time::Instant::now();
@@ -246,6 +286,14 @@ impl Projector {
             ifft_seconds: started.elapsed().as_secs_f64(),
         }
     }
+}
+
+/// Views complex values as their interleaved (re, im) floats.
+#[inline]
+fn as_floats(c: &[Complex32]) -> &[f32] {
+    // SAFETY: `Complex<f32>` is `#[repr(C)]` with fields `re` and `im` of type f32, so a slice
+    // of n of them is 2n contiguous, aligned f32 values borrowed for the same lifetime.
+    unsafe { std::slice::from_raw_parts(c.as_ptr().cast::<f32>(), c.len() * 2) }
 }
 
 /// Kernel weights by table lookup: the Kaiser–Bessel and exponential-of-semicircle kernels
@@ -310,10 +358,12 @@ struct Sampler<'a, S: SpectrumSource + ?Sized> {
     src: &'a S,
     width: usize,
     table: &'a KernelTable,
+    yi: Vec<usize>,
+    zi: Vec<usize>,
     wx: Vec<f32>,
     wy: Vec<f32>,
     wz: Vec<f32>,
-    acc: Vec<Complex32>,
+    acc: Vec<f32>,
 }
 
 impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
@@ -323,11 +373,13 @@ impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
         Sampler {
             src,
             table,
+            yi: vec![0; w],
+            zi: vec![0; w],
             width: w,
             wx: vec![0.0; w],
             wy: vec![0.0; w],
             wz: vec![0.0; w],
-            acc: vec![Complex32::new(0.0, 0.0); m.band_count()],
+            acc: vec![0.0; 2 * m.band_count()],
         }
     }
 
@@ -356,35 +408,40 @@ impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
         let bands = m.band_count();
         let h = m.halo() as i64;
         let [_, n1, n2] = m.padded;
-        self.acc
-            .iter_mut()
-            .for_each(|a| *a = Complex32::new(0.0, 0.0));
-        for tz in 0..self.width {
-            let wz = self.wz[tz];
+        // Accumulate re and im of every band as one contiguous f32 run, so each tap is a
+        // vectorisable multiply-add over 2·bands floats.
+        let acc = &mut self.acc;
+        acc.iter_mut().for_each(|a| *a = 0.0);
+        let c0 = (fx + h) as usize;
+        let run = 2 * bands;
+        // Periodic wrap of the y and z taps, once per sample rather than once per tap row.
+        for t in 0..self.width {
+            self.yi[t] = (fy + t as i64).rem_euclid(n1 as i64) as usize;
+            self.zi[t] = (fz + t as i64).rem_euclid(n2 as i64) as usize;
+        }
+        for (&wz, &z) in self.wz.iter().zip(&self.zi) {
             if wz == 0.0 {
                 continue;
             }
-            let z = (fz + tz as i64).rem_euclid(n2 as i64) as usize;
-            for ty in 0..self.width {
-                let wyz = self.wy[ty] * wz;
+            for (&wy, &y) in self.wy.iter().zip(&self.yi) {
+                let wyz = wy * wz;
                 if wyz == 0.0 {
                     continue;
                 }
-                let y = (fy + ty as i64).rem_euclid(n1 as i64) as usize;
                 let row = self.src.row(y, z);
-                let c0 = (fx + h) as usize;
-                let taps = &row[c0 * bands..(c0 + self.width) * bands];
-                for (tx, tap) in taps.chunks_exact(bands).enumerate() {
-                    let w = self.wx[tx] * wyz;
-                    for (a, v) in self.acc.iter_mut().zip(tap) {
-                        *a += v * w;
+                let taps = as_floats(&row[c0 * bands..(c0 + self.width) * bands]);
+                for (tap, &wx) in taps.chunks_exact(run).zip(&self.wx) {
+                    let w = wx * wyz;
+                    for (a, v) in acc.iter_mut().zip(tap) {
+                        *a += w * v;
                     }
                 }
             }
         }
         let mut v = Complex32::new(0.0, 0.0);
-        for (a, w) in self.acc.iter().zip(weights) {
-            v += a * *w;
+        for (pair, w) in acc.chunks_exact(2).zip(weights) {
+            v.re += pair[0] * w;
+            v.im += pair[1] * w;
         }
         if conj {
             v.conj()

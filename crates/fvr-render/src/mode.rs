@@ -9,6 +9,10 @@ use fvr_spectrum::{sh_band, Band};
 pub enum RenderMode {
     /// Line integral of the density: one band, weight 1.
     Xray,
+    /// Depth-cued line integral ∫ (a + b·s)·ρ dt, s = x·f the signed distance along the view
+    /// from the plane through the origin (Totsuka & Levoy): the density and its three first
+    /// moments.
+    DepthCued { a: f64, b: f64 },
     /// The contour extraction of Nagy, Novotni & Klein (eq. 9–10): ∫ |∇ρ|²·Σ_{l≤L} f_l0·
     /// Y_l0(θ) along the ray, f = sin^{2k} θ, θ between the gradient and the view.
     Contour { k: u32, lmax: usize },
@@ -22,7 +26,7 @@ impl RenderMode {
     /// The mode's name as the CLI and the EXR header spell it.
     pub fn name(&self) -> &'static str {
         match self {
-            RenderMode::Xray => "xray",
+            RenderMode::Xray | RenderMode::DepthCued { .. } => "xray",
             RenderMode::Contour { .. } => "contour",
             RenderMode::Shaded { .. } => "shaded",
         }
@@ -31,7 +35,7 @@ impl RenderMode {
     /// The transfer series of an SH mode.
     pub fn series(&self) -> Option<TransferSeries> {
         match *self {
-            RenderMode::Xray => None,
+            RenderMode::Xray | RenderMode::DepthCued { .. } => None,
             RenderMode::Contour { k, lmax } => {
                 Some(TransferSeries::new(Transfer::Contour { k }, lmax))
             }
@@ -55,6 +59,7 @@ impl RenderMode {
     pub fn bands(&self) -> Vec<Band> {
         match self {
             RenderMode::Xray => vec![Band::Density],
+            RenderMode::DepthCued { .. } => fvr_spectrum::DEPTH_CUE_BANDS.to_vec(),
             _ => self
                 .sh_pairs()
                 .into_iter()
@@ -76,6 +81,16 @@ impl RenderMode {
         };
         match self {
             RenderMode::Xray => place(&mut out, Band::Density, 1.0)?,
+            RenderMode::DepthCued { a, b } => {
+                place(&mut out, Band::Density, *a)?;
+                for axis in 0..3u8 {
+                    place(
+                        &mut out,
+                        Band::Moment { axis },
+                        b * basis.forward[axis as usize],
+                    )?;
+                }
+            }
             RenderMode::Contour { .. } | RenderMode::Shaded { .. } => {
                 let series = self.series().expect("SH modes have a series");
                 let pairs = self.sh_pairs();

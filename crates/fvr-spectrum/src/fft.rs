@@ -4,9 +4,10 @@
 
 use crate::{Band, HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
 use rayon::prelude::*;
-use realfft::RealFftPlanner;
+use realfft::{RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex32;
-use rustfft::FftPlanner;
+use rustfft::{Fft, FftPlanner};
+use std::sync::Arc;
 
 /// Columns gathered per strided FFT pass: DESIGN-NOTES measured 4–16 as best on this machine
 /// (fewer columns waste the cache line, more thrash the L1).
@@ -114,13 +115,120 @@ where
     };
     let [_, n1, n2] = layout.padded;
     let mut halves = transform_planes(&layout, kernel, bands.len(), fill_plane);
-    let mut out = vec![Complex32::new(0.0, 0.0); meta.row_len() * bands.len() * n1 * n2];
+    let mut out = crate::alloc::zeroed_spectrum(meta.row_len() * bands.len() * n1 * n2);
     for (band, half) in halves.iter_mut().enumerate() {
         fft_along_z(&layout, half);
         pack_band(&meta, half, band, &mut out);
         *half = Vec::new(); // free as we go: peak memory is the halves plus the output
     }
     Ok(HalfSpectrum::from_parts(meta, out))
+}
+
+/// The pass-1 building block shared by the in-core and the out-of-core transforms: one z-plane
+/// of one band is deapodized, placed centred in the padded (x, y) grid, real-to-complex
+/// transformed along x and complex transformed along y.
+///
+/// The result is a `[gy][kx]` plane of [`half_x`](Self::half_x) = ⌊n0/2⌋ + 1 columns and
+/// n1 rows. Planes are independent, so callers transform them in any order and on any thread.
+pub struct PlaneTransform {
+    layout: PaddedLayout,
+    deapod: [Vec<f64>; 3],
+    r2c: Arc<dyn RealToComplex<f32>>,
+    fft_y: Arc<dyn Fft<f32>>,
+}
+
+/// Work buffers of one thread for [`PlaneTransform::transform`].
+pub struct PlaneScratch {
+    line: Vec<f32>,
+    spec: Vec<Complex32>,
+    r2c: Vec<Complex32>,
+    cols: Vec<Complex32>,
+    fft: Vec<Complex32>,
+}
+
+impl PlaneTransform {
+    /// Plans the transforms of `layout` with the deapodization of `kernel`.
+    pub fn new(layout: PaddedLayout, kernel: Kernel) -> Self {
+        let deapod: [Vec<f64>; 3] =
+            std::array::from_fn(|d| kernel.deapodization(layout.dims[d], layout.padded[d]));
+        let r2c = RealFftPlanner::<f32>::new().plan_fft_forward(layout.padded[0]);
+        let fft_y = FftPlanner::<f32>::new().plan_fft_forward(layout.padded[1]);
+        PlaneTransform {
+            layout,
+            deapod,
+            r2c,
+            fft_y,
+        }
+    }
+
+    /// The grid layout.
+    pub fn layout(&self) -> &PaddedLayout {
+        &self.layout
+    }
+
+    /// Columns of a transformed plane: ⌊n0/2⌋ + 1.
+    pub fn half_x(&self) -> usize {
+        self.layout.padded[0] / 2 + 1
+    }
+
+    /// Complex values of a transformed plane: `half_x() · n1`.
+    pub fn plane_len(&self) -> usize {
+        self.half_x() * self.layout.padded[1]
+    }
+
+    /// Fresh work buffers for one thread.
+    pub fn scratch(&self) -> PlaneScratch {
+        let n1 = self.layout.padded[1];
+        PlaneScratch {
+            line: self.r2c.make_input_vec(),
+            spec: self.r2c.make_output_vec(),
+            r2c: self.r2c.make_scratch_vec(),
+            cols: vec![Complex32::new(0.0, 0.0); TILE * n1],
+            fft: vec![Complex32::new(0.0, 0.0); self.fft_y.get_inplace_scratch_len()],
+        }
+    }
+
+    /// Transforms voxel plane `k` (0..dims[2]) of one band: `voxels` holds its Nx·Ny samples,
+    /// x fastest; `out` receives the `[gy][kx]` plane (`plane_len()` values, overwritten).
+    pub fn transform(&self, k: usize, voxels: &[f32], out: &mut [Complex32], s: &mut PlaneScratch) {
+        let layout = &self.layout;
+        let [nx, ny, _] = layout.dims;
+        let hx = self.half_x();
+        let n1 = layout.padded[1];
+        assert_eq!(voxels.len(), nx * ny, "voxel plane size");
+        assert_eq!(out.len(), hx * n1, "transformed plane size");
+        out.iter_mut().for_each(|v| *v = Complex32::new(0.0, 0.0));
+        let wz = self.deapod[2][k];
+        for j in 0..ny {
+            let gy = layout.grid_index(1, j);
+            s.line.iter_mut().for_each(|v| *v = 0.0);
+            let wyz = self.deapod[1][j] * wz;
+            for i in 0..nx {
+                s.line[layout.grid_index(0, i)] =
+                    (voxels[i + nx * j] as f64 * self.deapod[0][i] * wyz) as f32;
+            }
+            self.r2c
+                .process_with_scratch(&mut s.line, &mut s.spec, &mut s.r2c)
+                .expect("buffer sizes come from the plan");
+            out[gy * hx..(gy + 1) * hx].copy_from_slice(&s.spec);
+        }
+        fft_columns(out, hx, n1, self.fft_y.as_ref(), &mut s.cols, &mut s.fft);
+    }
+}
+
+/// Where stored column `c` of a half-spectrum row comes from, for rows of `n0` padded columns
+/// and `halo` extra columns on each side: `(kx, false)` is column kx (< ⌊n0/2⌋ + 1) of the same
+/// row; `(kx, true)` is the complex conjugate of column kx of the mirrored row (−ky, −kz)
+/// (Hermitian symmetry F(−k) = conj F(k) with periodicity).
+#[inline]
+pub fn halo_source(n0: usize, halo: usize, c: usize) -> (usize, bool) {
+    let hx = n0 / 2 + 1;
+    let kx = (c as isize - halo as isize).rem_euclid(n0 as isize) as usize;
+    if kx < hx {
+        (kx, false)
+    } else {
+        (n0 - kx, true)
+    }
 }
 
 /// Pass 1 for all bands: per padded z-plane, fill, deapodize, r2c along x and c2c along y.
@@ -132,20 +240,17 @@ fn transform_planes(
     fill_plane: impl Fn(usize, &mut [f32]) + Sync,
 ) -> Vec<Vec<Complex32>> {
     let [nx, ny, _] = layout.dims;
-    let [n0, n1, n2] = layout.padded;
-    let hx = n0 / 2 + 1;
-    let deapod: [Vec<f64>; 3] =
-        std::array::from_fn(|d| kernel.deapodization(layout.dims[d], layout.padded[d]));
-    let r2c = RealFftPlanner::<f32>::new().plan_fft_forward(n0);
-    let fft_y = FftPlanner::<f32>::new().plan_fft_forward(n1);
+    let n2 = layout.padded[2];
+    let plan = PlaneTransform::new(*layout, kernel);
+    let plane_len = plan.plane_len();
     let mut halves: Vec<Vec<Complex32>> = (0..bands)
-        .map(|_| vec![Complex32::new(0.0, 0.0); hx * n1 * n2])
+        .map(|_| vec![Complex32::new(0.0, 0.0); plane_len * n2])
         .collect();
     // One list of plane slices per z, holding that plane of every band.
     let mut per_plane: Vec<Vec<&mut [Complex32]>> =
         (0..n2).map(|_| Vec::with_capacity(bands)).collect();
     for half in halves.iter_mut() {
-        for (gz, plane) in half.chunks_mut(hx * n1).enumerate() {
+        for (gz, plane) in half.chunks_mut(plane_len).enumerate() {
             per_plane[gz].push(plane);
         }
     }
@@ -158,25 +263,10 @@ fn transform_planes(
             };
             let mut voxels = vec![0.0f32; bands * nx * ny];
             fill_plane(k, &mut voxels);
-            let mut line = r2c.make_input_vec();
-            let mut spec = r2c.make_output_vec();
-            let mut scratch = r2c.make_scratch_vec();
-            let wz = deapod[2][k];
+            let mut scratch = plan.scratch();
             for (band, plane) in planes.iter_mut().enumerate() {
                 let vb = &voxels[band * nx * ny..(band + 1) * nx * ny];
-                for j in 0..ny {
-                    let gy = layout.grid_index(1, j);
-                    line.iter_mut().for_each(|v| *v = 0.0);
-                    let wyz = deapod[1][j] * wz;
-                    for i in 0..nx {
-                        line[layout.grid_index(0, i)] =
-                            (vb[i + nx * j] as f64 * deapod[0][i] * wyz) as f32;
-                    }
-                    r2c.process_with_scratch(&mut line, &mut spec, &mut scratch)
-                        .expect("buffer sizes come from the plan");
-                    plane[gy * hx..(gy + 1) * hx].copy_from_slice(&spec);
-                }
-                fft_columns(plane, hx, n1, fft_y.as_ref());
+                plan.transform(k, vb, plane, &mut scratch);
             }
         });
     halves
@@ -227,10 +317,16 @@ fn fft_along_z(layout: &PaddedLayout, half: &mut [Complex32]) {
     );
 }
 
-/// In-place c2c FFT along y of a `[y][x]` plane with `hx` columns, in tiles of columns.
-fn fft_columns(plane: &mut [Complex32], hx: usize, n1: usize, fft: &dyn rustfft::Fft<f32>) {
-    let mut buf = vec![Complex32::new(0.0, 0.0); TILE * n1];
-    let mut scratch = vec![Complex32::new(0.0, 0.0); fft.get_inplace_scratch_len()];
+/// In-place c2c FFT along y of a `[y][x]` plane with `hx` columns, in tiles of columns;
+/// `buf` holds `TILE · n1` values, `scratch` the FFT's in-place scratch.
+fn fft_columns(
+    plane: &mut [Complex32],
+    hx: usize,
+    n1: usize,
+    fft: &dyn rustfft::Fft<f32>,
+    buf: &mut [Complex32],
+    scratch: &mut [Complex32],
+) {
     for x0 in (0..hx).step_by(TILE) {
         let w = TILE.min(hx - x0);
         for y in 0..n1 {
@@ -238,7 +334,7 @@ fn fft_columns(plane: &mut [Complex32], hx: usize, n1: usize, fft: &dyn rustfft:
                 buf[t * n1 + y] = plane[y * hx + x0 + t];
             }
         }
-        fft.process_with_scratch(&mut buf[..w * n1], &mut scratch);
+        fft.process_with_scratch(&mut buf[..w * n1], scratch);
         for y in 0..n1 {
             for t in 0..w {
                 plane[y * hx + x0 + t] = buf[t * n1 + y];
@@ -252,7 +348,7 @@ fn fft_columns(plane: &mut [Complex32], hx: usize, n1: usize, fft: &dyn rustfft:
 fn pack_band(meta: &SpectrumMeta, half: &[Complex32], band: usize, out: &mut [Complex32]) {
     let [n0, n1, n2] = meta.padded;
     let hx = n0 / 2 + 1;
-    let h = meta.halo() as isize;
+    let h = meta.halo();
     let row_len = meta.row_len();
     let bands = meta.band_count();
     out.par_chunks_mut(row_len * bands * n1)
@@ -261,13 +357,13 @@ fn pack_band(meta: &SpectrumMeta, half: &[Complex32], band: usize, out: &mut [Co
             for gy in 0..n1 {
                 let row = &mut plane[gy * row_len * bands..(gy + 1) * row_len * bands];
                 for c in 0..row_len {
-                    let kx = (c as isize - h).rem_euclid(n0 as isize) as usize;
-                    let v = if kx < hx {
-                        half[(gz * n1 + gy) * hx + kx]
-                    } else {
-                        let my = (n1 - gy) % n1;
-                        let mz = (n2 - gz) % n2;
-                        half[(mz * n1 + my) * hx + (n0 - kx)].conj()
+                    let v = match halo_source(n0, h, c) {
+                        (kx, false) => half[(gz * n1 + gy) * hx + kx],
+                        (kx, true) => {
+                            let my = (n1 - gy) % n1;
+                            let mz = (n2 - gz) % n2;
+                            half[(mz * n1 + my) * hx + kx].conj()
+                        }
                     };
                     row[c * bands + band] = v;
                 }

@@ -11,12 +11,15 @@
 //! Later issues add the out-of-core transform and the memory-mapped, compressed store; both
 //! implement [`SpectrumSource`], the interface the slicer reads through.
 
+pub mod alloc;
 pub mod fft;
 pub mod kernel;
+pub mod moments;
 pub mod sh_bands;
 
-pub use fft::{fast_size, forward_bands, PaddedLayout};
+pub use fft::{fast_size, forward_bands, halo_source, PaddedLayout, PlaneScratch, PlaneTransform};
 pub use kernel::{Kernel, KernelChoice, DEFAULT_KERNEL};
+pub use moments::{forward_moment_bands, DEPTH_CUE_BANDS};
 use rustfft::num_complex::Complex32;
 pub use sh_bands::{forward_sh_bands, sh_band};
 

@@ -12,10 +12,13 @@
 //! each axis = length of its world step), plus the header's facts — the stored scalar type
 //! ([`Scan::scalar_type`], [`Scan::type_name`]), the index-to-world matrix
 //! ([`Scan::index_to_world`], columns = world step of each index axis, in the file's frame),
-//! the origin (world position of voxel (0,0,0)), the declared frame ([`Space`]), the files read
-//! and the reader's name. [`open`] picks the reader from the extension (`.nrrd`, `.nhdr`,
-//! `.nii`, `.nii.gz`, `.hdr`/`.img`, `.mha`, `.mhd`) or else the file's magic; [`open_lps`]
-//! also applies [`Scan::into_lps`].
+//! the origin (world position of voxel (0,0,0)), the declared frame ([`Space`]), the files read,
+//! the reader's name and the reader's warnings ([`Scan::warnings`]). [`open`] picks the reader
+//! from the path: a folder is a DICOM series, else the extension (`.nrrd`, `.nhdr`, `.nii`,
+//! `.nii.gz`, `.hdr`/`.img`, `.mha`, `.mhd`, `.fvol`, `.dcm`) or the file's magic; [`open_lps`]
+//! also puts the volume in LPS ([`Scan::into_lps_resampled`]: oblique scans are resampled).
+//! [`open_with`] takes [`OpenOptions`]: the DICOM series to choose and a [`Progress`]
+//! receiver (the CLI's progress bars).
 //!
 //! All scalar types (u8, i8, i16, u16, i32, u32, i64, u64, f32, f64) are converted to `f32` on
 //! load (i32/u32/i64/u64 values beyond 2^24 round to the nearest `f32`).
@@ -93,6 +96,50 @@
 //! `AnatomicalOrientation` is kept in [`Scan::fields`] but not used. Multi-channel data is
 //! refused. [`metaimage::write`] writes `MET_FLOAT` `.mha` or `.mhd` + `.raw`.
 //!
+//! ## DICOM series ([`dicom::read_dir`], [`dicom::read_files`])
+//!
+//! A folder (every regular, non-hidden file in it, not recursive; files that are not DICOM
+//! Part 10 — no `DICM` after the 128-byte preamble — are skipped with a warning) or a list of
+//! files, one 2-D grayscale image per file. Attributes are read with `dicom-object` up to the
+//! pixel data; before that, every element length of the file is checked against the bytes
+//! left in it by a small walker of our own (so no element can make the parser allocate more
+//! than the file holds), which also locates the pixel data, read directly from the file.
+//!
+//! - Transfer syntaxes: Implicit VR Little Endian, Explicit VR Little Endian, Explicit VR Big
+//!   Endian (16/32-bit samples). Compressed (encapsulated) pixel data — JPEG, JPEG-LS,
+//!   JPEG 2000, RLE, HTJ2K — and deflated data sets are refused with the syntax's name.
+//! - Samples: `SamplesPerPixel` 1, `MONOCHROME1`/`MONOCHROME2`, `BitsAllocated` 8, 16 or 32,
+//!   `BitsStored`/`HighBit` masks, `PixelRepresentation` (sign extension), one frame per file;
+//!   `RescaleSlope`/`RescaleIntercept` applied per slice ([`Scan::scalar_type`] stays the
+//!   stored type, as for NIfTI's `scl_slope`).
+//! - Series: grouped by `SeriesInstanceUID`. Several series among the files are refused with a
+//!   message listing each (UID, file count, size, modality, number, description) and how to
+//!   choose (`--series UID`, [`OpenOptions::series`]); [`dicom::list_series`] lists them.
+//!   A folder without any DICOM image is an error naming the folder.
+//! - Geometry: slice normal n = row direction × column direction (`ImageOrientationPatient`,
+//!   which must be the same in every slice); slices sorted by `ImagePositionPatient · n`;
+//!   in-plane spacing from `PixelSpacing` (row spacing = y step, column spacing = x step);
+//!   two slices at the same position are refused (multi-echo or temporal series). The slice
+//!   step: with no gap, the mean step `(P_last − P_first)/(N − 1)` (which places both ends
+//!   exactly; the median of steps is biased when the scanner rounds positions); with gaps, the
+//!   median step along n. Index-to-world = `[row·Δc, col·Δr, step]`, origin = the first
+//!   slice's position, frame LPS (DICOM's patient frame). A step vector that is not along n
+//!   (gantry tilt) is kept, so the scan counts as oblique and is resampled.
+//! - Warnings, in [`Scan::warnings`] (the CLI prints them): a **gap** when a step exceeds
+//!   [`dicom::GAP_FACTOR`] = 1.5 median steps (the slices are then stacked at the median
+//!   spacing and the message says how far the slices after the gap are displaced); **uneven
+//!   spacing** when a slice is more than [`dicom::UNEVEN_TOLERANCE`] = 2 % of the spacing from
+//!   its uniformly stacked place; `SliceThickness` smaller than the spacing (unimaged **gaps
+//!   between slices**) or larger (overlap); drifting positions; skipped files; a single slice
+//!   (spacing from `SliceThickness`); `MONOCHROME1`.
+//!
+//! ## Volume stores ([`fvol`])
+//!
+//! `.fvol` files hold an ingested volume (in LPS) as page-aligned little-endian `f32` with its
+//! provenance, a BLAKE3 content hash and CRC-32 checksums; `formats/volume.md` specifies the
+//! bytes. [`open`] reads them as a [`Scan`] (reader `"fvol"`); [`fvol::open_mapped`]
+//! memory-maps the samples.
+//!
 //! ## Raw ([`read_raw`])
 //!
 //! The caller gives dims, [`ScalarType`], [`Endian`], spacing and a header skip (`-1`: the data
@@ -115,9 +162,10 @@
 //! 2. `M' = T · index_to_world`; for each file index axis c, `u = M'[:, c] / |M'[:, c]|` and
 //!    `r` = the LPS axis of `u`'s largest component.
 //! 3. If for some axis `sqrt(1 − u_r²)` (the sine of its angle to the patient axis) exceeds
-//!    [`OBLIQUE_TOLERANCE`] = 1e-3 (≈ 0.057°), the scan is oblique and refused with a `Format`
-//!    error naming the file (resampling is not implemented); two axes along the same patient
-//!    axis are refused as degenerate. Smaller obliquity is ignored (the axes are snapped).
+//!    [`OBLIQUE_TOLERANCE`] = 1e-3 (≈ 0.057°), the scan is oblique and `to_lps` refuses it
+//!    with a `Format` error naming the file (see "Oblique scans" below for the resampling
+//!    alternative); two axes along the same patient axis are refused as degenerate. Smaller
+//!    obliquity is ignored (the axes are snapped).
 //! 4. File axis c becomes output axis r, reversed when `u_r < 0`; `dims[r] = N_c`,
 //!    `spacing[r] = |M[:, c]|`. Samples are moved, never interpolated.
 //!
@@ -126,21 +174,58 @@
 //! anterior, inferior. The geometry contract then centres the volume on the origin; the LPS
 //! position of that centre in the scanner's world is [`Scan::centre_lps`], and
 //! [`Scan::lps_mapping`] reports the permutation, reversals and obliquity.
+//!
+//! # Oblique scans
+//!
+//! An oblique scan (for example the "axial oblique" MR of `../shared/data/mr-brain-series`,
+//! tilted 7.7° about x) cannot be put in LPS by moving samples. [`Scan::to_lps_resampled`],
+//! [`Scan::lps_volume`] and therefore [`open_lps`] (and every `fvr` command) **resample** it
+//! onto an LPS-aligned grid instead — never silently snapping it, which would misplace it:
+//!
+//! - spacing: isotropic, the smallest spacing of the source;
+//! - extent: the LPS bounding box of the source's voxel centres, the grid centred on the
+//!   source's centre ([`Scan::centre_lps`] is unchanged), so `ceil(extent / spacing) + 1`
+//!   points per axis;
+//! - values: trilinear interpolation of the source at each grid point; points up to half a
+//!   voxel outside the source's voxel-centre box take the border value, points further out get
+//!   the source's smallest sample (its background);
+//! - [`LpsPlacement::Resampled`] reports the obliquity, grid and background; `fvr ingest`
+//!   prints a note and records it in the store.
+//!
+//! Axis-aligned scans are never interpolated. [`Scan::to_lps`] keeps refusing oblique scans
+//! for callers that need exact samples.
+//!
+//! # Ingest operations ([`ops`])
+//!
+//! [`ops::window`] clamps; [`ops::crop`] cuts a box and [`ops::auto_crop_box`] finds the
+//! bounding box of the voxels above a background threshold ([`ops::default_background`]: the
+//! minimum plus 1 % of the value range); [`ops::downsample`] is a box filter over `F×F×F`
+//! blocks; [`ops::resize`] scales the longest side to N with a separable tent filter widened
+//! by the reduction factor (an antialiasing low-pass that cannot overshoot the value range).
+//! Long steps report to a [`Progress`].
 
 mod axes;
+pub mod dicom;
 mod error;
+pub mod fvol;
 pub mod metaimage;
 pub mod nifti;
 pub mod nrrd;
+pub mod ops;
 mod payload;
+pub mod progress;
 pub mod raw;
+mod resample;
 mod sample;
 mod scan;
 
 use std::path::Path;
+use std::sync::Arc;
 
 pub use error::VolumeError;
+pub use progress::{NoProgress, Progress};
 pub use raw::{read_raw, write_raw};
+pub use resample::{LpsPlacement, Resampling};
 pub use sample::{Endian, ScalarType};
 pub use scan::{LpsMapping, Scan, Space, Toward, OBLIQUE_TOLERANCE};
 
@@ -283,10 +368,43 @@ impl Volume {
     }
 }
 
-/// Reads a scan, choosing the reader from the file name (`.nrrd`, `.nhdr` → NRRD; `.nii`,
-/// `.nii.gz`, `.hdr`, `.img` → NIfTI-1; `.mha`, `.mhd` → MetaImage) or, for other names, from
-/// the file's first bytes (`NRRD` magic, NIfTI-1 magic, gzip → NIfTI, `NDims =` → MetaImage).
+/// Options of [`open_with`] and [`open_lps_with`].
+#[derive(Clone, Default)]
+pub struct OpenOptions {
+    /// DICOM: the SeriesInstanceUID to read when the folder holds several series (ignored by
+    /// the other readers).
+    pub series: Option<String>,
+    /// Receives the progress of the read (and of the resampling of [`open_lps_with`]).
+    pub progress: Option<Arc<dyn Progress + Send + Sync>>,
+}
+
+impl std::fmt::Debug for OpenOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OpenOptions")
+            .field("series", &self.series)
+            .field("progress", &self.progress.is_some())
+            .finish()
+    }
+}
+
+/// Reads a scan, choosing the reader from the path: a folder → DICOM series ([`dicom`]);
+/// file names `.nrrd`, `.nhdr` → NRRD; `.nii`, `.nii.gz`, `.hdr`, `.img` → NIfTI-1; `.mha`,
+/// `.mhd` → MetaImage; `.fvol` → volume store ([`fvol`]); `.dcm` → that one DICOM file as a
+/// one-slice series; for other names, from the file's first bytes (`NRRD` magic, store magic,
+/// `DICM` at byte 128, NIfTI-1 magic, gzip → NIfTI, `NDims =` → MetaImage).
 pub fn open(path: &Path) -> Result<Scan, VolumeError> {
+    open_with(path, &OpenOptions::default())
+}
+
+/// [`open`] with options: the DICOM series to choose, and a progress receiver.
+pub fn open_with(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
+    progress::scoped(opts.progress.clone(), || open_impl(path, opts))
+}
+
+fn open_impl(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
+    if path.is_dir() {
+        return dicom::read_dir(path, opts.series.as_deref());
+    }
     let n = path
         .file_name()
         .map(|n| n.to_string_lossy().to_ascii_lowercase())
@@ -301,9 +419,21 @@ pub fn open(path: &Path) -> Result<Scan, VolumeError> {
     if ends(&[".mha", ".mhd"]) {
         return metaimage::read(path);
     }
+    if ends(&[".fvol"]) {
+        return fvol::read_scan(path);
+    }
+    if ends(&[".dcm"]) {
+        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref());
+    }
     let (head, _) = payload::read_prefix(path, 4096)?;
     if head.starts_with(b"NRRD") {
         return nrrd::read(path);
+    }
+    if head.starts_with(&fvol::MAGIC) {
+        return fvol::read_scan(path);
+    }
+    if head.len() >= 132 && &head[128..132] == b"DICM" {
+        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref());
     }
     if head.len() >= 348 && (&head[344..348] == b"n+1\0" || &head[344..348] == b"ni1\0") {
         return nifti::read(path);
@@ -320,17 +450,34 @@ pub fn open(path: &Path) -> Result<Scan, VolumeError> {
     }
     Err(VolumeError::format(
         path,
-        "unrecognised file format (expected NRRD .nrrd/.nhdr, NIfTI-1 .nii/.nii.gz/.hdr, or \
-         MetaImage .mha/.mhd)",
+        "unrecognised file format (expected NRRD .nrrd/.nhdr, NIfTI-1 .nii/.nii.gz/.hdr, \
+         MetaImage .mha/.mhd, a volume store .fvol, a DICOM file or a folder of DICOM files)",
     ))
 }
 
 /// The scan's volume in the LPS patient frame; see [`Scan::to_lps`] and the crate docs.
+/// Oblique scans are refused (use [`Scan::to_lps_resampled`]).
 pub fn to_lps(scan: &Scan) -> Result<Volume, VolumeError> {
     scan.to_lps()
 }
 
-/// [`open`] followed by [`Scan::into_lps`].
+/// [`open`] followed by [`Scan::into_lps_resampled`]: the volume in LPS, axis-aligned scans
+/// by moving samples, oblique ones resampled (see "Oblique scans" in the crate docs).
 pub fn open_lps(path: &Path) -> Result<Volume, VolumeError> {
-    open(path)?.into_lps()
+    open(path)?.into_lps_resampled()
+}
+
+/// [`open_with`] followed by [`Scan::lps_volume`] (which reports resampling to the progress):
+/// the scan (its volume still in file order), the volume in LPS and how it was placed.
+pub fn open_lps_with(
+    path: &Path,
+    opts: &OpenOptions,
+) -> Result<(Scan, Volume, LpsPlacement), VolumeError> {
+    let scan = open_with(path, opts)?;
+    let progress: &dyn Progress = match &opts.progress {
+        Some(p) => p.as_ref(),
+        None => &NoProgress,
+    };
+    let (vol, placement) = scan.lps_volume(progress)?;
+    Ok((scan, vol, placement))
 }

@@ -98,6 +98,7 @@ pub(crate) fn read_prefix(path: &Path, limit: usize) -> Result<(Vec<u8>, u64), V
 struct Sink {
     out: Vec<f32>,
     total: u64,
+    step: crate::progress::Step,
 }
 
 impl Sink {
@@ -110,6 +111,7 @@ impl Sink {
         Sink {
             out: Vec::with_capacity(cap as usize),
             total,
+            step: crate::progress::Step::begin("reading samples", total),
         }
     }
 
@@ -128,6 +130,7 @@ impl Sink {
     fn push_bytes(&mut self, bytes: &[u8], ty: ScalarType, endian: Endian, scale: Scale) {
         self.grow(bytes.len() / ty.size());
         decode_into(bytes, ty, endian, scale, &mut self.out);
+        self.step.advance((bytes.len() / ty.size()) as u64);
     }
 
     fn push_value(&mut self, v: f64, scale: Scale) {
@@ -137,6 +140,9 @@ impl Sink {
             Some((m, b)) => v * m + b,
         };
         self.out.push(v as f32);
+        if self.out.len() % 4096 == 0 {
+            self.step.advance(4096);
+        }
     }
 }
 

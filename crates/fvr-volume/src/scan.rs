@@ -176,11 +176,16 @@ pub struct Scan {
     pub space: Space,
     /// The files read: the header first, then any detached data files.
     pub files: Vec<PathBuf>,
-    /// Which reader produced this scan: `"nrrd"`, `"nifti"`, `"metaimage"` or `"raw"`.
+    /// Which reader produced this scan: `"nrrd"`, `"nifti"`, `"metaimage"`, `"raw"`,
+    /// `"dicom"` or `"fvol"`.
     pub reader: &'static str,
     /// Header fields as `(name, value)` text, for information (comments and NRRD key/value
     /// pairs excluded).
     pub fields: Vec<(String, String)>,
+    /// Problems the reader noticed but read through (DICOM: gaps, uneven slice spacing,
+    /// skipped files, ...), one sentence each. Empty for most files; `fvr ingest` and
+    /// `fvr info` print them.
+    pub warnings: Vec<String>,
 }
 
 /// How [`Scan::to_lps`] rearranges the index axes.
@@ -270,7 +275,8 @@ impl Scan {
                     format!(
                         "oblique orientation: index axis {c} is {:.3}° from the nearest patient \
                          axis (direction {col:?} in {}); only axis-aligned volumes (up to {:.3}°) \
-                         can be put in LPS, resampling oblique volumes is not supported yet",
+                         can be put in LPS by moving samples (use Scan::to_lps_resampled or open_lps, \
+                         which resample oblique scans onto an LPS grid)",
                         sine.asin().to_degrees(),
                         self.space,
                         OBLIQUE_TOLERANCE.asin().to_degrees()
@@ -384,5 +390,6 @@ pub(crate) fn build(
         files,
         reader,
         fields,
+        warnings: Vec::new(),
     })
 }

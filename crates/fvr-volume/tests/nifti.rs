@@ -298,7 +298,11 @@ fn oblique_volumes_are_refused_by_to_lps() {
     let p = t.write("obl.nii", &h.file(LE, &data));
     let scan = nifti::read(&p).unwrap();
     expect_format(scan.to_lps(), &p, "oblique");
-    expect_format(fvr_volume::open_lps(&p), &p, "oblique");
+    // open_lps resamples oblique scans onto an LPS grid instead (see the crate docs).
+    assert!(scan.is_oblique());
+    let vol = fvr_volume::open_lps(&p).unwrap();
+    assert!(vol.spacing().iter().all(|s| (s - 1.0).abs() < 1e-6)); // f32 srow
+    assert_eq!(vol, scan.to_lps_resampled().unwrap());
     // Below the tolerance: accepted as axis-aligned.
     h.srow = rot(5e-4);
     let p = t.write("near.nii", &h.file(LE, &data));

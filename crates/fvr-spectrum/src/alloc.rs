@@ -1,0 +1,55 @@
+//! Allocation of large spectra on transparent huge pages.
+//!
+//! The slicer's reads jump between rows of a spectrum tens to thousands of megabytes long; with
+//! 4 KiB pages nearly every kernel tap row is a TLB miss. Asking the kernel for 2 MiB pages
+//! (`madvise(MADV_HUGEPAGE)`, honoured where transparent huge pages are in `madvise` or
+//! `always` mode) before the memory is first touched removes most of them.
+
+use rustfft::num_complex::Complex32;
+
+/// Size of a transparent huge page on x86-64 and most aarch64 kernels.
+const HUGE_PAGE: usize = 2 << 20;
+
+/// A zeroed vector of `len` complex values, backed by huge pages where the system allows.
+pub fn zeroed_spectrum(len: usize) -> Vec<Complex32> {
+    let v = vec![Complex32::new(0.0, 0.0); len];
+    advise_huge_pages(&v);
+    v
+}
+
+#[cfg(target_os = "linux")]
+fn advise_huge_pages(v: &[Complex32]) {
+    let bytes = std::mem::size_of_val(v);
+    if bytes < 4 * HUGE_PAGE {
+        return;
+    }
+    let start = v.as_ptr() as usize;
+    let aligned = start.div_ceil(HUGE_PAGE) * HUGE_PAGE;
+    let end = (start + bytes) / HUGE_PAGE * HUGE_PAGE;
+    if end <= aligned {
+        return;
+    }
+    // SAFETY: [aligned, end) lies inside the live allocation behind `v`; MADV_HUGEPAGE only
+    // changes how the kernel backs those pages, never their contents or validity, and its
+    // failure (e.g. THP disabled) is harmless, so the return value is ignored.
+    unsafe {
+        libc::madvise(
+            aligned as *mut libc::c_void,
+            end - aligned,
+            libc::MADV_HUGEPAGE,
+        );
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn advise_huge_pages(_: &[Complex32]) {}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn zeroed_spectrum_is_zero() {
+        let v = super::zeroed_spectrum(3 << 20);
+        assert_eq!(v.len(), 3 << 20);
+        assert!(v.iter().step_by(4099).all(|c| c.re == 0.0 && c.im == 0.0));
+    }
+}

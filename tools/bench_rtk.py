@@ -1,0 +1,246 @@
+#!/usr/bin/env python3
+"""fvr's Fourier X-ray projection against RTK's CPU Joseph forward projector: speed and agreement.
+
+For each volume size N (default 128 and 256) this
+
+1. writes the Shepp–Logan phantom with `fvr phantom shepp-logan --size N -o /tmp/slN.nrrd`
+   (kept if already there),
+2. loads it in ITK (`itk.imread`, spacing 1) and times `rtk.JosephForwardProjectionImageFilter`
+   in parallel geometry (`rtk.ThreeDCircularProjectionGeometry`, source-to-detector distance 0),
+   one projection at a time on a W×W detector of pixel 1 (W = fvr's default image size,
+   ⌈√3·N⌉ + 1): one warm-up view, then the median over --rtk-views gantry angles,
+3. runs `fvr bench /tmp/slN.nrrd --interp K --views V --json` for K = linear and es:7
+   (ms/view = slice + inverse FFT, after the one-time spectrum preparation `prepare_s`),
+4. checks that both compute the same projection: for a few gantry angles θ it renders
+   `fvr render /tmp/slN.nrrd --dir -sinθ,0,-cosθ --up 0,1,0 --size W --interp K` and compares the
+   EXR (PyPI OpenEXR) with the RTK projection of the same angle.
+
+Geometry mapping (RTK → fvr), found by trying every flip/transpose (see `--check-mapping`):
+- fvr centres the volume on the world origin, ITK puts voxel (0,0,0) at the NRRD origin (0 here),
+  so the ITK image's origin is set to −(N−1)/2 on every axis;
+- RTK gantry angle θ (rotation about +y; source at sid·(sinθ, 0, cosθ)) is
+  fvr `--dir −sinθ,0,−cosθ --up 0,1,0`; RTK's detector u axis (cosθ, 0, −sinθ) is fvr's `right`
+  and v = +y is fvr's `up`;
+- fvr's row 0 is the top (largest up), RTK's row 0 is the smallest v: fvr image = RTK row-flipped;
+- RTK's detector origin is the physical coordinate of the first pixel's centre; fvr puts the
+  projected origin at pixel centre ((W−1)/2, (W−1)/2), so the detector origin is −(W−1)/2 in u, v.
+
+Usage: python3 tools/bench_rtk.py [--fvr target-bench/release/fvr] [--sizes 128,256]
+       [--rtk-views 5] [--fvr-views 16] [--check-mapping] [--md-out FILE] [--json-out FILE]
+"""
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def loadavg():
+    with open("/proc/loadavg") as f:
+        return [float(x) for x in f.read().split()[:3]]
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def load_volume(path, n):
+    import itk
+
+    vol = itk.imread(path, itk.F)
+    vol.SetOrigin([-(n - 1) / 2.0] * 3)  # fvr: volume centred on the world origin
+    vol.SetSpacing([1.0, 1.0, 1.0])
+    return vol
+
+
+def rtk_project(vol, width, theta_deg):
+    """One parallel-beam Joseph projection at gantry angle θ; returns (W×W array, seconds)."""
+    import itk
+    from itk import RTK as rtk
+
+    t0 = time.perf_counter()
+    geometry = rtk.ThreeDCircularProjectionGeometry.New()
+    geometry.AddProjection(1000.0, 0.0, theta_deg)  # sid, sdd = 0 (parallel), gantry angle
+    src = rtk.ConstantImageSource[itk.Image[itk.F, 3]].New()
+    src.SetOrigin([-(width - 1) / 2.0, -(width - 1) / 2.0, 0.0])
+    src.SetSpacing([1.0, 1.0, 1.0])
+    src.SetSize([width, width, 1])
+    src.SetConstant(0.0)
+    fp = rtk.JosephForwardProjectionImageFilter[itk.Image[itk.F, 3], itk.Image[itk.F, 3]].New()
+    fp.SetInput(0, src.GetOutput())
+    fp.SetInput(1, vol)
+    fp.SetGeometry(geometry)
+    fp.Update()
+    dt = time.perf_counter() - t0
+    arr = itk.array_from_image(fp.GetOutput())[0].copy()  # [v, u]
+    return arr, dt
+
+
+def fvr_bench(fvr, path, interp, views):
+    out = subprocess.run([fvr, "bench", path, "--interp", interp, "--views", str(views), "--json"],
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads([l for l in out.splitlines() if l.strip()][-1])
+
+
+def fvr_render(fvr, path, theta_deg, width, interp, tmpdir):
+    import OpenEXR
+
+    t = math.radians(theta_deg)
+    d = f"{-math.sin(t):.17g},0,{-math.cos(t):.17g}"
+    exr = os.path.join(tmpdir, f"v_{theta_deg:g}_{interp.replace(':', '')}.exr")
+    subprocess.run([fvr, "render", path, "-o", exr, "--dir", d, "--up", "0,1,0",
+                    "--size", str(width), "--interp", interp, "-q"], check=True)
+    with OpenEXR.File(exr) as f:
+        return np.array(f.channels()["Y"].pixels, dtype=np.float64)
+
+
+def rel_l2(a, b):
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def to_fvr(rtk_img):
+    """RTK [v, u] with v growing upward → fvr [row, col] with row 0 at the top."""
+    return rtk_img[::-1, :]
+
+
+def candidates(img):
+    return {
+        "identity": img,
+        "flip rows": img[::-1, :],
+        "flip cols": img[:, ::-1],
+        "flip both": img[::-1, ::-1],
+        "transpose": img.T,
+        "transpose+flip rows": img.T[::-1, :],
+        "transpose+flip cols": img.T[:, ::-1],
+        "transpose+flip both": img.T[::-1, ::-1],
+    }
+
+
+def check_mapping(fvr, n, width, angles, tmpdir):
+    """Shows that the mapping is right on a volume with no symmetry: a seeded Gaussian mixture.
+
+    Prints the error of fvr es:7 against every flip/transpose of the RTK image and against the
+    chosen mapping shifted by one pixel either way; the chosen one must be clearly the least.
+    """
+    path = os.path.join(tmpdir, f"gauss{n}.nrrd")
+    subprocess.run([fvr, "phantom", "gaussians", "--size", str(n), "--seed", "5", "-o", path],
+                   check=True, capture_output=True)
+    vol = load_volume(path, n)
+    for th in angles:
+        r, _ = rtk_project(vol, width, th)
+        f = fvr_render(fvr, path, th, width, "es:7", tmpdir)
+        errs = {k: rel_l2(f, c) for k, c in candidates(r).items()}
+        log(f"  mapping check (gaussians {n}³) θ={th:g}: "
+            + ", ".join(f"{k} {v:.3g}" for k, v in errs.items()))
+        fr = to_fvr(r)
+        shifts = {name: rel_l2(f, np.roll(fr, sh, axis=(0, 1)))
+                  for name, sh in (("col+1", (0, 1)), ("col-1", (0, -1)),
+                                   ("row+1", (1, 0)), ("row-1", (-1, 0)))}
+        log("    chosen (flip rows) shifted by one pixel: "
+            + ", ".join(f"{k} {v:.3g}" for k, v in shifts.items()))
+        # Same check in the other tilt direction: θ → −θ must be clearly worse.
+        f2 = fvr_render(fvr, path, -th, width, "es:7", tmpdir) if th % 180 else None
+        if f2 is not None:
+            log(f"    fvr at −θ against RTK at θ: {rel_l2(f2, fr):.3g}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fvr", default=os.path.join(ROOT, "target-bench", "release", "fvr"))
+    ap.add_argument("--sizes", default="128,256")
+    ap.add_argument("--rtk-views", type=int, default=5, help="timed RTK views after one warm-up")
+    ap.add_argument("--fvr-views", type=int, default=16)
+    ap.add_argument("--angles", default="0,37,90,143.5", help="gantry angles compared (degrees)")
+    ap.add_argument("--check-mapping", action="store_true",
+                    help="also print the error of every flip/transpose of the RTK image")
+    ap.add_argument("--md-out")
+    ap.add_argument("--json-out")
+    a = ap.parse_args()
+
+    import itk
+
+    log(f"# ITK {itk.Version.GetITKVersion()}, threads {itk.MultiThreaderBase.GetGlobalDefaultNumberOfThreads()}")
+    record = {"load_start": loadavg(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+              "sizes": []}
+    tmpdir = tempfile.mkdtemp(prefix="fvr-rtk-")
+    for n in [int(s) for s in a.sizes.split(",")]:
+        path = f"/tmp/sl{n}.nrrd"
+        if not os.path.exists(path):
+            subprocess.run([a.fvr, "phantom", "shepp-logan", "--size", str(n), "-o", path], check=True)
+        width = math.ceil(math.sqrt(3) * n) + 1  # fvr's default image size for N³, spacing 1
+        vol = load_volume(path, n)
+
+        # --- agreement -------------------------------------------------------------------
+        if a.check_mapping:
+            check_mapping(a.fvr, n, width, [float(x) for x in a.angles.split(",")], tmpdir)
+        agree = []
+        for th in [float(x) for x in a.angles.split(",")]:
+            r, _ = rtk_project(vol, width, th)
+            row = {"theta": th}
+            for interp in ("es:7", "linear"):
+                f = fvr_render(a.fvr, path, th, width, interp, tmpdir)
+                row[interp] = rel_l2(f, to_fvr(r))
+                row["sum_ratio " + interp] = float(f.sum() / r.sum())
+            agree.append(row)
+            log(f"N={n} θ={th:g}: rel L2 vs RTK: fvr es:7 {row['es:7']:.4f}, "
+                f"fvr linear {row['linear']:.4f}; sum fvr/RTK: es:7 {row['sum_ratio es:7']:.5f}, "
+                f"linear {row['sum_ratio linear']:.5f}")
+
+        # --- speed -----------------------------------------------------------------------
+        rtk_project(vol, width, 5.0)  # warm-up
+        times = []
+        for i in range(a.rtk_views):
+            th = 360.0 * i / a.rtk_views + 11.0
+            _, dt = rtk_project(vol, width, th)
+            times.append(dt * 1e3)
+            log(f"  RTK N={n} θ={th:g}: {dt * 1e3:.1f} ms")
+        rtk_ms = statistics.median(times)
+        fv = {}
+        for interp in ("linear", "es:7"):
+            fv[interp] = fvr_bench(a.fvr, path, interp, a.fvr_views)
+            log(f"  fvr N={n} {interp}: {fv[interp]['ms_per_view']:.2f} ms/view "
+                f"(slice {fv[interp]['slice_ms']:.2f}, ifft {fv[interp]['ifft_ms']:.2f}), "
+                f"image {fv[interp]['image']}, padded {fv[interp]['padded']}, "
+                f"prepare {fv[interp]['prepare_s']:.2f} s")
+        record["sizes"].append({"n": n, "width": width, "rtk_ms": rtk_ms, "rtk_ms_all": times,
+                                "fvr": fv, "agreement": agree, "load": loadavg()})
+    record["load_end"] = loadavg()
+
+    md = ["| volume | detector / image | RTK Joseph ms/view | fvr linear ms/view | fvr es:7 ms/view | "
+          "fvr linear speed-up | fvr es:7 speed-up | fvr prepare (linear / es:7) |",
+          "|---|---|---|---|---|---|---|---|"]
+    for s in record["sizes"]:
+        lin, es = s["fvr"]["linear"], s["fvr"]["es:7"]
+        md.append(f"| {s['n']}³ | {s['width']}×{s['width']} | {s['rtk_ms']:.0f} | "
+                  f"{lin['ms_per_view']:.2f} | {es['ms_per_view']:.2f} | "
+                  f"{s['rtk_ms'] / lin['ms_per_view']:.0f}× | {s['rtk_ms'] / es['ms_per_view']:.0f}× | "
+                  f"{lin['prepare_s']:.2f} s / {es['prepare_s']:.2f} s |")
+    md += ["", "| volume | gantry θ | rel. L2 fvr es:7 vs RTK | rel. L2 fvr linear vs RTK | "
+               "Σ fvr es:7 / Σ RTK | Σ fvr linear / Σ RTK |", "|---|---|---|---|---|---|"]
+    for s in record["sizes"]:
+        for r in s["agreement"]:
+            md.append(f"| {s['n']}³ | {r['theta']:g}° | {r['es:7']:.4f} | {r['linear']:.4f} | "
+                      f"{r['sum_ratio es:7']:.5f} | {r['sum_ratio linear']:.5f} |")
+    md += ["", f"Load average (1, 5, 15 min): start {record['load_start']}, end {record['load_end']}; "
+               f"{record['date']}."]
+    text = "\n".join(md)
+    print(text)
+    if a.md_out:
+        with open(a.md_out, "w") as f:
+            f.write(text + "\n")
+    if a.json_out:
+        with open(a.json_out, "w") as f:
+            json.dump(record, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
