@@ -334,10 +334,20 @@ impl KernelTable {
     /// As [`fvr_spectrum::Kernel::weights`], from the table where there is one.
     #[inline]
     fn weights(&self, g: f64, w: &mut [f32]) -> i64 {
+        if let fvr_spectrum::Kernel::Linear = self.kernel {
+            // The hot case of fast previews: two taps, no table. (`floor_fast` because without
+            // SSE4.1 in the baseline target f64::floor is a libm call.)
+            let f = floor_fast(g);
+            let t = (g - f as f64) as f32;
+            w[0] = 1.0 - t;
+            w[1] = t;
+            return f;
+        }
         if self.values.is_empty() {
             return self.kernel.weights(g, w);
         }
-        let first = self.kernel.first_tap(g);
+        let width = self.kernel.width() as f64;
+        let first = -floor_fast(width / 2.0 - g); // ⌈g − W/2⌉, as Kernel::first_tap
         let peak = self.peak;
         for (t, wt) in w.iter_mut().enumerate() {
             let x = (g - (first + t as i64) as f64).abs() * TABLE_STEPS;
@@ -351,6 +361,13 @@ impl KernelTable {
         }
         first
     }
+}
+
+/// ⌊x⌋ for |x| < 2^52 without a libm call.
+#[inline]
+fn floor_fast(x: f64) -> i64 {
+    let t = x as i64; // truncates toward zero
+    t - ((t as f64) > x) as i64
 }
 
 /// Samples a spectrum at arbitrary frequencies with its kernel.
@@ -447,6 +464,60 @@ impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
             v.conj()
         } else {
             v
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn floor_fast_matches_floor() {
+        for x in [
+            -2.5,
+            -2.0,
+            -1e-9,
+            0.0,
+            1e-9,
+            0.5,
+            1.0,
+            3.999,
+            1e6 + 0.5,
+            -1e6 - 0.5,
+        ] {
+            assert_eq!(super::floor_fast(x), x.floor() as i64, "{x}");
+        }
+    }
+
+    /// The table (and the linear fast path) give the same interpolant as direct evaluation.
+    #[test]
+    fn table_weights_match_direct_evaluation() {
+        for kernel in [
+            fvr_spectrum::Kernel::Linear,
+            fvr_spectrum::Kernel::Cubic,
+            fvr_spectrum::Kernel::exp_semicircle(7, 2.0),
+            fvr_spectrum::Kernel::kaiser_bessel(6, 1.5),
+        ] {
+            let table = super::KernelTable::new(kernel);
+            let w = kernel.width();
+            for g in [0.0, 0.3, 5.5, 17.999, -3.25] {
+                let (mut a, mut b) = (vec![0.0f32; w], vec![0.0f32; w]);
+                let fa = table.weights(g, &mut a);
+                let fb = kernel.weights(g, &mut b);
+                // Interpolate a test signal: on grid points linear may pick the other pair of
+                // taps (with weights 1 and 0), so compare interpolated values, not weights.
+                let interp = |first: i64, ws: &[f32]| -> f64 {
+                    ws.iter()
+                        .enumerate()
+                        .map(|(t, &x)| x as f64 * (0.7 * (first + t as i64) as f64).cos())
+                        .sum()
+                };
+                let peak = kernel.value(0.0);
+                let (va, vb) = (interp(fa, &a), interp(fb, &b));
+                assert!(
+                    (va - vb).abs() < 1e-6 * peak,
+                    "{kernel} g {g}: {va} vs {vb}"
+                );
+            }
         }
     }
 }

@@ -120,6 +120,14 @@ fn oblique_gaussians_match_the_closed_form() {
         (KernelChoice::ExpSemicircle { width: 8 }, 2.0, 2e-6),
         (KernelChoice::ExpSemicircle { width: 6 }, 1.25, 2e-4),
         (KernelChoice::Linear, 2.0, 5e-2),
+        // The bars of the slicer issue: Kaiser–Bessel (default width) ≤ 1e-5 at pad 2 and
+        // ≤ 1e-4 at pad 1.25; linear with its sinc² correction ≤ 1 % at pad 3.
+        ("kaiser-bessel".parse().unwrap(), 2.0, 1e-5),
+        ("kaiser-bessel".parse().unwrap(), 1.25, 1e-4),
+        (KernelChoice::Linear, 3.0, 1e-2),
+        (KernelChoice::Cubic, 2.0, 2e-4),
+        (KernelChoice::ExpSemicircle { width: 7 }, 1.5, 1e-4),
+        (KernelChoice::ExpSemicircle { width: 7 }, 1.0, 1e-4),
     ] {
         let spec = forward_volume(&vol, pad, interp).unwrap();
         for dir in [[1.0, 2.0, 3.0], [-0.4, 0.3, -0.8], [0.7, -0.7, 0.1]] {
