@@ -15,7 +15,10 @@ phantom: 128³ with linear, cubic and es:7 at pad 2, and 256³ with linear (abou
 spectra and a minute of preparation; skip it with --no-256).
 
 Usage: python3 tools/bench_kernels.py [--fvr target-bench/release/fvr] [--reps 3]
-       [--json-out FILE] [--md-out FILE] [--no-contour] [--no-256] [--no-plot]
+       [--json-out FILE] [--md-out FILE] [--no-contour] [--no-256] [--no-xray] [--no-plot]
+
+Timings are wall-clock on a shared machine: run it when the 1-minute load average is low
+(the script records the load average at its start and end).
 """
 
 import argparse
@@ -65,6 +68,7 @@ def median_runs(fvr, args, reps):
     for key in ("ms_per_view", "slice_ms", "ifft_ms", "write_ms", "prepare_s"):
         best[key] = statistics.median(r[key] for r in runs)
     best["fps"] = 1000.0 / best["ms_per_view"]
+    best["ms_per_view_min"] = min(r["ms_per_view"] for r in runs)
     best["ms_per_view_all"] = [r["ms_per_view"] for r in runs]
     return best
 
@@ -134,15 +138,17 @@ def main():
     ap.add_argument("--plot", default=os.path.join(ROOT, "docs", "images", "kernel-tradeoff.png"))
     ap.add_argument("--no-plot", action="store_true")
     ap.add_argument("--no-contour", action="store_true")
+    ap.add_argument("--no-xray", action="store_true", help="contour timings only")
     ap.add_argument("--no-256", action="store_true")
     ap.add_argument("--contour-views", default="16")
+    ap.add_argument("--contour-reps", type=int, help="runs per 128³ contour case (default --reps)")
     a = ap.parse_args()
 
     log = {"load_start": loadavg(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     print(f"# load average at start: {log['load_start']}", file=sys.stderr)
 
     results = {}
-    for k in KERNELS:
+    for k in ([] if a.no_xray else KERNELS):
         for p in PADS + EXTRA_PADS.get(k, []):
             r = median_runs(a.fvr, XRAY_ARGS + ["--interp", k, "--pad", p], a.reps)
             results[(k, p)] = r
@@ -152,8 +158,9 @@ def main():
                   file=sys.stderr)
     log["load_after_xray"] = loadavg()
 
-    md = ["Cells: relative L2 error · ms per view (median of "
-          f"{a.reps} runs of 8 views each).", "", kernel_table(results)]
+    md = [] if a.no_xray else [
+        "Cells: relative L2 error · ms per view (median of "
+        f"{a.reps} runs of 8 views each).", "", kernel_table(results)]
 
     contour = []
     if not a.no_contour:
@@ -163,21 +170,23 @@ def main():
         for n, k in cases:
             args = ["--phantom", "shepp-logan", "--phantom-size", n, "--mode", "contour",
                     "--lmax", "4", "--interp", k, "--pad", "2", "--views", a.contour_views]
-            reps = a.reps if n == "128" else 1
+            reps = (a.contour_reps or a.reps) if n == "128" else 1
             r = median_runs(a.fvr, args, reps)
             r["load"] = loadavg()
             contour.append((n, k, r))
             print(f"contour {n}³ L=4 {k}: bands {r['bands']} padded {r['padded']} image {r['image']} "
                   f"ms/view {r['ms_per_view']:.2f} fps {r['fps']:.1f} prepare {r['prepare_s']:.1f} s "
                   f"(runs {r['ms_per_view_all']}) load {r['load']}", file=sys.stderr)
-        md += ["", "| volume | kernel | bands | padded | image | ms/view (slice + iFFT) | fps | prepare |",
+        md += ["", f"Contour mode, L = 4, pad 2, {a.contour_views} views a run; median of "
+               f"{a.reps} runs for 128³ (best run in brackets), one run for 256³.", "",
+               "| volume | kernel | bands | padded | image | ms/view (slice + iFFT) | fps (best run) | prepare |",
                "|---|---|---|---|---|---|---|---|"]
         for n, k, r in contour:
             p = r["padded"]
             img = r["image"]
             md.append(f"| {n}³ | {k} | {r['bands']} | {p[0]}×{p[1]}×{p[2]} | {img[0]}×{img[1]} | "
                       f"{r['ms_per_view']:.2f} ({r['slice_ms']:.2f} + {r['ifft_ms']:.2f}) | "
-                      f"{r['fps']:.0f} | {r['prepare_s']:.1f} s |")
+                      f"{r['fps']:.0f} ({1000.0 / r['ms_per_view_min']:.0f}) | {r['prepare_s']:.1f} s |")
     log["load_end"] = loadavg()
     md += ["", f"Load average (1, 5, 15 min): start {log['load_start']}, "
                f"end {log['load_end']}; {log['date']}."]
@@ -192,7 +201,7 @@ def main():
                        "xray": [{**r, "kernel": k, "pad": p} for (k, p), r in results.items()],
                        "contour": [{**r, "size": n, "kernel": k} for n, k, r in contour]},
                       f, indent=1)
-    if not a.no_plot:
+    if not a.no_plot and not a.no_xray:
         plot(results, a.plot)
         print(f"# plot written to {a.plot}", file=sys.stderr)
 

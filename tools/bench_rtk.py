@@ -11,6 +11,7 @@ For each volume size N (default 128 and 256) this
    ⌈√3·N⌉ + 1): one warm-up view, then the median over --rtk-views gantry angles,
 3. runs `fvr bench /tmp/slN.nrrd --interp K --views V --json` for K = linear and es:7
    (ms/view = slice + inverse FFT, after the one-time spectrum preparation `prepare_s`),
+   alternating with step 2 for --rounds rounds (speed-up per round, then the median),
 4. checks that both compute the same projection: for a few gantry angles θ it renders
    `fvr render /tmp/slN.nrrd --dir -sinθ,0,-cosθ --up 0,1,0 --size W --interp K` and compares the
    EXR (PyPI OpenEXR) with the RTK projection of the same angle.
@@ -26,7 +27,8 @@ Geometry mapping (RTK → fvr), found by trying every flip/transpose (see `--che
   projected origin at pixel centre ((W−1)/2, (W−1)/2), so the detector origin is −(W−1)/2 in u, v.
 
 Usage: python3 tools/bench_rtk.py [--fvr target-bench/release/fvr] [--sizes 128,256]
-       [--rtk-views 5] [--fvr-views 16] [--check-mapping] [--md-out FILE] [--json-out FILE]
+       [--rtk-views 5] [--fvr-views 16] [--rounds 5] [--check-mapping] [--md-out FILE]
+       [--json-out FILE]
 """
 
 import argparse
@@ -159,6 +161,7 @@ def main():
     ap.add_argument("--sizes", default="128,256")
     ap.add_argument("--rtk-views", type=int, default=5, help="timed RTK views after one warm-up")
     ap.add_argument("--fvr-views", type=int, default=16)
+    ap.add_argument("--rounds", type=int, default=5, help="alternating RTK / fvr timing rounds")
     ap.add_argument("--angles", default="0,37,90,143.5", help="gantry angles compared (degrees)")
     ap.add_argument("--check-mapping", action="store_true",
                     help="also print the error of every flip/transpose of the RTK image")
@@ -196,34 +199,55 @@ def main():
                 f"linear {row['sum_ratio linear']:.5f}")
 
         # --- speed -----------------------------------------------------------------------
+        # RTK and fvr alternate in rounds, so that both see the same machine state (this is a
+        # shared machine whose speed drifts); the speed-up is taken per round, then the median.
         rtk_project(vol, width, 5.0)  # warm-up
-        times = []
-        for i in range(a.rtk_views):
-            th = 360.0 * i / a.rtk_views + 11.0
-            _, dt = rtk_project(vol, width, th)
-            times.append(dt * 1e3)
-            log(f"  RTK N={n} θ={th:g}: {dt * 1e3:.1f} ms")
-        rtk_ms = statistics.median(times)
-        fv = {}
-        for interp in ("linear", "es:7"):
-            fv[interp] = fvr_bench(a.fvr, path, interp, a.fvr_views)
-            log(f"  fvr N={n} {interp}: {fv[interp]['ms_per_view']:.2f} ms/view "
-                f"(slice {fv[interp]['slice_ms']:.2f}, ifft {fv[interp]['ifft_ms']:.2f}), "
-                f"image {fv[interp]['image']}, padded {fv[interp]['padded']}, "
-                f"prepare {fv[interp]['prepare_s']:.2f} s")
-        record["sizes"].append({"n": n, "width": width, "rtk_ms": rtk_ms, "rtk_ms_all": times,
-                                "fvr": fv, "agreement": agree, "load": loadavg()})
+        rounds = []
+        for rnd in range(a.rounds):
+            times = []
+            for i in range(a.rtk_views):
+                th = 360.0 * i / a.rtk_views + 11.0 + 3.0 * rnd
+                _, dt = rtk_project(vol, width, th)
+                times.append(dt * 1e3)
+            rtk_ms = statistics.median(times)
+            fv = {interp: fvr_bench(a.fvr, path, interp, a.fvr_views) for interp in ("linear", "es:7")}
+            rounds.append({"rtk_ms": rtk_ms, "rtk_ms_all": times, "fvr": fv, "load": loadavg()})
+            log(f"  N={n} round {rnd}: RTK {rtk_ms:.1f} ms/view (views {[round(t, 1) for t in times]}); "
+                + "; ".join(f"fvr {k} {v['ms_per_view']:.2f} ms/view (slice {v['slice_ms']:.2f}, "
+                            f"ifft {v['ifft_ms']:.2f}, prepare {v['prepare_s']:.2f} s)"
+                            for k, v in fv.items())
+                + f"; load {rounds[-1]['load']}")
+        med = statistics.median
+        summary = {
+            "rtk_ms": med(r["rtk_ms"] for r in rounds),
+            "linear_ms": med(r["fvr"]["linear"]["ms_per_view"] for r in rounds),
+            "es7_ms": med(r["fvr"]["es:7"]["ms_per_view"] for r in rounds),
+            "linear_prepare_s": med(r["fvr"]["linear"]["prepare_s"] for r in rounds),
+            "es7_prepare_s": med(r["fvr"]["es:7"]["prepare_s"] for r in rounds),
+        }
+        for key, interp in (("linear", "linear"), ("es7", "es:7")):
+            ratios = [r["rtk_ms"] / r["fvr"][interp]["ms_per_view"] for r in rounds]
+            summary[key + "_speedup"] = med(ratios)
+            summary[key + "_speedup_range"] = [min(ratios), max(ratios)]
+        record["sizes"].append({"n": n, "width": width, "summary": summary, "rounds": rounds,
+                                "agreement": agree, "image": rounds[0]["fvr"]["linear"]["image"],
+                                "padded": rounds[0]["fvr"]["linear"]["padded"]})
     record["load_end"] = loadavg()
 
     md = ["| volume | detector / image | RTK Joseph ms/view | fvr linear ms/view | fvr es:7 ms/view | "
-          "fvr linear speed-up | fvr es:7 speed-up | fvr prepare (linear / es:7) |",
+          "fvr linear speed-up (range) | fvr es:7 speed-up (range) | fvr prepare (linear / es:7) |",
           "|---|---|---|---|---|---|---|---|"]
     for s in record["sizes"]:
-        lin, es = s["fvr"]["linear"], s["fvr"]["es:7"]
-        md.append(f"| {s['n']}³ | {s['width']}×{s['width']} | {s['rtk_ms']:.0f} | "
-                  f"{lin['ms_per_view']:.2f} | {es['ms_per_view']:.2f} | "
-                  f"{s['rtk_ms'] / lin['ms_per_view']:.0f}× | {s['rtk_ms'] / es['ms_per_view']:.0f}× | "
-                  f"{lin['prepare_s']:.2f} s / {es['prepare_s']:.2f} s |")
+        m = s["summary"]
+        lr, er = m["linear_speedup_range"], m["es7_speedup_range"]
+        md.append(f"| {s['n']}³ | {s['width']}×{s['width']} | {m['rtk_ms']:.1f} | "
+                  f"{m['linear_ms']:.2f} | {m['es7_ms']:.2f} | "
+                  f"{m['linear_speedup']:.1f}× ({lr[0]:.1f}–{lr[1]:.1f}) | "
+                  f"{m['es7_speedup']:.2f}× ({er[0]:.2f}–{er[1]:.2f}) | "
+                  f"{m['linear_prepare_s']:.2f} s / {m['es7_prepare_s']:.2f} s |")
+    md += ["", f"Medians over {a.rounds} rounds; each round: RTK median of {a.rtk_views} views "
+               f"(after one warm-up view at the start), then `fvr bench` with {a.fvr_views} views "
+               "(after its warm-up view) for each kernel; speed-up = RTK / fvr per round."]
     md += ["", "| volume | gantry θ | rel. L2 fvr es:7 vs RTK | rel. L2 fvr linear vs RTK | "
                "Σ fvr es:7 / Σ RTK | Σ fvr linear / Σ RTK |", "|---|---|---|---|---|---|"]
     for s in record["sizes"]:

@@ -5,9 +5,15 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The `fvr` binary cargo built for these tests.
+/// The `fvr` binary cargo built for these tests, with its store cache inside the target
+/// directory (never the user's ~/.cache).
 pub fn fvr() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_fvr"))
+    let mut c = Command::new(env!("CARGO_BIN_EXE_fvr"));
+    c.env(
+        "FVR_CACHE",
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join("fvr-cache"),
+    );
+    c
 }
 
 /// Runs `fvr` with `args`; returns the output.

@@ -46,7 +46,13 @@ impl ViewArgs {
 
     /// The pixel grid for a volume.
     pub fn grid(&self, vol: &Volume) -> Result<ImageGrid> {
-        let mut grid = ImageGrid::default_for(vol.extent(), vol.spacing(), self.pixel)?;
+        self.grid_for(vol.dims(), vol.spacing())
+    }
+
+    /// The pixel grid for a volume of `dims` voxels of `spacing` (e.g. a store's).
+    pub fn grid_for(&self, dims: [usize; 3], spacing: [f64; 3]) -> Result<ImageGrid> {
+        let extent: [f64; 3] = std::array::from_fn(|d| dims[d] as f64 * spacing[d]);
+        let mut grid = ImageGrid::default_for(extent, spacing, self.pixel)?;
         if let Some(s) = self.size {
             grid = ImageGrid::new(s.width, s.height, grid.pixel)?;
         }

@@ -2,12 +2,14 @@
 //! crates: argument parsing, file handling, progress and timing messages.
 
 mod bench;
+mod cache;
 mod coeffs;
 mod common;
 mod demo;
 mod info;
 mod ingest;
 mod phantom;
+mod prepare;
 mod render;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +44,10 @@ enum Command {
     Ingest(ingest::IngestArgs),
     /// Print the header of a volume, .fvol store or EXR image.
     Info(info::InfoArgs),
+    /// Compute a volume's spectra once into a store file (out of core within --memory).
+    Prepare(prepare::PrepareArgs),
+    /// List, clear or trim the cache of prepared stores.
+    Cache(cache::CacheArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +61,8 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Info(a) => info::run(a),
+        Command::Prepare(a) => prepare::run(a),
+        Command::Cache(a) => cache::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -252,9 +252,34 @@ pub struct RenderArgs {
     /// (exponential of semicircle, the default, width 7), each with its deapodization.
     #[arg(long, default_value_t = DEFAULT_KERNEL)]
     pub interp: KernelChoice,
+    /// Build the spectrum in memory for this render only: no store, no cache.
+    #[arg(long)]
+    pub no_cache: bool,
+    /// Memory for spectra in bytes (suffixes KiB, MiB, GiB): a store that fits is decoded
+    /// into memory, a larger one is read through a brick cache of this size; preparing a new
+    /// store stays within it (out of core when needed). Default: a quarter of RAM.
+    #[arg(long)]
+    pub memory: Option<String>,
     /// No timing messages.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// Whether `path` is a spectrum store (by its magic, whatever its name).
+fn is_spectrum_store(path: &std::path::Path) -> bool {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut magic))
+        .map(|_| magic == fvr_store::MAGIC)
+        .unwrap_or(false)
+}
+
+/// The spectra a render reads: built in memory (`--no-cache`), or a store (found in or added
+/// to the cache, or given directly).
+enum Spectra {
+    InCore(fvr_spectrum::HalfSpectrum),
+    Store(Box<fvr_store::Spectrum>),
 }
 
 /// The in-core spectrum a mode needs: exactly its bands, nothing more.
@@ -286,18 +311,91 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let batch = a.batch.views()?;
     let mode = a.mode.mode(&single, a.quiet)?;
     check_output_path(&a.out.output)?;
+    let memory = match &a.memory {
+        Some(m) => fvr_store::parse_size(m).map_err(|e| anyhow::anyhow!("--memory: {e}"))?,
+        None => fvr_store::default_memory(),
+    };
     let mut clock = Stopwatch::new(a.quiet);
-    let vol = load_volume(&a.input)?;
-    let grid = a.view.grid(&vol)?;
-    clock.lap(&format!("read {}", a.input.display()));
-    let spec = build_spectrum(&vol, &mode, &a.mode.gradient, a.pad, a.interp)?;
-    let p = spec.meta().padded;
+    let say = |m: String| {
+        if !a.quiet {
+            eprintln!("fvr: {m}");
+        }
+    };
+    let spectra = if is_spectrum_store(&a.input) {
+        let s = fvr_store::Spectrum::open(&a.input, memory)?;
+        say(format!(
+            "rendering the store {} ({})",
+            a.input.display(),
+            if s.in_memory() {
+                "decoded into memory"
+            } else {
+                "through a brick cache"
+            }
+        ));
+        Spectra::Store(Box::new(s))
+    } else {
+        let vol = load_volume(&a.input)?;
+        clock.lap(&format!("read {}", a.input.display()));
+        if a.no_cache {
+            Spectra::InCore(build_spectrum(
+                &vol,
+                &mode,
+                &a.mode.gradient,
+                a.pad,
+                a.interp,
+            )?)
+        } else {
+            let opts = fvr_store::PrepareOptions {
+                pad: a.pad,
+                kernel: a.interp,
+                bands: mode.bands(),
+                gradient: a.mode.gradient,
+                memory,
+                ..Default::default()
+            };
+            let cached = fvr_store::prepare_cached(&vol, &opts)?;
+            match &cached.built {
+                None => say(format!(
+                    "reusing the cached store {} (no FFT)",
+                    cached.path.display()
+                )),
+                Some(r) => say(format!(
+                    "prepared {} ({} transform, {:.2} s)",
+                    cached.path.display(),
+                    r.transform,
+                    r.total_seconds
+                )),
+            }
+            Spectra::Store(Box::new(fvr_store::Spectrum::open(&cached.path, memory)?))
+        }
+    };
+    let meta = match &spectra {
+        Spectra::InCore(h) => h.meta().clone(),
+        Spectra::Store(s) => s.meta().clone(),
+    };
+    if mode.weights(&single, &meta.bands).is_none() {
+        let have: Vec<String> = meta.bands.iter().map(|b| b.to_string()).collect();
+        bail!(
+            "{}: the spectra hold {} but {} mode needs {}",
+            a.input.display(),
+            have.join(", "),
+            mode.name(),
+            mode.bands()
+                .iter()
+                .map(|b| b.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    let grid = a.view.grid_for(meta.dims, meta.spacing)?;
+    let p = meta.padded;
     clock.lap(&format!(
-        "forward FFT of {} band(s), {}x{}x{}",
-        spec.meta().band_count(),
+        "spectra of {} band(s), {}x{}x{}, kernel {}",
+        meta.band_count(),
         p[0],
         p[1],
-        p[2]
+        p[2],
+        meta.kernel
     ));
     let views = batch.clone().unwrap_or_else(|| vec![single]);
     let count = views.len();
@@ -328,16 +426,25 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             },
             _ => mode.clone(),
         };
-        let weights = mode
-            .weights(basis, &spec.meta().bands)
-            .expect("the spectrum was built for this mode");
-        let img = projector.render(&spec, &weights, basis, &grid);
+        let weights = mode.weights(basis, &meta.bands).expect("checked above");
+        let img = match &spectra {
+            Spectra::InCore(h) => projector.render(h, &weights, basis, &grid),
+            Spectra::Store(s) => {
+                let img = projector.render(s.as_ref(), &weights, basis, &grid);
+                // A corrupt brick is an error naming the file and brick, never a wrong image.
+                s.check()?;
+                img
+            }
+        };
         slice_s += img.slice_seconds;
         ifft_s += img.ifft_seconds;
         let mut attrs = view_attributes(basis, &grid);
         attrs.extend(a.mode.attributes(&mode));
-        attrs.push(("fvrPad".into(), AttrValue::F64(a.pad)));
-        attrs.push(("fvrInterp".into(), AttrValue::Text(a.interp.to_string())));
+        attrs.push(("fvrPad".into(), AttrValue::F64(meta.pad)));
+        attrs.push((
+            "fvrInterp".into(),
+            AttrValue::Text(meta.kernel.family().to_string()),
+        ));
         attrs.push(("fvrMethod".into(), AttrValue::Text("fourier".into())));
         let (exr, png) = if batch.is_some() {
             attrs.push(("fvrFrame".into(), AttrValue::I32(i as i32)));

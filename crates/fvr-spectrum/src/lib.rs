@@ -8,8 +8,10 @@
 //! volumes V_lm) are stored interleaved, all bands of one frequency contiguous, so one kernel
 //! tap is one short contiguous read and the per-view band weights become a dot product.
 //!
-//! Later issues add the out-of-core transform and the memory-mapped, compressed store; both
-//! implement [`SpectrumSource`], the interface the slicer reads through.
+//! The out-of-core transform and the memory-mapped, compressed store live in `fvr-store`,
+//! which shares this crate's pass-1 building block ([`PlaneTransform`]) and halo rule
+//! ([`halo_source`]); its stores implement [`SpectrumSource`], the interface the slicer reads
+//! through.
 
 pub mod alloc;
 pub mod fft;

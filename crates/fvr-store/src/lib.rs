@@ -1,1 +1,91 @@
-//! Memory-mapped, compressed spectrum stores (see formats/spectrum.md). Work in progress.
+//! Spectra that do not fit in memory: the out-of-core forward transform, and the
+//! memory-mapped, brick-compressed spectrum store the slicer reads (`formats/spectrum.md`).
+//!
+//! * [`prepare`] / [`prepare_input`] / [`prepare_cached`]: a volume → the bands it needs
+//!   (density, SH volumes generated slab by slab with `fvr_sh::sh_volume_slab`, moments) →
+//!   the deapodized, padded forward FFT, in core ([`fvr_spectrum::forward_bands`]) or out of
+//!   core ([`forward_out_of_core`]: z-slabs, then pencils written straight as bricks, within
+//!   a memory budget) → bricks (f32 or f16, optional byte shuffle, optional zstd) → a store
+//!   file, written under a temporary name, fsynced and renamed when complete.
+//! * [`SpectrumStore`]: opens a store (memory-mapped, or any [`ByteSource`]), checks magic,
+//!   versions and checksums, and serves rows through a bounded, thread-safe [`BrickCache`]
+//!   (each brick checksummed and decoded once while resident). It implements
+//!   [`fvr_spectrum::SpectrumSource`], so `fvr_render::Projector::render` renders it
+//!   directly; [`SpectrumStore::load`] decodes a whole store into a
+//!   [`fvr_spectrum::HalfSpectrum`], and [`Spectrum::open`] picks one of the two by a memory
+//!   budget.
+//! * The cache directory: [`cache_dir`], [`find_in_cache`] (exact or superset match),
+//!   [`prepare_cached`], [`list_cache`], [`clear_cache`], [`gc_cache`].
+//!
+//! # The input and the memory budget
+//!
+//! [`Input::Memory`] is a volume already in memory (any format `fvr` reads): the budget
+//! counts the transform's buffers beyond it. [`Input::Fvol`] streams a `.fvol` volume store
+//! (`formats/volume.md`) slab by slab from its file (plus the gradient's halo planes), after
+//! one sequential checksum pass; then the budget covers the input too, and a 512³ prepare
+//! under `--memory 512MiB` peaks at ~500 MiB resident (BENCHMARKS.md). Streaming with reads
+//! was chosen over memory-mapping the input because mapped pages count as resident and stay
+//! so as long as the mapping lives; reads into a slab buffer keep the bound.
+//!
+//! # Rendering from a store (what `fvr render` calls)
+//!
+//! ```no_run
+//! # fn demo(vol: &fvr_volume::Volume, mode: &fvr_render::RenderMode,
+//! #         basis: &fvr_geometry::ViewBasis, grid: &fvr_geometry::ImageGrid)
+//! #         -> Result<(), Box<dyn std::error::Error>> {
+//! use fvr_spectrum::SpectrumSource;
+//! let opts = fvr_store::PrepareOptions {
+//!     bands: mode.bands(),
+//!     ..Default::default() // pad 2, es:7, central gradient, f32, memory = RAM / 4
+//! };
+//! // (a) Reuse a cached store that serves the request (exact or superset), or build one.
+//! let cached = fvr_store::prepare_cached(vol, &opts)?;
+//! // (b) Any store file, cached or given directly: in memory if it fits, else mapped.
+//! let spec = fvr_store::Spectrum::open(&cached.path, opts.memory)?;
+//! let weights = mode.weights(basis, &spec.meta().bands).expect("store serves the mode");
+//! let image = fvr_render::Projector::new().render(&spec, &weights, basis, grid);
+//! spec.check()?; // a corrupt brick is an error, never a silently wrong image
+//! # let _ = image; Ok(()) }
+//! ```
+
+mod brick;
+mod bytes;
+mod cache;
+mod cachedir;
+mod error;
+mod format;
+mod ooc;
+mod prepare;
+mod reader;
+mod source;
+mod spectrum;
+mod writer;
+
+pub use brick::{
+    decode_brick, encode_brick, shuffle, unshuffle, BrickGrid, EncodedBrick, Encoding,
+};
+pub use cache::{BrickCache, BrickData, CacheStats};
+pub use cachedir::{
+    cache_dir, clear_cache, find_in_cache, find_in_dir, gc_cache, list_cache, prepare_cached,
+    prepare_cached_in, store_file_name, CacheEntry, CacheRequest, CachedStore, Removed,
+    STALE_TEMP_AGE, STORE_EXT,
+};
+pub use error::{Result, StoreError};
+pub use format::{
+    BandSpec, Codec, Footer, IndexEntry, KernelSpec, Manifest, Precision, BRICK_ALIGN, FOOTER_LEN,
+    FORMAT_VERSION, HEADER_LEN, INDEX_ENTRY_LEN, MAGIC,
+};
+pub use ooc::{forward_out_of_core, OocPlan, OocStats};
+pub use prepare::{
+    canonical_bands, choose_transform, content_hash, default_memory, fill_bands, format_size, hex,
+    in_core_bytes, manifest_for, parse_size, prepare, prepare_input, prepare_into,
+    prepare_with_hash, Built, FvolStream, Input, PrepareOptions, PrepareReport, Transform,
+    DEFAULT_BRICK, DEFAULT_ZSTD_LEVEL,
+};
+pub use reader::{read_manifest, RowRef, SpectrumStore, DEFAULT_CACHE_BYTES};
+pub use source::{ByteSource, MemSource, MmapSource};
+pub use spectrum::{extent, Spectrum, SpectrumRow};
+pub use writer::{
+    brick_values, encoding_of, temp_name, write_atomically, write_spectrum, StoreWriter,
+    TEMP_MARKER,
+};

@@ -1,0 +1,281 @@
+//! `fvr prepare`: compute a volume's spectra once and keep them in a store file.
+
+use crate::common::{check_output_path, load_volume};
+use crate::render::{DEFAULT_CONTOUR_TOLERANCE, DEFAULT_SHADED_LMAX};
+use anyhow::{bail, Context, Result};
+use fvr_render::RenderMode;
+use fvr_sh::{lmax_for_tolerance, GradientOperator, Transfer};
+use fvr_spectrum::{Band, KernelChoice, DEFAULT_KERNEL};
+use fvr_store::{
+    format_size, parse_size, FvolStream, Input, Precision, PrepareOptions, PrepareReport,
+    Transform, DEFAULT_BRICK, DEFAULT_ZSTD_LEVEL,
+};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Which spectra a store carries.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PrepareMode {
+    /// The density (X-ray projections).
+    Xray,
+    /// The SH bands of the contour series sin^{2k}θ.
+    Contour,
+    /// The SH bands of the clamped cosine (diffuse shading; includes l = 1).
+    Shaded,
+}
+
+#[derive(clap::Args)]
+pub struct PrepareArgs {
+    /// Input volume (.fvol, NRRD, NIfTI, MetaImage, …). A .fvol store is streamed slab by
+    /// slab; any other format is read into memory first.
+    pub input: PathBuf,
+    /// Modes the store must serve; the union of their bands is stored.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "xray")]
+    pub modes: Vec<PrepareMode>,
+    /// Contour sharpness k (contour mode).
+    #[arg(long, default_value_t = 8)]
+    pub k: u32,
+    /// Highest SH degree L of the contour and shaded bands.
+    #[arg(long, conflicts_with = "tolerance")]
+    pub lmax: Option<usize>,
+    /// Choose each SH mode's L as the smallest capturing ≥ 1 − T of its transfer function's
+    /// energy (default: 0.1 for contours; L = 2 for shading).
+    #[arg(long)]
+    pub tolerance: Option<f64>,
+    /// Gradient operator of the SH bands: central, sobel or gaussian:σ (σ in voxels).
+    #[arg(long, default_value = "central")]
+    pub gradient: GradientOperator,
+    /// Zero-padding factor of the 3D FFT (≥ 1).
+    #[arg(long, default_value_t = 2.0)]
+    pub pad: f64,
+    /// Interpolation kernel the spectrum is deapodized for: es[:W] or linear (as `render`).
+    #[arg(long, default_value_t = DEFAULT_KERNEL)]
+    pub interp: KernelChoice,
+    /// Sample precision in the store: f32, or f16 (half the size).
+    #[arg(long, default_value = "f32")]
+    pub precision: Precision,
+    /// Byte-shuffle brick values before compression.
+    #[arg(long)]
+    pub shuffle: bool,
+    /// zstd level of the bricks (0: uncompressed).
+    #[arg(long, default_value_t = DEFAULT_ZSTD_LEVEL, allow_negative_numbers = true)]
+    pub zstd_level: i32,
+    /// Memory budget of the transform, e.g. 512MiB, 4GiB (default: a quarter of RAM). A volume
+    /// read into memory is not counted; a streamed .fvol is.
+    #[arg(long, value_parser = parse_size)]
+    pub memory: Option<u64>,
+    /// Brick extent in rows, BYxBZ.
+    #[arg(long, value_parser = parse_brick)]
+    pub brick: Option<[usize; 2]>,
+    /// auto (in core when it fits the budget), in-core or out-of-core.
+    #[arg(long, default_value = "auto")]
+    pub transform: Transform,
+    /// Directory of the out-of-core temporary files (default: the store's directory).
+    #[arg(long)]
+    pub temp_dir: Option<PathBuf>,
+    /// Output store (default: the cache, see `fvr cache`).
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// Build even if the cache already holds a store that serves the request.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress messages (the store's path is still printed).
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+fn parse_brick(s: &str) -> Result<[usize; 2], String> {
+    let parts: Vec<&str> = s.split(['x', 'X']).collect();
+    match parts.as_slice() {
+        [a, b] => {
+            let a: usize = a.trim().parse().map_err(|_| format!("bad brick {s:?}"))?;
+            let b: usize = b.trim().parse().map_err(|_| format!("bad brick {s:?}"))?;
+            if a == 0 || b == 0 || a > 4096 || b > 4096 {
+                return Err(format!("brick {s:?}: extents must be in 1..=4096"));
+            }
+            Ok([a, b])
+        }
+        _ => Err(format!("brick {s:?}: expected BYxBZ, e.g. 8x8")),
+    }
+}
+
+impl PrepareArgs {
+    /// The union of the modes' bands.
+    pub fn bands(&self) -> Result<Vec<Band>> {
+        if let Some(t) = self.tolerance {
+            if !(t.is_finite() && t > 0.0) {
+                bail!("--tolerance must be a positive number, got {t}");
+            }
+        }
+        if self.lmax.is_some_and(|l| l > 64) {
+            bail!("--lmax above 64 is not supported");
+        }
+        if self.k > 1000 {
+            bail!("--k must be at most 1000, got {}", self.k);
+        }
+        let mut bands = Vec::new();
+        for m in &self.modes {
+            let mode = match m {
+                PrepareMode::Xray => RenderMode::Xray,
+                PrepareMode::Contour => {
+                    let lmax = match (self.lmax, self.tolerance) {
+                        (Some(l), _) => l,
+                        (None, t) => lmax_for_tolerance(
+                            Transfer::Contour { k: self.k },
+                            t.unwrap_or(DEFAULT_CONTOUR_TOLERANCE),
+                        )?,
+                    };
+                    RenderMode::Contour { k: self.k, lmax }
+                }
+                PrepareMode::Shaded => {
+                    let lmax = match (self.lmax, self.tolerance) {
+                        (Some(l), _) => l,
+                        (None, Some(t)) => lmax_for_tolerance(Transfer::ClampedCosine, t)?,
+                        (None, None) => DEFAULT_SHADED_LMAX,
+                    };
+                    RenderMode::Shaded {
+                        light: [0.0, 0.0, 1.0],
+                        lmax,
+                    }
+                }
+            };
+            bands.extend(mode.bands());
+        }
+        Ok(fvr_store::canonical_bands(&bands))
+    }
+
+    /// The library options.
+    pub fn options(&self) -> Result<PrepareOptions> {
+        if !self.pad.is_finite() || self.pad < 1.0 {
+            bail!("--pad must be a number ≥ 1, got {}", self.pad);
+        }
+        self.gradient.validate().context("--gradient")?;
+        Ok(PrepareOptions {
+            pad: self.pad,
+            kernel: self.interp,
+            bands: self.bands()?,
+            gradient: self.gradient,
+            precision: self.precision,
+            shuffle: self.shuffle,
+            zstd_level: self.zstd_level,
+            memory: self.memory.unwrap_or_else(fvr_store::default_memory),
+            brick: self.brick.unwrap_or(DEFAULT_BRICK),
+            transform: self.transform,
+            temp_dir: self.temp_dir.clone(),
+        })
+    }
+}
+
+fn log_report(r: &PrepareReport, voxels: u64) {
+    let m = &r.manifest;
+    eprintln!(
+        "fvr: prepared {} band(s) of {}x{}x{} (padded {}x{}x{}) {}: {:.2} s, {:.1} Mvoxel/s \
+         (hash {:.2} s, transform {:.2} s, bricks {:.2} s, fsync {:.2} s)",
+        m.bands.len(),
+        m.dims[0],
+        m.dims[1],
+        m.dims[2],
+        m.padded[0],
+        m.padded[1],
+        m.padded[2],
+        r.transform,
+        r.total_seconds,
+        voxels as f64 / r.total_seconds / 1e6,
+        r.hash_seconds,
+        r.transform_seconds,
+        r.encode_seconds,
+        r.sync_seconds,
+    );
+    if let (Some(p), Some(o)) = (&r.plan, &r.ooc) {
+        eprintln!(
+            "fvr: out of core: {} slab(s) of {} plane(s) ({:.2} s), {} block(s) of {} rows \
+             ({:.2} s), buffers ≤ {} / {}, temporary data {}",
+            p.slabs(),
+            p.slab,
+            o.pass1_seconds,
+            p.blocks(),
+            p.block_rows,
+            o.pass2_seconds,
+            format_size(p.pass1_bytes),
+            format_size(p.pass2_bytes),
+            format_size(p.temp_bytes),
+        );
+    }
+    let raw = (m.row_len * m.padded[1] * m.padded[2]) as f64 * m.bands.len() as f64 * 8.0;
+    eprintln!(
+        "fvr: store {}: {} ({:.3} of the f32 half spectrum), {} precision, {}{}, bricks {}x{}",
+        r.path.display(),
+        format_size(r.file_bytes),
+        r.file_bytes as f64 / raw,
+        m.precision,
+        m.codec,
+        if m.shuffle { " + shuffle" } else { "" },
+        m.brick[0],
+        m.brick[1]
+    );
+}
+
+pub fn run(a: PrepareArgs) -> Result<()> {
+    let opts = a.options()?;
+    if let Some(o) = &a.output {
+        check_output_path(o)?;
+    }
+    let start = Instant::now();
+    let volume;
+    let input = if fvr_volume::fvol::is_fvol(&a.input) {
+        Input::Fvol(FvolStream::open(&a.input)?)
+    } else {
+        volume = load_volume(&a.input)?;
+        Input::Memory(&volume)
+    };
+    let d = input.dims();
+    let voxels = (d[0] * d[1] * d[2]) as u64;
+    if !a.quiet {
+        eprintln!(
+            "fvr: read {} ({}x{}x{}): {:.2} s; {} band(s), budget {}",
+            a.input.display(),
+            d[0],
+            d[1],
+            d[2],
+            start.elapsed().as_secs_f64(),
+            opts.bands.len(),
+            format_size(opts.memory)
+        );
+    }
+    let path = match &a.output {
+        Some(out) => {
+            let r = fvr_store::prepare_input(&input, &opts, out)?;
+            if !a.quiet {
+                log_report(&r, voxels);
+            }
+            r.path
+        }
+        None => {
+            let dir = fvr_store::cache_dir();
+            if a.force {
+                std::fs::create_dir_all(&dir)
+                    .with_context(|| format!("creating the cache {}", dir.display()))?;
+                let hash = input.content_hash();
+                let m = fvr_store::manifest_for(&input, &opts, hash, opts.brick, opts.transform)?;
+                let path = dir.join(fvr_store::store_file_name(&m));
+                let r = fvr_store::prepare_with_hash(&input, &opts, hash, &path)?;
+                if !a.quiet {
+                    log_report(&r, voxels);
+                }
+                r.path
+            } else {
+                let c = fvr_store::prepare_cached_in(&dir, &input, &opts)?;
+                match &c.built {
+                    Some(r) if !a.quiet => log_report(r, voxels),
+                    None if !a.quiet => {
+                        eprintln!("fvr: the cache already holds a store that serves this request")
+                    }
+                    _ => {}
+                }
+                c.path
+            }
+        }
+    };
+    println!("{}", path.display());
+    Ok(())
+}

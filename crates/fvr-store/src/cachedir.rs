@@ -1,0 +1,329 @@
+//! The store cache: where stores live when no output is named, how a render finds one that
+//! serves it (exact or superset), and its housekeeping (list, clear, gc).
+
+use crate::error::{Result, StoreError};
+use crate::format::{KernelSpec, Manifest, Precision};
+use crate::prepare::{
+    content_hash, hex, manifest_for, prepare_with_hash, Input, PrepareOptions, PrepareReport,
+};
+use crate::reader::read_manifest;
+use crate::writer::TEMP_MARKER;
+use fvr_sh::GradientOperator;
+use fvr_spectrum::{Band, Kernel};
+use fvr_volume::Volume;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+/// Extension of store files. Only names ending in it (and not starting with a dot) are ever
+/// taken for stores.
+pub const STORE_EXT: &str = "fvrs";
+
+/// Temporary files older than this are stale (their writer is gone): `gc` removes them.
+pub const STALE_TEMP_AGE: Duration = Duration::from_secs(3600);
+
+/// The cache directory: `$FVR_CACHE`, else `$XDG_CACHE_HOME/fvr`, else `~/.cache/fvr` (else
+/// `fvr-cache` in the system temporary directory). Not created here.
+pub fn cache_dir() -> PathBuf {
+    let var = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    if let Some(p) = var("FVR_CACHE") {
+        return p;
+    }
+    if let Some(x) = var("XDG_CACHE_HOME").filter(|p| p.is_absolute()) {
+        return x.join("fvr");
+    }
+    if let Some(h) = var("HOME") {
+        return h.join(".cache").join("fvr");
+    }
+    std::env::temp_dir().join("fvr-cache")
+}
+
+/// What a render needs from a store.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CacheRequest {
+    /// [`content_hash`] of the input volume.
+    pub content_hash: [u8; 32],
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub pad: f64,
+    pub kernel: Kernel,
+    pub bands: Vec<Band>,
+    /// Matters only when an SH band is requested.
+    pub gradient: GradientOperator,
+    pub precision: Precision,
+}
+
+impl CacheRequest {
+    /// The request for `volume` prepared with `opts` (hashes the volume).
+    pub fn new(volume: &Volume, opts: &PrepareOptions) -> Self {
+        Self::with_hash(content_hash(volume), volume.dims(), volume.spacing(), opts)
+    }
+
+    /// The request for any input (a `.fvol` input is not hashed again: its header has it).
+    pub fn for_input(input: &Input, opts: &PrepareOptions) -> Self {
+        Self::with_hash(input.content_hash(), input.dims(), input.spacing(), opts)
+    }
+
+    /// The request with the content hash already known.
+    pub fn with_hash(
+        hash: [u8; 32],
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        opts: &PrepareOptions,
+    ) -> Self {
+        CacheRequest {
+            content_hash: hash,
+            dims,
+            spacing,
+            pad: opts.pad,
+            kernel: opts.kernel.kernel(opts.pad),
+            bands: crate::prepare::canonical_bands(&opts.bands),
+            gradient: opts.gradient,
+            precision: opts.precision,
+        }
+    }
+
+    /// Whether a store with manifest `m` serves this request: same input, dims, spacing, pad,
+    /// kernel and precision, every requested band present, and the same gradient operator if
+    /// any requested band depends on gradients. Brick shape, shuffle and compression do not
+    /// matter.
+    pub fn served_by(&self, m: &Manifest) -> bool {
+        let needs_gradient = self.bands.iter().any(|b| matches!(b, Band::Sh { .. }));
+        m.content_hash == self.content_hash
+            && m.dims == self.dims.map(|d| d as u64)
+            && m.spacing == self.spacing
+            && m.pad == self.pad
+            && m.kernel == KernelSpec::of(&self.kernel)
+            && m.precision == self.precision
+            && self
+                .bands
+                .iter()
+                .all(|b| m.bands.iter().any(|s| Band::from(*s) == *b))
+            && (!needs_gradient || m.gradient.as_deref() == Some(&self.gradient.to_string()))
+    }
+}
+
+/// The cache file name of a store: 16 hex digits of the content hash, 16 of the parameters.
+pub fn store_file_name(m: &Manifest) -> String {
+    let params = format!(
+        "v{};dims={:?};spacing={:?};pad={:?};kernel={}:{}:{:?};bands={:?};gradient={:?};\
+         precision={};shuffle={};codec={};brick={:?}",
+        m.format_version,
+        m.dims,
+        m.spacing,
+        m.pad,
+        m.kernel.family,
+        m.kernel.width,
+        m.kernel.beta,
+        m.bands,
+        m.gradient,
+        m.precision,
+        m.shuffle,
+        m.codec,
+        m.brick
+    );
+    let p = blake3::hash(params.as_bytes());
+    format!(
+        "{}-{}.{STORE_EXT}",
+        &hex(&m.content_hash)[..16],
+        &hex(p.as_bytes())[..16]
+    )
+}
+
+fn is_store_name(name: &str) -> bool {
+    !name.starts_with('.') && name.ends_with(&format!(".{STORE_EXT}"))
+}
+
+fn is_temp_name(name: &str) -> bool {
+    name.starts_with('.') && name.contains(TEMP_MARKER)
+}
+
+/// A store in `dir` that serves `req`, preferring the one with the fewest bands (then the most
+/// recently used). Its modification time is set to now (the recency `gc` goes by). Files
+/// that are not complete stores (temporary names, truncated or corrupt files, newer formats)
+/// are skipped.
+pub fn find_in_dir(dir: &Path, req: &CacheRequest) -> Option<PathBuf> {
+    let prefix = format!("{}-", &hex(&req.content_hash)[..16]);
+    let mut best: Option<(usize, std::cmp::Reverse<SystemTime>, PathBuf)> = None;
+    for entry in std::fs::read_dir(dir).ok()?.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !is_store_name(&name) || !name.starts_with(&prefix) {
+            continue;
+        }
+        let path = entry.path();
+        let Ok(m) = read_manifest(&path) else {
+            continue;
+        };
+        if !req.served_by(&m) {
+            continue;
+        }
+        let mtime = entry
+            .metadata()
+            .and_then(|md| md.modified())
+            .unwrap_or(SystemTime::UNIX_EPOCH);
+        let key = (m.bands.len(), std::cmp::Reverse(mtime), path);
+        if best.as_ref().is_none_or(|b| key < *b) {
+            best = Some(key);
+        }
+    }
+    let (_, _, path) = best?;
+    touch(&path);
+    Some(path)
+}
+
+/// [`find_in_dir`] in [`cache_dir`].
+pub fn find_in_cache(req: &CacheRequest) -> Option<PathBuf> {
+    find_in_dir(&cache_dir(), req)
+}
+
+/// Marks a store as just used.
+fn touch(path: &Path) {
+    if let Ok(f) = std::fs::OpenOptions::new().append(true).open(path) {
+        let _ = f.set_modified(SystemTime::now());
+    }
+}
+
+/// A store found in or added to the cache.
+#[derive(Debug)]
+pub struct CachedStore {
+    pub path: PathBuf,
+    /// None when an existing store served the request.
+    pub built: Option<PrepareReport>,
+}
+
+/// Finds a store in `dir` that serves `input` with `opts`, or prepares one there (under its
+/// [`store_file_name`]).
+pub fn prepare_cached_in(dir: &Path, input: &Input, opts: &PrepareOptions) -> Result<CachedStore> {
+    let hash = input.content_hash();
+    let req = CacheRequest::with_hash(hash, input.dims(), input.spacing(), opts);
+    if let Some(path) = find_in_dir(dir, &req) {
+        return Ok(CachedStore { path, built: None });
+    }
+    std::fs::create_dir_all(dir).map_err(|e| StoreError::io(dir, e))?;
+    let m = manifest_for(input, opts, hash, opts.brick, opts.transform)?;
+    let path = dir.join(store_file_name(&m));
+    let report = prepare_with_hash(input, opts, hash, &path)?;
+    Ok(CachedStore {
+        path,
+        built: Some(report),
+    })
+}
+
+/// [`prepare_cached_in`] the [`cache_dir`], for a volume in memory.
+pub fn prepare_cached(volume: &Volume, opts: &PrepareOptions) -> Result<CachedStore> {
+    prepare_cached_in(&cache_dir(), &Input::Memory(volume), opts)
+}
+
+/// One file of the cache directory.
+#[derive(Debug)]
+pub struct CacheEntry {
+    pub path: PathBuf,
+    pub bytes: u64,
+    pub modified: SystemTime,
+    /// The manifest of a store (None for temporary files, or if it does not open).
+    pub manifest: Option<Manifest>,
+    /// A temporary file of an unfinished (or running) prepare.
+    pub temporary: bool,
+}
+
+/// The stores and temporary files in `dir`, oldest first. A missing directory is empty.
+pub fn list_cache(dir: &Path) -> Result<Vec<CacheEntry>> {
+    let mut out = Vec::new();
+    let rd = match std::fs::read_dir(dir) {
+        Ok(rd) => rd,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(out),
+        Err(e) => return Err(StoreError::io(dir, e)),
+    };
+    for entry in rd.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let temporary = is_temp_name(&name);
+        if !temporary && !is_store_name(&name) {
+            continue;
+        }
+        let Ok(md) = entry.metadata() else { continue };
+        if !md.is_file() {
+            continue;
+        }
+        let path = entry.path();
+        out.push(CacheEntry {
+            manifest: if temporary {
+                None
+            } else {
+                read_manifest(&path).ok()
+            },
+            bytes: md.len(),
+            modified: md.modified().unwrap_or(SystemTime::UNIX_EPOCH),
+            temporary,
+            path,
+        });
+    }
+    out.sort_by_key(|e| e.modified);
+    Ok(out)
+}
+
+/// What a clean-up removed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Removed {
+    pub files: usize,
+    pub bytes: u64,
+    /// Bytes of stores left.
+    pub kept_bytes: u64,
+}
+
+fn remove(e: &CacheEntry, r: &mut Removed) -> Result<()> {
+    match std::fs::remove_file(&e.path) {
+        Ok(()) => {
+            r.files += 1;
+            r.bytes += e.bytes;
+            Ok(())
+        }
+        Err(err) if err.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(err) => Err(StoreError::io(&e.path, err)),
+    }
+}
+
+/// Removes every store and temporary file in `dir` (other files are left alone). Temporary
+/// files younger than [`STALE_TEMP_AGE`] may belong to a running prepare and are kept unless
+/// `all_temporary`.
+pub fn clear_cache(dir: &Path, all_temporary: bool) -> Result<Removed> {
+    let mut r = Removed::default();
+    let now = SystemTime::now();
+    for e in list_cache(dir)? {
+        let age = now.duration_since(e.modified).unwrap_or_default();
+        if !e.temporary || all_temporary || age > STALE_TEMP_AGE {
+            remove(&e, &mut r)?;
+        }
+    }
+    Ok(r)
+}
+
+/// Removes temporary files older than `stale` and then the least recently used stores until
+/// the stores in `dir` total at most `max_bytes`.
+pub fn gc_cache(dir: &Path, max_bytes: u64, stale: Duration) -> Result<Removed> {
+    let mut r = Removed::default();
+    let now = SystemTime::now();
+    let entries = list_cache(dir)?;
+    let mut stores = Vec::new();
+    for e in entries {
+        if e.temporary {
+            if now.duration_since(e.modified).unwrap_or_default() > stale {
+                remove(&e, &mut r)?;
+            }
+        } else {
+            stores.push(e);
+        }
+    }
+    let mut total: u64 = stores.iter().map(|e| e.bytes).sum();
+    for e in &stores {
+        if total <= max_bytes {
+            break;
+        }
+        remove(e, &mut r)?;
+        total -= e.bytes;
+    }
+    r.kept_bytes = total;
+    Ok(r)
+}

@@ -1,0 +1,72 @@
+//! The crate's error type.
+
+use std::path::PathBuf;
+
+/// Errors of stores, the out-of-core transform and the cache.
+///
+/// Every error about a store file names the file (`file`: its path, or the name of an
+/// in-memory byte source), and errors about one brick name the brick.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// An I/O error on a file.
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file does not start (or end) with the store magic.
+    #[error("{file}: not an fvr spectrum store (bad magic {found})")]
+    BadMagic { file: String, found: String },
+    /// The file is shorter than its header, footer or index say.
+    #[error("{file}: truncated or incomplete store: {what}")]
+    Truncated { file: String, what: String },
+    /// Written by a newer fvr.
+    #[error(
+        "{file}: store format version {found} is newer than this fvr supports (up to {supported}); \
+         upgrade fvr or prepare the store again"
+    )]
+    NewerVersion {
+        file: String,
+        found: u32,
+        supported: u32,
+    },
+    /// A structural field that no writer produces.
+    #[error("{file}: corrupt store: {what}")]
+    Corrupt { file: String, what: String },
+    /// A brick whose stored bytes do not match its checksum, or that does not decode.
+    #[error("{file}: brick {brick} (ky {ky0}..{ky1}, kz {kz0}..{kz1}) is corrupt: {what}")]
+    CorruptBrick {
+        file: String,
+        brick: usize,
+        ky0: usize,
+        ky1: usize,
+        kz0: usize,
+        kz1: usize,
+        what: String,
+    },
+    /// Parameters that cannot describe a store.
+    #[error("invalid store parameters: {0}")]
+    Invalid(String),
+    /// The memory budget is too small for the transform.
+    #[error("memory budget {budget} bytes is too small: {what}")]
+    Budget { budget: u64, what: String },
+    /// Building the bands (gradients, SH volumes) failed.
+    #[error("cannot build the bands: {0}")]
+    Bands(String),
+    /// From the in-core transform.
+    #[error(transparent)]
+    Spectrum(#[from] fvr_spectrum::SpectrumError),
+}
+
+impl StoreError {
+    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        StoreError::Io {
+            path: path.into(),
+            source,
+        }
+    }
+}
+
+/// Shorthand.
+pub type Result<T, E = StoreError> = std::result::Result<T, E>;

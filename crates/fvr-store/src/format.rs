@@ -1,0 +1,421 @@
+//! The on-disk layout of a store (formats/spectrum.md): header, bricks, index, manifest,
+//! footer. Everything is little-endian.
+
+use crate::error::{Result, StoreError};
+use fvr_spectrum::{Band, Kernel, SpectrumMeta};
+use serde::{Deserialize, Serialize};
+
+/// The first and last eight bytes of every store.
+pub const MAGIC: [u8; 8] = *b"FVRSPEC\0";
+/// The format version this code writes, and the newest it reads.
+pub const FORMAT_VERSION: u32 = 1;
+/// Bytes of the header: magic, version, flags.
+pub const HEADER_LEN: usize = 16;
+/// Bytes of the footer.
+pub const FOOTER_LEN: usize = 64;
+/// Bytes of one index entry.
+pub const INDEX_ENTRY_LEN: usize = 24;
+/// Bricks start at multiples of this (zero bytes between them).
+pub const BRICK_ALIGN: u64 = 8;
+
+/// How samples are stored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Precision {
+    /// IEEE binary32 real and imaginary parts.
+    F32,
+    /// IEEE binary16 real and imaginary parts, scaled per brick and band by a power of two.
+    F16,
+}
+
+impl Precision {
+    /// Bytes of one real number.
+    pub fn bytes(self) -> usize {
+        match self {
+            Precision::F32 => 4,
+            Precision::F16 => 2,
+        }
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Precision::F32 => "f32",
+            Precision::F16 => "f16",
+        })
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "f32" | "float" | "float32" => Ok(Precision::F32),
+            "f16" | "half" | "float16" => Ok(Precision::F16),
+            _ => Err(format!("unknown precision {s:?}: expected f32 or f16")),
+        }
+    }
+}
+
+/// How brick payloads are compressed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Codec {
+    /// Stored as they are.
+    None,
+    /// One zstd frame per brick.
+    Zstd { level: i32 },
+}
+
+impl std::fmt::Display for Codec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Codec::None => f.write_str("none"),
+            Codec::Zstd { level } => write!(f, "zstd:{level}"),
+        }
+    }
+}
+
+/// A band as the manifest records it (mirrors [`fvr_spectrum::Band`]; variant order is part of
+/// the format).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum BandSpec {
+    Density,
+    Sh { l: u16, m: i16 },
+    Moment { axis: u8 },
+}
+
+impl From<Band> for BandSpec {
+    fn from(b: Band) -> Self {
+        match b {
+            Band::Density => BandSpec::Density,
+            Band::Sh { l, m } => BandSpec::Sh { l, m },
+            Band::Moment { axis } => BandSpec::Moment { axis },
+        }
+    }
+}
+
+impl From<BandSpec> for Band {
+    fn from(b: BandSpec) -> Self {
+        match b {
+            BandSpec::Density => Band::Density,
+            BandSpec::Sh { l, m } => Band::Sh { l, m },
+            BandSpec::Moment { axis } => Band::Moment { axis },
+        }
+    }
+}
+
+/// The interpolation kernel whose deapodization the spectrum carries.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KernelSpec {
+    /// `nearest`, `linear`, `cubic`, `kaiser-bessel` or `es`.
+    pub family: String,
+    /// Taps per axis.
+    pub width: u32,
+    /// Shape parameter (0 for the families without one).
+    pub beta: f64,
+}
+
+impl KernelSpec {
+    /// The record of a kernel.
+    pub fn of(k: &Kernel) -> Self {
+        let (family, beta) = match *k {
+            Kernel::Nearest => ("nearest", 0.0),
+            Kernel::Linear => ("linear", 0.0),
+            Kernel::Cubic => ("cubic", 0.0),
+            Kernel::KaiserBessel { beta, .. } => ("kaiser-bessel", beta),
+            Kernel::ExpSemicircle { beta, .. } => ("es", beta),
+        };
+        KernelSpec {
+            family: family.into(),
+            width: k.width() as u32,
+            beta,
+        }
+    }
+
+    /// The kernel it records.
+    pub fn kernel(&self) -> Option<Kernel> {
+        let width = self.width as usize;
+        let k = match self.family.as_str() {
+            "nearest" => Kernel::Nearest,
+            "linear" => Kernel::Linear,
+            "cubic" => Kernel::Cubic,
+            "kaiser-bessel" => Kernel::KaiserBessel {
+                width,
+                beta: self.beta,
+            },
+            "es" => Kernel::ExpSemicircle {
+                width,
+                beta: self.beta,
+            },
+            _ => return None,
+        };
+        (k.width() == width).then_some(k)
+    }
+}
+
+/// Everything a store records about how it was made (serialised with bincode 2, standard
+/// configuration; see formats/spectrum.md for the field order).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    /// Repeats the footer's version.
+    pub format_version: u32,
+    /// `CARGO_PKG_VERSION` of the writer.
+    pub fvr_version: String,
+    /// BLAKE3 of the input volume ([`crate::content_hash`]).
+    pub content_hash: [u8; 32],
+    /// Voxels per axis.
+    pub dims: [u64; 3],
+    /// Voxel spacing in world units.
+    pub spacing: [f64; 3],
+    /// The pad factor asked for.
+    pub pad: f64,
+    /// Padded FFT size per axis.
+    pub padded: [u64; 3],
+    /// The deapodization kernel.
+    pub kernel: KernelSpec,
+    /// The interleaved bands, in storage order.
+    pub bands: Vec<BandSpec>,
+    /// Canonical name of the gradient operator (`central`, `sobel`, `gaussian:σ`) when a band
+    /// depends on gradients, else None.
+    pub gradient: Option<String>,
+    /// Sample precision.
+    pub precision: Precision,
+    /// Whether brick values were byte-shuffled before compression.
+    pub shuffle: bool,
+    /// Brick compression.
+    pub codec: Codec,
+    /// Brick extent in rows: `[by, bz]` (ky, kz).
+    pub brick: [u32; 2],
+    /// Stored columns per row (⌊padded[0]/2⌋ + 1 + 2·halo).
+    pub row_len: u64,
+    /// Halo columns on each side.
+    pub halo: u32,
+    /// `in-core` or `out-of-core` (informative).
+    pub transform: String,
+}
+
+impl Manifest {
+    /// The slicer's view of the store.
+    pub fn meta(&self, file: &str) -> Result<SpectrumMeta> {
+        let corrupt = |what: String| StoreError::Corrupt {
+            file: file.to_string(),
+            what,
+        };
+        let kernel = self
+            .kernel
+            .kernel()
+            .ok_or_else(|| corrupt(format!("unknown kernel {:?}", self.kernel)))?;
+        let meta = SpectrumMeta {
+            dims: self.dims.map(|d| d as usize),
+            spacing: self.spacing,
+            padded: self.padded.map(|d| d as usize),
+            pad: self.pad,
+            kernel,
+            bands: self.bands.iter().map(|&b| b.into()).collect(),
+        };
+        if meta.halo() != self.halo as usize || meta.row_len() as u64 != self.row_len {
+            return Err(corrupt(format!(
+                "row length {} / halo {} disagree with the kernel",
+                self.row_len, self.halo
+            )));
+        }
+        if meta.bands.is_empty() {
+            return Err(corrupt("no bands".into()));
+        }
+        if self.brick.contains(&0) {
+            return Err(corrupt("zero brick extent".into()));
+        }
+        let sane = |v: u64| (1..=1 << 20).contains(&v);
+        if !self.padded.iter().chain(&self.dims).all(|&v| sane(v)) {
+            return Err(corrupt(format!(
+                "implausible sizes {:?} / {:?}",
+                self.dims, self.padded
+            )));
+        }
+        Ok(meta)
+    }
+
+    /// Bytes of the manifest as stored.
+    pub fn encode(&self) -> Vec<u8> {
+        bincode::serde::encode_to_vec(self, bincode::config::standard())
+            .expect("a manifest always serialises")
+    }
+
+    /// Decodes stored manifest bytes.
+    pub fn decode(bytes: &[u8], file: &str) -> Result<Self> {
+        let (m, used): (Manifest, usize) =
+            bincode::serde::decode_from_slice(bytes, bincode::config::standard()).map_err(|e| {
+                StoreError::Corrupt {
+                    file: file.to_string(),
+                    what: format!("manifest does not decode: {e}"),
+                }
+            })?;
+        if used != bytes.len() {
+            return Err(StoreError::Corrupt {
+                file: file.to_string(),
+                what: format!("manifest has {} trailing bytes", bytes.len() - used),
+            });
+        }
+        Ok(m)
+    }
+}
+
+/// Where one brick lives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct IndexEntry {
+    /// Byte offset of the stored brick from the start of the file.
+    pub offset: u64,
+    /// Stored (compressed) bytes.
+    pub stored_len: u32,
+    /// Bytes after decompression (before unshuffling and conversion).
+    pub raw_len: u32,
+    /// CRC-32 (IEEE) of the stored bytes.
+    pub crc32: u32,
+}
+
+impl IndexEntry {
+    pub(crate) fn write(&self, out: &mut Vec<u8>) {
+        out.extend_from_slice(&self.offset.to_le_bytes());
+        out.extend_from_slice(&self.stored_len.to_le_bytes());
+        out.extend_from_slice(&self.raw_len.to_le_bytes());
+        out.extend_from_slice(&self.crc32.to_le_bytes());
+        out.extend_from_slice(&0u32.to_le_bytes());
+    }
+
+    pub(crate) fn read(b: &[u8]) -> Self {
+        IndexEntry {
+            offset: u64_at(b, 0),
+            stored_len: u32_at(b, 8),
+            raw_len: u32_at(b, 12),
+            crc32: u32_at(b, 16),
+        }
+    }
+}
+
+/// The fixed-size trailer that locates everything else.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Footer {
+    pub index_offset: u64,
+    pub brick_count: u64,
+    pub manifest_offset: u64,
+    pub manifest_len: u64,
+    pub index_crc32: u32,
+    pub manifest_crc32: u32,
+    pub version: u32,
+}
+
+impl Footer {
+    pub(crate) fn encode(&self) -> [u8; FOOTER_LEN] {
+        let mut b = [0u8; FOOTER_LEN];
+        b[0..8].copy_from_slice(&self.index_offset.to_le_bytes());
+        b[8..16].copy_from_slice(&self.brick_count.to_le_bytes());
+        b[16..24].copy_from_slice(&self.manifest_offset.to_le_bytes());
+        b[24..32].copy_from_slice(&self.manifest_len.to_le_bytes());
+        b[32..36].copy_from_slice(&self.index_crc32.to_le_bytes());
+        b[36..40].copy_from_slice(&self.manifest_crc32.to_le_bytes());
+        b[40..44].copy_from_slice(&self.version.to_le_bytes());
+        // 44..48 reserved, zero.
+        let crc = crc32fast::hash(&b[0..48]);
+        b[48..52].copy_from_slice(&crc.to_le_bytes());
+        // 52..56 reserved, zero.
+        b[56..64].copy_from_slice(&MAGIC);
+        b
+    }
+
+    /// Parses the last [`FOOTER_LEN`] bytes of a file: magic first, then the version (so a newer
+    /// file reports its version, whatever else changed), then the footer's own checksum.
+    pub(crate) fn decode(b: &[u8], file: &str) -> Result<Self> {
+        debug_assert_eq!(b.len(), FOOTER_LEN);
+        if b[56..64] != MAGIC {
+            return Err(StoreError::Truncated {
+                file: file.into(),
+                what: "the footer magic is missing (the file was cut short or never finished)"
+                    .into(),
+            });
+        }
+        let version = u32_at(b, 40);
+        check_version(version, file)?;
+        if crc32fast::hash(&b[0..48]) != u32_at(b, 48) {
+            return Err(StoreError::Corrupt {
+                file: file.into(),
+                what: "footer checksum mismatch".into(),
+            });
+        }
+        Ok(Footer {
+            index_offset: u64_at(b, 0),
+            brick_count: u64_at(b, 8),
+            manifest_offset: u64_at(b, 16),
+            manifest_len: u64_at(b, 24),
+            index_crc32: u32_at(b, 32),
+            manifest_crc32: u32_at(b, 36),
+            version,
+        })
+    }
+}
+
+/// The header: magic, version, flags (zero).
+pub(crate) fn encode_header() -> [u8; HEADER_LEN] {
+    let mut b = [0u8; HEADER_LEN];
+    b[0..8].copy_from_slice(&MAGIC);
+    b[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    b
+}
+
+/// Checks the header's magic and version.
+pub(crate) fn decode_header(b: &[u8], file: &str) -> Result<u32> {
+    let n = b.len().min(8);
+    if b[..n] != MAGIC[..n] {
+        return Err(StoreError::BadMagic {
+            file: file.into(),
+            found: printable(&b[..n]),
+        });
+    }
+    if b.len() < HEADER_LEN {
+        return Err(StoreError::Truncated {
+            file: file.into(),
+            what: format!("{} bytes is shorter than the header", b.len()),
+        });
+    }
+    let version = u32_at(b, 8);
+    check_version(version, file)?;
+    Ok(version)
+}
+
+fn check_version(version: u32, file: &str) -> Result<()> {
+    if version > FORMAT_VERSION {
+        return Err(StoreError::NewerVersion {
+            file: file.into(),
+            found: version,
+            supported: FORMAT_VERSION,
+        });
+    }
+    if version == 0 {
+        return Err(StoreError::Corrupt {
+            file: file.into(),
+            what: "format version 0".into(),
+        });
+    }
+    Ok(())
+}
+
+fn printable(b: &[u8]) -> String {
+    let s: String = b
+        .iter()
+        .map(|&c| {
+            if c.is_ascii_graphic() {
+                (c as char).to_string()
+            } else {
+                format!("\\x{c:02x}")
+            }
+        })
+        .collect();
+    format!("\"{s}\"")
+}
+
+pub(crate) fn u64_at(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().expect("8 bytes"))
+}
+
+pub(crate) fn u32_at(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}

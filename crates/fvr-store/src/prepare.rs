@@ -1,0 +1,736 @@
+//! Preparing a store from a volume: band generation, in-core or out-of-core transform, brick
+//! encoding, atomic write.
+
+use crate::brick::encode_brick;
+use crate::error::{Result, StoreError};
+use crate::format::{BandSpec, Codec, KernelSpec, Manifest, Precision, FORMAT_VERSION};
+use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
+use crate::writer::{write_atomically, write_spectrum, StoreWriter};
+use fvr_sh::{sh_volume_slab, GradientOperator};
+use fvr_spectrum::{forward_bands, Band, KernelChoice, PaddedLayout, DEFAULT_KERNEL};
+use fvr_volume::Volume;
+use rayon::prelude::*;
+use std::io::Write;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Brick extent (ky, kz) in rows. Chosen by measurement (BENCHMARKS.md, "Spectrum store"):
+/// 8 × 8 rows keep a brick at 64 rows (≈ 260 KiB for one band at 512³, pad 2), small enough
+/// that an axis-aligned view decodes little it does not need, large enough that the index
+/// and per-brick overhead stay negligible.
+pub const DEFAULT_BRICK: [usize; 2] = [8, 8];
+
+/// Default zstd level: 0, bricks stored uncompressed. Measured (BENCHMARKS.md, "Spectrum
+/// store"): zstd shrinks float spectra by only 5–8 % (shuffle: up to 9 %) at any level, while
+/// encoding and decoding run 2–3× slower than uncompressed; `--zstd-level 1` is the level to
+/// pick when those few percent of disk matter.
+pub const DEFAULT_ZSTD_LEVEL: i32 = 0;
+
+/// Which forward transform to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transform {
+    /// In core when it fits the memory budget, else out of core.
+    Auto,
+    /// [`fvr_spectrum::forward_bands`]: the whole padded spectrum in memory.
+    InCore,
+    /// [`crate::forward_out_of_core`]: slabs and pencils through temporary files.
+    OutOfCore,
+}
+
+impl std::str::FromStr for Transform {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Transform::Auto),
+            "in-core" => Ok(Transform::InCore),
+            "out-of-core" => Ok(Transform::OutOfCore),
+            _ => Err(format!(
+                "unknown transform {s:?}: expected auto, in-core or out-of-core"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for Transform {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Transform::Auto => "auto",
+            Transform::InCore => "in-core",
+            Transform::OutOfCore => "out-of-core",
+        })
+    }
+}
+
+/// Every parameter of a store.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PrepareOptions {
+    /// Zero-padding factor (≥ 1).
+    pub pad: f64,
+    /// Interpolation kernel the spectrum is deapodized for.
+    pub kernel: KernelChoice,
+    /// Bands to store (sorted and deduplicated by [`canonical_bands`]).
+    pub bands: Vec<Band>,
+    /// Gradient operator of the SH bands.
+    pub gradient: GradientOperator,
+    pub precision: Precision,
+    /// Byte-shuffle brick values before compression.
+    pub shuffle: bool,
+    /// zstd level of the bricks (1..=22, or negative fast levels); 0 stores them uncompressed.
+    pub zstd_level: i32,
+    /// Memory budget of the transform's buffers in bytes (the input volume is not counted).
+    pub memory: u64,
+    /// Requested brick extent (ky, kz) in rows.
+    pub brick: [usize; 2],
+    pub transform: Transform,
+    /// Where the out-of-core transform puts its (immediately unlinked) temporary files;
+    /// default: the output's directory (not /tmp, which may be memory-backed).
+    pub temp_dir: Option<PathBuf>,
+}
+
+impl Default for PrepareOptions {
+    fn default() -> Self {
+        PrepareOptions {
+            pad: 2.0,
+            kernel: DEFAULT_KERNEL,
+            bands: vec![Band::Density],
+            gradient: GradientOperator::Central,
+            precision: Precision::F32,
+            shuffle: false,
+            zstd_level: DEFAULT_ZSTD_LEVEL,
+            memory: default_memory(),
+            brick: DEFAULT_BRICK,
+            transform: Transform::Auto,
+            temp_dir: None,
+        }
+    }
+}
+
+impl PrepareOptions {
+    /// The brick codec.
+    pub fn codec(&self) -> Codec {
+        if self.zstd_level == 0 {
+            Codec::None
+        } else {
+            Codec::Zstd {
+                level: self.zstd_level,
+            }
+        }
+    }
+}
+
+/// What [`prepare`] did.
+#[derive(Clone, Debug)]
+pub struct PrepareReport {
+    pub path: PathBuf,
+    pub manifest: Manifest,
+    /// The transform that ran (never `Auto`).
+    pub transform: Transform,
+    /// The out-of-core plan and its timings, when it ran out of core.
+    pub plan: Option<OocPlan>,
+    pub ooc: Option<OocStats>,
+    /// Seconds: hashing the input; the forward transform with band generation (in core: the
+    /// FFT alone; out of core: both passes, which include encoding and writing the bricks);
+    /// encoding and writing the bricks to the page cache (in core only); flushing, fsync and
+    /// rename (disk-bound); and in all.
+    pub hash_seconds: f64,
+    pub transform_seconds: f64,
+    pub encode_seconds: f64,
+    pub sync_seconds: f64,
+    pub total_seconds: f64,
+    /// Bytes of the store file.
+    pub file_bytes: u64,
+}
+
+/// A quarter of the machine's memory (`MemTotal` of /proc/meminfo), or 1 GiB if unknown.
+pub fn default_memory() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map(|kb| kb * 1024 / 4)
+        .unwrap_or(1 << 30)
+}
+
+/// Parses a byte count: a number with an optional suffix B, KiB, MiB, GiB, TiB (powers of
+/// 1024; K, M, G, T are the same) or kB, MB, GB, TB (powers of 1000). Fractions are allowed
+/// (`1.5GiB`).
+pub fn parse_size(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let value: f64 = num
+        .parse()
+        .map_err(|_| format!("{s:?} is not a size (expected e.g. 512MiB, 2GiB, 1000000)"))?;
+    let mult: f64 = match unit.trim() {
+        "" | "B" | "b" => 1.0,
+        "K" | "k" | "KiB" | "kiB" => 1024.0,
+        "M" | "MiB" => 1024f64.powi(2),
+        "G" | "GiB" => 1024f64.powi(3),
+        "T" | "TiB" => 1024f64.powi(4),
+        "kB" | "KB" => 1e3,
+        "MB" => 1e6,
+        "GB" => 1e9,
+        "TB" => 1e12,
+        u => {
+            return Err(format!(
+                "unknown size unit {u:?} in {s:?} (use KiB, MiB, GiB)"
+            ))
+        }
+    };
+    let v = value * mult;
+    if !v.is_finite() || v < 0.0 || v > u64::MAX as f64 {
+        return Err(format!("size {s:?} is out of range"));
+    }
+    Ok(v.round() as u64)
+}
+
+/// Formats a byte count with a binary suffix.
+pub fn format_size(b: u64) -> String {
+    let units = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut v = b as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < units.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{b} B")
+    } else {
+        format!("{v:.1} {}", units[u])
+    }
+}
+
+/// BLAKE3 of a volume's dims, spacing and samples (f32 little-endian): the content part of a
+/// store's identity. The file format the volume came from does not enter, only what the
+/// transform sees. The definition is that of `fvr_volume::fvol::content_hash` (the hash a
+/// `.fvol` header records), computed here on all threads.
+pub fn content_hash(volume: &Volume) -> [u8; 32] {
+    let mut h = blake3::Hasher::new();
+    h.update(b"fvr-volume-content-v1\0");
+    for d in volume.dims() {
+        h.update(&(d as u64).to_le_bytes());
+    }
+    for s in volume.spacing() {
+        h.update(&s.to_le_bytes());
+    }
+    let mut bytes = Vec::new();
+    for chunk in volume.data().chunks(1 << 20) {
+        bytes.resize(chunk.len() * 4, 0);
+        bytes
+            .par_chunks_mut(4 << 12)
+            .zip(chunk.par_chunks(1 << 12))
+            .for_each(|(b, v)| {
+                for (o, x) in b.chunks_exact_mut(4).zip(v) {
+                    o.copy_from_slice(&x.to_le_bytes());
+                }
+            });
+        h.update_rayon(&bytes);
+    }
+    *h.finalize().as_bytes()
+}
+
+/// The volume a store is prepared from.
+pub enum Input<'a> {
+    /// A volume in memory. The memory budget does not count it.
+    Memory(&'a Volume),
+    /// A `.fvol` volume store (`formats/volume.md`), read slab by slab from the file (plus the
+    /// gradient operator's halo planes), so the input is never held whole: the budget counts
+    /// the planes read.
+    Fvol(FvolStream),
+}
+
+/// A `.fvol` file opened for streaming.
+pub struct FvolStream {
+    path: PathBuf,
+    file: std::fs::File,
+    header_size: u64,
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    hash: [u8; 32],
+}
+
+impl FvolStream {
+    /// Opens `path`, reading only the header (checked by `fvr_volume::fvol::read_header`, which
+    /// also checks the file length): cheap, so a cache lookup never reads the samples. The
+    /// samples' checksum is verified by [`verify`](Self::verify), which `prepare` runs before
+    /// it reads them.
+    pub fn open(path: &Path) -> Result<Self> {
+        let h =
+            fvr_volume::fvol::read_header(path).map_err(|e| StoreError::Invalid(e.to_string()))?;
+        let file = std::fs::File::open(path).map_err(|e| StoreError::io(path, e))?;
+        Ok(FvolStream {
+            path: path.to_path_buf(),
+            file,
+            header_size: h.header_size,
+            dims: h.dims,
+            spacing: h.spacing,
+            hash: h.content_hash,
+        })
+    }
+
+    /// Checks the CRC-32 of header and samples (the footer's) in one sequential pass with a
+    /// small buffer.
+    pub fn verify(&self) -> Result<()> {
+        use std::os::unix::fs::FileExt;
+        let path = &self.path;
+        let nxy = (self.dims[0] * self.dims[1]) as u64;
+        let body = self.header_size + 4 * nxy * self.dims[2] as u64;
+        let mut crc = crc32fast::Hasher::new();
+        let mut buf = vec![0u8; 4 << 20];
+        let mut at = 0;
+        while at < body {
+            let n = (body - at).min(buf.len() as u64) as usize;
+            self.file
+                .read_exact_at(&mut buf[..n], at)
+                .map_err(|e| StoreError::io(path, e))?;
+            crc.update(&buf[..n]);
+            at += n as u64;
+        }
+        let mut foot = [0u8; 24];
+        self.file
+            .read_exact_at(&mut foot, body)
+            .map_err(|e| StoreError::io(path, e))?;
+        let stored = u32::from_le_bytes(foot[12..16].try_into().expect("4 bytes"));
+        if u64::from_le_bytes(foot[0..8].try_into().expect("8 bytes")) != body
+            || stored != crc.finalize()
+        {
+            return Err(StoreError::Invalid(format!(
+                "{}: volume store checksum mismatch (the samples are corrupt)",
+                path.display()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Voxel planes `z` as a volume of those planes.
+    fn planes(&self, z: Range<usize>) -> Result<Volume, String> {
+        use std::os::unix::fs::FileExt;
+        let nxy = self.dims[0] * self.dims[1];
+        let mut data = vec![0.0f32; nxy * z.len()];
+        crate::bytes::read_f32_le(&mut data, |b| {
+            self.file
+                .read_exact_at(b, self.header_size + 4 * (nxy * z.start) as u64)
+        })
+        .map_err(|e| format!("{}: {e}", self.path.display()))?;
+        Volume::new([self.dims[0], self.dims[1], z.len()], self.spacing, data)
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl Input<'_> {
+    /// Voxels per axis.
+    pub fn dims(&self) -> [usize; 3] {
+        match self {
+            Input::Memory(v) => v.dims(),
+            Input::Fvol(f) => f.dims,
+        }
+    }
+
+    /// Voxel spacing.
+    pub fn spacing(&self) -> [f64; 3] {
+        match self {
+            Input::Memory(v) => v.spacing(),
+            Input::Fvol(f) => f.spacing,
+        }
+    }
+
+    /// [`content_hash`] of the volume (a `.fvol` header already records it).
+    pub fn content_hash(&self) -> [u8; 32] {
+        match self {
+            Input::Memory(v) => content_hash(v),
+            Input::Fvol(f) => f.hash,
+        }
+    }
+
+    /// Bytes the input itself adds per voxel plane of a slab (the planes read from a file).
+    fn plane_bytes(&self) -> u64 {
+        match self {
+            Input::Memory(_) => 0,
+            Input::Fvol(f) => 4 * (f.dims[0] * f.dims[1]) as u64,
+        }
+    }
+
+    /// [`fill_bands`] for this input.
+    pub fn fill(
+        &self,
+        op: &GradientOperator,
+        bands: &[Band],
+        z: Range<usize>,
+        out: &mut [f32],
+    ) -> Result<(), String> {
+        match self {
+            Input::Memory(v) => fill_bands(v, op, bands, z, out),
+            Input::Fvol(f) => {
+                let r = if bands.iter().any(needs_gradient) {
+                    op.radius()
+                } else {
+                    0
+                };
+                let nz = f.dims[2];
+                let a = z.start.saturating_sub(r);
+                let b = (z.end + r).min(nz);
+                // The gradients of planes z read at most r planes beyond them, which the
+                // sub-volume holds; at the volume's own faces its faces are the volume's.
+                let sub = f.planes(a..b)?;
+                fill_bands_at(&sub, a, nz, op, bands, z.start - a..z.end - a, out)
+            }
+        }
+    }
+}
+
+/// Hex of a hash.
+pub fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Bands sorted (density, then SH by l and m, then moments) without duplicates.
+pub fn canonical_bands(bands: &[Band]) -> Vec<Band> {
+    let mut v = bands.to_vec();
+    v.sort_unstable();
+    v.dedup();
+    v
+}
+
+/// Whether a band is computed from gradients.
+fn needs_gradient(b: &Band) -> bool {
+    matches!(b, Band::Sh { .. })
+}
+
+/// Writes the planes `z` of `bands` (in canonical order) of `vol`, band-major, as
+/// [`fvr_sh::sh_volume_slab`] does: the density is the volume itself, SH bands come from
+/// `sh_volume_slab`, the moment x_d·ρ uses the world coordinate of the voxel centre.
+pub fn fill_bands(
+    vol: &Volume,
+    op: &GradientOperator,
+    bands: &[Band],
+    z: Range<usize>,
+    out: &mut [f32],
+) -> Result<(), String> {
+    fill_bands_at(vol, 0, vol.dims()[2], op, bands, z, out)
+}
+
+/// [`fill_bands`] of planes `z` of `vol`, which holds planes `z0..` of a volume of `nz`
+/// planes (the moment bands need the planes' place in the whole volume).
+fn fill_bands_at(
+    vol: &Volume,
+    z0: usize,
+    nz: usize,
+    op: &GradientOperator,
+    bands: &[Band],
+    z: Range<usize>,
+    out: &mut [f32],
+) -> Result<(), String> {
+    let [nx, ny, _] = vol.dims();
+    let nxy = nx * ny;
+    let s = nxy * z.len();
+    assert_eq!(out.len(), bands.len() * s, "slab size");
+    let data = &vol.data()[z.start * nxy..z.end * nxy];
+    let sh: Vec<(usize, isize)> = bands
+        .iter()
+        .filter_map(|b| match *b {
+            Band::Sh { l, m } => Some((l as usize, m as isize)),
+            _ => None,
+        })
+        .collect();
+    let mut i = 0;
+    while i < bands.len() {
+        let block = &mut out[i * s..];
+        match bands[i] {
+            Band::Density => {
+                block[..s].copy_from_slice(data);
+                i += 1;
+            }
+            Band::Sh { .. } => {
+                // Canonical order keeps the SH bands contiguous.
+                let n = sh.len();
+                debug_assert!(bands[i..i + n].iter().all(needs_gradient));
+                sh_volume_slab(vol, op, &sh, z.clone(), &mut block[..n * s])
+                    .map_err(|e| e.to_string())?;
+                i += n;
+            }
+            Band::Moment { axis } => {
+                let d = axis as usize % 3;
+                let n = [nx, ny, nz][d];
+                let sp = vol.spacing()[d];
+                // As `Volume::voxel_centre`, in f64.
+                let coord = |i: usize| (i as f64 - (n as f64 - 1.0) / 2.0) * sp;
+                for (v, (o, &r)) in block[..s].iter_mut().zip(data).enumerate() {
+                    let i = match d {
+                        0 => v % nx,
+                        1 => (v / nx) % ny,
+                        _ => z0 + z.start + v / nxy,
+                    };
+                    *o = (coord(i) * r as f64) as f32;
+                }
+                i += 1;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Peak bytes of the in-core transform for `bands` bands (the padded half spectra of pass 1
+/// plus the interleaved output).
+pub fn in_core_bytes(layout: &PaddedLayout, row_len: usize, bands: usize) -> u64 {
+    let [n0, n1, n2] = layout.padded;
+    let rows = (n1 * n2) as u64;
+    rows * bands as u64 * ((n0 / 2 + 1) + row_len) as u64 * 8
+}
+
+fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
+    let bad = |s: String| Err(StoreError::Invalid(s));
+    if !opts.pad.is_finite() || opts.pad < 1.0 {
+        return bad(format!("pad must be a number ≥ 1, got {}", opts.pad));
+    }
+    let bands = canonical_bands(&opts.bands);
+    if bands.is_empty() {
+        return bad("no bands requested".into());
+    }
+    if let Some(b) = bands.iter().find(|b| match b {
+        Band::Sh { l, m } => m.unsigned_abs() > *l,
+        Band::Moment { axis } => *axis > 2,
+        Band::Density => false,
+    }) {
+        return bad(format!("invalid band {b}"));
+    }
+    opts.gradient
+        .validate()
+        .map_err(|e| StoreError::Invalid(e.to_string()))?;
+    let levels = zstd::compression_level_range();
+    if opts.zstd_level != 0 && !levels.contains(&opts.zstd_level) {
+        return bad(format!(
+            "zstd level {} is outside {}..={} (0: uncompressed)",
+            opts.zstd_level,
+            levels.start(),
+            levels.end()
+        ));
+    }
+    if opts.brick.contains(&0) {
+        return bad("brick extents must be positive".into());
+    }
+    Ok(bands)
+}
+
+/// The manifest of a store of `input` with `opts` (brick extent as given).
+pub fn manifest_for(
+    input: &Input,
+    opts: &PrepareOptions,
+    content_hash: [u8; 32],
+    brick: [usize; 2],
+    transform: Transform,
+) -> Result<Manifest> {
+    let bands = validate(opts)?;
+    let dims = input.dims();
+    let layout = PaddedLayout::new(dims, opts.pad)?;
+    let kernel = opts.kernel.kernel(opts.pad);
+    let halo = kernel.halo();
+    Ok(Manifest {
+        format_version: FORMAT_VERSION,
+        fvr_version: env!("CARGO_PKG_VERSION").to_string(),
+        content_hash,
+        dims: dims.map(|d| d as u64),
+        spacing: input.spacing(),
+        pad: opts.pad,
+        padded: layout.padded.map(|d| d as u64),
+        kernel: KernelSpec::of(&kernel),
+        gradient: bands
+            .iter()
+            .any(needs_gradient)
+            .then(|| opts.gradient.to_string()),
+        bands: bands.iter().map(|&b| BandSpec::from(b)).collect(),
+        precision: opts.precision,
+        shuffle: opts.shuffle,
+        codec: opts.codec(),
+        brick: [
+            brick[0].min(layout.padded[1]) as u32,
+            brick[1].min(layout.padded[2]) as u32,
+        ],
+        row_len: (layout.padded[0] / 2 + 1 + 2 * halo) as u64,
+        halo: halo as u32,
+        transform: transform.to_string(),
+    })
+}
+
+/// Which transform `opts` selects for a volume of `dims`: in core when its buffers
+/// ([`in_core_bytes`]) fit the memory budget.
+pub fn choose_transform(dims: [usize; 3], opts: &PrepareOptions) -> Result<Transform> {
+    let bands = validate(opts)?;
+    let layout = PaddedLayout::new(dims, opts.pad)?;
+    let kernel = opts.kernel.kernel(opts.pad);
+    let row_len = layout.padded[0] / 2 + 1 + 2 * kernel.halo();
+    Ok(match opts.transform {
+        Transform::Auto => {
+            if in_core_bytes(&layout, row_len, bands.len()) <= opts.memory {
+                Transform::InCore
+            } else {
+                Transform::OutOfCore
+            }
+        }
+        t => t,
+    })
+}
+
+/// Builds the store of `volume` with `opts` at `output` (atomically: a temporary file in the
+/// same directory, fsynced and renamed when complete).
+pub fn prepare(volume: &Volume, opts: &PrepareOptions, output: &Path) -> Result<PrepareReport> {
+    prepare_input(&Input::Memory(volume), opts, output)
+}
+
+/// [`prepare`] from any [`Input`].
+pub fn prepare_input(input: &Input, opts: &PrepareOptions, output: &Path) -> Result<PrepareReport> {
+    let start = Instant::now();
+    let hash = input.content_hash();
+    let hash_seconds = start.elapsed().as_secs_f64();
+    let mut report = prepare_with_hash(input, opts, hash, output)?;
+    report.hash_seconds = hash_seconds;
+    report.total_seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+/// [`prepare_input`] with the content hash already known.
+pub fn prepare_with_hash(
+    input: &Input,
+    opts: &PrepareOptions,
+    content_hash: [u8; 32],
+    output: &Path,
+) -> Result<PrepareReport> {
+    let start = Instant::now();
+    let dir = match output.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let temp_dir = opts.temp_dir.clone().unwrap_or(dir);
+    let mut written = start;
+    let b = write_atomically(output, |w| {
+        let b = prepare_into(input, opts, content_hash, &temp_dir, w)?;
+        written = Instant::now();
+        Ok(Built {
+            out: (),
+            manifest: b.manifest,
+            transform: b.transform,
+            plan: b.plan,
+            ooc: b.ooc,
+            transform_seconds: b.transform_seconds,
+            encode_seconds: b.encode_seconds,
+        })
+    })?;
+    let file_bytes = std::fs::metadata(output)
+        .map_err(|e| StoreError::io(output, e))?
+        .len();
+    Ok(PrepareReport {
+        path: output.to_path_buf(),
+        manifest: b.manifest,
+        transform: b.transform,
+        plan: b.plan,
+        ooc: b.ooc,
+        hash_seconds: 0.0,
+        transform_seconds: b.transform_seconds,
+        encode_seconds: b.encode_seconds,
+        sync_seconds: written.elapsed().as_secs_f64(),
+        total_seconds: start.elapsed().as_secs_f64(),
+        file_bytes,
+    })
+}
+
+/// What [`prepare_into`] returns.
+pub struct Built<W> {
+    /// The writer, after the store's last byte.
+    pub out: W,
+    pub manifest: Manifest,
+    /// The transform that ran (never `Auto`).
+    pub transform: Transform,
+    pub plan: Option<OocPlan>,
+    pub ooc: Option<OocStats>,
+    /// See [`PrepareReport`].
+    pub transform_seconds: f64,
+    pub encode_seconds: f64,
+}
+
+/// Builds a store into any writer (an in-memory `Vec<u8>` in tests). `temp_dir` holds the
+/// out-of-core transform's temporary files.
+pub fn prepare_into<W: Write>(
+    input: &Input,
+    opts: &PrepareOptions,
+    content_hash: [u8; 32],
+    temp_dir: &Path,
+    out: W,
+) -> Result<Built<W>> {
+    let start = Instant::now();
+    let bands = validate(opts)?;
+    if let Input::Fvol(f) = input {
+        f.verify()?;
+    }
+    let dims = input.dims();
+    let transform = choose_transform(dims, opts)?;
+    let layout = PaddedLayout::new(dims, opts.pad)?;
+    let kernel = opts.kernel.kernel(opts.pad);
+    let op = opts.gradient;
+    let fill = |z: Range<usize>, o: &mut [f32]| input.fill(&op, &bands, z, o);
+    match transform {
+        Transform::InCore | Transform::Auto => {
+            let failure = std::sync::Mutex::new(None);
+            let spec = forward_bands(dims, input.spacing(), opts.pad, kernel, &bands, |k, o| {
+                if let Err(e) = fill(k..k + 1, o) {
+                    *failure.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                }
+            })?;
+            if let Some(e) = failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
+                return Err(StoreError::Bands(e));
+            }
+            let manifest = manifest_for(input, opts, content_hash, opts.brick, Transform::InCore)?;
+            let transform_seconds = start.elapsed().as_secs_f64();
+            let mut w = StoreWriter::new(out, manifest.clone())?;
+            write_spectrum(&mut w, &spec)?;
+            drop(spec);
+            Ok(Built {
+                out: w.finish()?,
+                manifest,
+                transform: Transform::InCore,
+                plan: None,
+                ooc: None,
+                transform_seconds,
+                encode_seconds: start.elapsed().as_secs_f64() - transform_seconds,
+            })
+        }
+        Transform::OutOfCore => {
+            let radius = bands.iter().any(needs_gradient).then(|| op.radius());
+            let plan = OocPlan::new(
+                layout,
+                &kernel,
+                bands.len(),
+                radius,
+                input.plane_bytes(),
+                opts.memory,
+                opts.brick,
+            )?;
+            let manifest =
+                manifest_for(input, opts, content_hash, plan.brick, Transform::OutOfCore)?;
+            let mut w = StoreWriter::new(out, manifest.clone())?;
+            let enc = w.encoding();
+            let stats = forward_out_of_core(
+                &plan,
+                kernel,
+                fill,
+                temp_dir,
+                |_, v| encode_brick(v, &enc),
+                |id, e| w.write_brick(id, &e),
+            )?;
+            Ok(Built {
+                out: w.finish()?,
+                manifest,
+                transform: Transform::OutOfCore,
+                plan: Some(plan),
+                ooc: Some(stats),
+                transform_seconds: start.elapsed().as_secs_f64(),
+                encode_seconds: 0.0,
+            })
+        }
+    }
+}

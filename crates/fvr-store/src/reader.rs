@@ -1,0 +1,458 @@
+//! Opening a store and reading rows through the brick cache.
+
+use crate::brick::{decode_brick, BrickGrid, Encoding};
+use crate::cache::{BrickCache, BrickData, CacheStats};
+use crate::error::{Result, StoreError};
+use crate::format::{
+    decode_header, Footer, IndexEntry, Manifest, FOOTER_LEN, HEADER_LEN, INDEX_ENTRY_LEN,
+};
+use crate::source::{ByteSource, MemSource, MmapSource};
+use fvr_spectrum::{HalfSpectrum, SpectrumMeta, SpectrumSource};
+use rayon::prelude::*;
+use rustfft::num_complex::Complex32;
+use std::cell::RefCell;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+
+/// Default brick-cache budget of [`SpectrumStore::open`]: 1 GiB.
+pub const DEFAULT_CACHE_BYTES: usize = 1 << 30;
+
+/// A spectrum store opened for reading: memory-mapped (or in memory), bricks decoded on first
+/// use into a bounded cache.
+///
+/// Implements [`SpectrumSource`], so `fvr_render::Projector::render(&store, …)` renders it
+/// directly. `row` cannot return an error: a brick that fails its checksum or does not decode
+/// yields rows of NaN (never plausible-looking wrong values) and records the error, which
+/// [`check`](Self::check) returns — call it after every render.
+pub struct SpectrumStore {
+    source: Box<dyn ByteSource>,
+    name: String,
+    manifest: Manifest,
+    meta: SpectrumMeta,
+    index: Vec<IndexEntry>,
+    grid: BrickGrid,
+    encoding: Encoding,
+    cache: BrickCache,
+    /// Bricks that failed to decode, with the reason (sticky: they are cached as NaN).
+    failed: Mutex<BTreeMap<usize, String>>,
+    any_failed: AtomicBool,
+    id: u64,
+}
+
+/// One row of a store: keeps its brick alive and dereferences to the row's values.
+#[derive(Clone)]
+pub struct RowRef {
+    brick: Arc<LocalBrick>,
+    start: usize,
+    len: usize,
+}
+
+impl std::ops::Deref for RowRef {
+    type Target = [Complex32];
+    #[inline]
+    fn deref(&self) -> &[Complex32] {
+        &self.brick.0[self.start..self.start + self.len]
+    }
+}
+
+/// One thread's handle on a shared brick. The slicer asks for a row at every kernel tap (W²
+/// per sample); handing out clones of the shared `Arc` would make all threads increment and
+/// decrement the same reference count, and that cache line bouncing between cores cost more
+/// than the taps. Each thread keeps its own handle of its recent bricks instead, whose count
+/// only it touches.
+struct LocalBrick(BrickData);
+
+/// Recent bricks per thread (direct-mapped by brick index). Each entry keeps a brick alive
+/// after the shared cache may have dropped it, so the memory beyond the cache budget is at most
+/// this many bricks per thread.
+const LOCAL_SLOTS: usize = 8;
+
+type LocalSlots = [Option<(u64, usize, Arc<LocalBrick>)>; LOCAL_SLOTS];
+
+thread_local! {
+    static LOCAL: RefCell<LocalSlots> = const { RefCell::new([const { None }; LOCAL_SLOTS]) };
+}
+
+/// Store identities for the thread-local slots (never reused).
+static NEXT_STORE_ID: AtomicU64 = AtomicU64::new(1);
+
+impl SpectrumStore {
+    /// Maps and opens a store file with the default cache budget.
+    pub fn open(path: &Path) -> Result<Self> {
+        Self::open_with_cache(path, DEFAULT_CACHE_BYTES)
+    }
+
+    /// Maps and opens a store file; at most about `cache_bytes` of decoded bricks are held.
+    pub fn open_with_cache(path: &Path, cache_bytes: usize) -> Result<Self> {
+        let len = std::fs::metadata(path)
+            .map_err(|e| StoreError::io(path, e))?
+            .len();
+        if len < (HEADER_LEN + FOOTER_LEN) as u64 {
+            // Check the magic of what is there first, for a clearer message on other files.
+            let head = std::fs::read(path).map_err(|e| StoreError::io(path, e))?;
+            decode_header(&head, &path.display().to_string())?;
+            return Err(StoreError::Truncated {
+                file: path.display().to_string(),
+                what: format!("{len} bytes is shorter than a header and a footer"),
+            });
+        }
+        Self::from_source(Box::new(MmapSource::open(path)?), cache_bytes)
+    }
+
+    /// Opens a store held in memory.
+    pub fn from_bytes(bytes: Vec<u8>, name: &str, cache_bytes: usize) -> Result<Self> {
+        Self::from_source(Box::new(MemSource::new(bytes, name)), cache_bytes)
+    }
+
+    /// Opens a store from any byte source: checks magic, versions, footer, index and
+    /// manifest checksums, and that every brick lies inside the file.
+    pub fn from_source(source: Box<dyn ByteSource>, cache_bytes: usize) -> Result<Self> {
+        let name = source.name();
+        let bytes = source.bytes();
+        let (manifest, index) = parse(bytes, &name)?;
+        let meta = manifest.meta(&name)?;
+        let grid = BrickGrid::new(
+            meta.padded[1],
+            meta.padded[2],
+            manifest.brick[0] as usize,
+            manifest.brick[1] as usize,
+            meta.row_len() * meta.band_count(),
+        );
+        let corrupt = |what: String| StoreError::Corrupt {
+            file: name.clone(),
+            what,
+        };
+        if grid.count() != index.len() {
+            return Err(corrupt(format!(
+                "{} index entries for {} bricks",
+                index.len(),
+                grid.count()
+            )));
+        }
+        let encoding = Encoding {
+            precision: manifest.precision,
+            shuffle: manifest.shuffle,
+            codec: manifest.codec,
+            bands: meta.band_count(),
+        };
+        // At least a few of the largest bricks, or rows would be decoded again at every tap.
+        let floor = 4 * grid.max_values() * std::mem::size_of::<Complex32>();
+        let cache = BrickCache::new(index.len(), cache_bytes.max(floor));
+        Ok(SpectrumStore {
+            source,
+            name,
+            manifest,
+            meta,
+            index,
+            grid,
+            encoding,
+            cache,
+            failed: Mutex::new(BTreeMap::new()),
+            any_failed: AtomicBool::new(false),
+            id: NEXT_STORE_ID.fetch_add(1, Relaxed),
+        })
+    }
+
+    /// How the store was made.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// The file (or source name) the store reads.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The brick tiling.
+    pub fn grid(&self) -> &BrickGrid {
+        &self.grid
+    }
+
+    /// Cache counters (e.g. how many bricks were decoded).
+    pub fn cache_stats(&self) -> CacheStats {
+        self.cache.stats()
+    }
+
+    /// Bytes of the whole spectrum once decoded (what [`load`](Self::load) allocates).
+    pub fn decoded_bytes(&self) -> u64 {
+        (self.meta.row_len() * self.meta.band_count() * self.meta.padded[1] * self.meta.padded[2])
+            as u64
+            * std::mem::size_of::<Complex32>() as u64
+    }
+
+    /// Bytes of the store file.
+    pub fn file_bytes(&self) -> u64 {
+        self.source.bytes().len() as u64
+    }
+
+    fn brick_error(&self, brick: usize, what: String) -> StoreError {
+        let (y, z) = self.grid.ranges(brick);
+        StoreError::CorruptBrick {
+            file: self.name.clone(),
+            brick,
+            ky0: y.start,
+            ky1: y.end,
+            kz0: z.start,
+            kz1: z.end,
+            what,
+        }
+    }
+
+    /// Decodes brick `brick` from the source, bypassing the cache.
+    pub fn decode(&self, brick: usize) -> Result<Vec<Complex32>> {
+        let e = &self.index[brick];
+        self.source
+            .prefetch(e.offset as usize, e.stored_len as usize);
+        let stored =
+            &self.source.bytes()[e.offset as usize..e.offset as usize + e.stored_len as usize];
+        decode_brick(stored, e, self.grid.values(brick), &self.encoding)
+            .map_err(|what| self.brick_error(brick, what))
+    }
+
+    /// Brick `brick` through the cache, and the reason if it failed to decode (it is then
+    /// all NaN).
+    fn fetch(&self, brick: usize) -> (BrickData, Option<String>) {
+        let data = self.cache.get_or_load(brick, || match self.decode(brick) {
+            Ok(v) => v.into(),
+            Err(e) => {
+                let what = match e {
+                    StoreError::CorruptBrick { what, .. } => what,
+                    other => other.to_string(),
+                };
+                self.failed
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .insert(brick, what);
+                self.any_failed.store(true, Relaxed);
+                vec![Complex32::new(f32::NAN, f32::NAN); self.grid.values(brick)].into()
+            }
+        });
+        if self.any_failed.load(Relaxed) {
+            if let Some(what) = self
+                .failed
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .get(&brick)
+            {
+                return (data, Some(what.clone()));
+            }
+        }
+        (data, None)
+    }
+
+    /// Brick `brick`, through the cache.
+    pub fn brick(&self, brick: usize) -> Result<BrickData> {
+        match self.fetch(brick) {
+            (d, None) => Ok(d),
+            (_, Some(what)) => Err(self.brick_error(brick, what)),
+        }
+    }
+
+    /// Err naming the file and the first brick if any row read so far came from a corrupt
+    /// brick (such rows are NaN). Call it after every render; the state is sticky.
+    pub fn check(&self) -> Result<()> {
+        if !self.any_failed.load(Relaxed) {
+            return Ok(());
+        }
+        let failed = self.failed.lock().unwrap_or_else(|p| p.into_inner());
+        match failed.iter().next() {
+            Some((&b, what)) => Err(self.brick_error(b, what.clone())),
+            None => Ok(()),
+        }
+    }
+
+    /// Decodes and checks every brick (in parallel, bypassing the cache).
+    pub fn verify(&self) -> Result<()> {
+        (0..self.index.len())
+            .into_par_iter()
+            .try_for_each(|b| self.decode(b).map(|_| ()))
+    }
+
+    /// The whole store as an in-memory half spectrum (the fast path when it fits in RAM:
+    /// rows are then plain slices).
+    pub fn load(&self) -> Result<HalfSpectrum> {
+        let row_values = self.grid.row_values;
+        let [_, n1, n2] = self.meta.padded;
+        let mut data = vec![Complex32::new(0.0, 0.0); row_values * n1 * n2];
+        // All of it is read: let the kernel read ahead over the whole file.
+        self.source.prefetch(0, self.source.bytes().len());
+        // Split the output by kz planes and decode brick columns of one zb at a time.
+        let plane = row_values * n1;
+        let bz = self.grid.bz;
+        data.par_chunks_mut(plane * bz)
+            .enumerate()
+            .try_for_each(|(zb, chunk)| -> Result<()> {
+                for yb in 0..self.grid.nby() {
+                    let b = self.grid.index(yb, zb);
+                    let vals = self.decode(b)?;
+                    let (yr, zr) = self.grid.ranges(b);
+                    for (lz, _kz) in zr.clone().enumerate() {
+                        for (ly, ky) in yr.clone().enumerate() {
+                            let src = (lz * yr.len() + ly) * row_values;
+                            let dst = (lz * n1 + ky) * row_values;
+                            chunk[dst..dst + row_values]
+                                .copy_from_slice(&vals[src..src + row_values]);
+                        }
+                    }
+                }
+                Ok(())
+            })?;
+        Ok(HalfSpectrum::from_parts(self.meta.clone(), data))
+    }
+}
+
+impl SpectrumSource for SpectrumStore {
+    type Row<'a> = RowRef;
+
+    fn meta(&self) -> &SpectrumMeta {
+        &self.meta
+    }
+
+    #[inline]
+    fn row(&self, ky: usize, kz: usize) -> RowRef {
+        let (b, start) = self.grid.locate(ky, kz);
+        let brick = LOCAL.with(|slots| {
+            let mut slots = slots.borrow_mut();
+            let slot = &mut slots[b % LOCAL_SLOTS];
+            if let Some((id, brick, h)) = slot.as_ref() {
+                if *id == self.id && *brick == b {
+                    self.cache.touch(b);
+                    return h.clone();
+                }
+            }
+            // A corrupt brick comes back as NaN and is recorded for `check`.
+            let (data, _) = self.fetch(b);
+            let h = Arc::new(LocalBrick(data));
+            *slot = Some((self.id, b, h.clone()));
+            h
+        });
+        RowRef {
+            brick,
+            start,
+            len: self.grid.row_values,
+        }
+    }
+}
+
+/// Parses footer, index and manifest, checking everything but the brick payloads.
+fn parse(bytes: &[u8], name: &str) -> Result<(Manifest, Vec<IndexEntry>)> {
+    decode_header(bytes, name)?;
+    let len = bytes.len() as u64;
+    if len < (HEADER_LEN + FOOTER_LEN) as u64 {
+        return Err(StoreError::Truncated {
+            file: name.into(),
+            what: format!("{len} bytes is shorter than a header and a footer"),
+        });
+    }
+    let footer = Footer::decode(&bytes[bytes.len() - FOOTER_LEN..], name)?;
+    let body_end = len - FOOTER_LEN as u64;
+    let trunc = |what: String| StoreError::Truncated {
+        file: name.into(),
+        what,
+    };
+    let corrupt = |what: String| StoreError::Corrupt {
+        file: name.into(),
+        what,
+    };
+    let index_len = footer
+        .brick_count
+        .checked_mul(INDEX_ENTRY_LEN as u64)
+        .ok_or_else(|| corrupt("brick count overflows".into()))?;
+    let index_end = footer
+        .index_offset
+        .checked_add(index_len)
+        .ok_or_else(|| corrupt("index offset overflows".into()))?;
+    let manifest_end = footer
+        .manifest_offset
+        .checked_add(footer.manifest_len)
+        .ok_or_else(|| corrupt("manifest offset overflows".into()))?;
+    if index_end > body_end || manifest_end > body_end || footer.index_offset < HEADER_LEN as u64 {
+        return Err(trunc(format!(
+            "index ({}..{index_end}) or manifest ({}..{manifest_end}) lies outside the {len}-byte file",
+            footer.index_offset, footer.manifest_offset
+        )));
+    }
+    let index_bytes = &bytes[footer.index_offset as usize..index_end as usize];
+    if crc32fast::hash(index_bytes) != footer.index_crc32 {
+        return Err(corrupt("index checksum mismatch".into()));
+    }
+    let manifest_bytes = &bytes[footer.manifest_offset as usize..manifest_end as usize];
+    if crc32fast::hash(manifest_bytes) != footer.manifest_crc32 {
+        return Err(corrupt("manifest checksum mismatch".into()));
+    }
+    let manifest = Manifest::decode(manifest_bytes, name)?;
+    if manifest.format_version != footer.version {
+        return Err(corrupt(format!(
+            "manifest says format version {}, footer {}",
+            manifest.format_version, footer.version
+        )));
+    }
+    let index: Vec<IndexEntry> = index_bytes
+        .chunks_exact(INDEX_ENTRY_LEN)
+        .map(IndexEntry::read)
+        .collect();
+    for (i, e) in index.iter().enumerate() {
+        let end = e.offset.checked_add(e.stored_len as u64);
+        if e.offset < HEADER_LEN as u64 || end.is_none_or(|end| end > footer.index_offset) {
+            return Err(trunc(format!(
+                "brick {i} ({} bytes at {}) lies outside the brick area",
+                e.stored_len, e.offset
+            )));
+        }
+    }
+    Ok((manifest, index))
+}
+
+/// Reads only the manifest of a store file (no mapping; used by the cache lookup).
+pub fn read_manifest(path: &Path) -> Result<Manifest> {
+    use std::io::{Read, Seek, SeekFrom};
+    let name = path.display().to_string();
+    let mut f = std::fs::File::open(path).map_err(|e| StoreError::io(path, e))?;
+    let len = f.metadata().map_err(|e| StoreError::io(path, e))?.len();
+    let mut head = vec![0u8; HEADER_LEN.min(len as usize)];
+    f.read_exact(&mut head)
+        .map_err(|e| StoreError::io(path, e))?;
+    decode_header(&head, &name)?;
+    if len < (HEADER_LEN + FOOTER_LEN) as u64 {
+        return Err(StoreError::Truncated {
+            file: name,
+            what: format!("{len} bytes is shorter than a header and a footer"),
+        });
+    }
+    let mut foot = [0u8; FOOTER_LEN];
+    f.seek(SeekFrom::Start(len - FOOTER_LEN as u64))
+        .and_then(|_| f.read_exact(&mut foot))
+        .map_err(|e| StoreError::io(path, e))?;
+    let footer = Footer::decode(&foot, &name)?;
+    let end = footer.manifest_offset.saturating_add(footer.manifest_len);
+    if end > len - FOOTER_LEN as u64 || footer.manifest_len > 1 << 24 {
+        return Err(StoreError::Truncated {
+            file: name,
+            what: "the manifest lies outside the file".into(),
+        });
+    }
+    let mut m = vec![0u8; footer.manifest_len as usize];
+    f.seek(SeekFrom::Start(footer.manifest_offset))
+        .and_then(|_| f.read_exact(&mut m))
+        .map_err(|e| StoreError::io(path, e))?;
+    if crc32fast::hash(&m) != footer.manifest_crc32 {
+        return Err(StoreError::Corrupt {
+            file: name,
+            what: "manifest checksum mismatch".into(),
+        });
+    }
+    let manifest = Manifest::decode(&m, &name)?;
+    manifest.meta(&name)?;
+    Ok(manifest)
+}
+
+impl std::fmt::Debug for SpectrumStore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SpectrumStore")
+            .field("name", &self.name)
+            .field("manifest", &self.manifest)
+            .finish_non_exhaustive()
+    }
+}

@@ -1,0 +1,114 @@
+//! A store opened for rendering: loaded whole into memory when it fits the budget, otherwise
+//! read through the memory map and the brick cache.
+
+use crate::error::Result;
+use crate::format::Manifest;
+use crate::reader::{RowRef, SpectrumStore};
+use fvr_spectrum::{HalfSpectrum, SpectrumMeta, SpectrumSource};
+use rustfft::num_complex::Complex32;
+use std::path::Path;
+
+/// A spectrum from a store file, in memory or mapped.
+pub struct Spectrum {
+    manifest: Manifest,
+    body: Body,
+}
+
+enum Body {
+    Memory(HalfSpectrum),
+    Mapped(Box<SpectrumStore>),
+}
+
+/// A row of a [`Spectrum`].
+pub enum SpectrumRow<'a> {
+    Slice(&'a [Complex32]),
+    Brick(RowRef),
+}
+
+impl std::ops::Deref for SpectrumRow<'_> {
+    type Target = [Complex32];
+    #[inline]
+    fn deref(&self) -> &[Complex32] {
+        match self {
+            SpectrumRow::Slice(s) => s,
+            SpectrumRow::Brick(r) => r,
+        }
+    }
+}
+
+impl Spectrum {
+    /// Opens `path`: decoded whole into memory if that takes at most `memory` bytes (rows are
+    /// then plain slices, the fastest to render), else mapped with a brick cache of `memory`
+    /// bytes. Every brick is checksummed when decoded.
+    pub fn open(path: &Path, memory: u64) -> Result<Self> {
+        let cache = usize::try_from(memory).unwrap_or(usize::MAX);
+        let store = SpectrumStore::open_with_cache(path, cache)?;
+        if store.decoded_bytes() <= memory {
+            Ok(Spectrum {
+                manifest: store.manifest().clone(),
+                body: Body::Memory(store.load()?),
+            })
+        } else {
+            Ok(Self::mapped(store))
+        }
+    }
+
+    /// Wraps an opened store (always read through its cache).
+    pub fn mapped(store: SpectrumStore) -> Self {
+        Spectrum {
+            manifest: store.manifest().clone(),
+            body: Body::Mapped(Box::new(store)),
+        }
+    }
+
+    /// How the store was made.
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// Whether the whole spectrum is in memory.
+    pub fn in_memory(&self) -> bool {
+        matches!(self.body, Body::Memory(_))
+    }
+
+    /// The mapped store, if the spectrum is read through one.
+    pub fn store(&self) -> Option<&SpectrumStore> {
+        match &self.body {
+            Body::Mapped(s) => Some(s),
+            Body::Memory(_) => None,
+        }
+    }
+
+    /// Err if a render read a corrupt brick (whose rows were NaN): call after every render.
+    pub fn check(&self) -> Result<()> {
+        match &self.body {
+            Body::Mapped(s) => s.check(),
+            Body::Memory(_) => Ok(()),
+        }
+    }
+}
+
+impl SpectrumSource for Spectrum {
+    type Row<'a> = SpectrumRow<'a>;
+
+    fn meta(&self) -> &SpectrumMeta {
+        match &self.body {
+            Body::Memory(h) => h.meta(),
+            Body::Mapped(s) => s.meta(),
+        }
+    }
+
+    #[inline]
+    fn row(&self, ky: usize, kz: usize) -> SpectrumRow<'_> {
+        match &self.body {
+            Body::Memory(h) => SpectrumRow::Slice(h.row(ky, kz)),
+            Body::Mapped(s) => SpectrumRow::Brick(s.row(ky, kz)),
+        }
+    }
+}
+
+/// Physical extent N_d·s_d of the volume a spectrum was made from (as
+/// `fvr_volume::Volume::extent`), for sizing the default image without the volume.
+pub fn extent(meta: &SpectrumMeta) -> [f64; 3] {
+    std::array::from_fn(|d| meta.dims[d] as f64 * meta.spacing[d])
+}

@@ -1,0 +1,147 @@
+//! Format compatibility: stores written by an earlier fvr (committed under tests/data) must
+//! keep opening and rendering. Regenerate only when the format version is bumped *and* the
+//! old files are kept next to the new ones:
+//! `cargo test --release -p fvr-store --test compat -- --ignored regenerate`.
+
+use fvr_geometry::{ImageGrid, ViewBasis};
+use fvr_render::{Projector, RenderMode};
+use fvr_spectrum::{Band, SpectrumSource};
+use fvr_store::{content_hash, Precision, PrepareOptions, SpectrumStore, Transform};
+use fvr_volume::Volume;
+use std::path::PathBuf;
+
+/// A closed-form volume (independent of the phantom crate, so the files stay meaningful).
+fn compat_volume() -> Volume {
+    Volume::from_fn([9, 7, 6], [1.0, 1.1, 0.9], |i, j, k| {
+        let (x, y, z) = (i as f64, j as f64, k as f64);
+        ((0.7 * x + 0.3 * y).sin() * (0.5 * z).cos() + 0.1 * ((i * j + k) % 5) as f64) as f32
+    })
+    .unwrap()
+}
+
+fn bands() -> Vec<Band> {
+    vec![
+        Band::Density,
+        Band::Sh { l: 0, m: 0 },
+        Band::Sh { l: 2, m: 1 },
+    ]
+}
+
+/// (file, options) of the committed stores.
+fn cases() -> Vec<(&'static str, PrepareOptions)> {
+    let base = PrepareOptions {
+        pad: 1.25,
+        bands: bands(),
+        brick: [4, 3],
+        memory: 1 << 30,
+        transform: Transform::InCore,
+        ..Default::default()
+    };
+    vec![
+        (
+            // Uncompressed, so tools/read_spectrum_store.py can check it without zstd.
+            "v1-f32.fvrs",
+            PrepareOptions {
+                zstd_level: 0,
+                ..base.clone()
+            },
+        ),
+        (
+            "v1-f16-shuffle-zstd1.fvrs",
+            PrepareOptions {
+                precision: Precision::F16,
+                shuffle: true,
+                zstd_level: 1,
+                transform: Transform::OutOfCore,
+                memory: 40_000,
+                ..base
+            },
+        ),
+    ]
+}
+
+fn data(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+#[test]
+#[ignore = "writes the committed compatibility stores"]
+fn regenerate() {
+    let vol = compat_volume();
+    for (name, opts) in cases() {
+        fvr_store::prepare(&vol, &opts, &data(name)).unwrap();
+    }
+}
+
+#[test]
+fn committed_stores_still_open_and_render() {
+    let vol = compat_volume();
+    let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
+    let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
+    let mode = RenderMode::Xray;
+    for (name, opts) in cases() {
+        let store = SpectrumStore::open(&data(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        store.verify().unwrap();
+        let m = store.manifest();
+        assert_eq!(m.format_version, 1, "{name}");
+        assert_eq!(
+            m.content_hash,
+            content_hash(&vol),
+            "{name}: hash scheme changed"
+        );
+        assert_eq!(m.precision, opts.precision);
+        assert_eq!(m.shuffle, opts.shuffle);
+        assert_eq!(m.codec, opts.codec());
+        assert_eq!(m.gradient.as_deref(), Some("central"));
+        assert_eq!(
+            store.meta().bands,
+            bands(),
+            "{name}: bands in canonical order"
+        );
+        // Renders like a spectrum computed now (f32 to rounding, f16 to its precision).
+        let fresh = fvr_store::SpectrumStore::from_bytes(
+            fvr_store::prepare_into(
+                &fvr_store::Input::Memory(&vol),
+                &PrepareOptions {
+                    precision: Precision::F32,
+                    zstd_level: 0,
+                    transform: Transform::InCore,
+                    ..opts.clone()
+                },
+                content_hash(&vol),
+                &std::env::temp_dir(),
+                Vec::new(),
+            )
+            .unwrap()
+            .out,
+            "fresh",
+            1 << 24,
+        )
+        .unwrap();
+        let weights = mode.weights(&basis, &store.meta().bands).unwrap();
+        let a = Projector::new()
+            .render(&store, &weights, &basis, &grid)
+            .data;
+        let b = Projector::new()
+            .render(&fresh, &weights, &basis, &grid)
+            .data;
+        store.check().unwrap();
+        let num: f64 = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| ((x - y) as f64).powi(2))
+            .sum();
+        let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
+        let err = (num / den).sqrt();
+        // f16 keeps ~2^-12 relative per value; at pad 1.25 the deapodization (1/ψ̂ of es:7 is
+        // 7–14 per axis at this volume's faces, hundreds at its corners) makes the stored
+        // values' sum cancel more, amplifying that to ~5e-3 in the image.
+        let tol = match opts.precision {
+            Precision::F32 => 1e-5,
+            Precision::F16 => 1e-2,
+        };
+        assert!(err < tol, "{name}: image differs by {err:e}");
+    }
+}

@@ -1,0 +1,287 @@
+//! The store: encodings, rendering through the brick cache, and everything that must fail
+//! loudly (corrupt bricks, truncation, newer versions, bad magic).
+
+mod common;
+
+use common::*;
+use fvr_geometry::{ImageGrid, ViewBasis};
+use fvr_render::{Projector, RenderMode};
+use fvr_spectrum::{Band, SpectrumSource};
+use fvr_store::{
+    Codec, Precision, PrepareOptions, Spectrum, SpectrumStore, StoreError, Transform, FOOTER_LEN,
+};
+use fvr_volume::Volume;
+
+fn views() -> Vec<ViewBasis> {
+    (0..8)
+        .map(|i| {
+            let a = i as f64 * std::f64::consts::TAU / 8.0;
+            ViewBasis::new([a.cos(), 0.35, a.sin()], None).unwrap()
+        })
+        .collect()
+}
+
+fn grid(vol: &Volume) -> ImageGrid {
+    ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap()
+}
+
+fn render<S: SpectrumSource>(
+    s: &S,
+    mode: &RenderMode,
+    basis: &ViewBasis,
+    g: &ImageGrid,
+) -> Vec<f32> {
+    let w = mode.weights(basis, &s.meta().bands).unwrap();
+    Projector::new().render(s, &w, basis, g).data
+}
+
+fn opts(bands: Vec<Band>) -> PrepareOptions {
+    PrepareOptions {
+        bands,
+        brick: [4, 4],
+        memory: 1 << 30,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn every_encoding_round_trips() {
+    let tmp = TempDir::new("enc");
+    let vol = volume([17, 14, 12], [1.0, 1.0, 1.3], 3);
+    let bands = [vec![Band::Density], sh_bands(2)].concat();
+    let reference = in_core(&vol, &opts(bands.clone()));
+    for precision in [Precision::F32, Precision::F16] {
+        for shuffle in [false, true] {
+            for zstd_level in [0, 1, 9] {
+                let o = PrepareOptions {
+                    precision,
+                    shuffle,
+                    zstd_level,
+                    ..opts(bands.clone())
+                };
+                let store = open_bytes(store_bytes(&vol, &o, tmp.path()), 1 << 26);
+                let m = store.manifest();
+                assert_eq!((m.precision, m.shuffle), (precision, shuffle));
+                assert_eq!(m.codec == Codec::None, zstd_level == 0);
+                let err = max_rel_diff(&store, &reference);
+                match precision {
+                    Precision::F32 => assert_eq!(err, 0.0),
+                    Precision::F16 => assert!(err < 1e-3, "f16 error {err:e}"),
+                }
+                // The whole-store fast path holds the same values.
+                let loaded = store.load().unwrap();
+                assert_eq!(max_rel_diff(&loaded, &store), 0.0);
+                store.verify().unwrap();
+            }
+        }
+    }
+}
+
+/// A store renders exactly like the in-memory spectrum, also when its cache holds only a few
+/// bricks; and a turntable with a cache big enough decodes each brick at most once.
+#[test]
+fn renders_through_the_cache_and_decodes_each_brick_once() {
+    let tmp = TempDir::new("render");
+    let vol = volume([24, 20, 22], [1.0; 3], 5);
+    let o = opts(vec![Band::Density]);
+    let bytes = store_bytes(&vol, &o, tmp.path());
+    let reference = in_core(&vol, &o);
+    let g = grid(&vol);
+    let mode = RenderMode::Xray;
+
+    let store = open_bytes(bytes.clone(), 1 << 28);
+    let bricks = store.grid().count() as u64;
+    for basis in views() {
+        let a = render(&store, &mode, &basis, &g);
+        let b = render(&reference, &mode, &basis, &g);
+        assert_eq!(a, b);
+    }
+    store.check().unwrap();
+    let first = store.cache_stats();
+    assert!(first.decodes <= bricks, "{first:?}, {bricks} bricks");
+    assert_eq!(first.evictions, 0);
+    // A second turn decodes nothing.
+    for basis in views() {
+        render(&store, &mode, &basis, &g);
+    }
+    assert_eq!(store.cache_stats().decodes, first.decodes);
+
+    // A cache of a few bricks (the floor of four of the largest) still renders correctly.
+    let small = open_bytes(bytes, 0);
+    for basis in views().iter().take(3) {
+        assert_eq!(
+            render(&small, &mode, basis, &g),
+            render(&reference, &mode, basis, &g)
+        );
+    }
+    let s = small.cache_stats();
+    assert!(s.evictions > 0 && s.decodes > bricks, "{s:?}");
+    assert!(s.resident_bytes <= s.budget_bytes, "{s:?}");
+}
+
+/// f16 storage: the error it adds to rendered images stays at the 1e-4 level.
+#[test]
+fn f16_adds_little_error_to_images() {
+    let tmp = TempDir::new("f16");
+    let vol = volume([20, 20, 20], [1.0; 3], 9);
+    let mode = RenderMode::Contour { k: 8, lmax: 2 };
+    let o = opts(mode.bands());
+    let f32s = open_bytes(store_bytes(&vol, &o, tmp.path()), 1 << 28);
+    let f16o = PrepareOptions {
+        precision: Precision::F16,
+        shuffle: true,
+        ..o
+    };
+    let f16s = open_bytes(store_bytes(&vol, &f16o, tmp.path()), 1 << 28);
+    let g = grid(&vol);
+    for basis in views().iter().take(3) {
+        let e = rel_l2(
+            &render(&f16s, &mode, basis, &g),
+            &render(&f32s, &mode, basis, &g),
+        );
+        assert!(e < 5e-4, "f16 image error {e:e}");
+    }
+}
+
+/// Offset of brick `b` read from the store bytes (footer → index).
+fn brick_offset(bytes: &[u8], b: usize) -> usize {
+    let f = &bytes[bytes.len() - FOOTER_LEN..];
+    let index = u64::from_le_bytes(f[0..8].try_into().unwrap()) as usize;
+    let e = &bytes[index + 24 * b..];
+    u64::from_le_bytes(e[0..8].try_into().unwrap()) as usize
+}
+
+#[test]
+fn a_corrupt_brick_is_an_error_naming_file_and_brick() {
+    let tmp = TempDir::new("corrupt");
+    let vol = volume([16, 15, 14], [1.0; 3], 2);
+    let o = opts(vec![Band::Density]);
+    let mut bytes = store_bytes(&vol, &o, tmp.path());
+    // Brick 0 holds the DC row, which every view reads.
+    let at = brick_offset(&bytes, 0) + 5;
+    bytes[at] ^= 0x10;
+    let store = open_bytes(bytes.clone(), 1 << 26);
+    let g = grid(&vol);
+    let img = render(&store, &RenderMode::Xray, &views()[0], &g);
+    let err = store.check().unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        matches!(err, StoreError::CorruptBrick { brick: 0, .. }),
+        "{msg}"
+    );
+    assert!(msg.contains("test-store") && msg.contains("brick 0") && msg.contains("checksum"));
+    // Not a plausible image: the corrupt brick's rows were NaN.
+    assert!(img.iter().any(|v| v.is_nan()));
+    // Sticky: still an error on the next check, and from verify and load.
+    assert!(store.check().is_err());
+    assert!(store.verify().is_err());
+    assert!(store.load().unwrap_err().to_string().contains("brick 0"));
+
+    // The same through a memory-mapped file names the path.
+    let path = tmp.path().join("bad.fvrs");
+    std::fs::write(&path, &bytes).unwrap();
+    let spec = Spectrum::open(&path, 1).unwrap(); // budget 1 byte: mapped, not loaded
+    assert!(!spec.in_memory());
+    render(&spec, &RenderMode::Xray, &views()[1], &g);
+    let msg = spec.check().unwrap_err().to_string();
+    assert!(
+        msg.contains(&path.display().to_string()) && msg.contains("brick 0"),
+        "{msg}"
+    );
+    // Loading it whole fails the same way.
+    let msg = Spectrum::open(&path, u64::MAX).err().unwrap().to_string();
+    assert!(msg.contains("brick 0"), "{msg}");
+}
+
+#[test]
+fn truncated_newer_and_foreign_files_are_refused_clearly() {
+    let tmp = TempDir::new("refuse");
+    let vol = volume([10, 9, 8], [1.0; 3], 4);
+    let bytes = store_bytes(&vol, &opts(vec![Band::Density]), tmp.path());
+    let open = |b: Vec<u8>| SpectrumStore::from_bytes(b, "x.fvrs", 1 << 20).map(|_| ());
+
+    // Truncation anywhere: the footer is gone.
+    for cut in [bytes.len() - 1, bytes.len() / 2, 20, 9] {
+        let err = open(bytes[..cut].to_vec()).unwrap_err();
+        assert!(
+            matches!(err, StoreError::Truncated { .. }),
+            "cut {cut}: {err}"
+        );
+        assert!(err.to_string().contains("x.fvrs"), "{err}");
+    }
+    // A newer format version, in the footer or the header.
+    let mut newer = bytes.clone();
+    let n = newer.len();
+    newer[n - FOOTER_LEN + 40] = 2;
+    let err = open(newer).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            StoreError::NewerVersion {
+                found: 2,
+                supported: 1,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("newer"), "{err}");
+    let mut newer = bytes.clone();
+    newer[8] = 7;
+    assert!(matches!(
+        open(newer).unwrap_err(),
+        StoreError::NewerVersion { found: 7, .. }
+    ));
+    // Not a store at all.
+    let mut foreign = bytes.clone();
+    foreign[0] = b'X';
+    let err = open(foreign).unwrap_err();
+    assert!(matches!(err, StoreError::BadMagic { .. }), "{err}");
+    assert!(
+        err.to_string().contains("not an fvr spectrum store"),
+        "{err}"
+    );
+    let err = open(b"NRRD0004\n".to_vec()).unwrap_err();
+    assert!(matches!(err, StoreError::BadMagic { .. }), "{err}");
+    // A flipped manifest byte is caught by its checksum.
+    let mut bad = bytes.clone();
+    let f = &bytes[n - FOOTER_LEN..];
+    let manifest_at = u64::from_le_bytes(f[16..24].try_into().unwrap()) as usize;
+    bad[manifest_at + 3] ^= 1;
+    assert!(open(bad)
+        .unwrap_err()
+        .to_string()
+        .contains("manifest checksum"));
+
+    // On disk: an empty and a truncated file.
+    let p = tmp.path().join("t.fvrs");
+    std::fs::write(&p, &bytes[..bytes.len() - 30]).unwrap();
+    let err = SpectrumStore::open(&p).unwrap_err();
+    assert!(matches!(err, StoreError::Truncated { .. }), "{err}");
+    assert!(err.to_string().contains(&p.display().to_string()));
+    std::fs::write(&p, b"").unwrap();
+    assert!(SpectrumStore::open(&p).is_err());
+    assert!(fvr_store::read_manifest(&p).is_err());
+}
+
+/// The out-of-core and in-core paths produce stores that render identically, and the cache
+/// renders an SH store larger than its budget.
+#[test]
+fn out_of_core_store_renders_like_in_core() {
+    let tmp = TempDir::new("oocr");
+    let vol = volume([18, 16, 15], [1.0; 3], 11);
+    let mode = RenderMode::Contour { k: 8, lmax: 2 };
+    let o = opts(mode.bands());
+    let a = open_bytes(store_bytes(&vol, &o, tmp.path()), 1 << 28);
+    let ooc = PrepareOptions {
+        memory: 300_000,
+        transform: Transform::OutOfCore,
+        ..o
+    };
+    let b = open_bytes(store_bytes(&vol, &ooc, tmp.path()), 0);
+    assert!(b.decoded_bytes() > b.cache_stats().budget_bytes as u64);
+    let g = grid(&vol);
+    for basis in views().iter().take(2) {
+        assert_eq!(render(&a, &mode, basis, &g), render(&b, &mode, basis, &g));
+    }
+}

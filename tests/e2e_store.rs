@@ -1,0 +1,116 @@
+//! End to end: `fvr render` finds, reuses or builds spectrum stores, and renders a store given
+//! directly; stores serve smaller requests; damaged stores are errors.
+
+mod common;
+use common::*;
+
+fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn second_render_reuses_the_cached_store() {
+    let dir = scratch("e2e-store-reuse");
+    let cache = dir.join("cache");
+    let vol = dir.join("g.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "20x18x16",
+        "--seed",
+        "12",
+        "-o",
+        s(&vol),
+    ]);
+    let out = dir.join("a.exr");
+    let render = |extra: &[&str]| {
+        let mut args = vec!["render", s(&vol), "-o", s(&out), "--dir", "1,2,-1"];
+        args.extend_from_slice(extra);
+        let o = fvr().env("FVR_CACHE", &cache).args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        (stderr(&o), fvr_exr::read_exr(&out).unwrap().0)
+    };
+    let (first, img1) = render(&[]);
+    assert!(first.contains("prepared"), "{first}");
+    let (second, img2) = render(&[]);
+    assert!(second.contains("reusing the cached store"), "{second}");
+    assert_eq!(img1.data, img2.data);
+    // The in-memory path gives the same image.
+    let (_, img3) = render(&["--no-cache"]);
+    let want: Vec<f64> = img1.data.iter().map(|&v| v as f64).collect();
+    assert!(rel_l2(&img3.data, &want) < 1e-6);
+    // A contour store with L = 6 serves a request for L = 4.
+    let (c6, _) = render(&["--mode", "contour", "--lmax", "6"]);
+    assert!(c6.contains("prepared"), "{c6}");
+    let (c4, _) = render(&["--mode", "contour", "--lmax", "4"]);
+    assert!(c4.contains("reusing the cached store"), "{c4}");
+    // fvr cache list names the stores.
+    let o = fvr()
+        .env("FVR_CACHE", &cache)
+        .args(["cache", "list"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn a_store_renders_directly_and_damage_is_an_error() {
+    let dir = scratch("e2e-store-direct");
+    let vol = dir.join("g.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "18",
+        "--seed",
+        "3",
+        "-o",
+        s(&vol),
+    ]);
+    let store = dir.join("g.fvrs");
+    run_ok(&["prepare", s(&vol), "--modes", "xray", "-o", s(&store)]);
+    let out = dir.join("s.exr");
+    let o = run_ok(&["render", s(&store), "-o", s(&out), "--dir", "0,0,-1"]);
+    assert!(stderr(&o).contains("rendering the store"), "{}", stderr(&o));
+    let direct = fvr_exr::read_exr(&out).unwrap().0;
+    let plain = dir.join("p.exr");
+    run_ok(&[
+        "render",
+        s(&vol),
+        "-o",
+        s(&plain),
+        "--dir",
+        "0,0,-1",
+        "--no-cache",
+        "-q",
+    ]);
+    let want: Vec<f64> = fvr_exr::read_exr(&plain)
+        .unwrap()
+        .0
+        .data
+        .iter()
+        .map(|&v| v as f64)
+        .collect();
+    assert!(rel_l2(&direct.data, &want) < 1e-6);
+    // The store lacks the contour bands: a clear error, no output.
+    let c = dir.join("c.exr");
+    let o = run(&["render", s(&store), "-o", s(&c), "--mode", "contour"]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("needs"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!c.exists());
+    // Truncated: an error naming the file.
+    let bytes = std::fs::read(&store).unwrap();
+    let cut = dir.join("cut.fvrs");
+    std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
+    let o = run(&["render", s(&cut), "-o", s(&c)]);
+    assert!(
+        !o.status.success() && stderr(&o).contains("cut.fvrs") && !stderr(&o).contains("panicked"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!c.exists());
+}
