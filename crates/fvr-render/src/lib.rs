@@ -31,9 +31,6 @@ pub struct Rendered {
     pub ifft_seconds: f64,
 }
 
-/// |component| above which a camera axis counts as aligned with a volume axis.
-const ALIGNED: f64 = 1.0 - 1e-12;
-
 /// Slice columns (a) and rows (b) sampled together; see `Projector::render`.
 const TILE_A: usize = 8;
 const TILE_B: usize = 8;
@@ -45,30 +42,24 @@ const PERIOD_MARGIN: usize = 4;
 /// The image FFT size along one image axis (`axis` = right or up).
 ///
 /// The image period M·p must hold the crop and the projected support without overlap of the
-/// periodic copies: M ≥ W/2 + S/(2p) + margin, S = Σ_d |axis_d|·(N_d + 1)·s_d. When the axis is
-/// a volume axis d and n_d·s_d/p is a whole number that satisfies this, that number is used:
-/// then every slice sample lands on a grid point of the stored spectrum, and axis-aligned views
-/// involve no interpolation at all.
+/// periodic copies: M ≥ W/2 + S/(2p) + margin, S = Σ_d |axis_d|·(N_d + 1)·s_d.
+///
+/// Sampling axis-aligned views on the spectrum's own grid (M = n_d·s_d/p) was tried and
+/// dropped: with the deapodization on the volume no kernel is more exact on grid points (the
+/// exp-of-semicircle result is within 1e-6 everywhere, and linear's sinc² correction is not
+/// undone there), while the padded-grid period made axis views 2× slower than oblique ones.
 fn fft_size_along(
     axis: [f64; 3],
     extent: usize,
     pixel: f64,
     dims: [usize; 3],
     spacing: [f64; 3],
-    padded: [usize; 3],
 ) -> usize {
     let support: f64 = (0..3)
         .map(|d| axis[d].abs() * (dims[d] + 1) as f64 * spacing[d])
         .sum();
     let need = (extent as f64 / 2.0 + support / (2.0 * pixel)).ceil() as usize + PERIOD_MARGIN;
-    let need = need.max(extent);
-    if let Some(d) = (0..3).find(|&d| axis[d].abs() >= ALIGNED) {
-        let m = padded[d] as f64 * spacing[d] / pixel;
-        if (m - m.round()).abs() < 1e-9 && m.round() as usize >= need {
-            return m.round() as usize;
-        }
-    }
-    fast_size(need)
+    fast_size(need.max(extent))
 }
 
 /// The image FFT sizes (Mx, My) for a view.
@@ -79,22 +70,8 @@ pub fn image_fft_sizes<S: SpectrumSource + ?Sized>(
 ) -> (usize, usize) {
     let m = src.meta();
     (
-        fft_size_along(
-            basis.right,
-            grid.width,
-            grid.pixel,
-            m.dims,
-            m.spacing,
-            m.padded,
-        ),
-        fft_size_along(
-            basis.up,
-            grid.height,
-            grid.pixel,
-            m.dims,
-            m.spacing,
-            m.padded,
-        ),
+        fft_size_along(basis.right, grid.width, grid.pixel, m.dims, m.spacing),
+        fft_size_along(basis.up, grid.height, grid.pixel, m.dims, m.spacing),
     )
 }
 
