@@ -46,6 +46,8 @@ KERNELS = [
 PADS = ["1", "1.25", "1.5", "2"]
 EXTRA_PADS = {"linear": ["3"]}
 
+STAT = statistics.median  # or min (--stat min): the run least disturbed by other work
+
 XRAY_ARGS = ["--phantom", "gaussians", "--phantom-size", "96", "--seed", "5", "--views", "8"]
 
 
@@ -66,7 +68,7 @@ def median_runs(fvr, args, reps):
     runs = [run_bench(fvr, args) for _ in range(reps)]
     best = dict(runs[0])
     for key in ("ms_per_view", "slice_ms", "ifft_ms", "write_ms", "prepare_s"):
-        best[key] = statistics.median(r[key] for r in runs)
+        best[key] = STAT(r[key] for r in runs)
     best["fps"] = 1000.0 / best["ms_per_view"]
     best["ms_per_view_min"] = min(r["ms_per_view"] for r in runs)
     best["ms_per_view_all"] = [r["ms_per_view"] for r in runs]
@@ -117,7 +119,7 @@ def plot(results, path):
     ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 3.0, 5.0)))
     ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
     ax.xaxis.set_minor_formatter(FormatStrFormatter(""))
-    ax.set_xlabel("ms per view (slice + inverse FFT, median of runs)")
+    ax.set_xlabel(f"ms per view (slice + inverse FFT, {'best' if STAT is min else 'median'} of runs)")
     ax.set_ylabel("relative L2 error vs closed-form projection")
     ax.set_title("fvr X-ray: kernel × pad trade-off (Gaussian mixture 96³, seed 5, 8 views)\n"
                  "point labels = pad factor")
@@ -139,10 +141,15 @@ def main():
     ap.add_argument("--no-plot", action="store_true")
     ap.add_argument("--no-contour", action="store_true")
     ap.add_argument("--no-xray", action="store_true", help="contour timings only")
+    ap.add_argument("--stat", choices=["median", "min"], default="median",
+                    help="statistic of the runs reported for each configuration")
     ap.add_argument("--no-256", action="store_true")
     ap.add_argument("--contour-views", default="16")
     ap.add_argument("--contour-reps", type=int, help="runs per 128³ contour case (default --reps)")
     a = ap.parse_args()
+    global STAT
+    STAT = min if a.stat == "min" else statistics.median
+    stat_word = "best" if a.stat == "min" else "median"
 
     log = {"load_start": loadavg(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     print(f"# load average at start: {log['load_start']}", file=sys.stderr)
@@ -159,7 +166,7 @@ def main():
     log["load_after_xray"] = loadavg()
 
     md = [] if a.no_xray else [
-        "Cells: relative L2 error · ms per view (median of "
+        f"Cells: relative L2 error · ms per view ({stat_word} of "
         f"{a.reps} runs of 8 views each).", "", kernel_table(results)]
 
     contour = []
@@ -177,8 +184,8 @@ def main():
             print(f"contour {n}³ L=4 {k}: bands {r['bands']} padded {r['padded']} image {r['image']} "
                   f"ms/view {r['ms_per_view']:.2f} fps {r['fps']:.1f} prepare {r['prepare_s']:.1f} s "
                   f"(runs {r['ms_per_view_all']}) load {r['load']}", file=sys.stderr)
-        md += ["", f"Contour mode, L = 4, pad 2, {a.contour_views} views a run; median of "
-               f"{a.reps} runs for 128³ (best run in brackets), one run for 256³.", "",
+        md += ["", f"Contour mode, L = 4, pad 2, {a.contour_views} views a run; {stat_word} of "
+               f"{a.contour_reps or a.reps} runs for 128³ (best run in brackets), one run for 256³.", "",
                "| volume | kernel | bands | padded | image | ms/view (slice + iFFT) | fps (best run) | prepare |",
                "|---|---|---|---|---|---|---|---|"]
         for n, k, r in contour:

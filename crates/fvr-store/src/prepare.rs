@@ -15,16 +15,15 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Brick extent (ky, kz) in rows. Chosen by measurement (BENCHMARKS.md, "Spectrum store"):
-/// 8 × 8 rows keep a brick at 64 rows (≈ 260 KiB for one band at 512³, pad 2), small enough
-/// that an axis-aligned view decodes little it does not need, large enough that the index
-/// and per-brick overhead stay negligible.
+/// Brick extent (ky, kz) in rows. Chosen by measurement (BENCHMARKS.md, "Brick shape"): of
+/// 2×2 … 32×32, 8 × 8 was the fastest on axis-aligned views (first and warm) and within 16 % of
+/// the best on oblique ones; a brick is then 64 rows (≈ 270 KiB per band at 512³, pad 2).
 pub const DEFAULT_BRICK: [usize; 2] = [8, 8];
 
-/// Default zstd level: 0, bricks stored uncompressed. Measured (BENCHMARKS.md, "Spectrum
-/// store"): zstd shrinks float spectra by only 5–8 % (shuffle: up to 9 %) at any level, while
-/// encoding and decoding run 2–3× slower than uncompressed; `--zstd-level 1` is the level to
-/// pick when those few percent of disk matter.
+/// Default zstd level: 0, bricks stored uncompressed. Measured (BENCHMARKS.md, "Store size,
+/// speed and added image error"): zstd takes only ~7 % off float spectra at any level (with
+/// `shuffle`, 11–15 % for f32), while encoding and decoding run 2–3× slower than
+/// uncompressed; level 1 with shuffle is the trade to pick when disk matters more.
 pub const DEFAULT_ZSTD_LEVEL: i32 = 0;
 
 /// Which forward transform to run.
