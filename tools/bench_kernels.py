@@ -16,6 +16,7 @@ spectra and a minute of preparation; skip it with --no-256).
 
 Usage: python3 tools/bench_kernels.py [--fvr target-bench/release/fvr] [--reps 3]
        [--json-out FILE] [--md-out FILE] [--no-contour] [--no-256] [--no-xray] [--no-plot]
+       [--contour-reps N] [--stat median|min]
 
 Timings are wall-clock on a shared machine: run it when the 1-minute load average is low
 (the script records the load average at its start and end).

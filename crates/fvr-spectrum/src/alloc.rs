@@ -11,9 +11,27 @@ use rustfft::num_complex::Complex32;
 const HUGE_PAGE: usize = 2 << 20;
 
 /// A zeroed vector of `len` complex values, backed by huge pages where the system allows.
+///
+/// The memory comes from the allocator's zeroed path (calloc: fresh, untouched pages for large
+/// sizes), so the advice lands before the first write; `vec![zero; len]` would write every
+/// element first and the kernel would then keep the 4 KiB pages.
 pub fn zeroed_spectrum(len: usize) -> Vec<Complex32> {
-    let v = vec![Complex32::new(0.0, 0.0); len];
-    advise_huge_pages(&v);
+    if len == 0 {
+        return Vec::new();
+    }
+    let layout = std::alloc::Layout::array::<Complex32>(len).expect("spectrum size fits in memory");
+    // SAFETY: `layout` has a non-zero size. `alloc_zeroed` returns memory valid for `len`
+    // values of Complex32, all bits zero, which is 0.0 + 0.0i; a null pointer is handled by
+    // `handle_alloc_error`. The Vec takes ownership with the same layout (the global allocator,
+    // capacity `len`), so it frees it correctly.
+    let v = unsafe {
+        let ptr = std::alloc::alloc_zeroed(layout).cast::<Complex32>();
+        if ptr.is_null() {
+            std::alloc::handle_alloc_error(layout);
+        }
+        advise_huge_pages(std::slice::from_raw_parts(ptr, len));
+        Vec::from_raw_parts(ptr, len, len)
+    };
     v
 }
 
