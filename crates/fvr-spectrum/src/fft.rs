@@ -13,6 +13,9 @@ use std::sync::Arc;
 /// (fewer columns waste the cache line, more thrash the L1).
 const TILE: usize = 8;
 
+/// Columns gathered per strided FFT pass by [`fft_columns`].
+pub const COLUMN_TILE: usize = TILE;
+
 /// Largest padded grid accepted in core (2^33 complex values, 64 GiB).
 const MAX_PADDED: u64 = 1 << 33;
 
@@ -317,9 +320,10 @@ fn fft_along_z(layout: &PaddedLayout, half: &mut [Complex32]) {
     );
 }
 
-/// In-place c2c FFT along y of a `[y][x]` plane with `hx` columns, in tiles of columns;
-/// `buf` holds `TILE · n1` values, `scratch` the FFT's in-place scratch.
-fn fft_columns(
+/// In-place c2c FFT along the slow axis of a `[row][column]` block of `n1` rows and `hx`
+/// columns, gathering [`COLUMN_TILE`] columns at a time; `buf` holds `COLUMN_TILE · n1` values,
+/// `scratch` the FFT's in-place scratch. Used for the y pass here and the z pass out of core.
+pub fn fft_columns(
     plane: &mut [Complex32],
     hx: usize,
     n1: usize,

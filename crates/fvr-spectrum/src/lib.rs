@@ -19,7 +19,10 @@ pub mod kernel;
 pub mod moments;
 pub mod sh_bands;
 
-pub use fft::{fast_size, forward_bands, halo_source, PaddedLayout, PlaneScratch, PlaneTransform};
+pub use fft::{
+    fast_size, fft_columns, forward_bands, halo_source, PaddedLayout, PlaneScratch, PlaneTransform,
+    COLUMN_TILE,
+};
 pub use kernel::{Kernel, KernelChoice, DEFAULT_KERNEL};
 pub use moments::{forward_moment_bands, DEPTH_CUE_BANDS};
 use rustfft::num_complex::Complex32;

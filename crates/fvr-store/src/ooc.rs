@@ -36,7 +36,7 @@ use std::time::Instant;
 const ZERO: Complex32 = Complex32::new(0.0, 0.0);
 const C32: u64 = std::mem::size_of::<Complex32>() as u64;
 /// Columns gathered per z-FFT in pass 2 (DESIGN-NOTES: 4–16 columns are best here).
-const Z_TILE: usize = 8;
+const Z_TILE: usize = fvr_spectrum::COLUMN_TILE;
 
 /// How the transform is split to fit a memory budget.
 #[derive(Clone, Debug, PartialEq)]
@@ -403,20 +403,7 @@ where
                     )
                 },
                 |(tile, scratch), p| {
-                    for c0 in (0..cols).step_by(Z_TILE) {
-                        let w = Z_TILE.min(cols - c0);
-                        for z in 0..n2 {
-                            for t in 0..w {
-                                tile[t * n2 + z] = p[z * cols + c0 + t];
-                            }
-                        }
-                        fft_z.process_with_scratch(&mut tile[..w * n2], scratch);
-                        for z in 0..n2 {
-                            for t in 0..w {
-                                p[z * cols + c0 + t] = tile[t * n2 + z];
-                            }
-                        }
-                    }
+                    fvr_spectrum::fft_columns(p, cols, n2, fft_z.as_ref(), tile, scratch);
                 },
             );
         };
