@@ -7,7 +7,10 @@
 //! output's pixel size, cropped to W×H (see [`image_fft_sizes`] for how Mx, My are chosen).
 
 pub mod mode;
+mod sampler;
 pub use mode::RenderMode;
+pub use sampler::KernelTable;
+use sampler::Sampler;
 
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_spectrum::{fast_size, SpectrumSource};
@@ -35,14 +38,20 @@ pub struct Rendered {
 const TILE_A: usize = 8;
 const TILE_B: usize = 8;
 
-/// Extra samples of image period beyond the projected support, so the periodic copies of a
-/// projection's tails stay out of the crop.
+/// Extra samples of image period on each side of the projected support, so the periodic
+/// copies of a projection's tails stay clear of it.
 const PERIOD_MARGIN: usize = 4;
 
 /// The image FFT size along one image axis (`axis` = right or up).
 ///
-/// The image period M·p must hold the crop and the projected support without overlap of the
-/// periodic copies: M ≥ W/2 + S/(2p) + margin, S = Σ_d |axis_d|·(N_d + 1)·s_d.
+/// The volume projects onto a support of S = Σ_d |axis_d|·(N_d + 1)·s_d world units around the
+/// image centre; the image is the band-limited periodic reconstruction of period M·p. Two
+/// periods are exact, and the smaller one is used (the slice costs ~M² samples):
+/// - M ≥ W/2 + S/(2p) + margin, at least W: every crop pixel is inside one period and the
+///   copies of the support fall outside the crop;
+/// - M ≥ S/p + 2·margin: one period holds the support with a margin, and crop pixels outside
+///   that period are outside the volume's shadow, where the projection is zero (they are set
+///   to zero by the crop). For an image wider than the volume's shadow, most views.
 ///
 /// Sampling axis-aligned views on the spectrum's own grid (M = n_d·s_d/p) was tried and
 /// dropped: with the deapodization on the volume no kernel is more exact on grid points (the
@@ -58,8 +67,19 @@ fn fft_size_along(
     let support: f64 = (0..3)
         .map(|d| axis[d].abs() * (dims[d] + 1) as f64 * spacing[d])
         .sum();
-    let need = (extent as f64 / 2.0 + support / (2.0 * pixel)).ceil() as usize + PERIOD_MARGIN;
-    fast_size(need.max(extent))
+    let crop = (extent as f64 / 2.0 + support / (2.0 * pixel)).ceil() as usize + PERIOD_MARGIN;
+    let shadow = (support / pixel).ceil() as usize + 2 * PERIOD_MARGIN;
+    fast_size(crop.max(extent)).min(fast_size(shadow))
+}
+
+/// The FFT output index of the crop pixel `offset` pixels from the crop's centre pixel, for
+/// period `m`; None where the pixel lies outside the period centred on the image (then it is
+/// outside the volume's shadow, see [`fft_size_along`]).
+fn period_index(offset: isize, m: usize) -> Option<usize> {
+    let half = (m / 2) as isize;
+    (-half..m as isize - half)
+        .contains(&offset)
+        .then(|| offset.rem_euclid(m as isize) as usize)
 }
 
 /// The image FFT sizes (Mx, My) for a view.
@@ -73,6 +93,100 @@ pub fn image_fft_sizes<S: SpectrumSource + ?Sized>(
         fft_size_along(basis.right, grid.width, grid.pixel, m.dims, m.spacing),
         fft_size_along(basis.up, grid.height, grid.pixel, m.dims, m.spacing),
     )
+}
+
+/// exp(2πi·t) in f32.
+fn phase(t: f64) -> Complex32 {
+    let (s, c) = (2.0 * PI * t).sin_cos();
+    Complex32::new(c as f32, s as f32)
+}
+
+/// The signed frequency index of FFT bin `b` of `m`: b for b < ⌈m/2⌉, else b − m.
+fn signed_index(b: usize, m: usize) -> f64 {
+    if b < m.div_ceil(2) {
+        b as f64
+    } else {
+        b as f64 - m as f64
+    }
+}
+
+/// What one view's slice needs besides the spectrum.
+struct SliceParams<'a> {
+    basis: &'a ViewBasis,
+    /// Image FFT sizes.
+    mx: usize,
+    my: usize,
+    /// Pixel size.
+    pixel: f64,
+    /// Shift of the image (world units along right and up), applied as a phase.
+    alpha: f64,
+    beta: f64,
+    /// Voxel volume over the image FFT's size and pixel area.
+    scale: f32,
+    /// exp(2πi·ξ2·β) per row b.
+    row_phases: &'a [Complex32],
+}
+
+/// Samples the half slice (column-major, `mx/2 + 1` columns of `my`) with a kernel of width W.
+///
+/// Work goes in tiles of TILE_A columns × TILE_B rows: neighbouring samples of the plane share
+/// most of their kernel taps, so a tile's taps stay in cache while it is sampled, whatever the
+/// view's orientation relative to the stored rows. The phase is separable,
+/// exp(2πi·ξ1·α)·exp(2πi·ξ2·β): one factor per column and one per row instead of a sin/cos
+/// per sample; the scale rides on the column factor.
+fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
+    src: &S,
+    table: &KernelTable,
+    weights: &[f32],
+    sp: &SliceParams,
+    slice: &mut [Complex32],
+) {
+    let (mx, my, p) = (sp.mx, sp.my, sp.pixel);
+    let basis = sp.basis;
+    slice
+        .par_chunks_mut(TILE_A * my)
+        .enumerate()
+        .for_each(|(group, cols)| {
+            let mut sampler = Sampler::<S, W>::new(src, table);
+            let a0 = group * TILE_A;
+            let ncols = cols.len() / my;
+            let col_phases: Vec<Complex32> = (0..ncols)
+                .map(|t| phase((a0 + t) as f64 / (mx as f64 * p) * sp.alpha) * sp.scale)
+                .collect();
+            let mut tile = [Complex32::new(0.0, 0.0); TILE_A * TILE_B];
+            for b0 in (0..my).step_by(TILE_B) {
+                let b1 = (b0 + TILE_B).min(my);
+                for (t, &col_phase) in col_phases.iter().enumerate() {
+                    let xi1 = (a0 + t) as f64 / (mx as f64 * p);
+                    let mut plan = |bs: f64, slot: usize, factor: Complex32| {
+                        let xi2 = bs / (my as f64 * p);
+                        let k: [f64; 3] =
+                            std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d]);
+                        sampler.plan(k, slot, factor);
+                    };
+                    for b in b0..b1 {
+                        let slot = t * TILE_B + (b - b0);
+                        if my % 2 == 0 && b == my / 2 {
+                            // The Nyquist row stands for +My/2 and −My/2 at once: the
+                            // band-limited reconstruction takes the mean of both. (The Nyquist
+                            // column a = Mx/2 needs no such care: the real inverse FFT keeps
+                            // only its real part, the same mean by symmetry.)
+                            let half = (my / 2) as f64;
+                            let f = col_phase * 0.5;
+                            plan(half, slot, f * phase(half / (my as f64 * p) * sp.beta));
+                            plan(-half, slot, f * sp.row_phases[b]);
+                        } else {
+                            plan(signed_index(b, my), slot, col_phase * sp.row_phases[b]);
+                        }
+                    }
+                }
+                tile.fill(Complex32::new(0.0, 0.0));
+                sampler.accumulate(weights, &mut tile);
+                for (t, col) in cols.chunks_mut(my).enumerate() {
+                    col[b0..b1].copy_from_slice(&tile[t * TILE_B..t * TILE_B + (b1 - b0)]);
+                }
+            }
+        });
 }
 
 /// Renders views of spectra; holds the FFT plans so repeated views of one size plan once.
@@ -150,73 +264,31 @@ impl Projector {
         let scale = voxel_volume / (mx as f64 * my as f64 * p * p);
 
         let started = std::time::Instant::now();
-        let table = KernelTable::new(meta.kernel);
-        // The phase is separable, exp(2πi·ξ1·α)·exp(2πi·ξ2·β): one factor per column and one
-        // per row instead of a sin/cos per sample. The scale rides on the column factor.
-        let phase = |t: f64| {
-            let (s, c) = (2.0 * PI * t).sin_cos();
-            Complex32::new(c as f32, s as f32)
-        };
         let row_phases: Vec<Complex32> = (0..my)
-            .map(|b| {
-                let bs = if b < my.div_ceil(2) {
-                    b as f64
-                } else {
-                    b as f64 - my as f64
-                };
-                phase(bs / (my as f64 * p) * beta)
-            })
+            .map(|b| phase(signed_index(b, my) / (my as f64 * p) * beta))
             .collect();
+        let params = SliceParams {
+            basis,
+            mx,
+            my,
+            pixel: p,
+            alpha,
+            beta,
+            scale: scale as f32,
+            row_phases: &row_phases,
+        };
+        let table = KernelTable::new(meta.kernel);
         // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
         let mut slice = vec![Complex32::new(0.0, 0.0); hx * my];
-        // Work in tiles of TILE_A columns × TILE_B rows: neighbouring samples of the plane share
-        // most of their kernel taps, so a tile's taps stay in cache while it is sampled, whatever
-        // the view's orientation relative to the stored rows.
-        slice
-            .par_chunks_mut(TILE_A * my)
-            .enumerate()
-            .for_each(|(group, cols)| {
-                let mut sampler = Sampler::new(src, &table);
-                let a0 = group * TILE_A;
-                let ncols = cols.len() / my;
-                let col_phases: Vec<Complex32> = (0..ncols)
-                    .map(|t| phase((a0 + t) as f64 / (mx as f64 * p) * alpha) * scale as f32)
-                    .collect();
-                for b0 in (0..my).step_by(TILE_B) {
-                    for (t, col) in cols.chunks_mut(my).enumerate() {
-                        let xi1 = (a0 + t) as f64 / (mx as f64 * p);
-                        let mut at = |bs: f64, b: usize| {
-                            let xi2 = bs / (my as f64 * p);
-                            let k: [f64; 3] =
-                                std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d]);
-                            let row_phase = if b < my {
-                                row_phases[b]
-                            } else {
-                                phase(xi2 * beta)
-                            };
-                            sampler.sample(k, weights) * (col_phases[t] * row_phase)
-                        };
-                        let b1 = (b0 + TILE_B).min(my);
-                        for (b, out) in col.iter_mut().enumerate().take(b1).skip(b0) {
-                            *out = if my % 2 == 0 && b == my / 2 {
-                                // The Nyquist row stands for +My/2 and −My/2 at once: the
-                                // band-limited reconstruction takes the mean of both. (The
-                                // Nyquist column a = Mx/2 needs no such care: the real inverse
-                                // FFT keeps only its real part, the same mean by symmetry.)
-                                let half = (my / 2) as f64;
-                                (at(half, usize::MAX) + at(-half, b)) * 0.5
-                            } else {
-                                let bs = if b < my.div_ceil(2) {
-                                    b as f64
-                                } else {
-                                    b as f64 - my as f64
-                                };
-                                at(bs, b)
-                            };
-                        }
-                    }
+        macro_rules! by_width {
+            ($($w:literal)*) => {
+                match meta.kernel.width() {
+                    $($w => fill_slice::<S, $w>(src, &table, weights, &params, &mut slice),)*
+                    w => unreachable!("kernel width {w} outside 1..=16, refused when parsed"),
                 }
-            });
+            };
+        }
+        by_width!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
 
         let slice_seconds = started.elapsed().as_secs_f64();
         let started = std::time::Instant::now();
@@ -227,6 +299,9 @@ impl Projector {
             |scratch, col| ifft_y.process_with_scratch(col, scratch),
         );
         // c2r along a for the H rows the crop needs.
+        let columns: Vec<Option<usize>> = (0..grid.width)
+            .map(|col| period_index(col as isize - cxi as isize, mx))
+            .collect();
         let mut data = vec![0.0f32; grid.width * grid.height];
         data.par_chunks_mut(grid.width).enumerate().for_each_init(
             || {
@@ -238,7 +313,9 @@ impl Projector {
             },
             |(input, output, scratch), (row, out)| {
                 let j = grid.height - 1 - row; // rows counted from the bottom (growing along up)
-                let my_idx = (j as isize - cyi as isize).rem_euclid(my as isize) as usize;
+                let Some(my_idx) = period_index(j as isize - cyi as isize, my) else {
+                    return; // outside the volume's shadow: zero
+                };
                 for a in 0..hx {
                     input[a] = slice[a * my + my_idx];
                 }
@@ -249,9 +326,10 @@ impl Projector {
                 // The DC and Nyquist imaginary parts are zeroed above, so the only error realfft
                 // can report is impossible here.
                 let _ = c2r.process_with_scratch(input, output, scratch);
-                for (col, o) in out.iter_mut().enumerate() {
-                    let mx_idx = (col as isize - cxi as isize).rem_euclid(mx as isize) as usize;
-                    *o = output[mx_idx];
+                for (o, idx) in out.iter_mut().zip(&columns) {
+                    if let Some(i) = idx {
+                        *o = output[*i];
+                    }
                 }
             },
         );
@@ -261,240 +339,6 @@ impl Projector {
             data,
             slice_seconds,
             ifft_seconds: started.elapsed().as_secs_f64(),
-        }
-    }
-}
-
-/// Views complex values as their interleaved (re, im) floats.
-#[inline]
-fn as_floats(c: &[Complex32]) -> &[f32] {
-    // SAFETY: `Complex<f32>` is `#[repr(C)]` with fields `re` and `im` of type f32, so a slice
-    // of n of them is 2n contiguous, aligned f32 values borrowed for the same lifetime.
-    unsafe { std::slice::from_raw_parts(c.as_ptr().cast::<f32>(), c.len() * 2) }
-}
-
-/// Kernel weights by table lookup: the Kaiser–Bessel and exponential-of-semicircle kernels
-/// cost a Bessel series or an exp and a sqrt per tap, which would dominate the slicer. ψ is
-/// tabulated at TABLE_STEPS points per grid unit and interpolated linearly: the error is
-/// below 1e-7 of the peak (h²/8·max|ψ''| with h = 1/4096), under f32 resolution.
-pub struct KernelTable {
-    kernel: fvr_spectrum::Kernel,
-    values: Vec<f32>,
-    peak: f32,
-}
-
-const TABLE_STEPS: f64 = 4096.0;
-
-impl KernelTable {
-    pub fn new(kernel: fvr_spectrum::Kernel) -> Self {
-        let values = match kernel {
-            fvr_spectrum::Kernel::KaiserBessel { .. }
-            | fvr_spectrum::Kernel::ExpSemicircle { .. } => {
-                let half = kernel.width() as f64 / 2.0;
-                let n = (half * TABLE_STEPS).ceil() as usize + 2;
-                // Normalised to a peak of 1 (a Kaiser–Bessel peak I₀(β) is ~1e5); `weights`
-                // multiplies the peak back.
-                let peak = kernel.value(0.0);
-                (0..n)
-                    .map(|i| (kernel.value(i as f64 / TABLE_STEPS) / peak) as f32)
-                    .collect()
-            }
-            _ => Vec::new(),
-        };
-        KernelTable {
-            kernel,
-            values,
-            peak: kernel.value(0.0) as f32,
-        }
-    }
-
-    /// As [`fvr_spectrum::Kernel::weights`], from the table where there is one.
-    #[inline]
-    fn weights(&self, g: f64, w: &mut [f32]) -> i64 {
-        if let fvr_spectrum::Kernel::Linear = self.kernel {
-            // The hot case of fast previews: two taps, no table. (`floor_fast` because without
-            // SSE4.1 in the baseline target f64::floor is a libm call.)
-            let f = floor_fast(g);
-            let t = (g - f as f64) as f32;
-            w[0] = 1.0 - t;
-            w[1] = t;
-            return f;
-        }
-        if self.values.is_empty() {
-            return self.kernel.weights(g, w);
-        }
-        let width = self.kernel.width() as f64;
-        let first = -floor_fast(width / 2.0 - g); // ⌈g − W/2⌉, as Kernel::first_tap
-        let peak = self.peak;
-        for (t, wt) in w.iter_mut().enumerate() {
-            let x = (g - (first + t as i64) as f64).abs() * TABLE_STEPS;
-            let i = x as usize;
-            *wt = if i + 1 < self.values.len() {
-                let f = (x - i as f64) as f32;
-                (self.values[i] * (1.0 - f) + self.values[i + 1] * f) * peak
-            } else {
-                0.0
-            };
-        }
-        first
-    }
-}
-
-/// ⌊x⌋ for |x| < 2^52 without a libm call.
-#[inline]
-fn floor_fast(x: f64) -> i64 {
-    let t = x as i64; // truncates toward zero
-    t - ((t as f64) > x) as i64
-}
-
-/// Samples a spectrum at arbitrary frequencies with its kernel.
-struct Sampler<'a, S: SpectrumSource + ?Sized> {
-    src: &'a S,
-    width: usize,
-    table: &'a KernelTable,
-    yi: Vec<usize>,
-    zi: Vec<usize>,
-    wx: Vec<f32>,
-    wy: Vec<f32>,
-    wz: Vec<f32>,
-    acc: Vec<f32>,
-}
-
-impl<'a, S: SpectrumSource + ?Sized> Sampler<'a, S> {
-    fn new(src: &'a S, table: &'a KernelTable) -> Self {
-        let m = src.meta();
-        let w = m.kernel.width();
-        Sampler {
-            src,
-            table,
-            yi: vec![0; w],
-            zi: vec![0; w],
-            width: w,
-            wx: vec![0.0; w],
-            wy: vec![0.0; w],
-            wz: vec![0.0; w],
-            acc: vec![0.0; 2 * m.band_count()],
-        }
-    }
-
-    /// Σ_b weights[b]·G_b(κ) at world frequency `k` (cycles per world unit), G the DTFT of the
-    /// voxels relative to the padded grid's origin; zero outside the voxel grid's band
-    /// (|k_d·s_d| > ½), where the volume as a band-limited function has no content.
-    #[inline]
-    fn sample(&mut self, k: [f64; 3], weights: &[f32]) -> Complex32 {
-        let m = self.src.meta();
-        let mut g = [0.0f64; 3];
-        for d in 0..3 {
-            let kappa = k[d] * m.spacing[d];
-            if kappa.abs() > 0.5 + 1e-12 {
-                return Complex32::new(0.0, 0.0);
-            }
-            g[d] = kappa * m.padded[d] as f64;
-        }
-        // Only kx ≥ 0 is stored: G(−κ) = conj G(κ) for a real volume.
-        let conj = g[0] < 0.0;
-        if conj {
-            g = [-g[0], -g[1], -g[2]];
-        }
-        let fx = self.table.weights(g[0], &mut self.wx);
-        let fy = self.table.weights(g[1], &mut self.wy);
-        let fz = self.table.weights(g[2], &mut self.wz);
-        let bands = m.band_count();
-        let h = m.halo() as i64;
-        let [_, n1, n2] = m.padded;
-        // Accumulate re and im of every band as one contiguous f32 run, so each tap is a
-        // vectorisable multiply-add over 2·bands floats.
-        let acc = &mut self.acc;
-        acc.iter_mut().for_each(|a| *a = 0.0);
-        let c0 = (fx + h) as usize;
-        let run = 2 * bands;
-        // Periodic wrap of the y and z taps, once per sample rather than once per tap row.
-        for t in 0..self.width {
-            self.yi[t] = (fy + t as i64).rem_euclid(n1 as i64) as usize;
-            self.zi[t] = (fz + t as i64).rem_euclid(n2 as i64) as usize;
-        }
-        for (&wz, &z) in self.wz.iter().zip(&self.zi) {
-            if wz == 0.0 {
-                continue;
-            }
-            for (&wy, &y) in self.wy.iter().zip(&self.yi) {
-                let wyz = wy * wz;
-                if wyz == 0.0 {
-                    continue;
-                }
-                let row = self.src.row(y, z);
-                let taps = as_floats(&row[c0 * bands..(c0 + self.width) * bands]);
-                for (tap, &wx) in taps.chunks_exact(run).zip(&self.wx) {
-                    let w = wx * wyz;
-                    for (a, v) in acc.iter_mut().zip(tap) {
-                        *a += w * v;
-                    }
-                }
-            }
-        }
-        let mut v = Complex32::new(0.0, 0.0);
-        for (pair, w) in acc.chunks_exact(2).zip(weights) {
-            v.re += pair[0] * w;
-            v.im += pair[1] * w;
-        }
-        if conj {
-            v.conj()
-        } else {
-            v
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn floor_fast_matches_floor() {
-        for x in [
-            -2.5,
-            -2.0,
-            -1e-9,
-            0.0,
-            1e-9,
-            0.5,
-            1.0,
-            3.999,
-            1e6 + 0.5,
-            -1e6 - 0.5,
-        ] {
-            assert_eq!(super::floor_fast(x), x.floor() as i64, "{x}");
-        }
-    }
-
-    /// The table (and the linear fast path) give the same interpolant as direct evaluation.
-    #[test]
-    fn table_weights_match_direct_evaluation() {
-        for kernel in [
-            fvr_spectrum::Kernel::Linear,
-            fvr_spectrum::Kernel::Cubic,
-            fvr_spectrum::Kernel::exp_semicircle(7, 2.0),
-            fvr_spectrum::Kernel::kaiser_bessel(6, 1.5),
-        ] {
-            let table = super::KernelTable::new(kernel);
-            let w = kernel.width();
-            for g in [0.0, 0.3, 5.5, 17.999, -3.25] {
-                let (mut a, mut b) = (vec![0.0f32; w], vec![0.0f32; w]);
-                let fa = table.weights(g, &mut a);
-                let fb = kernel.weights(g, &mut b);
-                // Interpolate a test signal: on grid points linear may pick the other pair of
-                // taps (with weights 1 and 0), so compare interpolated values, not weights.
-                let interp = |first: i64, ws: &[f32]| -> f64 {
-                    ws.iter()
-                        .enumerate()
-                        .map(|(t, &x)| x as f64 * (0.7 * (first + t as i64) as f64).cos())
-                        .sum()
-                };
-                let peak = kernel.value(0.0);
-                let (va, vb) = (interp(fa, &a), interp(fb, &b));
-                assert!(
-                    (va - vb).abs() < 1e-6 * peak,
-                    "{kernel} g {g}: {va} vs {vb}"
-                );
-            }
         }
     }
 }

@@ -161,3 +161,56 @@ fn image_sum_equals_the_volume_integral() {
         assert!(rel < 1e-4, "{dir:?}: {rel}");
     }
 }
+
+/// An image much wider than the volume's shadow is rendered with an image period that holds
+/// just the shadow: the pixels beyond it are exactly zero, and the whole image still matches
+/// the closed form.
+#[test]
+fn a_crop_wider_than_the_shadow_is_zero_outside_it() {
+    // The phantom of `oblique_gaussians_match_the_closed_form`, whose blobs fit its volume.
+    let dims = [44, 52, 38];
+    let sp = [1.0, 0.9, 1.2];
+    let mix = GaussianMixture::seeded(dims, sp, 5);
+    let vol = mix.sample(dims, sp).unwrap();
+    let spec = forward_volume(&vol, 2.0, fvr_spectrum::DEFAULT_KERNEL).unwrap();
+    let projector = Projector::new();
+    let grid = ImageGrid::new(201, 190, 1.0).unwrap();
+    for dir in [[1.0, 2.0, 3.0], [0.0, 0.0, -1.0]] {
+        let basis = ViewBasis::new(dir, None).unwrap();
+        let (mx, my) = fvr_render::image_fft_sizes(&spec, &basis, &grid);
+        assert!(mx < grid.width && my < grid.height, "{mx}x{my}");
+        let img = projector.render(&spec, &[1.0], &basis, &grid);
+        let want = mix.project(&basis, &grid);
+        let err = rel_l2(&img.data, &want);
+        println!("dir {dir:?}: period {mx}x{my}, rel L2 {err:.2e}");
+        assert!(err < 1e-5, "{dir:?}: {err}");
+        // Half-widths of the shadow along right and up, in pixels.
+        let half = |axis: [f64; 3]| -> f64 {
+            (0..3)
+                .map(|d| axis[d].abs() * (dims[d] + 1) as f64 * sp[d])
+                .sum::<f64>()
+                / 2.0
+        };
+        let (hr, hu) = (half(basis.right), half(basis.up));
+        let (cx, cy) = ((grid.width - 1) / 2, (grid.height - 1) / 2);
+        // Pixel offsets from the centre pixel along right and up (rows count from the top).
+        let in_period =
+            |o: isize, m: usize| (-(m as isize / 2)..m as isize - m as isize / 2).contains(&o);
+        let mut outside = 0;
+        for row in 0..grid.height {
+            for col in 0..grid.width {
+                let dr = col as isize - cx as isize;
+                let du = (grid.height - 1 - row) as isize - cy as isize;
+                if !in_period(dr, mx) || !in_period(du, my) {
+                    outside += 1;
+                    assert_eq!(img.data[col + grid.width * row], 0.0, "{col},{row}");
+                }
+                // The shadow (and a pixel more) lies inside one period.
+                if (dr.abs() as f64) <= hr + 1.0 && (du.abs() as f64) <= hu + 1.0 {
+                    assert!(in_period(dr, mx) && in_period(du, my), "{dr},{du}");
+                }
+            }
+        }
+        assert!(outside > 0);
+    }
+}

@@ -115,6 +115,46 @@ pub trait SpectrumSource: Sync {
     /// One stored row along x at (ky, kz) (indices in 0..padded), all bands interleaved:
     /// `row_len() × band_count()` values, column `c` holding kx = c − halo.
     fn row(&self, ky: usize, kz: usize) -> Self::Row<'_>;
+
+    /// Hints that columns `col..col + n` of row (ky, kz) will be read soon. The slicer plans a
+    /// tile of samples, hints all their taps, then reads them: the loads overlap instead of
+    /// waiting one after another on memory. A source that cannot say cheaply where a row lives
+    /// (a compressed store) keeps this default, which does nothing.
+    #[inline]
+    fn prefetch(&self, _ky: usize, _kz: usize, _col: usize, _n: usize) {}
+
+    /// All rows as one slice, row (ky, kz) starting at `(kz·padded[1] + ky)·row_len()·bands`,
+    /// when the source holds them that way (in memory). The slicer then addresses taps
+    /// directly instead of through [`SpectrumSource::row`].
+    #[inline]
+    fn contiguous(&self) -> Option<&[Complex32]> {
+        None
+    }
+}
+
+/// Asks the CPU to start loading the cache lines under `values` into the cache.
+#[inline]
+pub fn prefetch_values(values: &[Complex32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        const LINE: usize = 64;
+        let start = values.as_ptr() as usize;
+        let end = start + std::mem::size_of_val(values);
+        let mut line = start & !(LINE - 1);
+        while line < end {
+            // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and
+            // changes no memory. SSE, which `_mm_prefetch` needs, is part of the x86-64
+            // baseline. The addresses are those of `values` anyway.
+            unsafe {
+                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                    line as *const i8,
+                )
+            };
+            line += LINE;
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = values;
 }
 
 /// A half spectrum held in memory.
@@ -153,6 +193,20 @@ impl SpectrumSource for HalfSpectrum {
         let len = self.meta.row_len() * self.meta.band_count();
         let start = (kz * self.meta.padded[1] + ky) * len;
         &self.data[start..start + len]
+    }
+
+    #[inline]
+    fn prefetch(&self, ky: usize, kz: usize, col: usize, n: usize) {
+        let bands = self.meta.band_count();
+        let start = (kz * self.meta.padded[1] + ky) * self.meta.row_len() * bands + col * bands;
+        if let Some(values) = self.data.get(start..start + n * bands) {
+            prefetch_values(values);
+        }
+    }
+
+    #[inline]
+    fn contiguous(&self) -> Option<&[Complex32]> {
+        Some(&self.data)
     }
 }
 

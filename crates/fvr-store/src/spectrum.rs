@@ -105,6 +105,21 @@ impl SpectrumSource for Spectrum {
             Body::Mapped(s) => SpectrumRow::Brick(s.row(ky, kz)),
         }
     }
+
+    #[inline]
+    fn prefetch(&self, ky: usize, kz: usize, col: usize, n: usize) {
+        if let Body::Memory(h) = &self.body {
+            h.prefetch(ky, kz, col, n);
+        }
+    }
+
+    #[inline]
+    fn contiguous(&self) -> Option<&[Complex32]> {
+        match &self.body {
+            Body::Memory(h) => h.contiguous(),
+            Body::Mapped(_) => None,
+        }
+    }
 }
 
 /// Physical extent N_d·s_d of the volume a spectrum was made from (as
