@@ -6,8 +6,10 @@
 //! is the band-limited, periodic reconstruction of that projection on an Mx×My grid of the
 //! output's pixel size, cropped to W×H (see [`image_fft_sizes`] for how Mx, My are chosen).
 
+mod batch;
 pub mod mode;
 mod sampler;
+pub use batch::BATCH_BYTES_PER_SAMPLE;
 pub use mode::RenderMode;
 pub use sampler::KernelTable;
 use sampler::Sampler;
@@ -124,16 +126,100 @@ struct SliceParams<'a> {
     /// Voxel volume over the image FFT's size and pixel area.
     scale: f32,
     /// exp(2πi·ξ2·β) per row b.
-    row_phases: &'a [Complex32],
+    row_phases: Vec<Complex32>,
+    /// The crop's centre pixel (column, row counted from the bottom).
+    centre: (usize, usize),
+}
+
+impl<'a> SliceParams<'a> {
+    fn new<S: SpectrumSource + ?Sized>(src: &S, basis: &'a ViewBasis, grid: &ImageGrid) -> Self {
+        let meta = src.meta();
+        let (mx, my) = image_fft_sizes(src, basis, grid);
+        let p = grid.pixel;
+        // Phase that moves the result from the spectrum grid's origin to the world origin
+        // (centre offset e of the voxels) and from the FFT's sample 0 to the crop's centre
+        // (half-pixel offset δ when W or H is even): exp(2πi(ξ1·α + ξ2·β)).
+        let e = meta.centre_offset();
+        let centre = ((grid.width - 1) / 2, (grid.height - 1) / 2);
+        let dx = (centre.0 as f64 - (grid.width as f64 - 1.0) / 2.0) * p;
+        let dy = (centre.1 as f64 - (grid.height as f64 - 1.0) / 2.0) * p;
+        let shift = |axis: [f64; 3]| -> f64 {
+            (0..3)
+                .map(|d| axis[d] * meta.spacing[d] * e[d])
+                .sum::<f64>()
+        };
+        let alpha = dx - shift(basis.right);
+        let beta = dy - shift(basis.up);
+        let voxel_volume: f64 = meta.spacing.iter().product();
+        let scale = voxel_volume / (mx as f64 * my as f64 * p * p);
+        let row_phases = (0..my)
+            .map(|b| phase(signed_index(b, my) / (my as f64 * p) * beta))
+            .collect();
+        SliceParams {
+            basis,
+            mx,
+            my,
+            pixel: p,
+            alpha,
+            beta,
+            scale: scale as f32,
+            row_phases,
+            centre,
+        }
+    }
+
+    /// Columns of the half slice: 0..=Mx/2.
+    fn half_columns(&self) -> usize {
+        self.mx / 2 + 1
+    }
+
+    /// exp(2πi·ξ1·α) times the scale for column `a`. The phase is separable,
+    /// exp(2πi·ξ1·α)·exp(2πi·ξ2·β): one factor per column and one per row instead of a sin/cos
+    /// per sample; the scale rides on the column factor.
+    fn col_phase(&self, a: usize) -> Complex32 {
+        phase(a as f64 / (self.mx as f64 * self.pixel) * self.alpha) * self.scale
+    }
+
+    /// Calls `f(k, b, factor)` for every sample of slice column `a` in rows `rows`: k the world
+    /// frequency, b the row it goes to, factor its phase and scale (`col_phase` is
+    /// `self.col_phase(a)`).
+    #[inline(always)]
+    fn column_samples(
+        &self,
+        a: usize,
+        col_phase: Complex32,
+        rows: std::ops::Range<usize>,
+        mut f: impl FnMut([f64; 3], usize, Complex32),
+    ) {
+        let (mx, my, p) = (self.mx, self.my, self.pixel);
+        let basis = self.basis;
+        let xi1 = a as f64 / (mx as f64 * p);
+        let at = |bs: f64| -> [f64; 3] {
+            let xi2 = bs / (my as f64 * p);
+            std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d])
+        };
+        for b in rows {
+            if my % 2 == 0 && b == my / 2 {
+                // The Nyquist row stands for +My/2 and −My/2 at once: the band-limited
+                // reconstruction takes the mean of both. (The Nyquist column a = Mx/2 needs no
+                // such care: the real inverse FFT keeps only its real part, the same mean by
+                // symmetry.)
+                let half = (my / 2) as f64;
+                let h = col_phase * 0.5;
+                f(at(half), b, h * phase(half / (my as f64 * p) * self.beta));
+                f(at(-half), b, h * self.row_phases[b]);
+            } else {
+                f(at(signed_index(b, my)), b, col_phase * self.row_phases[b]);
+            }
+        }
+    }
 }
 
 /// Samples the half slice (column-major, `mx/2 + 1` columns of `my`) with a kernel of width W.
 ///
 /// Work goes in tiles of TILE_A columns × TILE_B rows: neighbouring samples of the plane share
 /// most of their kernel taps, so a tile's taps stay in cache while it is sampled, whatever the
-/// view's orientation relative to the stored rows. The phase is separable,
-/// exp(2πi·ξ1·α)·exp(2πi·ξ2·β): one factor per column and one per row instead of a sin/cos
-/// per sample; the scale rides on the column factor.
+/// view's orientation relative to the stored rows.
 fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
     table: &KernelTable,
@@ -141,8 +227,7 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
     sp: &SliceParams,
     slice: &mut [Complex32],
 ) {
-    let (mx, my, p) = (sp.mx, sp.my, sp.pixel);
-    let basis = sp.basis;
+    let my = sp.my;
     slice
         .par_chunks_mut(TILE_A * my)
         .enumerate()
@@ -150,35 +235,14 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
             let mut sampler = Sampler::<S, W>::new(src, table);
             let a0 = group * TILE_A;
             let ncols = cols.len() / my;
-            let col_phases: Vec<Complex32> = (0..ncols)
-                .map(|t| phase((a0 + t) as f64 / (mx as f64 * p) * sp.alpha) * sp.scale)
-                .collect();
+            let col_phases: Vec<Complex32> = (a0..a0 + ncols).map(|a| sp.col_phase(a)).collect();
             let mut tile = [Complex32::new(0.0, 0.0); TILE_A * TILE_B];
             for b0 in (0..my).step_by(TILE_B) {
                 let b1 = (b0 + TILE_B).min(my);
                 for (t, &col_phase) in col_phases.iter().enumerate() {
-                    let xi1 = (a0 + t) as f64 / (mx as f64 * p);
-                    let mut plan = |bs: f64, slot: usize, factor: Complex32| {
-                        let xi2 = bs / (my as f64 * p);
-                        let k: [f64; 3] =
-                            std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d]);
-                        sampler.plan(k, slot, factor);
-                    };
-                    for b in b0..b1 {
-                        let slot = t * TILE_B + (b - b0);
-                        if my % 2 == 0 && b == my / 2 {
-                            // The Nyquist row stands for +My/2 and −My/2 at once: the
-                            // band-limited reconstruction takes the mean of both. (The Nyquist
-                            // column a = Mx/2 needs no such care: the real inverse FFT keeps
-                            // only its real part, the same mean by symmetry.)
-                            let half = (my / 2) as f64;
-                            let f = col_phase * 0.5;
-                            plan(half, slot, f * phase(half / (my as f64 * p) * sp.beta));
-                            plan(-half, slot, f * sp.row_phases[b]);
-                        } else {
-                            plan(signed_index(b, my), slot, col_phase * sp.row_phases[b]);
-                        }
-                    }
+                    sp.column_samples(a0 + t, col_phase, b0..b1, |k, b, factor| {
+                        sampler.plan(k, t * TILE_B + (b - b0), factor)
+                    });
                 }
                 tile.fill(Complex32::new(0.0, 0.0));
                 sampler.accumulate(weights, &mut tile);
@@ -188,6 +252,24 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
             }
         });
 }
+
+/// Calls `$f::<W>` for the kernel width `$w` (1..=16: the widths kernels can have), so the
+/// sampler's tap loops have compile-time trip counts.
+macro_rules! by_kernel_width {
+    ($w:expr, $f:ident::<$s:ty>($($arg:expr),*)) => {
+        by_kernel_width!(@ $w, $f, $s, ($($arg),*), 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+    };
+    (@ $w:expr, $f:ident, $s:ty, $args:tt, $($n:literal)*) => {
+        match $w {
+            $($n => by_kernel_width!(@call $f, $s, $n, $args),)*
+            w => unreachable!("kernel width {w} outside 1..=16, refused when parsed"),
+        }
+    };
+    (@call $f:ident, $s:ty, $n:literal, ($($arg:expr),*)) => {
+        $f::<$s, $n>($($arg),*)
+    };
+}
+pub(crate) use by_kernel_width;
 
 /// Renders views of spectra; holds the FFT plans so repeated views of one size plan once.
 #[derive(Default)]
@@ -226,79 +308,17 @@ impl Projector {
         (p.complex.plan_fft_inverse(my), p.real.plan_fft_inverse(mx))
     }
 
-    /// The projection for `basis` on `grid` of Σ_b weights[b]·band_b.
-    ///
-    /// For X-ray mode pass one band with weight 1: each pixel is then the line integral of ρ in
-    /// world units.
-    pub fn render<S: SpectrumSource + ?Sized>(
-        &self,
-        src: &S,
-        weights: &[f32],
-        basis: &ViewBasis,
-        grid: &ImageGrid,
-    ) -> Rendered {
-        let meta = src.meta();
-        assert_eq!(weights.len(), meta.band_count(), "one weight per band");
-        let (mx, my) = image_fft_sizes(src, basis, grid);
-        let hx = mx / 2 + 1;
-        let p = grid.pixel;
-
-        // Phase that moves the result from the spectrum grid's origin to the world origin
-        // (centre offset e of the voxels) and from the FFT's sample 0 to the crop's centre
-        // (half-pixel offset δ when W or H is even): exp(2πi(ξ1·α + ξ2·β)).
-        let e = meta.centre_offset();
-        let cxi = ((grid.width - 1) / 2) as f64;
-        let cyi = ((grid.height - 1) / 2) as f64;
-        let dx = (cxi - (grid.width as f64 - 1.0) / 2.0) * p;
-        let dy = (cyi - (grid.height as f64 - 1.0) / 2.0) * p;
-        let alpha = dx
-            - (0..3)
-                .map(|d| basis.right[d] * meta.spacing[d] * e[d])
-                .sum::<f64>();
-        let beta = dy
-            - (0..3)
-                .map(|d| basis.up[d] * meta.spacing[d] * e[d])
-                .sum::<f64>();
-
-        let voxel_volume: f64 = meta.spacing.iter().product();
-        let scale = voxel_volume / (mx as f64 * my as f64 * p * p);
-
-        let started = std::time::Instant::now();
-        let row_phases: Vec<Complex32> = (0..my)
-            .map(|b| phase(signed_index(b, my) / (my as f64 * p) * beta))
-            .collect();
-        let params = SliceParams {
-            basis,
-            mx,
-            my,
-            pixel: p,
-            alpha,
-            beta,
-            scale: scale as f32,
-            row_phases: &row_phases,
-        };
-        let table = KernelTable::new(meta.kernel);
-        // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
-        let mut slice = vec![Complex32::new(0.0, 0.0); hx * my];
-        macro_rules! by_width {
-            ($($w:literal)*) => {
-                match meta.kernel.width() {
-                    $($w => fill_slice::<S, $w>(src, &table, weights, &params, &mut slice),)*
-                    w => unreachable!("kernel width {w} outside 1..=16, refused when parsed"),
-                }
-            };
-        }
-        by_width!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
-
-        let slice_seconds = started.elapsed().as_secs_f64();
-        let started = std::time::Instant::now();
+    /// The image on `grid` from a filled half slice: inverse FFT along b, then c2r along a for
+    /// the rows the crop needs, cropped around the centre pixel.
+    fn image(&self, mut slice: Vec<Complex32>, sp: &SliceParams, grid: &ImageGrid) -> Vec<f32> {
+        let (mx, my, hx) = (sp.mx, sp.my, sp.half_columns());
         let (ifft_y, c2r) = self.plan(mx, my);
         // Inverse along the b (up) axis, contiguous per column.
         slice.par_chunks_mut(my).for_each_init(
             || vec![Complex32::new(0.0, 0.0); ifft_y.get_inplace_scratch_len()],
             |scratch, col| ifft_y.process_with_scratch(col, scratch),
         );
-        // c2r along a for the H rows the crop needs.
+        let (cxi, cyi) = sp.centre;
         let columns: Vec<Option<usize>> = (0..grid.width)
             .map(|col| period_index(col as isize - cxi as isize, mx))
             .collect();
@@ -333,6 +353,34 @@ impl Projector {
                 }
             },
         );
+        data
+    }
+
+    /// The projection for `basis` on `grid` of Σ_b weights[b]·band_b.
+    ///
+    /// For X-ray mode pass one band with weight 1: each pixel is then the line integral of ρ in
+    /// world units.
+    pub fn render<S: SpectrumSource + ?Sized>(
+        &self,
+        src: &S,
+        weights: &[f32],
+        basis: &ViewBasis,
+        grid: &ImageGrid,
+    ) -> Rendered {
+        let meta = src.meta();
+        assert_eq!(weights.len(), meta.band_count(), "one weight per band");
+        let started = std::time::Instant::now();
+        let sp = SliceParams::new(src, basis, grid);
+        let table = KernelTable::new(meta.kernel);
+        // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
+        let mut slice = vec![Complex32::new(0.0, 0.0); sp.half_columns() * sp.my];
+        by_kernel_width!(
+            meta.kernel.width(),
+            fill_slice::<S>(src, &table, weights, &sp, &mut slice)
+        );
+        let slice_seconds = started.elapsed().as_secs_f64();
+        let started = std::time::Instant::now();
+        let data = self.image(slice, &sp, grid);
         Rendered {
             width: grid.width,
             height: grid.height,

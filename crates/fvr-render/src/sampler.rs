@@ -15,7 +15,7 @@ use rustfft::num_complex::Complex32;
 
 /// Views complex values as their interleaved (re, im) floats.
 #[inline]
-fn as_floats(c: &[Complex32]) -> &[f32] {
+pub(crate) fn as_floats(c: &[Complex32]) -> &[f32] {
     // SAFETY: `Complex<f32>` is `#[repr(C)]` with fields `re` and `im` of type f32, so a slice
     // of n of them is 2n contiguous, aligned f32 values borrowed for the same lifetime.
     unsafe { std::slice::from_raw_parts(c.as_ptr().cast::<f32>(), c.len() * 2) }
@@ -55,6 +55,20 @@ impl KernelTable {
         }
     }
 
+    /// The first grid index of the taps [`weights`](Self::weights) gives for `g`.
+    #[inline(always)]
+    pub(crate) fn first_tap<const W: usize>(&self, g: f64) -> i64 {
+        if W == 2 {
+            if let Kernel::Linear = self.kernel {
+                return floor_fast(g);
+            }
+        }
+        if self.values.is_empty() {
+            return self.kernel.first_tap(g);
+        }
+        -floor_fast(W as f64 / 2.0 - g) // ⌈g − W/2⌉, as Kernel::first_tap
+    }
+
     /// As [`Kernel::weights`] for a kernel of width `W`, from the table where there is one.
     #[inline(always)]
     pub(crate) fn weights<const W: usize>(&self, g: f64, w: &mut [f32; W]) -> i64 {
@@ -72,7 +86,7 @@ impl KernelTable {
         if self.values.is_empty() {
             return self.kernel.weights(g, w);
         }
-        let first = -floor_fast(W as f64 / 2.0 - g); // ⌈g − W/2⌉, as Kernel::first_tap
+        let first = self.first_tap::<W>(g);
         let peak = self.peak;
         for (t, wt) in w.iter_mut().enumerate() {
             let x = (g - (first + t as i64) as f64).abs() * TABLE_STEPS;
@@ -167,19 +181,9 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
     /// band-limited function has no content (such samples are not planned at all).
     #[inline(always)]
     pub(crate) fn plan(&mut self, k: [f64; 3], slot: usize, factor: Complex32) {
-        let mut g = [0.0f64; 3];
-        for d in 0..3 {
-            let kappa = k[d] * self.spacing[d];
-            if kappa.abs() > 0.5 + 1e-12 {
-                return;
-            }
-            g[d] = kappa * self.padded[d];
-        }
-        // Only kx ≥ 0 is stored: G(−κ) = conj G(κ) for a real volume.
-        let conj = g[0] < 0.0;
-        if conj {
-            g = [-g[0], -g[1], -g[2]];
-        }
+        let Some((g, conj)) = grid_coordinates(k, self.spacing, self.padded) else {
+            return;
+        };
         let mut s = Planned {
             slot,
             factor,
@@ -307,10 +311,35 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
     }
 }
 
+/// The stored-half grid coordinates of world frequency `k` (cycles per world unit), and
+/// whether the value there is to be conjugated; None outside the voxel grid's band
+/// (|κ_d| > ½, κ_d = k_d·s_d), where the volume as a band-limited function has no content.
+#[inline(always)]
+pub(crate) fn grid_coordinates(
+    k: [f64; 3],
+    spacing: [f64; 3],
+    padded: [f64; 3],
+) -> Option<([f64; 3], bool)> {
+    let mut g = [0.0f64; 3];
+    for d in 0..3 {
+        let kappa = k[d] * spacing[d];
+        if kappa.abs() > 0.5 + 1e-12 {
+            return None;
+        }
+        g[d] = kappa * padded[d];
+    }
+    // Only kx ≥ 0 is stored: G(−κ) = conj G(κ) for a real volume.
+    let conj = g[0] < 0.0;
+    if conj {
+        g = [-g[0], -g[1], -g[2]];
+    }
+    Some((g, conj))
+}
+
 /// `i` modulo `n`. Taps leave the grid by at most a kernel width, so one add or subtract
 /// nearly always does; tiny grids (an axis of 1 or 2) take the division.
 #[inline(always)]
-fn wrap(i: i64, n: i64) -> usize {
+pub(crate) fn wrap(i: i64, n: i64) -> usize {
     let j = if i < 0 {
         i + n
     } else {

@@ -130,6 +130,19 @@ pub trait SpectrumSource: Sync {
     fn contiguous(&self) -> Option<&[Complex32]> {
         None
     }
+
+    /// How many groups of rows the source reads as units (a store's bricks): a batch of views
+    /// then visits each group once for all its views. 1 (the default) for a source that is
+    /// all in memory, where no order is cheaper than another.
+    fn row_groups(&self) -> usize {
+        1
+    }
+
+    /// The group (in 0..row_groups()) that row (ky, kz) belongs to.
+    #[inline]
+    fn row_group(&self, _ky: usize, _kz: usize) -> usize {
+        0
+    }
 }
 
 /// Asks the CPU to start loading the cache lines under `values` into the cache.

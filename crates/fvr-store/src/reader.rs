@@ -334,6 +334,15 @@ impl SpectrumSource for SpectrumStore {
             len: self.grid.row_values,
         }
     }
+
+    fn row_groups(&self) -> usize {
+        self.grid.count()
+    }
+
+    #[inline]
+    fn row_group(&self, ky: usize, kz: usize) -> usize {
+        self.grid.locate(ky, kz).0
+    }
 }
 
 /// Parses footer, index and manifest, checking everything but the brick payloads.

@@ -120,6 +120,21 @@ impl SpectrumSource for Spectrum {
             Body::Mapped(_) => None,
         }
     }
+
+    fn row_groups(&self) -> usize {
+        match &self.body {
+            Body::Memory(h) => h.row_groups(),
+            Body::Mapped(s) => s.row_groups(),
+        }
+    }
+
+    #[inline]
+    fn row_group(&self, ky: usize, kz: usize) -> usize {
+        match &self.body {
+            Body::Memory(h) => h.row_group(ky, kz),
+            Body::Mapped(s) => s.row_group(ky, kz),
+        }
+    }
 }
 
 /// Physical extent N_d·s_d of the volume a spectrum was made from (as

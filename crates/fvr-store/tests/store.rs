@@ -285,3 +285,63 @@ fn out_of_core_store_renders_like_in_core() {
         assert_eq!(render(&a, &mode, basis, &g), render(&b, &mode, basis, &g));
     }
 }
+
+/// A batch of views renders in one pass over the store: with a cache of only a few bricks,
+/// view-by-view rendering decodes bricks many times over, the batch decodes each at most once,
+/// and both give the same images (the order of the additions differs, so to rounding).
+#[test]
+fn a_batch_of_views_decodes_each_brick_once() {
+    let tmp = TempDir::new("batch");
+    let vol = volume([22, 19, 24], [1.0, 1.1, 0.9], 8);
+    let g = grid(&vol);
+    for (mode, interp) in [
+        (RenderMode::Xray, fvr_spectrum::DEFAULT_KERNEL),
+        (RenderMode::Xray, fvr_spectrum::KernelChoice::Linear),
+        (
+            RenderMode::Contour { k: 8, lmax: 4 },
+            fvr_spectrum::KernelChoice::Cubic,
+        ),
+    ] {
+        let o = PrepareOptions {
+            kernel: interp,
+            ..opts(mode.bands())
+        };
+        let bytes = store_bytes(&vol, &o, tmp.path());
+        let requests: Vec<(Vec<f32>, ViewBasis)> = views()
+            .into_iter()
+            .map(|b| (mode.weights(&b, &o.bands).unwrap(), b))
+            .collect();
+
+        let one_by_one = open_bytes(bytes.clone(), 0);
+        let bricks = one_by_one.grid().count() as u64;
+        let want: Vec<Vec<f32>> = requests
+            .iter()
+            .map(|(w, b)| Projector::new().render(&one_by_one, w, b, &g).data)
+            .collect();
+        let per_view = one_by_one.cache_stats().decodes;
+
+        let batched = open_bytes(bytes, 0);
+        let got = Projector::new().render_batch(&batched, &requests, &g);
+        batched.check().unwrap();
+        let decodes = batched.cache_stats().decodes;
+        println!(
+            "{interp} {mode:?}: {bricks} bricks, view by view {per_view} decodes, batch {decodes}"
+        );
+        assert!(decodes <= bricks, "{decodes} decodes of {bricks} bricks");
+        assert!(
+            per_view > 2 * bricks,
+            "{per_view}: the cache is not small enough to show it"
+        );
+        assert_eq!(got.len(), want.len());
+        for (a, b) in got.iter().zip(&want) {
+            assert_eq!((a.width, a.height), (g.width, g.height));
+            let peak = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            let worst = a
+                .data
+                .iter()
+                .zip(b)
+                .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+            assert!(worst <= 2e-6 * peak, "{interp}: {worst} vs peak {peak}");
+        }
+    }
+}

@@ -1,0 +1,238 @@
+//! A batch of views in one pass over a bricked store.
+//!
+//! Rendering views one after another reads, for each view, every brick its slice crosses; a
+//! turntable over a store larger than the brick cache then decodes most bricks once per view.
+//! Here the slice samples of all views are planned first and grouped by the bricks (row groups)
+//! their kernel taps fall in; the groups are then visited once each, in storage order, and every
+//! sample of every view that needs a group takes its taps from it while it is decoded.
+//!
+//! A sample whose taps straddle groups gets one partial sum per group; the partials are added
+//! into the view's slice afterwards, so the groups can be visited in parallel.
+
+use crate::sampler::{as_floats, grid_coordinates, wrap, KernelTable};
+use crate::{by_kernel_width, Projector, Rendered, SliceParams};
+use fvr_geometry::{ImageGrid, ViewBasis};
+use fvr_spectrum::SpectrumSource;
+use rayon::prelude::*;
+use rustfft::num_complex::Complex32;
+
+/// Bytes a batch holds per planned slice sample (the sample, its group entries and partial
+/// sums at ~1.5 groups per sample, and its slice value), for sizing batches.
+pub const BATCH_BYTES_PER_SAMPLE: usize = 80;
+
+/// One planned slice sample of a batch.
+struct BatchSample {
+    /// Stored-half grid coordinates.
+    g: [f64; 3],
+    /// Phase and scale.
+    factor: Complex32,
+    /// The value is the conjugate of the stored half's.
+    conj: bool,
+    /// Which view, and where in its slice.
+    view: u32,
+    index: u32,
+}
+
+impl Projector {
+    /// The slice samples a view of `src` on `grid` needs, at most: a batch of views holds about
+    /// [`BATCH_BYTES_PER_SAMPLE`] bytes per sample.
+    pub fn samples_per_view<S: SpectrumSource + ?Sized>(
+        src: &S,
+        basis: &ViewBasis,
+        grid: &ImageGrid,
+    ) -> usize {
+        let (mx, my) = crate::image_fft_sizes(src, basis, grid);
+        (mx / 2 + 1) * my
+    }
+
+    /// Renders several views, each `(weights, basis)` as in [`Projector::render`].
+    ///
+    /// A source read through row groups (a mapped store's bricks) is read in one pass: each
+    /// group is visited once for the whole batch, so a turntable larger than the brick cache
+    /// decodes each brick once instead of once per view. A source in memory renders the views
+    /// one after another (the same result: there is no pass to save). The slice and inverse-FFT
+    /// times of a one-pass batch are its totals shared equally among the views.
+    pub fn render_batch<S: SpectrumSource + ?Sized>(
+        &self,
+        src: &S,
+        views: &[(Vec<f32>, ViewBasis)],
+        grid: &ImageGrid,
+    ) -> Vec<Rendered> {
+        if src.row_groups() <= 1 || views.len() <= 1 {
+            return views
+                .iter()
+                .map(|(w, basis)| self.render(src, w, basis, grid))
+                .collect();
+        }
+        let meta = src.meta();
+        let started = std::time::Instant::now();
+        let params: Vec<SliceParams> = views
+            .iter()
+            .map(|(w, basis)| {
+                assert_eq!(w.len(), meta.band_count(), "one weight per band");
+                SliceParams::new(src, basis, grid)
+            })
+            .collect();
+        let weights: Vec<&[f32]> = views.iter().map(|(w, _)| w.as_slice()).collect();
+        let table = KernelTable::new(meta.kernel);
+        let slices = by_kernel_width!(
+            meta.kernel.width(),
+            one_pass::<S>(src, &table, &weights, &params)
+        );
+        let slice_seconds = started.elapsed().as_secs_f64() / views.len() as f64;
+        slices
+            .into_iter()
+            .zip(&params)
+            .map(|(slice, sp)| {
+                let started = std::time::Instant::now();
+                let data = self.image(slice, sp, grid);
+                Rendered {
+                    width: grid.width,
+                    height: grid.height,
+                    data,
+                    slice_seconds,
+                    ifft_seconds: started.elapsed().as_secs_f64(),
+                }
+            })
+            .collect()
+    }
+}
+
+/// Fills the half slices of all views, visiting each row group of `src` once.
+fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
+    src: &S,
+    table: &KernelTable,
+    weights: &[&[f32]],
+    params: &[SliceParams],
+) -> Vec<Vec<Complex32>> {
+    let meta = src.meta();
+    let spacing = meta.spacing;
+    let padded = meta.padded.map(|n| n as f64);
+    let (n1, n2) = (meta.padded[1] as i64, meta.padded[2] as i64);
+
+    // 1. Plan every sample of every view.
+    let per_view: Vec<Vec<BatchSample>> = params
+        .par_iter()
+        .enumerate()
+        .map(|(v, sp)| {
+            let mut out = Vec::with_capacity(sp.half_columns() * sp.my);
+            for a in 0..sp.half_columns() {
+                sp.column_samples(a, sp.col_phase(a), 0..sp.my, |k, b, factor| {
+                    if let Some((g, conj)) = grid_coordinates(k, spacing, padded) {
+                        out.push(BatchSample {
+                            g,
+                            factor,
+                            conj,
+                            view: v as u32,
+                            index: (a * sp.my + b) as u32,
+                        });
+                    }
+                });
+            }
+            out
+        })
+        .collect();
+    let samples: Vec<BatchSample> = per_view.into_iter().flatten().collect();
+
+    // The tap rows of a sample: y and z indices, wrapped.
+    let tap_rows = |s: &BatchSample| -> ([usize; W], [usize; W]) {
+        let fy = table.first_tap::<W>(s.g[1]);
+        let fz = table.first_tap::<W>(s.g[2]);
+        (
+            std::array::from_fn(|t| wrap(fy + t as i64, n1)),
+            std::array::from_fn(|t| wrap(fz + t as i64, n2)),
+        )
+    };
+    // The distinct groups a sample's taps fall in (a handful at most).
+    let groups_of = |s: &BatchSample, out: &mut Vec<usize>| {
+        out.clear();
+        let (ys, zs) = tap_rows(s);
+        for &z in &zs {
+            for &y in &ys {
+                let g = src.row_group(y, z);
+                if !out.contains(&g) {
+                    out.push(g);
+                }
+            }
+        }
+    };
+
+    // 2. Group the samples by row group (a counting sort into `start` / `entries`).
+    let groups = src.row_groups();
+    let mut start = vec![0usize; groups + 1];
+    let mut found = Vec::new();
+    for s in &samples {
+        groups_of(s, &mut found);
+        for &g in &found {
+            start[g + 1] += 1;
+        }
+    }
+    for g in 0..groups {
+        start[g + 1] += start[g];
+    }
+    let mut fill = start.clone();
+    let mut entries = vec![0u32; start[groups]];
+    for (i, s) in samples.iter().enumerate() {
+        groups_of(s, &mut found);
+        for &g in &found {
+            entries[fill[g]] = i as u32;
+            fill[g] += 1;
+        }
+    }
+
+    // 3. Visit the groups in storage order, each once: the partial sum of every entry's taps
+    //    that lie in the group, band weights applied per tap.
+    let partials: Vec<Vec<Complex32>> = (0..groups)
+        .into_par_iter()
+        .with_min_len(8)
+        .map(|group| {
+            entries[start[group]..start[group + 1]]
+                .iter()
+                .map(|&i| {
+                    let s = &samples[i as usize];
+                    let w = weights[s.view as usize];
+                    let bands = w.len();
+                    let (mut wx, mut wy, mut wz) = ([0.0f32; W], [0.0f32; W], [0.0f32; W]);
+                    let fx = table.weights::<W>(s.g[0], &mut wx);
+                    table.weights::<W>(s.g[1], &mut wy);
+                    table.weights::<W>(s.g[2], &mut wz);
+                    let col = (fx + meta.halo() as i64) as usize;
+                    let (ys, zs) = tap_rows(s);
+                    let mut acc = Complex32::new(0.0, 0.0);
+                    for (&z, &wzv) in zs.iter().zip(&wz) {
+                        for (&y, &wyv) in ys.iter().zip(&wy) {
+                            if src.row_group(y, z) != group {
+                                continue;
+                            }
+                            let row = src.row(y, z);
+                            let taps = as_floats(&row[col * bands..(col + W) * bands]);
+                            for (tap, &wxv) in taps.chunks_exact(2 * bands).zip(&wx) {
+                                let mut v = Complex32::new(0.0, 0.0);
+                                for (pair, &c) in tap.chunks_exact(2).zip(w) {
+                                    v.re += pair[0] * c;
+                                    v.im += pair[1] * c;
+                                }
+                                acc += v * (wxv * wyv * wzv);
+                            }
+                        }
+                    }
+                    acc
+                })
+                .collect()
+        })
+        .collect();
+
+    // 4. Add the partials into the slices.
+    let mut slices: Vec<Vec<Complex32>> = params
+        .iter()
+        .map(|sp| vec![Complex32::new(0.0, 0.0); sp.half_columns() * sp.my])
+        .collect();
+    for (group, part) in partials.iter().enumerate() {
+        for (&i, &p) in entries[start[group]..start[group + 1]].iter().zip(part) {
+            let s = &samples[i as usize];
+            let v = if s.conj { p.conj() } else { p };
+            slices[s.view as usize][s.index as usize] += v * s.factor;
+        }
+    }
+    slices
+}
