@@ -7,6 +7,33 @@ fn stderr_of(args: &[&str]) -> String {
     String::from_utf8_lossy(&run_ok(args).stderr).into_owned()
 }
 
+/// f_l0 of sin^16 θ (k = 8) for l = 0, 2, …, 8, and its energy F (ERRATA.md item 2).
+const K8_COEFFS: [f64; 5] = [
+    1.0618358752497,
+    -0.9997209254764,
+    0.6706331843682,
+    -0.3504351207634,
+    0.1402582622200,
+];
+const K8_ENERGY: f64 = 2.720966694255729;
+
+/// (energy fraction, norm fraction) captured at degree L (even, ≤ 8) for k = 8.
+fn k8_fractions(lmax: usize) -> (f64, f64) {
+    let captured: f64 = K8_COEFFS[..=lmax / 2].iter().map(|c| c * c).sum();
+    let e = captured / K8_ENERGY;
+    (e, e.sqrt())
+}
+
+/// "97.31 % of the norm (94.70 % of the energy)" for k = 8 at degree L.
+fn k8_capture_text(lmax: usize) -> String {
+    let (e, n) = k8_fractions(lmax);
+    format!(
+        "{:.2} % of the norm ({:.2} % of the energy)",
+        100.0 * n,
+        100.0 * e
+    )
+}
+
 #[test]
 fn coeffs_prints_the_papers_numbers() {
     let out = run_ok(&["coeffs", "--k", "8", "--lmax", "4", "--json"]);
@@ -18,6 +45,13 @@ fn coeffs_prints_the_papers_numbers() {
     close("energy", 2.720966694, 1e-9);
     close("captured", 2.576686223, 1e-9);
     close("captured_fraction", 0.9470, 5e-5);
+    // ‖f_4‖ / ‖f‖, the quantity --tolerance bounds: 97.31 %.
+    close("captured_norm_fraction", k8_fractions(4).1, 1e-12);
+    let (e, n) = (
+        v["captured_fraction"].as_f64().unwrap(),
+        v["captured_norm_fraction"].as_f64().unwrap(),
+    );
+    assert!((n - e.sqrt()).abs() < 1e-15 && n > e);
     assert_eq!(v["spectra"].as_u64(), Some(15));
     let f = &v["coefficients"];
     assert!((f[0]["f_l0"].as_f64().unwrap() - 1.0618358752497).abs() < 1e-12);
@@ -26,49 +60,90 @@ fn coeffs_prints_the_papers_numbers() {
         .into_owned();
     assert!(text.contains("94.70 %"), "{text}");
     assert!(text.contains("2.720966694"), "{text}");
+    assert!(
+        text.contains(&format!("{:.2} %", 100.0 * k8_fractions(4).1)),
+        "{text}"
+    );
 }
 
+/// The examples of issue 3: at k = 8, --tolerance 0.05 chooses L = 4 (15 spectra, 97.31 %
+/// of the norm) and --tolerance 0.01 chooses L = 6 (28 spectra, 99.60 %), and the log says so.
+/// An energy rule would choose L = 6 for 0.05 (L = 4 holds only 94.70 % of the energy).
 #[test]
 fn tolerance_chooses_the_degree_and_says_so() {
     let dir = scratch("e2e-tol");
     let vol = dir.join("g.nrrd");
-    run_ok(&["phantom", "gaussians", "--size", "16", "-o", s(&vol)]);
+    run_ok(&["phantom", "gaussians", "--size", "8", "-o", s(&vol)]);
     let out = dir.join("c.exr");
-    // Captured fractions at k = 8: L = 4 94.70 %, L = 6 99.21 % (ERRATA.md).
+    let fvr_lmax = |path: &std::path::Path| {
+        let (_, attrs) = fvr_exr::read_exr(path).unwrap();
+        let get = |n: &str| attrs.iter().find(|(k, _)| k == n).map(|(_, v)| v.clone());
+        assert_eq!(
+            get("fvrMode"),
+            Some(fvr_exr::AttrValue::Text("contour".into()))
+        );
+        assert_eq!(get("fvrK"), Some(fvr_exr::AttrValue::I32(8)));
+        get("fvrLmax")
+    };
+    assert!(k8_fractions(4).0 < 0.95 && k8_fractions(4).1 >= 0.95);
+    assert!(k8_fractions(4).1 < 0.99 && k8_fractions(6).1 >= 0.99);
+    for (tol, lmax, spectra) in [("0.05", 4usize, 15), ("0.01", 6, 28)] {
+        let e = stderr_of(&[
+            "render",
+            s(&vol),
+            "-o",
+            s(&out),
+            "--size",
+            "8",
+            "--mode",
+            "contour",
+            "--k",
+            "8",
+            "--tolerance",
+            tol,
+        ]);
+        let want = format!(
+            "fvr: contour series to degree L = {lmax}: {spectra} spectra, capturing {} of \
+             sin^16 θ (smallest L within --tolerance {tol})",
+            k8_capture_text(lmax)
+        );
+        assert!(e.contains(&want), "want {want:?} in:\n{e}");
+        assert_eq!(fvr_lmax(&out), Some(fvr_exr::AttrValue::I32(lmax as i32)));
+    }
+    // The default contour tolerance (0.1) keeps the paper's L = 4.
     let e = stderr_of(&[
         "render",
         s(&vol),
         "-o",
         s(&out),
+        "--size",
+        "8",
         "--mode",
         "contour",
-        "--k",
-        "8",
-        "--tolerance",
-        "0.06",
     ]);
-    assert!(e.contains("L = 4: 15 spectra"), "{e}");
+    assert!(
+        e.contains("L = 4: 15 spectra") && e.contains("default --tolerance 0.1"),
+        "{e}"
+    );
+    assert_eq!(fvr_lmax(&out), Some(fvr_exr::AttrValue::I32(4)));
+    // `prepare` resolves the same arguments the same way, and logs it too.
+    let store = dir.join("c.fvrs");
     let e = stderr_of(&[
-        "render",
+        "prepare",
         s(&vol),
-        "-o",
-        s(&out),
-        "--mode",
+        "--modes",
         "contour",
-        "--k",
-        "8",
         "--tolerance",
         "0.01",
+        "-o",
+        s(&store),
     ]);
     assert!(e.contains("L = 6: 28 spectra"), "{e}");
-    let (_, attrs) = fvr_exr::read_exr(&out).unwrap();
-    let get = |n: &str| attrs.iter().find(|(k, _)| k == n).map(|(_, v)| v.clone());
-    assert_eq!(
-        get("fvrMode"),
-        Some(fvr_exr::AttrValue::Text("contour".into()))
-    );
-    assert_eq!(get("fvrLmax"), Some(fvr_exr::AttrValue::I32(6)));
-    assert_eq!(get("fvrK"), Some(fvr_exr::AttrValue::I32(8)));
+    // `coeffs` too.
+    let o = run_ok(&["coeffs", "--k", "8", "--tolerance", "0.05", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["lmax"].as_u64(), Some(4));
+    assert_eq!(v["spectra"].as_u64(), Some(15));
 }
 
 #[test]
@@ -153,6 +228,12 @@ fn bad_mode_parameters_fail_cleanly() {
     let out = dir.join("o.exr");
     for (args, needle) in [
         (vec!["--mode", "contour", "--tolerance", "-1"], "tolerance"),
+        (vec!["--mode", "xray", "--tolerance", "nan"], "tolerance"),
+        (vec!["--mode", "shaded", "--lmax", "65"], "--lmax"),
+        (
+            vec!["--mode", "contour", "--k", "1000", "--tolerance", "0.001"],
+            "above the supported 64",
+        ),
         (vec!["--mode", "contour", "--k", "5000"], "--k"),
         (
             vec!["--mode", "contour", "--gradient", "gaussian:-2"],

@@ -114,3 +114,56 @@ fn a_store_renders_directly_and_damage_is_an_error() {
     );
     assert!(!c.exists());
 }
+
+/// A turntable from a store read through a tiny brick cache renders in one pass per batch and
+/// gives the frames of the same turntable from the store loaded into memory.
+#[test]
+fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
+    let dir = scratch("e2e-store-batch");
+    let vol = dir.join("g.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "20",
+        "--seed",
+        "4",
+        "-o",
+        s(&vol),
+    ]);
+    let store = dir.join("g.fvrs");
+    run_ok(&["prepare", s(&vol), "--modes", "xray", "-o", s(&store)]);
+    let mapped = dir.join("m.exr");
+    let o = run_ok(&[
+        "render",
+        s(&store),
+        "-o",
+        s(&mapped),
+        "--turntable",
+        "5",
+        "--memory",
+        "64KiB",
+    ]);
+    assert!(
+        stderr(&o).contains("5 views in batches of up to")
+            && stderr(&o).contains("one pass over the store"),
+        "{}",
+        stderr(&o)
+    );
+    let loaded = dir.join("l.exr");
+    let o = run_ok(&["render", s(&store), "-o", s(&loaded), "--turntable", "5"]);
+    assert!(!stderr(&o).contains("one pass"), "{}", stderr(&o));
+    for f in 0..5 {
+        let name = |p: &std::path::Path| {
+            p.with_file_name(format!(
+                "{}.{f:04}.exr",
+                p.file_stem().unwrap().to_str().unwrap()
+            ))
+        };
+        let a = fvr_exr::read_exr(&name(&mapped)).unwrap().0;
+        let b = fvr_exr::read_exr(&name(&loaded)).unwrap().0;
+        let want: Vec<f64> = b.data.iter().map(|&v| v as f64).collect();
+        let err = rel_l2(&a.data, &want);
+        assert!(err < 1e-6, "frame {f}: {err}");
+    }
+}

@@ -1,7 +1,8 @@
 //! `fvr coeffs`: the transfer coefficients f_l0 and how much of the function they capture.
 
+use crate::common::DegreeArgs;
 use anyhow::{bail, Result};
-use fvr_sh::{lmax_for_tolerance, Transfer, TransferSeries};
+use fvr_sh::{Transfer, TransferSeries};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TransferName {
@@ -19,12 +20,9 @@ pub struct CoeffsArgs {
     /// Contour sharpness k.
     #[arg(long, default_value_t = 8)]
     pub k: u32,
-    /// Highest degree L.
-    #[arg(long, conflicts_with = "tolerance")]
-    pub lmax: Option<usize>,
-    /// The smallest L capturing ≥ 1 − T of the energy.
-    #[arg(long)]
-    pub tolerance: Option<f64>,
+    // --lmax / --tolerance, with the defaults of `render`.
+    #[command(flatten)]
+    pub degree: DegreeArgs,
     /// One JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -38,18 +36,13 @@ pub fn run(a: CoeffsArgs) -> Result<()> {
         TransferName::Contour => Transfer::Contour { k: a.k },
         TransferName::Shaded => Transfer::ClampedCosine,
     };
-    let lmax = match (a.lmax, a.tolerance) {
-        (Some(l), _) => l,
-        (None, Some(t)) => lmax_for_tolerance(transfer, t)?,
-        (None, None) => 4,
-    };
-    if lmax > fvr_sh::MAX_LMAX {
-        bail!("--lmax must be at most {}", fvr_sh::MAX_LMAX);
-    }
+    let degree = a.degree.resolve(transfer, fvr_sh::MAX_LMAX)?;
+    let lmax = degree.lmax;
     let series = TransferSeries::new(transfer, lmax);
     let energy = series.energy();
     let captured = series.captured(lmax);
     let fraction = series.captured_fraction(lmax);
+    let norm_fraction = series.captured_norm_fraction(lmax);
     let bands = fvr_sh::needed_bands(&series, lmax).len();
     if a.json {
         let coeffs: Vec<serde_json::Value> = (0..=lmax)
@@ -63,26 +56,34 @@ pub fn run(a: CoeffsArgs) -> Result<()> {
             "energy": energy,
             "captured": captured,
             "captured_fraction": fraction,
+            "captured_norm_fraction": norm_fraction,
             "residual": energy - captured,
             "spectra": bands,
         });
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    match transfer {
-        Transfer::Contour { k } => {
-            println!("transfer sin^{}(θ) (contour, k = {k}), L = {lmax}", 2 * k)
-        }
-        Transfer::ClampedCosine => println!("transfer max(cos θ, 0) (diffuse shading), L = {lmax}"),
-    }
+    let what = match transfer {
+        Transfer::Contour { k } => format!("contour, k = {k}"),
+        Transfer::ClampedCosine => "diffuse shading".to_string(),
+    };
+    println!(
+        "transfer {} ({what}), L = {lmax} ({})",
+        crate::common::transfer_name(transfer),
+        degree.reason()
+    );
     println!("{:>4}  {:>24}", "l", "f_l0");
     for l in 0..=lmax {
         println!("{l:>4}  {:>24.16e}", series.coeff(l));
     }
-    println!("energy F = ∫ f² dΩ      = {energy:.12}");
-    println!("captured Σ f_l0² (l ≤ L) = {captured:.12}");
-    println!("captured fraction       = {:.2} %", 100.0 * fraction);
-    println!("residual F − captured   = {:.12}", energy - captured);
-    println!("spectra needed          = {bands}");
+    println!("energy F = ∫ f² dΩ        = {energy:.12}");
+    println!("captured Σ f_l0² (l ≤ L)  = {captured:.12}");
+    println!("captured energy fraction  = {:.2} %", 100.0 * fraction);
+    println!(
+        "captured norm fraction    = {:.2} % (‖f_L‖ / ‖f‖, what --tolerance bounds)",
+        100.0 * norm_fraction
+    );
+    println!("residual F − captured     = {:.12}", energy - captured);
+    println!("spectra needed            = {bands}");
     Ok(())
 }

@@ -1,10 +1,9 @@
 //! `fvr prepare`: compute a volume's spectra once and keep them in a store file.
 
-use crate::common::{check_output_path, load_volume};
-use crate::render::{DEFAULT_CONTOUR_TOLERANCE, DEFAULT_SHADED_LMAX};
+use crate::common::{check_output_path, load_volume, Degree, DegreeArgs, MAX_RENDER_LMAX};
 use anyhow::{bail, Context, Result};
 use fvr_render::RenderMode;
-use fvr_sh::{lmax_for_tolerance, GradientOperator, Transfer};
+use fvr_sh::{GradientOperator, Transfer};
 use fvr_spectrum::{Band, KernelChoice, DEFAULT_KERNEL};
 use fvr_store::{
     format_size, parse_size, FvolStream, Input, Precision, PrepareOptions, PrepareReport,
@@ -35,13 +34,10 @@ pub struct PrepareArgs {
     /// Contour sharpness k (contour mode).
     #[arg(long, default_value_t = 8)]
     pub k: u32,
-    /// Highest SH degree L of the contour and shaded bands.
-    #[arg(long, conflicts_with = "tolerance")]
-    pub lmax: Option<usize>,
-    /// Choose each SH mode's L as the smallest capturing ≥ 1 − T of its transfer function's
-    /// energy (default: 0.1 for contours; L = 2 for shading).
-    #[arg(long)]
-    pub tolerance: Option<f64>,
+    // --lmax / --tolerance: the degree of the contour and shaded bands (each mode's own L
+    // with --tolerance).
+    #[command(flatten)]
+    pub degree: DegreeArgs,
     /// Gradient operator of the SH bands: central, sobel or gaussian:σ (σ in voxels).
     #[arg(long, default_value = "central")]
     pub gradient: GradientOperator,
@@ -100,45 +96,50 @@ fn parse_brick(s: &str) -> Result<[usize; 2], String> {
 }
 
 impl PrepareArgs {
-    /// The union of the modes' bands.
-    pub fn bands(&self) -> Result<Vec<Band>> {
-        if let Some(t) = self.tolerance {
-            if !(t.is_finite() && t > 0.0) {
-                bail!("--tolerance must be a positive number, got {t}");
-            }
-        }
-        if self.lmax.is_some_and(|l| l > 64) {
-            bail!("--lmax above 64 is not supported");
-        }
+    /// Each mode with the degree of its series (None for X-ray).
+    pub fn degrees(&self) -> Result<Vec<(RenderMode, Option<Degree>)>> {
+        self.degree.validate(MAX_RENDER_LMAX)?;
         if self.k > 1000 {
             bail!("--k must be at most 1000, got {}", self.k);
         }
-        let mut bands = Vec::new();
-        for m in &self.modes {
-            let mode = match m {
-                PrepareMode::Xray => RenderMode::Xray,
-                PrepareMode::Contour => {
-                    let lmax = match (self.lmax, self.tolerance) {
-                        (Some(l), _) => l,
-                        (None, t) => lmax_for_tolerance(
-                            Transfer::Contour { k: self.k },
-                            t.unwrap_or(DEFAULT_CONTOUR_TOLERANCE),
-                        )?,
-                    };
-                    RenderMode::Contour { k: self.k, lmax }
-                }
-                PrepareMode::Shaded => {
-                    let lmax = match (self.lmax, self.tolerance) {
-                        (Some(l), _) => l,
-                        (None, Some(t)) => lmax_for_tolerance(Transfer::ClampedCosine, t)?,
-                        (None, None) => DEFAULT_SHADED_LMAX,
-                    };
-                    RenderMode::Shaded {
-                        light: [0.0, 0.0, 1.0],
-                        lmax,
+        self.modes
+            .iter()
+            .map(|m| {
+                Ok(match m {
+                    PrepareMode::Xray => (RenderMode::Xray, None),
+                    PrepareMode::Contour => {
+                        let d = self
+                            .degree
+                            .resolve(Transfer::Contour { k: self.k }, MAX_RENDER_LMAX)?;
+                        (
+                            RenderMode::Contour {
+                                k: self.k,
+                                lmax: d.lmax,
+                            },
+                            Some(d),
+                        )
                     }
-                }
-            };
+                    PrepareMode::Shaded => {
+                        let d = self
+                            .degree
+                            .resolve(Transfer::ClampedCosine, MAX_RENDER_LMAX)?;
+                        (
+                            RenderMode::Shaded {
+                                light: [0.0, 0.0, 1.0],
+                                lmax: d.lmax,
+                            },
+                            Some(d),
+                        )
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// The union of the modes' bands.
+    pub fn bands(&self) -> Result<Vec<Band>> {
+        let mut bands = Vec::new();
+        for (mode, _) in self.degrees()? {
             bands.extend(mode.bands());
         }
         Ok(fvr_store::canonical_bands(&bands))
@@ -217,6 +218,13 @@ fn log_report(r: &PrepareReport, voxels: u64) {
 
 pub fn run(a: PrepareArgs) -> Result<()> {
     let opts = a.options()?;
+    if !a.quiet {
+        for (mode, d) in a.degrees()? {
+            if let Some(d) = d {
+                d.log(mode.name());
+            }
+        }
+    }
     if let Some(o) = &a.output {
         check_output_path(o)?;
     }

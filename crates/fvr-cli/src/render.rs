@@ -1,14 +1,14 @@
 //! `fvr render` and `fvr reference`.
 
 use crate::common::{
-    check_output_path, check_pad, load_volume, view_attributes, write_outputs, OutputArgs,
-    Stopwatch, ViewArgs,
+    check_output_path, check_pad, load_volume, view_attributes, write_outputs, DegreeArgs,
+    OutputArgs, Stopwatch, ViewArgs, MAX_RENDER_LMAX,
 };
 use anyhow::{bail, Context, Result};
 use fvr_exr::{AttrValue, Image};
 use fvr_geometry::{parse_vec3, ViewBasis};
 use fvr_render::{Projector, RenderMode};
-use fvr_sh::{lmax_for_tolerance, GradientOperator, Transfer};
+use fvr_sh::{GradientOperator, Transfer};
 use fvr_spectrum::{
     forward_sh_bands, forward_volume, KernelChoice, SpectrumSource, DEFAULT_KERNEL,
 };
@@ -26,13 +26,6 @@ pub enum Mode {
     Shaded,
 }
 
-/// Default captured-energy tolerance of the contour series: 0.1 keeps L = 4 (15 spectra) at
-/// the paper's k = 8, which captures 94.70 % of sin^16's energy.
-pub const DEFAULT_CONTOUR_TOLERANCE: f64 = 0.1;
-/// Default degree of the clamped-cosine series: L = 2 captures 99.2 % of its energy (the
-/// irradiance result of Ramamoorthi & Hanrahan).
-pub const DEFAULT_SHADED_LMAX: usize = 2;
-
 /// Mode parameters shared by `render` and `reference`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct ModeArgs {
@@ -41,13 +34,8 @@ pub struct ModeArgs {
     /// Contour sharpness k of sin^{2k}θ (contour mode).
     #[arg(long, default_value_t = 8)]
     pub k: u32,
-    /// Highest spherical-harmonic degree L (contour and shaded modes).
-    #[arg(long, conflicts_with = "tolerance")]
-    pub lmax: Option<usize>,
-    /// Choose the smallest L whose series captures ≥ 1 − T of the transfer function's energy
-    /// (default 0.1 for contours).
-    #[arg(long, allow_negative_numbers = true)]
-    pub tolerance: Option<f64>,
+    #[command(flatten)]
+    pub degree: DegreeArgs,
     /// Direction toward the light, X,Y,Z (shaded mode; default: from the camera, −dir).
     #[arg(long, allow_hyphen_values = true)]
     pub light: Option<String>,
@@ -66,29 +54,13 @@ impl ModeArgs {
         if self.k > 1000 {
             bail!("--k must be at most 1000, got {}", self.k);
         }
-        if let Some(t) = self.tolerance {
-            if !(t.is_finite() && t > 0.0) {
-                bail!("--tolerance must be a positive number, got {t}");
-            }
-        }
-        if self.lmax.is_some_and(|l| l > 64) {
-            bail!(
-                "--lmax above 64 is not supported (it needs {} spectra)",
-                (65 * 66) / 2
-            );
-        }
+        // Bad values fail in every mode, not only where they are used.
+        self.degree.validate(MAX_RENDER_LMAX)?;
         self.gradient.validate().context("--gradient")?;
-        let pick =
-            |transfer: Transfer, default_tol: Option<f64>, default_l: usize| -> Result<usize> {
-                Ok(match (self.lmax, self.tolerance.or(default_tol)) {
-                    (Some(l), _) => l,
-                    (None, Some(t)) => lmax_for_tolerance(transfer, t)?,
-                    (None, None) => default_l,
-                })
-            };
         if self.depth_cue.is_some() && self.mode != Mode::Xray {
             bail!("--depth-cue applies to --mode xray only");
         }
+        let mut degree = None;
         let mode = match self.mode {
             Mode::Xray => match &self.depth_cue {
                 None => RenderMode::Xray,
@@ -109,9 +81,14 @@ impl ModeArgs {
                 }
             },
             Mode::Contour => {
-                let transfer = Transfer::Contour { k: self.k };
-                let lmax = pick(transfer, Some(DEFAULT_CONTOUR_TOLERANCE), 4)?;
-                RenderMode::Contour { k: self.k, lmax }
+                let d = self
+                    .degree
+                    .resolve(Transfer::Contour { k: self.k }, MAX_RENDER_LMAX)?;
+                degree = Some(d);
+                RenderMode::Contour {
+                    k: self.k,
+                    lmax: d.lmax,
+                }
             }
             Mode::Shaded => {
                 let light = match &self.light {
@@ -122,31 +99,18 @@ impl ModeArgs {
                 if !(n.is_finite() && n > 0.0) {
                     bail!("--light must be a non-zero direction, got {light:?}");
                 }
-                let lmax = pick(Transfer::ClampedCosine, None, DEFAULT_SHADED_LMAX)?;
+                let d = self
+                    .degree
+                    .resolve(Transfer::ClampedCosine, MAX_RENDER_LMAX)?;
+                degree = Some(d);
                 RenderMode::Shaded {
                     light: [light[0] / n, light[1] / n, light[2] / n],
-                    lmax,
+                    lmax: d.lmax,
                 }
             }
         };
-        if let Some(series) = mode.series() {
-            let lmax = series.lmax();
-            if !quiet {
-                eprintln!(
-                    "fvr: {} series to degree L = {lmax}: {} spectra, capturing {:.2} % of the transfer function's energy{}",
-                    mode.name(),
-                    mode.bands().len(),
-                    100.0 * series.captured_fraction(lmax),
-                    match (self.lmax, self.tolerance) {
-                        (Some(_), _) => " (--lmax)".to_string(),
-                        (None, Some(t)) => format!(" (smallest L within --tolerance {t})"),
-                        (None, None) if self.mode == Mode::Contour => {
-                            format!(" (default tolerance {DEFAULT_CONTOUR_TOLERANCE})")
-                        }
-                        _ => " (default)".to_string(),
-                    }
-                );
-            }
+        if let (Some(d), false) = (degree, quiet) {
+            d.log(mode.name());
         }
         Ok(mode)
     }
@@ -274,6 +238,9 @@ fn is_spectrum_store(path: &std::path::Path) -> bool {
         .map(|_| magic == fvr_store::MAGIC)
         .unwrap_or(false)
 }
+
+/// Memory for the planned samples of one batch of views rendered in one pass over a store.
+const BATCH_MEMORY: usize = 512 << 20;
 
 /// The spectra a render reads: built in memory (`--no-cache`), or a store (found in or added
 /// to the cache, or given directly).
@@ -417,57 +384,86 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         Ok(seconds)
     });
     let (mut slice_s, mut ifft_s) = (0.0, 0.0);
-    for (i, basis) in views.iter().enumerate() {
-        let mode = match (&mode, &a.mode.light) {
-            // A headlight follows the camera from frame to frame.
-            (RenderMode::Shaded { lmax, .. }, None) => RenderMode::Shaded {
-                light: basis.forward.map(|v| -v),
-                lmax: *lmax,
-            },
-            _ => mode.clone(),
-        };
-        let weights = mode.weights(basis, &meta.bands).expect("checked above");
-        let img = match &spectra {
-            Spectra::InCore(h) => projector.render(h, &weights, basis, &grid),
+    // Views of a store read through its brick cache render in batches, each in one pass over
+    // the store (every brick decoded once per batch, however small the cache); a batch holds
+    // its planned slice samples in at most BATCH_MEMORY bytes.
+    let per_batch = match &spectra {
+        Spectra::Store(s) if !s.in_memory() => {
+            let per_view = Projector::samples_per_view(s.as_ref(), &views[0], &grid)
+                * fvr_render::BATCH_BYTES_PER_SAMPLE;
+            (BATCH_MEMORY / per_view.max(1)).max(1)
+        }
+        _ => 1,
+    };
+    if per_batch > 1 && count > 1 {
+        say(format!(
+            "{count} views in batches of up to {per_batch}, each in one pass over the store"
+        ));
+    }
+    'frames: for (c, chunk) in views.chunks(per_batch).enumerate() {
+        let modes: Vec<RenderMode> = chunk
+            .iter()
+            .map(|basis| match (&mode, &a.mode.light) {
+                // A headlight follows the camera from frame to frame.
+                (RenderMode::Shaded { lmax, .. }, None) => RenderMode::Shaded {
+                    light: basis.forward.map(|v| -v),
+                    lmax: *lmax,
+                },
+                _ => mode.clone(),
+            })
+            .collect();
+        let requests: Vec<(Vec<f32>, ViewBasis)> = chunk
+            .iter()
+            .zip(&modes)
+            .map(|(basis, mode)| {
+                let weights = mode.weights(basis, &meta.bands).expect("checked above");
+                (weights, *basis)
+            })
+            .collect();
+        let images = match &spectra {
+            Spectra::InCore(h) => projector.render_batch(h, &requests, &grid),
             Spectra::Store(s) => {
-                let img = projector.render(s.as_ref(), &weights, basis, &grid);
+                let images = projector.render_batch(s.as_ref(), &requests, &grid);
                 // A corrupt brick is an error naming the file and brick, never a wrong image.
                 s.check()?;
-                img
+                images
             }
         };
-        slice_s += img.slice_seconds;
-        ifft_s += img.ifft_seconds;
-        let mut attrs = view_attributes(basis, &grid);
-        attrs.extend(a.mode.attributes(&mode));
-        attrs.push(("fvrPad".into(), AttrValue::F64(meta.pad)));
-        attrs.push((
-            "fvrInterp".into(),
-            AttrValue::Text(meta.kernel.family().to_string()),
-        ));
-        attrs.push(("fvrMethod".into(), AttrValue::Text("fourier".into())));
-        let (exr, png) = if batch.is_some() {
-            attrs.push(("fvrFrame".into(), AttrValue::I32(i as i32)));
-            attrs.push(("fvrFrameCount".into(), AttrValue::I32(count as i32)));
-            (
-                frame_path(&a.out.output, i),
-                a.out.png.as_ref().map(|p| frame_path(p, i)),
-            )
-        } else {
-            (a.out.output.clone(), a.out.png.clone())
-        };
-        let frame = Frame {
-            exr,
-            png,
-            image: Image {
-                width: img.width,
-                height: img.height,
-                data: img.data,
-            },
-            attrs,
-        };
-        if tx.send(frame).is_err() {
-            break; // the writer stopped on an error, reported below
+        for (j, ((basis, mode), img)) in chunk.iter().zip(&modes).zip(images).enumerate() {
+            let i = c * per_batch + j;
+            slice_s += img.slice_seconds;
+            ifft_s += img.ifft_seconds;
+            let mut attrs = view_attributes(basis, &grid);
+            attrs.extend(a.mode.attributes(mode));
+            attrs.push(("fvrPad".into(), AttrValue::F64(meta.pad)));
+            attrs.push((
+                "fvrInterp".into(),
+                AttrValue::Text(meta.kernel.family().to_string()),
+            ));
+            attrs.push(("fvrMethod".into(), AttrValue::Text("fourier".into())));
+            let (exr, png) = if batch.is_some() {
+                attrs.push(("fvrFrame".into(), AttrValue::I32(i as i32)));
+                attrs.push(("fvrFrameCount".into(), AttrValue::I32(count as i32)));
+                (
+                    frame_path(&a.out.output, i),
+                    a.out.png.as_ref().map(|p| frame_path(p, i)),
+                )
+            } else {
+                (a.out.output.clone(), a.out.png.clone())
+            };
+            let frame = Frame {
+                exr,
+                png,
+                image: Image {
+                    width: img.width,
+                    height: img.height,
+                    data: img.data,
+                },
+                attrs,
+            };
+            if tx.send(frame).is_err() {
+                break 'frames; // the writer stopped on an error, reported below
+            }
         }
     }
     drop(tx);

@@ -26,11 +26,12 @@ pub enum ShError {
         /// The largest accepted σ.
         max: f64,
     },
-    /// A tolerance that is negative or not a number.
-    #[error("energy tolerance must be a finite number >= 0, got {0}")]
+    /// A tolerance (on the captured fraction of a transfer function's norm, see
+    /// [`crate::lmax_for_tolerance`]) that is negative or not a finite number.
+    #[error("tolerance must be a finite number >= 0, got {0}")]
     InvalidTolerance(f64),
     /// The tolerance cannot be met with any band limit up to the given one.
-    #[error("captured energy fraction 1 - {tol} is not reached for any L <= {max_lmax}")]
+    #[error("no L <= {max_lmax} captures 1 - {tol} of the transfer function's norm")]
     ToleranceUnreachable {
         /// The requested tolerance.
         tol: f64,

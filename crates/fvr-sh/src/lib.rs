@@ -8,7 +8,8 @@
 //!   coefficients f_l0, computed by an exact-factor recurrence (never by the appendix's
 //!   binomial sum, which cancels catastrophically in floating point).
 //! * [`lmax_for_tolerance`], [`needed_bands`], [`view_weights`]: choosing the bands a scene
-//!   needs and the per-view weights c_lm(v) of equations (7)/(10).
+//!   needs (the smallest L whose series captures ≥ 1 − T of the transfer function's L2
+//!   norm) and the per-view weights c_lm(v) of equations (7)/(10).
 //! * [`GradientOperator`], [`gradient_slab`], [`sh_volume_slab`]: gradients and the SH
 //!   volumes V_lm = |∇ρ|² Y_lm(∇ρ/|∇ρ|), slab by slab in z.
 //! * [`truncated_contour_value`], [`exact_contour_value`]: spatial-domain values that any

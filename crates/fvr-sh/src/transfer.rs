@@ -235,14 +235,27 @@ impl TransferSeries {
         self.coeffs_upto(lmax).iter().map(|c| c * c).sum()
     }
 
-    /// [`captured`](Self::captured) divided by [`energy`](Self::energy).
+    /// [`captured`](Self::captured) divided by [`energy`](Self::energy): the captured
+    /// fraction of the energy (k = 8, L = 4: 94.70 %).
     pub fn captured_fraction(&self, lmax: usize) -> f64 {
         self.captured(lmax) / self.energy()
     }
+
+    /// The captured fraction of the L2 norm, ‖f_L‖ / ‖f‖ = sqrt([`captured_fraction`]), f_L
+    /// the series truncated at `lmax` (k = 8, L = 4: 97.31 %). This is what
+    /// [`lmax_for_tolerance`] compares with 1 − tol.
+    ///
+    /// [`captured_fraction`]: Self::captured_fraction
+    pub fn captured_norm_fraction(&self, lmax: usize) -> f64 {
+        self.captured_fraction(lmax).sqrt()
+    }
 }
 
-/// Smallest band limit L whose captured energy fraction Σ_{l≤L} f_l0² / F is ≥ 1 − tol
-/// ("model only what a scene requires").
+/// Smallest band limit L whose series captures at least 1 − tol of the transfer function's
+/// L2 norm: ‖f_L‖ / ‖f‖ = sqrt(Σ_{l≤L} f_l0² / F) ≥ 1 − tol (see
+/// [`TransferSeries::captured_norm_fraction`]), i.e. a captured energy fraction of at least
+/// (1 − tol)². At k = 8 that is L = 4 (97.31 % of the norm, 94.70 % of the energy) for
+/// tol = 0.05 or 0.1, and L = 6 (99.60 %) for tol = 0.01 or 0.02.
 ///
 /// For contours the answer is even (odd bands vanish, so an odd L never improves on L − 1)
 /// and never exceeds 2k, where the expansion is exact (returned even if rounding keeps the
@@ -255,6 +268,9 @@ pub fn lmax_for_tolerance(transfer: Transfer, tol: f64) -> Result<usize, ShError
     if !tol.is_finite() || tol < 0.0 {
         return Err(ShError::InvalidTolerance(tol));
     }
+    if tol >= 1.0 {
+        return Ok(0);
+    }
     let energy = transfer.energy();
     let target = 1.0 - tol;
     let cap = transfer.max_degree().unwrap_or(MAX_TOLERANCE_LMAX);
@@ -263,7 +279,8 @@ pub fn lmax_for_tolerance(transfer: Transfer, tol: f64) -> Result<usize, ShError
     for l in 0..=cap {
         let c = s.next_coeff();
         acc += c * c;
-        if acc / energy >= target {
+        // The same sum, in the same order, as TransferSeries::captured_norm_fraction.
+        if (acc / energy).sqrt() >= target {
             return Ok(l);
         }
     }

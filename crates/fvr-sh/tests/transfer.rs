@@ -224,6 +224,7 @@ fn paper_numbers_k8() {
     assert!((r - 2.576686223).abs() < 1e-9, "captured {r}");
     assert!((f - r - 0.1443).abs() < 1e-4, "residual {}", f - r);
     assert!((100.0 * s.captured_fraction(4) - 94.70).abs() < 0.005);
+    assert!((s.captured_norm_fraction(4) - (r / f).sqrt()).abs() < 1e-15);
 }
 
 #[test]
@@ -249,47 +250,101 @@ fn errata_captured_energy_table() {
     }
 }
 
+/// ‖f_L‖ / ‖f‖ = sqrt(Σ_{l≤L} f_l0² / F) for L = 0..=2k, from the exact-rational vectors.
+fn exact_norm_fractions(ex: &Exact, k: u32) -> Vec<f64> {
+    let f = ex.energy[&k];
+    let mut acc = 0.0;
+    (0..=2 * k as usize)
+        .map(|l| {
+            let c = ex.contour[&k][&l];
+            acc += c * c;
+            (acc / f).sqrt()
+        })
+        .collect()
+}
+
 #[test]
-fn tolerance_band_limits() {
-    let k8 = Transfer::Contour { k: 8 };
-    // Captured fractions for k = 8: L=2 78.17 %, L=4 94.70 %, L=6 99.21 %, L=8 99.93 %.
-    assert_eq!(lmax_for_tolerance(k8, 0.06).unwrap(), 4);
-    assert_eq!(lmax_for_tolerance(k8, 0.0531).unwrap(), 4);
-    // 94.70 % < 95 %: a 5 % tolerance needs L = 6.
-    assert_eq!(lmax_for_tolerance(k8, 0.05).unwrap(), 6);
-    assert_eq!(lmax_for_tolerance(k8, 0.01).unwrap(), 6);
-    assert_eq!(lmax_for_tolerance(k8, 0.001).unwrap(), 8);
-    assert_eq!(lmax_for_tolerance(k8, 0.0).unwrap(), 16);
-    assert_eq!(lmax_for_tolerance(k8, 1.0).unwrap(), 0);
-    assert_eq!(lmax_for_tolerance(k8, 5.0).unwrap(), 0);
-    assert_eq!(
-        lmax_for_tolerance(Transfer::Contour { k: 0 }, 0.0).unwrap(),
-        0
-    );
-    for k in [1u32, 4, 16, 64, 500] {
-        for tol in [0.5, 0.1, 0.01, 1e-4, 1e-8] {
-            let t = Transfer::Contour { k };
-            let l = lmax_for_tolerance(t, tol).unwrap();
-            assert_eq!(l % 2, 0, "contour band limits are even");
-            assert!(l <= 2 * k as usize);
-            let s = TransferSeries::new(t, l);
-            assert!(s.captured_fraction(l) >= 1.0 - tol || l == 2 * k as usize);
-            if l >= 2 {
-                assert!(
-                    s.captured_fraction(l - 1) < 1.0 - tol,
-                    "k = {k}, tol = {tol}: L = {l} not minimal"
-                );
+fn captured_norm_fraction_is_the_norm_ratio() {
+    let ex = exact();
+    // The vectors hold every band for k <= 16.
+    for k in [1u32, 2, 4, 8, 16] {
+        let want = exact_norm_fractions(&ex, k);
+        let s = TransferSeries::new(Transfer::Contour { k }, 2 * k as usize);
+        for (l, &w) in want.iter().enumerate() {
+            let got = s.captured_norm_fraction(l);
+            assert!(rel(got, w) <= 1e-13, "k = {k}, L = {l}: {got} vs {w}");
+            // Where the series is not yet exact, the norm fraction exceeds the energy one.
+            let e = s.captured_fraction(l);
+            if 1.0 - e > 1e-12 {
+                assert!(got > e, "k = {k}, L = {l}: {got} vs {e}");
             }
         }
     }
-    let cc = Transfer::ClampedCosine;
-    for tol in [0.1, 0.01, 1e-3, 1e-6] {
-        let l = lmax_for_tolerance(cc, tol).unwrap();
-        let s = TransferSeries::new(cc, l);
-        assert!(s.captured_fraction(l) >= 1.0 - tol);
-        if l >= 1 {
-            assert!(s.captured_fraction(l - 1) < 1.0 - tol);
-        }
+    // The numbers the CLI prints at the paper's k = 8: L = 4 97.31 % of the norm (94.70 % of
+    // the energy), L = 6 99.60 % (99.21 %).
+    let s = TransferSeries::new(Transfer::Contour { k: 8 }, 16);
+    let pct = |x: f64| format!("{:.2}", 100.0 * x);
+    assert_eq!(pct(s.captured_norm_fraction(4)), "97.31");
+    assert_eq!(pct(s.captured_fraction(4)), "94.70");
+    assert_eq!(pct(s.captured_norm_fraction(6)), "99.60");
+    assert_eq!(pct(s.captured_fraction(6)), "99.21");
+}
+
+#[test]
+fn tolerance_band_limits() {
+    let ex = exact();
+    let k8 = Transfer::Contour { k: 8 };
+    let lt = |tol: f64| lmax_for_tolerance(k8, tol).unwrap();
+    // Shortfalls 1 − ‖f_L‖/‖f‖ at k = 8: L = 0 0.356, L = 2 0.116, L = 4 0.0269,
+    // L = 6 0.0040, L = 8 0.00033 (energy fractions 41.4, 78.2, 94.7, 99.2, 99.9 %).
+    let gap: Vec<f64> = exact_norm_fractions(&ex, 8)
+        .iter()
+        .map(|n| 1.0 - n)
+        .collect();
+    // The examples of issue 3.
+    assert_eq!(lt(0.05), 4);
+    assert_eq!(lt(0.01), 6);
+    // An energy rule would need L = 6 for 0.05 (94.70 % < 95 %): the rule is on the norm.
+    assert!(TransferSeries::new(k8, 4).captured_fraction(4) < 1.0 - 0.05);
+    // L = 4 captures 97.31 % of the norm, short of 98 %.
+    assert_eq!(lt(0.02), 6);
+    // The CLI's default contour tolerance keeps the paper's L = 4.
+    assert_eq!(lt(0.1), 4);
+    assert_eq!(lt(0.06), 4);
+    // Both sides of every shortfall that is well above rounding.
+    for l in (0..16).step_by(2).filter(|&l| gap[l] > 1e-6) {
+        let g = gap[l];
+        assert_eq!(
+            lt(g * (1.0 + 1e-9)),
+            l,
+            "just above the shortfall of L = {l}"
+        );
+        assert_eq!(
+            lt(g * (1.0 - 1e-9)),
+            l + 2,
+            "just below the shortfall of L = {l}"
+        );
+    }
+    assert!(gap[4] > 0.0268 && gap[4] < 0.027);
+    assert_eq!(lt(0.027), 4);
+    assert_eq!(lt(0.0268), 6);
+    assert_eq!(lt(0.12), 2);
+    assert_eq!(lt(0.11), 4);
+    assert_eq!(lt(0.001), 8);
+    // Zero tolerance: the exact expansion, 2k.
+    assert_eq!(lt(0.0), 16);
+    // tol ≥ 1 asks for nothing; just below 1, L = 0 (64 % of the norm) suffices.
+    for tol in [1.0, 1.5, 5.0, f64::MAX] {
+        assert_eq!(lt(tol), 0, "tol = {tol}");
+        assert_eq!(lmax_for_tolerance(Transfer::ClampedCosine, tol).unwrap(), 0);
+    }
+    assert_eq!(lt(0.999), 0);
+    // k = 0 is the constant 1: L = 0 is exact.
+    for tol in [0.0, 1e-12, 0.5] {
+        assert_eq!(
+            lmax_for_tolerance(Transfer::Contour { k: 0 }, tol).unwrap(),
+            0
+        );
     }
     assert!(matches!(
         lmax_for_tolerance(k8, -0.1),
@@ -299,10 +354,57 @@ fn tolerance_band_limits() {
         lmax_for_tolerance(k8, f64::NAN),
         Err(ShError::InvalidTolerance(_))
     ));
-    assert!(matches!(
-        lmax_for_tolerance(cc, f64::INFINITY),
-        Err(ShError::InvalidTolerance(_))
-    ));
+    for bad in [f64::INFINITY, f64::NEG_INFINITY, -1e-300] {
+        assert!(matches!(
+            lmax_for_tolerance(Transfer::ClampedCosine, bad),
+            Err(ShError::InvalidTolerance(_))
+        ));
+    }
+    let msg = lmax_for_tolerance(k8, -1.0).unwrap_err().to_string();
+    assert!(
+        msg.contains("tolerance") && !msg.contains("energy"),
+        "{msg}"
+    );
+}
+
+/// The rule, for many k and tolerances: the returned L captures ≥ 1 − tol of the norm and
+/// the next smaller candidate (L − 2 for contours, L − 1 for the clamped cosine) does not.
+#[test]
+fn tolerance_rule_holds_and_is_minimal() {
+    let mut rng = Rng::new(31);
+    let mut tols = vec![0.5, 0.2, 0.1, 0.05, 0.02, 0.01, 1e-3, 1e-4, 1e-6, 1e-8];
+    tols.extend((0..20).map(|_| 10f64.powf(rng.range(-7.0, -0.1))));
+    for k in [1u32, 2, 4, 8, 16, 32, 64, 128, 500] {
+        let t = Transfer::Contour { k };
+        let s = TransferSeries::new(t, 2 * k as usize);
+        for &tol in &tols {
+            let l = lmax_for_tolerance(t, tol).unwrap();
+            assert_eq!(l % 2, 0, "contour band limits are even");
+            assert!(l <= 2 * k as usize);
+            assert!(
+                s.captured_norm_fraction(l) >= 1.0 - tol || l == 2 * k as usize,
+                "k = {k}, tol = {tol}: L = {l} misses the target"
+            );
+            if l >= 2 {
+                assert!(
+                    s.captured_norm_fraction(l - 2) < 1.0 - tol,
+                    "k = {k}, tol = {tol}: L = {l} not minimal"
+                );
+            }
+        }
+    }
+    let cc = Transfer::ClampedCosine;
+    let s = TransferSeries::new(cc, 4096);
+    for tol in [0.3, 0.1, 0.01, 1e-3, 1e-4, 1e-5] {
+        let l = lmax_for_tolerance(cc, tol).unwrap();
+        assert!(l <= 4096, "tol = {tol}: L = {l}");
+        assert!(s.captured_norm_fraction(l) >= 1.0 - tol);
+        if l >= 1 {
+            assert!(s.captured_norm_fraction(l - 1) < 1.0 - tol);
+        }
+    }
+    // Diffuse shading at L = 2 (the CLI's default) captures ~99.6 % of the norm.
+    assert_eq!(lmax_for_tolerance(cc, 0.005).unwrap(), 2);
 }
 
 #[test]
