@@ -232,24 +232,19 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
         .par_chunks_mut(TILE_A * my)
         .enumerate()
         .for_each(|(group, cols)| {
-            let mut sampler = Sampler::<S, W>::new(src, table);
+            let mut sampler = Sampler::<S, W>::new(src, table, weights);
             let a0 = group * TILE_A;
             let ncols = cols.len() / my;
             let col_phases: Vec<Complex32> = (a0..a0 + ncols).map(|a| sp.col_phase(a)).collect();
-            let mut tile = [Complex32::new(0.0, 0.0); TILE_A * TILE_B];
             for b0 in (0..my).step_by(TILE_B) {
                 let b1 = (b0 + TILE_B).min(my);
                 for (t, &col_phase) in col_phases.iter().enumerate() {
                     sp.column_samples(a0 + t, col_phase, b0..b1, |k, b, factor| {
-                        sampler.plan(k, t * TILE_B + (b - b0), factor)
+                        sampler.plan(k, t * my + b, factor, cols)
                     });
                 }
-                tile.fill(Complex32::new(0.0, 0.0));
-                sampler.accumulate(weights, &mut tile);
-                for (t, col) in cols.chunks_mut(my).enumerate() {
-                    col[b0..b1].copy_from_slice(&tile[t * TILE_B..t * TILE_B + (b1 - b0)]);
-                }
             }
+            sampler.finish(cols);
         });
 }
 

@@ -9,7 +9,6 @@
 //! compile-time trip count (unrolled, no bounds checks, weights in registers); `render`
 //! dispatches once per view on the kernel's width.
 
-use crate::{TILE_A, TILE_B};
 use fvr_spectrum::{Kernel, SpectrumSource};
 use rustfft::num_complex::Complex32;
 
@@ -110,9 +109,10 @@ fn floor_fast(x: f64) -> i64 {
     t - ((t as f64) > x) as i64
 }
 
-/// Most samples one tile plans: one per slot, plus the second half of each column's Nyquist
-/// row.
-const TILE_SAMPLES: usize = TILE_A * (TILE_B + 1);
+/// Samples planned ahead of the one being read (see `Sampler::make_room`). Measured on
+/// 256³ linear X-ray and 128³ contour L = 4 (BENCHMARKS.md): 8–24 are within noise of each
+/// other, 64 and 128 were 10–20 % slower.
+const LOOKAHEAD: usize = 16;
 
 /// A sample whose taps are located and weighted, waiting to be read: rows `y` × `z` (already
 /// wrapped into the periodic grid), columns `col..col + W` of each.
@@ -149,12 +149,16 @@ pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
     halo: i64,
     n1: i64,
     n2: i64,
+    /// Per-band weights of the view.
+    weights: &'a [f32],
+    /// The look-ahead window of planned samples, a ring starting at `head` once full.
     planned: Vec<Planned<W>>,
+    head: usize,
     acc: Vec<f32>,
 }
 
 impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
-    pub(crate) fn new(src: &'a S, table: &'a KernelTable) -> Self {
+    pub(crate) fn new(src: &'a S, table: &'a KernelTable, weights: &'a [f32]) -> Self {
         let m = src.meta();
         debug_assert_eq!(m.kernel.width(), W);
         let row_stride = m.row_len() * m.band_count();
@@ -170,7 +174,9 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
             halo: m.halo() as i64,
             n1: m.padded[1] as i64,
             n2: m.padded[2] as i64,
-            planned: Vec::with_capacity(TILE_SAMPLES),
+            weights,
+            planned: Vec::with_capacity(LOOKAHEAD),
+            head: 0,
             acc: vec![0.0; 2 * m.band_count()],
         }
     }
@@ -180,7 +186,13 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
     /// origin, and zero outside the voxel grid's band (|κ_d| > ½), where the volume as a
     /// band-limited function has no content (such samples are not planned at all).
     #[inline(always)]
-    pub(crate) fn plan(&mut self, k: [f64; 3], slot: usize, factor: Complex32) {
+    pub(crate) fn plan(
+        &mut self,
+        k: [f64; 3],
+        slot: usize,
+        factor: Complex32,
+        out: &mut [Complex32],
+    ) {
         let Some((g, conj)) = grid_coordinates(k, self.spacing, self.padded) else {
             return;
         };
@@ -208,9 +220,11 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
         if let Some(data) = self.data {
             let run = W * self.bands;
             let col = s.col * self.bands;
+            let ys: [usize; W] = s.y.map(|y| y * self.row_stride + col);
             for (offs, &z) in s.off.iter_mut().zip(&s.z) {
-                for (off, &y) in offs.iter_mut().zip(&s.y) {
-                    *off = z * self.plane_stride + y * self.row_stride + col;
+                let zo = z * self.plane_stride;
+                for (off, &y) in offs.iter_mut().zip(&ys) {
+                    *off = zo + y;
                     if let Some(values) = data.get(*off..*off + run) {
                         fvr_spectrum::prefetch_values(values);
                     }
@@ -223,92 +237,123 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
                 }
             }
         }
-        self.planned.push(s);
+        self.make_room(out);
+        self.push(s);
     }
 
-    /// Adds every planned sample, Σ_b weights[b]·G_b times its factor, into its slot of
-    /// `out`, and forgets the plan.
-    pub(crate) fn accumulate(&mut self, weights: &[f32], out: &mut [Complex32]) {
-        if weights.len() == 1 {
-            self.accumulate_one(weights[0], out);
+    /// Reads the oldest planned sample into `out` if the look-ahead window is full, so the
+    /// window stays LOOKAHEAD samples long: the taps of a sample are hinted to the cache that
+    /// many samples before they are read, and reading one sample overlaps planning the next.
+    #[inline(always)]
+    fn make_room(&mut self, out: &mut [Complex32]) {
+        if self.planned.len() == LOOKAHEAD {
+            self.read(self.head, out);
+        }
+    }
+
+    /// Puts a planned sample in the window (after `make_room`).
+    #[inline(always)]
+    fn push(&mut self, s: Planned<W>) {
+        if self.planned.len() < LOOKAHEAD {
+            self.planned.push(s);
         } else {
-            self.accumulate_bands(weights, out);
+            self.planned[self.head] = s;
+            self.head = (self.head + 1) % LOOKAHEAD;
+        }
+    }
+
+    /// Reads every sample still in the window into `out`, oldest first.
+    pub(crate) fn finish(&mut self, out: &mut [Complex32]) {
+        for i in 0..self.planned.len() {
+            self.read((self.head + i) % self.planned.len(), out);
         }
         self.planned.clear();
+        self.head = 0;
     }
 
-    /// One band (X-ray): the sums stay in registers.
+    /// Adds window entry `n`, Σ_b weights[b]·G_b times its factor, into its slot of `out`.
     #[inline(always)]
-    fn accumulate_one(&self, weight: f32, out: &mut [Complex32]) {
-        for s in &self.planned {
-            let dot = |taps: &[Complex32]| {
-                let mut r = Complex32::new(0.0, 0.0);
-                for (tap, &wx) in taps.iter().zip(&s.wx) {
-                    r += tap * wx;
-                }
-                r
-            };
-            let mut v = Complex32::new(0.0, 0.0);
-            for (t, &wz) in s.wz.iter().enumerate() {
-                for (u, &wy) in s.wy.iter().enumerate() {
-                    let r = match self.data {
-                        Some(data) => dot(&data[s.off[t][u]..s.off[t][u] + W]),
-                        None => dot(&self.src.row(s.y[u], s.z[t])[s.col..s.col + W]),
-                    };
-                    v += r * (wy * wz);
-                }
-            }
-            v *= weight;
-            if s.conj {
-                v = v.conj();
-            }
-            out[s.slot] += v * s.factor;
+    fn read(&mut self, n: usize, out: &mut [Complex32]) {
+        let s = &self.planned[n];
+        let mut v = if self.weights.len() == 1 {
+            read_one(self.src, self.data, s) * self.weights[0]
+        } else {
+            read_bands(self.src, self.data, s, self.weights, &mut self.acc)
+        };
+        if s.conj {
+            v = v.conj();
         }
+        out[s.slot] += v * s.factor;
     }
+}
 
-    /// Several interleaved bands: re and im of every band accumulate as one contiguous f32 run,
-    /// so each tap is a vectorisable multiply-add over 2·bands floats, and the band weights are
-    /// one dot product per sample.
-    fn accumulate_bands(&mut self, weights: &[f32], out: &mut [Complex32]) {
-        let bands = weights.len();
-        let run = 2 * bands;
-        let acc = &mut self.acc;
-        let data = self.data;
-        for s in &self.planned {
-            acc.fill(0.0);
-            for (t, &wz) in s.wz.iter().enumerate() {
-                for (u, &wy) in s.wy.iter().enumerate() {
-                    let wyz = wy * wz;
-                    if wyz == 0.0 {
-                        continue;
-                    }
-                    let mut add = |values: &[Complex32]| {
-                        for (tap, &wx) in as_floats(values).chunks_exact(run).zip(&s.wx) {
-                            let wt = wx * wyz;
-                            for (a, v) in acc.iter_mut().zip(tap) {
-                                *a += wt * v;
-                            }
-                        }
-                    };
-                    match data {
-                        Some(data) => add(&data[s.off[t][u]..s.off[t][u] + W * bands]),
-                        None => {
-                            add(&self.src.row(s.y[u], s.z[t])[s.col * bands..(s.col + W) * bands])
-                        }
-                    }
-                }
-            }
-            let mut v = Complex32::new(0.0, 0.0);
-            for (pair, wb) in acc.chunks_exact(2).zip(weights) {
-                v.re += pair[0] * wb;
-                v.im += pair[1] * wb;
-            }
-            if s.conj {
-                v = v.conj();
-            }
-            out[s.slot] += v * s.factor;
+/// One band (X-ray): the sums stay in registers.
+#[inline(always)]
+fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
+    src: &S,
+    data: Option<&[Complex32]>,
+    s: &Planned<W>,
+) -> Complex32 {
+    let dot = |taps: &[Complex32]| {
+        let mut r = Complex32::new(0.0, 0.0);
+        for (tap, &wx) in taps.iter().zip(&s.wx) {
+            r += tap * wx;
+        }
+        r
+    };
+    let mut v = Complex32::new(0.0, 0.0);
+    for (t, &wz) in s.wz.iter().enumerate() {
+        for (u, &wy) in s.wy.iter().enumerate() {
+            let r = match data {
+                Some(data) => dot(&data[s.off[t][u]..s.off[t][u] + W]),
+                None => dot(&src.row(s.y[u], s.z[t])[s.col..s.col + W]),
+            };
+            v += r * (wy * wz);
         }
     }
+    v
+}
+
+/// Several interleaved bands: re and im of every band accumulate as one contiguous f32 run in
+/// `acc`, so each tap is a vectorisable multiply-add over 2·bands floats, and the band weights
+/// are one dot product per sample.
+#[inline(always)]
+fn read_bands<S: SpectrumSource + ?Sized, const W: usize>(
+    src: &S,
+    data: Option<&[Complex32]>,
+    s: &Planned<W>,
+    weights: &[f32],
+    acc: &mut [f32],
+) -> Complex32 {
+    let bands = weights.len();
+    let run = 2 * bands;
+    acc.fill(0.0);
+    for (t, &wz) in s.wz.iter().enumerate() {
+        for (u, &wy) in s.wy.iter().enumerate() {
+            let wyz = wy * wz;
+            if wyz == 0.0 {
+                continue;
+            }
+            let mut add = |values: &[Complex32]| {
+                for (tap, &wx) in as_floats(values).chunks_exact(run).zip(&s.wx) {
+                    let wt = wx * wyz;
+                    for (a, v) in acc.iter_mut().zip(tap) {
+                        *a += wt * v;
+                    }
+                }
+            };
+            match data {
+                Some(data) => add(&data[s.off[t][u]..s.off[t][u] + W * bands]),
+                None => add(&src.row(s.y[u], s.z[t])[s.col * bands..(s.col + W) * bands]),
+            }
+        }
+    }
+    let mut v = Complex32::new(0.0, 0.0);
+    for (pair, wb) in acc.chunks_exact(2).zip(weights) {
+        v.re += pair[0] * wb;
+        v.im += pair[1] * wb;
+    }
+    v
 }
 
 /// The stored-half grid coordinates of world frequency `k` (cycles per world unit), and

@@ -152,18 +152,23 @@ pub fn prefetch_values(values: &[Complex32]) {
     {
         const LINE: usize = 64;
         let start = values.as_ptr() as usize;
-        let end = start + std::mem::size_of_val(values);
-        let mut line = start & !(LINE - 1);
-        while line < end {
-            // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and
-            // changes no memory. SSE, which `_mm_prefetch` needs, is part of the x86-64
-            // baseline. The addresses are those of `values` anyway.
-            unsafe {
-                std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-                    line as *const i8,
-                )
-            };
-            line += LINE;
+        let last = start + std::mem::size_of_val(values).max(1) - 1;
+        // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and
+        // changes no memory. SSE, which `_mm_prefetch` needs, is part of the x86-64 baseline.
+        // The addresses are those of `values` anyway.
+        let hint = |addr: usize| unsafe {
+            std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(addr as *const i8)
+        };
+        // The first and the last line, then any between (a kernel's taps of a few bands are
+        // one or two lines).
+        hint(start);
+        if last / LINE != start / LINE {
+            hint(last);
+            let mut line = (start / LINE + 1) * LINE;
+            while line < last / LINE * LINE {
+                hint(line);
+                line += LINE;
+            }
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
