@@ -150,6 +150,18 @@ fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
         "{}",
         stderr(&o)
     );
+    // "brick cache of … MiB: N decodes of M bricks": each brick decoded at most once.
+    let log = stderr(&o);
+    let line = log
+        .lines()
+        .find(|l| l.contains("decodes of"))
+        .unwrap_or_else(|| panic!("{log}"));
+    let numbers: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let (decodes, bricks) = (numbers[numbers.len() - 2], numbers[numbers.len() - 1]);
+    assert!(decodes <= bricks && bricks > 4, "{line}");
     let loaded = dir.join("l.exr");
     let o = run_ok(&["render", s(&store), "-o", s(&loaded), "--turntable", "5"]);
     assert!(!stderr(&o).contains("one pass"), "{}", stderr(&o));

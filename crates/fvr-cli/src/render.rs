@@ -159,6 +159,11 @@ pub struct BatchArgs {
     /// A file of views, one `dx,dy,dz[,ux,uy,uz]` per line, rendered as an image sequence.
     #[arg(long)]
     pub views: Option<PathBuf>,
+    /// Memory for the planned slice samples of one batch, when the views of a store read
+    /// through its brick cache render in batches of one pass over the store each (about
+    /// 80 bytes per slice sample, ~8 MB per 445×445 view); 0 renders one view at a time.
+    #[arg(long, default_value = "512MiB")]
+    pub batch_memory: String,
 }
 
 impl BatchArgs {
@@ -238,9 +243,6 @@ fn is_spectrum_store(path: &std::path::Path) -> bool {
         .map(|_| magic == fvr_store::MAGIC)
         .unwrap_or(false)
 }
-
-/// Memory for the planned samples of one batch of views rendered in one pass over a store.
-const BATCH_MEMORY: usize = 512 << 20;
 
 /// The spectra a render reads: built in memory (`--no-cache`), or a store (found in or added
 /// to the cache, or given directly).
@@ -386,12 +388,16 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let (mut slice_s, mut ifft_s) = (0.0, 0.0);
     // Views of a store read through its brick cache render in batches, each in one pass over
     // the store (every brick decoded once per batch, however small the cache); a batch holds
-    // its planned slice samples in at most BATCH_MEMORY bytes.
+    // its planned slice samples in at most --batch-memory bytes.
+    let batch_memory = fvr_store::parse_size(&a.batch.batch_memory)
+        .map_err(|e| anyhow::anyhow!("--batch-memory: {e}"))?;
     let per_batch = match &spectra {
         Spectra::Store(s) if !s.in_memory() => {
             let per_view = Projector::samples_per_view(s.as_ref(), &views[0], &grid)
                 * fvr_render::BATCH_BYTES_PER_SAMPLE;
-            (BATCH_MEMORY / per_view.max(1)).max(1)
+            usize::try_from(batch_memory / per_view.max(1) as u64)
+                .unwrap_or(usize::MAX)
+                .max(1)
         }
         _ => 1,
     };
@@ -478,6 +484,17 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         ifft_s * 1e3 / count as f64,
         write_s * 1e3 / count as f64
     ));
+    if let Spectra::Store(s) = &spectra {
+        if let Some(store) = s.store() {
+            let c = store.cache_stats();
+            say(format!(
+                "brick cache of {} MiB: {} decodes of {} bricks",
+                c.budget_bytes >> 20,
+                c.decodes,
+                store.grid().count()
+            ));
+        }
+    }
     Ok(())
 }
 

@@ -143,16 +143,26 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
             std::array::from_fn(|t| wrap(fz + t as i64, n2)),
         )
     };
+    // Group rows and columns of every ky and kz (groups tile the rows on a grid).
+    let (ey, ez) = src.group_extent();
+    let y_block: Vec<usize> = (0..meta.padded[1]).map(|y| y / ey).collect();
+    let z_block: Vec<usize> = (0..meta.padded[2]).map(|z| z / ez).collect();
+    let nz_blocks = meta.padded[2].div_ceil(ez);
     // The distinct groups a sample's taps fall in (a handful at most).
     let groups_of = |s: &BatchSample, out: &mut Vec<usize>| {
         out.clear();
         let (ys, zs) = tap_rows(s);
-        for &z in &zs {
-            for &y in &ys {
-                let g = src.row_group(y, z);
-                if !out.contains(&g) {
-                    out.push(g);
-                }
+        let distinct = |blocks: &mut Vec<usize>, b: usize| {
+            if !blocks.contains(&b) {
+                blocks.push(b);
+            }
+        };
+        let (mut yb, mut zb) = (Vec::with_capacity(3), Vec::with_capacity(3));
+        ys.iter().for_each(|&y| distinct(&mut yb, y_block[y]));
+        zs.iter().for_each(|&z| distinct(&mut zb, z_block[z]));
+        for &y in &yb {
+            for &z in &zb {
+                out.push(y * nz_blocks + z);
             }
         }
     };
@@ -182,38 +192,53 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
 
     // 3. Visit the groups in storage order, each once: the partial sum of every entry's taps
     //    that lie in the group, band weights applied per tap.
+    let bands = meta.band_count();
+    let row_values = meta.row_len() * bands;
+    let halo = meta.halo() as i64;
     let partials: Vec<Vec<Complex32>> = (0..groups)
         .into_par_iter()
         .with_min_len(8)
         .map(|group| {
-            entries[start[group]..start[group + 1]]
+            let members = &entries[start[group]..start[group + 1]];
+            if members.is_empty() {
+                return Vec::new();
+            }
+            let (yr, zr) = src.group_rows(group);
+            let (gy, gz) = (group / nz_blocks, group % nz_blocks);
+            let data = src.group(group);
+            members
                 .iter()
                 .map(|&i| {
                     let s = &samples[i as usize];
                     let w = weights[s.view as usize];
-                    let bands = w.len();
                     let (mut wx, mut wy, mut wz) = ([0.0f32; W], [0.0f32; W], [0.0f32; W]);
                     let fx = table.weights::<W>(s.g[0], &mut wx);
                     table.weights::<W>(s.g[1], &mut wy);
                     table.weights::<W>(s.g[2], &mut wz);
-                    let col = (fx + meta.halo() as i64) as usize;
+                    let col = (fx + halo) as usize * bands;
                     let (ys, zs) = tap_rows(s);
                     let mut acc = Complex32::new(0.0, 0.0);
                     for (&z, &wzv) in zs.iter().zip(&wz) {
+                        if z_block[z] != gz {
+                            continue;
+                        }
+                        let zo = (z - zr.start) * yr.len();
                         for (&y, &wyv) in ys.iter().zip(&wy) {
-                            if src.row_group(y, z) != group {
+                            if y_block[y] != gy {
                                 continue;
                             }
-                            let row = src.row(y, z);
-                            let taps = as_floats(&row[col * bands..(col + W) * bands]);
+                            let off = (zo + y - yr.start) * row_values + col;
+                            let taps = as_floats(&data[off..off + W * bands]);
+                            let mut r = Complex32::new(0.0, 0.0);
                             for (tap, &wxv) in taps.chunks_exact(2 * bands).zip(&wx) {
                                 let mut v = Complex32::new(0.0, 0.0);
                                 for (pair, &c) in tap.chunks_exact(2).zip(w) {
                                     v.re += pair[0] * c;
                                     v.im += pair[1] * c;
                                 }
-                                acc += v * (wxv * wyv * wzv);
+                                r += v * wxv;
                             }
+                            acc += r * (wyv * wzv);
                         }
                     }
                     acc

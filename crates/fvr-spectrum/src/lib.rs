@@ -131,18 +131,40 @@ pub trait SpectrumSource: Sync {
         None
     }
 
-    /// How many groups of rows the source reads as units (a store's bricks): a batch of views
-    /// then visits each group once for all its views. 1 (the default) for a source that is
-    /// all in memory, where no order is cheaper than another.
+    /// A group of rows held together, dereferencing to all its samples (see [`group`]).
+    ///
+    /// [`group`]: SpectrumSource::group
+    type Group<'a>: std::ops::Deref<Target = [Complex32]>
+    where
+        Self: 'a;
+
+    /// Rows per group along ky and kz. Groups (a store's bricks) are the units the source
+    /// reads rows in, and tile the (ky, kz) rows on a grid: row (ky, kz) is in group
+    /// `(ky / ey)·⌈n2 / ez⌉ + kz / ez` for extents (ey, ez) and padded sizes n1, n2 along ky,
+    /// kz. A batch of views visits each group once for all its views. A source all in memory
+    /// is one group (n1, n2): there no order is cheaper than another.
+    fn group_extent(&self) -> (usize, usize);
+
+    /// Number of row groups.
     fn row_groups(&self) -> usize {
-        1
+        let (ey, ez) = self.group_extent();
+        let [_, n1, n2] = self.meta().padded;
+        n1.div_ceil(ey) * n2.div_ceil(ez)
     }
 
-    /// The group (in 0..row_groups()) that row (ky, kz) belongs to.
-    #[inline]
-    fn row_group(&self, _ky: usize, _kz: usize) -> usize {
-        0
+    /// The rows of group `g` (in 0..row_groups()): ky in the first range, kz in the second.
+    fn group_rows(&self, g: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let (ey, ez) = self.group_extent();
+        let [_, n1, n2] = self.meta().padded;
+        let nz = n2.div_ceil(ez);
+        let (y0, z0) = (g / nz * ey, g % nz * ez);
+        (y0..(y0 + ey).min(n1), z0..(z0 + ez).min(n2))
     }
+
+    /// The samples of group `g`, its rows z-major: row (ky, kz) starts at
+    /// `((kz − z.start)·y.len() + (ky − y.start))·row_len()·bands` for the ranges (y, z) of
+    /// [`group_rows`](SpectrumSource::group_rows). One call per group: no per-row cost.
+    fn group(&self, g: usize) -> Self::Group<'_>;
 }
 
 /// Asks the CPU to start loading the cache lines under `values` into the cache.
@@ -201,6 +223,7 @@ impl HalfSpectrum {
 
 impl SpectrumSource for HalfSpectrum {
     type Row<'a> = &'a [Complex32];
+    type Group<'a> = &'a [Complex32];
 
     fn meta(&self) -> &SpectrumMeta {
         &self.meta
@@ -225,6 +248,14 @@ impl SpectrumSource for HalfSpectrum {
     #[inline]
     fn contiguous(&self) -> Option<&[Complex32]> {
         Some(&self.data)
+    }
+
+    fn group_extent(&self) -> (usize, usize) {
+        (self.meta.padded[1], self.meta.padded[2])
+    }
+
+    fn group(&self, _g: usize) -> &[Complex32] {
+        &self.data
     }
 }
 

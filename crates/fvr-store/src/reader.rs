@@ -305,6 +305,7 @@ impl SpectrumStore {
 
 impl SpectrumSource for SpectrumStore {
     type Row<'a> = RowRef;
+    type Group<'a> = BrickData;
 
     fn meta(&self) -> &SpectrumMeta {
         &self.meta
@@ -335,13 +336,14 @@ impl SpectrumSource for SpectrumStore {
         }
     }
 
-    fn row_groups(&self) -> usize {
-        self.grid.count()
+    /// The bricks: `BrickGrid::index` numbers them z-fastest, as the trait does.
+    fn group_extent(&self) -> (usize, usize) {
+        (self.grid.by, self.grid.bz)
     }
 
-    #[inline]
-    fn row_group(&self, ky: usize, kz: usize) -> usize {
-        self.grid.locate(ky, kz).0
+    /// The brick, through the cache (a corrupt one as NaN, recorded for `check`).
+    fn group(&self, g: usize) -> BrickData {
+        self.fetch(g).0
     }
 }
 

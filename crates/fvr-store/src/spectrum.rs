@@ -1,6 +1,7 @@
 //! A store opened for rendering: loaded whole into memory when it fits the budget, otherwise
 //! read through the memory map and the brick cache.
 
+use crate::cache::BrickData;
 use crate::error::Result;
 use crate::format::Manifest;
 use crate::reader::{RowRef, SpectrumStore};
@@ -32,6 +33,23 @@ impl std::ops::Deref for SpectrumRow<'_> {
         match self {
             SpectrumRow::Slice(s) => s,
             SpectrumRow::Brick(r) => r,
+        }
+    }
+}
+
+/// A row group of a [`Spectrum`]: everything, or one brick.
+pub enum SpectrumGroup<'a> {
+    Slice(&'a [Complex32]),
+    Brick(BrickData),
+}
+
+impl std::ops::Deref for SpectrumGroup<'_> {
+    type Target = [Complex32];
+    #[inline]
+    fn deref(&self) -> &[Complex32] {
+        match self {
+            SpectrumGroup::Slice(s) => s,
+            SpectrumGroup::Brick(b) => b,
         }
     }
 }
@@ -90,6 +108,7 @@ impl Spectrum {
 
 impl SpectrumSource for Spectrum {
     type Row<'a> = SpectrumRow<'a>;
+    type Group<'a> = SpectrumGroup<'a>;
 
     fn meta(&self) -> &SpectrumMeta {
         match &self.body {
@@ -121,18 +140,17 @@ impl SpectrumSource for Spectrum {
         }
     }
 
-    fn row_groups(&self) -> usize {
+    fn group_extent(&self) -> (usize, usize) {
         match &self.body {
-            Body::Memory(h) => h.row_groups(),
-            Body::Mapped(s) => s.row_groups(),
+            Body::Memory(h) => h.group_extent(),
+            Body::Mapped(s) => s.group_extent(),
         }
     }
 
-    #[inline]
-    fn row_group(&self, ky: usize, kz: usize) -> usize {
+    fn group(&self, g: usize) -> SpectrumGroup<'_> {
         match &self.body {
-            Body::Memory(h) => h.row_group(ky, kz),
-            Body::Mapped(s) => s.row_group(ky, kz),
+            Body::Memory(h) => SpectrumGroup::Slice(h.group(g)),
+            Body::Mapped(s) => SpectrumGroup::Brick(s.group(g)),
         }
     }
 }
