@@ -83,17 +83,7 @@ impl Projector {
         slices
             .into_iter()
             .zip(&params)
-            .map(|(slice, sp)| {
-                let started = std::time::Instant::now();
-                let data = self.image(slice, sp, grid);
-                Rendered {
-                    width: grid.width,
-                    height: grid.height,
-                    data,
-                    slice_seconds,
-                    ifft_seconds: started.elapsed().as_secs_f64(),
-                }
-            })
+            .map(|(slice, sp)| self.finish(slice, sp, grid, slice_seconds))
             .collect()
     }
 }

@@ -373,9 +373,19 @@ impl Projector {
             meta.kernel.width(),
             fill_slice::<S>(src, &table, weights, &sp, &mut slice)
         );
-        let slice_seconds = started.elapsed().as_secs_f64();
+        self.finish(slice, &sp, grid, started.elapsed().as_secs_f64())
+    }
+
+    /// The rendered view from its filled half slice (timing the inverse FFT and crop).
+    fn finish(
+        &self,
+        slice: Vec<Complex32>,
+        sp: &SliceParams,
+        grid: &ImageGrid,
+        slice_seconds: f64,
+    ) -> Rendered {
         let started = std::time::Instant::now();
-        let data = self.image(slice, &sp, grid);
+        let data = self.image(slice, sp, grid);
         Rendered {
             width: grid.width,
             height: grid.height,
