@@ -49,16 +49,19 @@ impl Projector {
     ///
     /// A source read through row groups (a mapped store's bricks) is read in one pass: each
     /// group is visited once for the whole batch, so a turntable larger than the brick cache
-    /// decodes each brick once instead of once per view. A source in memory renders the views
-    /// one after another (the same result: there is no pass to save). The slice and inverse-FFT
-    /// times of a one-pass batch are its totals shared equally among the views.
+    /// decodes each brick once instead of once per view; even a batch of one view is faster
+    /// this way than [`Projector::render`] through the cache (whole bricks are addressed
+    /// directly, no cache lookup per tap row). A source in memory renders the views one after
+    /// another (the same result: there is no pass to save, and the in-memory slicer is faster).
+    /// The slice and inverse-FFT times of a one-pass batch are its totals shared equally among
+    /// the views.
     pub fn render_batch<S: SpectrumSource + ?Sized>(
         &self,
         src: &S,
         views: &[(Vec<f32>, ViewBasis)],
         grid: &ImageGrid,
     ) -> Vec<Rendered> {
-        if src.row_groups() <= 1 || views.len() <= 1 {
+        if src.row_groups() <= 1 {
             return views
                 .iter()
                 .map(|(w, basis)| self.render(src, w, basis, grid))
