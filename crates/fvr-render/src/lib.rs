@@ -36,7 +36,7 @@ pub struct Rendered {
     pub ifft_seconds: f64,
 }
 
-/// Slice columns (a) and rows (b) sampled together; see `Projector::render`.
+/// Slice columns (a) and rows (b) sampled together; see `fill_slice`.
 const TILE_A: usize = 8;
 const TILE_B: usize = 8;
 

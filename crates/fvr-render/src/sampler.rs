@@ -1,9 +1,10 @@
-//! Sampling a half spectrum on the slice plane: kernel weights, tap planning and accumulation.
+//! Sampling a half spectrum on the slice plane: kernel weights, tap planning and reading.
 //!
-//! The slice is sampled a tile at a time. `plan` locates and weights each sample's taps and
-//! hints their rows to the cache; `accumulate` then reads them. Planning a whole tile before
-//! reading any of it lets the tile's memory loads overlap instead of waiting on one another,
-//! which is what limits a slicer whose spectrum is far larger than the caches.
+//! `Sampler::plan` locates and weights a sample's taps and hints their rows to the cache; the
+//! sample is read LOOKAHEAD samples later, while later samples are being planned. Hinting the
+//! taps well before reading them lets the memory loads of many samples overlap instead of
+//! waiting on one another, which is what limits a slicer whose spectrum is far larger than
+//! the caches.
 //!
 //! The sampler is generic over the kernel width `W` so that every per-tap loop has a
 //! compile-time trip count (unrolled, no bounds checks, weights in registers); `render`
@@ -117,7 +118,7 @@ const LOOKAHEAD: usize = 16;
 /// A sample whose taps are located and weighted, waiting to be read: rows `y` × `z` (already
 /// wrapped into the periodic grid), columns `col..col + W` of each.
 struct Planned<const W: usize> {
-    /// Output slot within the tile.
+    /// Where the sample goes in the output slice.
     slot: usize,
     /// Phase, scale (and ½ for a Nyquist half) applied to the sample.
     factor: Complex32,
@@ -134,7 +135,8 @@ struct Planned<const W: usize> {
     wz: [f32; W],
 }
 
-/// Samples a spectrum with its kernel of width `W`, a tile at a time (see the module docs).
+/// Samples a spectrum with its kernel of width `W` through a look-ahead window (see the module
+/// docs).
 pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
     src: &'a S,
     /// The source's samples when it holds them in one slice.

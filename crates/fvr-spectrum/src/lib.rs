@@ -116,9 +116,9 @@ pub trait SpectrumSource: Sync {
     /// `row_len() × band_count()` values, column `c` holding kx = c − halo.
     fn row(&self, ky: usize, kz: usize) -> Self::Row<'_>;
 
-    /// Hints that columns `col..col + n` of row (ky, kz) will be read soon. The slicer plans a
-    /// tile of samples, hints all their taps, then reads them: the loads overlap instead of
-    /// waiting one after another on memory. A source that cannot say cheaply where a row lives
+    /// Hints that columns `col..col + n` of row (ky, kz) will be read soon. The slicer hints a
+    /// sample's taps some samples before it reads them: the loads overlap instead of waiting
+    /// one after another on memory. A source that cannot say cheaply where a row lives
     /// (a compressed store) keeps this default, which does nothing.
     #[inline]
     fn prefetch(&self, _ky: usize, _kz: usize, _col: usize, _n: usize) {}
