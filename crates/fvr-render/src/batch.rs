@@ -141,47 +141,33 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
     let y_block: Vec<usize> = (0..meta.padded[1]).map(|y| y / ey).collect();
     let z_block: Vec<usize> = (0..meta.padded[2]).map(|z| z / ez).collect();
     let nz_blocks = meta.padded[2].div_ceil(ez);
-    // The distinct groups a sample's taps fall in (a handful at most).
-    let groups_of = |s: &BatchSample, out: &mut Vec<usize>| {
-        out.clear();
-        let (ys, zs) = tap_rows(s);
-        let distinct = |blocks: &mut Vec<usize>, b: usize| {
-            if !blocks.contains(&b) {
-                blocks.push(b);
-            }
-        };
-        let (mut yb, mut zb) = (Vec::with_capacity(3), Vec::with_capacity(3));
-        ys.iter().for_each(|&y| distinct(&mut yb, y_block[y]));
-        zs.iter().for_each(|&z| distinct(&mut zb, z_block[z]));
-        for &y in &yb {
-            for &z in &zb {
-                out.push(y * nz_blocks + z);
-            }
-        }
-    };
-
-    // 2. Group the samples by row group (a counting sort into `start` / `entries`).
+    // 2. The (group, sample) pairs, found in parallel, then counting-sorted by group into
+    //    `start` / `entries` (sample order kept within a group, so the sums are deterministic).
+    let pairs: Vec<(u32, u32)> = samples
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(|(i, s)| {
+            let (ys, zs) = tap_rows(s);
+            let (yb, ny) = distinct_blocks(&ys, &y_block);
+            let (zb, nz) = distinct_blocks(&zs, &z_block);
+            (0..ny * nz).map(move |k| ((yb[k / nz] * nz_blocks + zb[k % nz]) as u32, i as u32))
+        })
+        .collect();
     let groups = src.row_groups();
     let mut start = vec![0usize; groups + 1];
-    let mut found = Vec::new();
-    for s in &samples {
-        groups_of(s, &mut found);
-        for &g in &found {
-            start[g + 1] += 1;
-        }
+    for &(g, _) in &pairs {
+        start[g as usize + 1] += 1;
     }
     for g in 0..groups {
         start[g + 1] += start[g];
     }
     let mut fill = start.clone();
-    let mut entries = vec![0u32; start[groups]];
-    for (i, s) in samples.iter().enumerate() {
-        groups_of(s, &mut found);
-        for &g in &found {
-            entries[fill[g]] = i as u32;
-            fill[g] += 1;
-        }
+    let mut entries = vec![0u32; pairs.len()];
+    for &(g, i) in &pairs {
+        entries[fill[g as usize]] = i;
+        fill[g as usize] += 1;
     }
+    drop(pairs);
 
     // 3. Visit the groups in storage order, each once: the partial sum of every entry's taps
     //    that lie in the group, band weights applied per tap.
@@ -221,20 +207,32 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
                                 continue;
                             }
                             let off = (zo + y - yr.start) * row_values + col;
-                            let taps = as_floats(&data[off..off + W * bands]);
+                            let values = &data[off..off + W * bands];
                             let mut r = Complex32::new(0.0, 0.0);
-                            for (tap, &wxv) in taps.chunks_exact(2 * bands).zip(&wx) {
-                                let mut v = Complex32::new(0.0, 0.0);
-                                for (pair, &c) in tap.chunks_exact(2).zip(w) {
-                                    v.re += pair[0] * c;
-                                    v.im += pair[1] * c;
+                            if bands == 1 {
+                                // X-ray: the band weight is applied once, below.
+                                for (tap, &wxv) in values.iter().zip(&wx) {
+                                    r += tap * wxv;
                                 }
-                                r += v * wxv;
+                            } else {
+                                let taps = as_floats(values);
+                                for (tap, &wxv) in taps.chunks_exact(2 * bands).zip(&wx) {
+                                    let mut v = Complex32::new(0.0, 0.0);
+                                    for (pair, &c) in tap.chunks_exact(2).zip(w) {
+                                        v.re += pair[0] * c;
+                                        v.im += pair[1] * c;
+                                    }
+                                    r += v * wxv;
+                                }
                             }
                             acc += r * (wyv * wzv);
                         }
                     }
-                    acc
+                    if bands == 1 {
+                        acc * w[0]
+                    } else {
+                        acc
+                    }
                 })
                 .collect()
         })
@@ -253,4 +251,20 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
         }
     }
     slices
+}
+
+/// The distinct blocks of a sample's tap rows along one axis (`block[row]` is a row's block),
+/// and how many there are: taps are consecutive rows (wrapped), so a few at most.
+#[inline]
+fn distinct_blocks<const W: usize>(rows: &[usize; W], block: &[usize]) -> ([usize; W], usize) {
+    let mut out = [0; W];
+    let mut n = 0;
+    for &r in rows {
+        let b = block[r];
+        if !out[..n].contains(&b) {
+            out[n] = b;
+            n += 1;
+        }
+    }
+    (out, n)
 }
