@@ -161,7 +161,8 @@ pub struct BatchArgs {
     pub views: Option<PathBuf>,
     /// Memory for the planned slice samples of one batch, when the views of a store read
     /// through its brick cache render in batches of one pass over the store each (about
-    /// 80 bytes per slice sample, ~8 MB per 445×445 view); 0 renders one view at a time.
+    /// 120 bytes per slice sample, at most ~24 MB per 445×445 view); 0 renders one view at a
+    /// time.
     #[arg(long, default_value = "512MiB")]
     pub batch_memory: String,
 }

@@ -16,9 +16,11 @@ use fvr_spectrum::SpectrumSource;
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
 
-/// Bytes a batch holds per planned slice sample (the sample, its group entries and partial
-/// sums at ~1.5 groups per sample, and its slice value), for sizing batches.
-pub const BATCH_BYTES_PER_SAMPLE: usize = 80;
+/// Bytes a batch holds at its peak per planned slice sample, for sizing batches: the sample
+/// (48, twice while the views' plans are joined), or the sample with its group entries and
+/// partial sums (12 per group, ~3 groups per sample for es:7, ~1.3 for linear) and its slice
+/// value (8). Measured: ~113 bytes per sample at the peak RSS of a 32-view 256³ es:7 batch.
+pub const BATCH_BYTES_PER_SAMPLE: usize = 120;
 
 /// One planned slice sample of a batch.
 struct BatchSample {
