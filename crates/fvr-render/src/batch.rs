@@ -63,11 +63,50 @@ impl Projector {
         views: &[(Vec<f32>, ViewBasis)],
         grid: &ImageGrid,
     ) -> Vec<Rendered> {
+        // Samples and slice positions are indexed in u32.
+        self.render_batch_within(src, views, grid, u32::MAX as usize / 2)
+    }
+
+    /// [`render_batch`](Self::render_batch) with at most `limit` slice samples per pass.
+    fn render_batch_within<S: SpectrumSource + ?Sized>(
+        &self,
+        src: &S,
+        views: &[(Vec<f32>, ViewBasis)],
+        grid: &ImageGrid,
+        limit: usize,
+    ) -> Vec<Rendered> {
         if src.row_groups() <= 1 {
             return views
                 .iter()
                 .map(|(w, basis)| self.render(src, w, basis, grid))
                 .collect();
+        }
+        // Split a batch with more samples than `limit` (for u32 indices: only a caller asking
+        // for terabytes of batch gets there).
+        let per_view: Vec<usize> = views
+            .iter()
+            .map(|(_, basis)| Self::samples_per_view(src, basis, grid))
+            .collect();
+        if per_view.iter().sum::<usize>() > limit {
+            if views.len() == 1 || per_view[0] > limit {
+                // One view too large to index: through the cache row by row.
+                let (w, basis) = &views[0];
+                let mut out = vec![self.render(src, w, basis, grid)];
+                out.extend(self.render_batch_within(src, &views[1..], grid, limit));
+                return out;
+            }
+            let mut sum = 0;
+            let split = per_view
+                .iter()
+                .position(|&n| {
+                    sum += n;
+                    sum > limit
+                })
+                .unwrap_or(views.len())
+                .max(1);
+            let mut out = self.render_batch_within(src, &views[..split], grid, limit);
+            out.extend(self.render_batch_within(src, &views[split..], grid, limit));
+            return out;
         }
         let meta = src.meta();
         let started = std::time::Instant::now();
@@ -269,4 +308,92 @@ fn distinct_blocks<const W: usize>(rows: &[usize; W], block: &[usize]) -> ([usiz
         }
     }
     (out, n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fvr_spectrum::{forward_volume, HalfSpectrum, KernelChoice, SpectrumMeta};
+
+    /// An in-memory spectrum that hands out its rows in groups of ey × ez rows, as a store's
+    /// bricks: the batch path without a file.
+    struct Bricked {
+        inner: HalfSpectrum,
+        extent: (usize, usize),
+    }
+
+    impl SpectrumSource for Bricked {
+        type Row<'a> = &'a [Complex32];
+        type Group<'a> = Vec<Complex32>;
+        fn meta(&self) -> &SpectrumMeta {
+            self.inner.meta()
+        }
+        fn row(&self, ky: usize, kz: usize) -> &[Complex32] {
+            self.inner.row(ky, kz)
+        }
+        fn group_extent(&self) -> (usize, usize) {
+            self.extent
+        }
+        fn group(&self, g: usize) -> Vec<Complex32> {
+            let (ys, zs) = self.group_rows(g);
+            let mut out = Vec::new();
+            for z in zs {
+                for y in ys.clone() {
+                    out.extend_from_slice(self.inner.row(y, z));
+                }
+            }
+            out
+        }
+    }
+
+    /// One pass, split passes and view-by-view rendering give the same images, for bricks
+    /// that do not divide the grid and kernels of widths 2 and 7.
+    #[test]
+    fn batches_match_view_by_view_rendering() {
+        let dims = [13, 11, 9];
+        let sp = [1.0, 1.1, 0.9];
+        let vol = fvr_phantom::GaussianMixture::seeded(dims, sp, 4)
+            .sample(dims, sp)
+            .unwrap();
+        let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
+        let views: Vec<(Vec<f32>, ViewBasis)> = (0..5)
+            .map(|i| {
+                let a = i as f64 * 1.3;
+                (
+                    vec![1.0],
+                    ViewBasis::new([a.cos(), 0.4, a.sin()], None).unwrap(),
+                )
+            })
+            .collect();
+        for interp in [KernelChoice::Linear, fvr_spectrum::DEFAULT_KERNEL] {
+            let src = Bricked {
+                inner: forward_volume(&vol, 2.0, interp).unwrap(),
+                extent: (3, 5),
+            };
+            assert!(src.row_groups() > 1);
+            let p = Projector::new();
+            let want: Vec<Vec<f32>> = views
+                .iter()
+                .map(|(w, b)| p.render(&src.inner, w, b, &grid).data)
+                .collect();
+            let one = Projector::samples_per_view(&src, &views[0].1, &grid);
+            // One pass; passes of about two views; and a limit below one view (row by row).
+            for limit in [usize::MAX, 2 * one + one / 2, one / 2] {
+                let got = p.render_batch_within(&src, &views, &grid, limit);
+                assert_eq!(got.len(), views.len());
+                for (a, b) in got.iter().zip(&want) {
+                    let peak = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                    let worst = a
+                        .data
+                        .iter()
+                        .zip(b)
+                        .fold(0.0f32, |m, (x, y)| m.max((x - y).abs()));
+                    assert!(
+                        worst <= 2e-6 * peak,
+                        "{interp} limit {limit}: {worst} / {peak}"
+                    );
+                }
+            }
+        }
+    }
 }
