@@ -232,12 +232,6 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
                     }
                 }
             }
-        } else {
-            for z in s.z {
-                for y in s.y {
-                    self.src.prefetch(y, z, s.col, W);
-                }
-            }
         }
         self.make_room(out);
         self.push(s);

@@ -116,16 +116,11 @@ pub trait SpectrumSource: Sync {
     /// `row_len() × band_count()` values, column `c` holding kx = c − halo.
     fn row(&self, ky: usize, kz: usize) -> Self::Row<'_>;
 
-    /// Hints that columns `col..col + n` of row (ky, kz) will be read soon. The slicer hints a
-    /// sample's taps some samples before it reads them: the loads overlap instead of waiting
-    /// one after another on memory. A source that cannot say cheaply where a row lives
-    /// (a compressed store) keeps this default, which does nothing.
-    #[inline]
-    fn prefetch(&self, _ky: usize, _kz: usize, _col: usize, _n: usize) {}
-
     /// All rows as one slice, row (ky, kz) starting at `(kz·padded[1] + ky)·row_len()·bands`,
     /// when the source holds them that way (in memory). The slicer then addresses taps
-    /// directly instead of through [`SpectrumSource::row`].
+    /// directly instead of through [`SpectrumSource::row`], and hints each sample's taps to
+    /// the cache some samples before it reads them, so the loads overlap instead of waiting
+    /// one after another on memory.
     #[inline]
     fn contiguous(&self) -> Option<&[Complex32]> {
         None
@@ -234,15 +229,6 @@ impl SpectrumSource for HalfSpectrum {
         let len = self.meta.row_len() * self.meta.band_count();
         let start = (kz * self.meta.padded[1] + ky) * len;
         &self.data[start..start + len]
-    }
-
-    #[inline]
-    fn prefetch(&self, ky: usize, kz: usize, col: usize, n: usize) {
-        let bands = self.meta.band_count();
-        let start = (kz * self.meta.padded[1] + ky) * self.meta.row_len() * bands + col * bands;
-        if let Some(values) = self.data.get(start..start + n * bands) {
-            prefetch_values(values);
-        }
     }
 
     #[inline]

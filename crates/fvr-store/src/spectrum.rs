@@ -126,13 +126,6 @@ impl SpectrumSource for Spectrum {
     }
 
     #[inline]
-    fn prefetch(&self, ky: usize, kz: usize, col: usize, n: usize) {
-        if let Body::Memory(h) = &self.body {
-            h.prefetch(ky, kz, col, n);
-        }
-    }
-
-    #[inline]
     fn contiguous(&self) -> Option<&[Complex32]> {
         match &self.body {
             Body::Memory(h) => h.contiguous(),
