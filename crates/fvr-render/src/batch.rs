@@ -9,7 +9,7 @@
 //! A sample whose taps straddle groups gets one partial sum per group; the partials are added
 //! into the view's slice afterwards, so the groups can be visited in parallel.
 
-use crate::sampler::{as_floats, grid_coordinates, wrap, KernelTable};
+use crate::sampler::{as_floats, grid_coordinates, wrap_run, KernelTable};
 use crate::{by_kernel_width, Projector, Rendered, SliceParams};
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_spectrum::SpectrumSource;
@@ -172,10 +172,7 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
     let tap_rows = |s: &BatchSample| -> ([usize; W], [usize; W]) {
         let fy = table.first_tap::<W>(s.g[1]);
         let fz = table.first_tap::<W>(s.g[2]);
-        (
-            std::array::from_fn(|t| wrap(fy + t as i64, n1)),
-            std::array::from_fn(|t| wrap(fz + t as i64, n2)),
-        )
+        (wrap_run(fy, n1), wrap_run(fz, n2))
     };
     // Group rows and columns of every ky and kz (groups tile the rows on a grid).
     let (ey, ez) = src.group_extent();

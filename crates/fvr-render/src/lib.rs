@@ -194,8 +194,9 @@ impl<'a> SliceParams<'a> {
         let (mx, my, p) = (self.mx, self.my, self.pixel);
         let basis = self.basis;
         let xi1 = a as f64 / (mx as f64 * p);
+        let row_step = 1.0 / (my as f64 * p);
         let at = |bs: f64| -> [f64; 3] {
-            let xi2 = bs / (my as f64 * p);
+            let xi2 = bs * row_step;
             std::array::from_fn(|d| xi1 * basis.right[d] + xi2 * basis.up[d])
         };
         for b in rows {

@@ -103,20 +103,24 @@ impl KernelTable {
     }
 }
 
-/// ⌊x⌋ for |x| < 2^52 without a libm call.
+/// ⌊x⌋ for |x| < 2^51 without a libm call or a saturating cast: adding 1.5·2^52 leaves the
+/// nearest integer to x in the low mantissa bits (the sum lies in [2^52, 2^53), where the
+/// spacing of doubles is 1), then one compare corrects rounding up to flooring.
 #[inline(always)]
 fn floor_fast(x: f64) -> i64 {
-    let t = x as i64; // truncates toward zero
-    t - ((t as f64) > x) as i64
+    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5·2^52
+    let nearest = (x + SHIFT).to_bits() as i64 - SHIFT.to_bits() as i64;
+    nearest - ((nearest as f64) > x) as i64
 }
 
-/// Samples planned ahead of the one being read (see `Sampler::make_room`). Measured on
+/// Samples planned ahead of the one being read (see `Sampler::plan`). Measured on
 /// 256³ linear X-ray and 128³ contour L = 4 (BENCHMARKS.md): 8–24 are within noise of each
 /// other, 64 and 128 were 10–20 % slower.
 const LOOKAHEAD: usize = 16;
 
-/// A sample whose taps are located and weighted, waiting to be read: rows `y` × `z` (already
-/// wrapped into the periodic grid), columns `col..col + W` of each.
+/// A sample whose taps are located and weighted, waiting to be read: tap rows (z index t,
+/// y index u), columns `col..col + W` of each.
+#[derive(Clone, Copy)]
 struct Planned<const W: usize> {
     /// Where the sample goes in the output slice.
     slot: usize,
@@ -126,13 +130,25 @@ struct Planned<const W: usize> {
     conj: bool,
     /// First stored column of the x taps (halo included).
     col: usize,
-    y: [usize; W],
-    z: [usize; W],
-    /// For a contiguous source: where tap row (z, y) starts (column `col` included).
-    off: [[usize; W]; W],
+    /// Tap row (t, u): for a contiguous source the offset of its first tap (column `col`) in
+    /// the source's samples; otherwise the row's index z·n1 + y (both wrapped into the grid).
+    row: [[usize; W]; W],
     wx: [f32; W],
     wy: [f32; W],
     wz: [f32; W],
+}
+
+impl<const W: usize> Planned<W> {
+    const EMPTY: Self = Planned {
+        slot: 0,
+        factor: Complex32::new(0.0, 0.0),
+        conj: false,
+        col: 0,
+        row: [[0; W]; W],
+        wx: [0.0; W],
+        wy: [0.0; W],
+        wz: [0.0; W],
+    };
 }
 
 /// Samples a spectrum with its kernel of width `W` through a look-ahead window (see the module
@@ -153,9 +169,11 @@ pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
     n2: i64,
     /// Per-band weights of the view.
     weights: &'a [f32],
-    /// The look-ahead window of planned samples, a ring starting at `head` once full.
-    planned: Vec<Planned<W>>,
-    head: usize,
+    /// The look-ahead window: sample number i is planned into `ring[i % LOOKAHEAD]`, once the
+    /// sample planned LOOKAHEAD before it has been read out of that entry.
+    ring: [Planned<W>; LOOKAHEAD],
+    /// Samples planned so far.
+    planned: usize,
     acc: Vec<f32>,
 }
 
@@ -177,8 +195,8 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
             n1: m.padded[1] as i64,
             n2: m.padded[2] as i64,
             weights,
-            planned: Vec::with_capacity(LOOKAHEAD),
-            head: 0,
+            ring: [Planned::EMPTY; LOOKAHEAD],
+            planned: 0,
             acc: vec![0.0; 2 * m.band_count()],
         }
     }
@@ -187,6 +205,10 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
     /// there is G(κ), κ_d = k_d·s_d, the DTFT of the voxels relative to the padded grid's
     /// origin, and zero outside the voxel grid's band (|κ_d| > ½), where the volume as a
     /// band-limited function has no content (such samples are not planned at all).
+    ///
+    /// The window entry this sample takes is first read out: the sample planned LOOKAHEAD
+    /// earlier, so the taps of a sample are hinted to the cache that many samples before they
+    /// are read, and reading one sample overlaps planning the next.
     #[inline(always)]
     pub(crate) fn plan(
         &mut self,
@@ -198,83 +220,64 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
         let Some((g, conj)) = grid_coordinates(k, self.spacing, self.padded) else {
             return;
         };
-        let mut s = Planned {
-            slot,
-            factor,
-            conj,
-            col: 0,
-            y: [0; W],
-            z: [0; W],
-            off: [[0; W]; W],
-            wx: [0.0; W],
-            wy: [0.0; W],
-            wz: [0.0; W],
-        };
+        let entry = self.planned % LOOKAHEAD;
+        if self.planned >= LOOKAHEAD {
+            self.read(entry, out);
+        }
+        self.planned += 1;
+        let s = &mut self.ring[entry];
+        s.slot = slot;
+        s.factor = factor;
+        s.conj = conj;
         let fx = self.table.weights(g[0], &mut s.wx);
         let fy = self.table.weights(g[1], &mut s.wy);
         let fz = self.table.weights(g[2], &mut s.wz);
         s.col = (fx + self.halo) as usize;
         // Periodic wrap of the y and z taps, once per sample rather than once per tap row.
-        for t in 0..W {
-            s.y[t] = wrap(fy + t as i64, self.n1);
-            s.z[t] = wrap(fz + t as i64, self.n2);
-        }
-        if let Some(data) = self.data {
-            let run = W * self.bands;
-            let col = s.col * self.bands;
-            let ys: [usize; W] = s.y.map(|y| y * self.row_stride + col);
-            for (offs, &z) in s.off.iter_mut().zip(&s.z) {
-                let zo = z * self.plane_stride;
-                for (off, &y) in offs.iter_mut().zip(&ys) {
-                    *off = zo + y;
-                    if let Some(values) = data.get(*off..*off + run) {
-                        fvr_spectrum::prefetch_values(values);
+        let ys: [usize; W] = wrap_run(fy, self.n1);
+        let zs: [usize; W] = wrap_run(fz, self.n2);
+        match self.data {
+            Some(data) => {
+                let run = W * self.bands;
+                let col = s.col * self.bands;
+                let ys = ys.map(|y| y * self.row_stride + col);
+                for (rows, &z) in s.row.iter_mut().zip(&zs) {
+                    let zo = z * self.plane_stride;
+                    for (row, &y) in rows.iter_mut().zip(&ys) {
+                        *row = zo + y;
+                        fvr_spectrum::prefetch_run(data, *row, run);
                     }
                 }
             }
-        }
-        self.make_room(out);
-        self.push(s);
-    }
-
-    /// Reads the oldest planned sample into `out` if the look-ahead window is full, so the
-    /// window stays LOOKAHEAD samples long: the taps of a sample are hinted to the cache that
-    /// many samples before they are read, and reading one sample overlaps planning the next.
-    #[inline(always)]
-    fn make_room(&mut self, out: &mut [Complex32]) {
-        if self.planned.len() == LOOKAHEAD {
-            self.read(self.head, out);
-        }
-    }
-
-    /// Puts a planned sample in the window (after `make_room`).
-    #[inline(always)]
-    fn push(&mut self, s: Planned<W>) {
-        if self.planned.len() < LOOKAHEAD {
-            self.planned.push(s);
-        } else {
-            self.planned[self.head] = s;
-            self.head = (self.head + 1) % LOOKAHEAD;
+            None => {
+                for (rows, &z) in s.row.iter_mut().zip(&zs) {
+                    let zo = z * self.n1 as usize;
+                    for (row, &y) in rows.iter_mut().zip(&ys) {
+                        *row = zo + y;
+                    }
+                }
+            }
         }
     }
 
     /// Reads every sample still in the window into `out`, oldest first.
     pub(crate) fn finish(&mut self, out: &mut [Complex32]) {
-        for i in 0..self.planned.len() {
-            self.read((self.head + i) % self.planned.len(), out);
+        let waiting = self.planned.min(LOOKAHEAD);
+        for i in self.planned - waiting..self.planned {
+            self.read(i % LOOKAHEAD, out);
         }
-        self.planned.clear();
-        self.head = 0;
+        self.planned = 0;
     }
 
     /// Adds window entry `n`, Σ_b weights[b]·G_b times its factor, into its slot of `out`.
     #[inline(always)]
     fn read(&mut self, n: usize, out: &mut [Complex32]) {
-        let s = &self.planned[n];
+        let s = &self.ring[n];
+        let n1 = self.n1 as usize;
         let mut v = if self.weights.len() == 1 {
-            read_one(self.src, self.data, s) * self.weights[0]
+            read_one(self.src, self.data, n1, s) * self.weights[0]
         } else {
-            read_bands(self.src, self.data, s, self.weights, &mut self.acc)
+            read_bands(self.src, self.data, n1, s, self.weights, &mut self.acc)
         };
         if s.conj {
             v = v.conj();
@@ -283,11 +286,33 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
     }
 }
 
+/// `f` of the samples of tap row `row` of `s` (`len` values from column `s.col`, see
+/// [`Planned::row`]).
+#[inline(always)]
+fn with_tap_row<S: SpectrumSource + ?Sized, const W: usize, R>(
+    src: &S,
+    data: Option<&[Complex32]>,
+    n1: usize,
+    s: &Planned<W>,
+    row: usize,
+    len: usize,
+    f: impl FnOnce(&[Complex32]) -> R,
+) -> R {
+    match data {
+        Some(data) => f(&data[row..row + len]),
+        None => {
+            let first = s.col * (len / W);
+            f(&src.row(row % n1, row / n1)[first..first + len])
+        }
+    }
+}
+
 /// One band (X-ray): the sums stay in registers.
 #[inline(always)]
 fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
     data: Option<&[Complex32]>,
+    n1: usize,
     s: &Planned<W>,
 ) -> Complex32 {
     let dot = |taps: &[Complex32]| {
@@ -298,13 +323,9 @@ fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
         r
     };
     let mut v = Complex32::new(0.0, 0.0);
-    for (t, &wz) in s.wz.iter().enumerate() {
-        for (u, &wy) in s.wy.iter().enumerate() {
-            let r = match data {
-                Some(data) => dot(&data[s.off[t][u]..s.off[t][u] + W]),
-                None => dot(&src.row(s.y[u], s.z[t])[s.col..s.col + W]),
-            };
-            v += r * (wy * wz);
+    for (rows, &wz) in s.row.iter().zip(&s.wz) {
+        for (&row, &wy) in rows.iter().zip(&s.wy) {
+            v += with_tap_row(src, data, n1, s, row, W, dot) * (wy * wz);
         }
     }
     v
@@ -317,6 +338,7 @@ fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
 fn read_bands<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
     data: Option<&[Complex32]>,
+    n1: usize,
     s: &Planned<W>,
     weights: &[f32],
     acc: &mut [f32],
@@ -324,24 +346,20 @@ fn read_bands<S: SpectrumSource + ?Sized, const W: usize>(
     let bands = weights.len();
     let run = 2 * bands;
     acc.fill(0.0);
-    for (t, &wz) in s.wz.iter().enumerate() {
-        for (u, &wy) in s.wy.iter().enumerate() {
+    for (rows, &wz) in s.row.iter().zip(&s.wz) {
+        for (&row, &wy) in rows.iter().zip(&s.wy) {
             let wyz = wy * wz;
             if wyz == 0.0 {
                 continue;
             }
-            let mut add = |values: &[Complex32]| {
+            with_tap_row(src, data, n1, s, row, W * bands, |values| {
                 for (tap, &wx) in as_floats(values).chunks_exact(run).zip(&s.wx) {
                     let wt = wx * wyz;
                     for (a, v) in acc.iter_mut().zip(tap) {
                         *a += wt * v;
                     }
                 }
-            };
-            match data {
-                Some(data) => add(&data[s.off[t][u]..s.off[t][u] + W * bands]),
-                None => add(&src.row(s.y[u], s.z[t])[s.col * bands..(s.col + W) * bands]),
-            }
+            });
         }
     }
     let mut v = Complex32::new(0.0, 0.0);
@@ -393,8 +411,32 @@ pub(crate) fn wrap(i: i64, n: i64) -> usize {
     }
 }
 
+/// The W consecutive grid indices from `first`, each modulo `n` (≥ 1): one general wrap, then
+/// a branch-free step per tap (a successor of an index in 0..n is in 1..=n).
+#[inline(always)]
+pub(crate) fn wrap_run<const W: usize>(first: i64, n: i64) -> [usize; W] {
+    let mut j = wrap(first, n) as i64;
+    std::array::from_fn(|_| {
+        let i = j as usize;
+        j += 1;
+        j -= n * (j == n) as i64;
+        i
+    })
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn wrap_run_matches_rem_euclid() {
+        for n in [1i64, 2, 3, 7, 512] {
+            for first in [-20i64, -8, -1, 0, 1, 5, 6, 511, 515, 1030] {
+                let got: [usize; 9] = super::wrap_run(first, n);
+                let want: Vec<usize> = (0..9).map(|t| (first + t).rem_euclid(n) as usize).collect();
+                assert_eq!(got.to_vec(), want, "n {n} first {first}");
+            }
+        }
+    }
+
     #[test]
     fn floor_fast_matches_floor() {
         for x in [
@@ -408,6 +450,13 @@ mod tests {
             3.999,
             1e6 + 0.5,
             -1e6 - 0.5,
+            2.5,
+            -0.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            1e15 + 0.25,
+            -1e15 - 0.75,
+            f64::EPSILON,
         ] {
             assert_eq!(super::floor_fast(x), x.floor() as i64, "{x}");
         }

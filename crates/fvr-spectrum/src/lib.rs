@@ -162,26 +162,27 @@ pub trait SpectrumSource: Sync {
     fn group(&self, g: usize) -> Self::Group<'_>;
 }
 
-/// Asks the CPU to start loading the cache lines under `values` into the cache.
-#[inline]
-pub fn prefetch_values(values: &[Complex32]) {
+/// Asks the CPU to start loading the cache lines under `data[start..start + len]` into the
+/// cache. There is no bounds check (a hint outside `data` is harmless, and the sampler's
+/// offsets are in range by construction) and no branch for the common case of a run within
+/// two lines: the first and the last line are hinted, then any between.
+#[inline(always)]
+pub fn prefetch_run(data: &[Complex32], start: usize, len: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         const LINE: usize = 64;
-        let start = values.as_ptr() as usize;
-        let last = start + std::mem::size_of_val(values).max(1) - 1;
-        // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and
-        // changes no memory. SSE, which `_mm_prefetch` needs, is part of the x86-64 baseline.
-        // The addresses are those of `values` anyway.
+        const VALUE: usize = std::mem::size_of::<Complex32>();
+        let first = (data.as_ptr() as usize).wrapping_add(start * VALUE);
+        let last = first.wrapping_add(len.max(1) * VALUE - 1);
+        // SAFETY: a prefetch is only a hint: it never faults, whatever the address, and changes
+        // no memory. SSE, which `_mm_prefetch` needs, is part of the x86-64 baseline.
         let hint = |addr: usize| unsafe {
             std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(addr as *const i8)
         };
-        // The first and the last line, then any between (a kernel's taps of a few bands are
-        // one or two lines).
-        hint(start);
-        if last / LINE != start / LINE {
-            hint(last);
-            let mut line = (start / LINE + 1) * LINE;
+        hint(first);
+        hint(last);
+        if len * VALUE > 2 * LINE {
+            let mut line = (first / LINE + 1) * LINE;
             while line < last / LINE * LINE {
                 hint(line);
                 line += LINE;
@@ -189,7 +190,7 @@ pub fn prefetch_values(values: &[Complex32]) {
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = values;
+    let _ = (data, start, len);
 }
 
 /// A half spectrum held in memory.
