@@ -432,3 +432,54 @@ fn depth_cue_with_zero_slope_is_plain_xray() {
     ]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("xray only"));
 }
+
+/// `fvr bench --views-file` times exactly the file's views and reports the keys the issue names.
+#[test]
+fn bench_times_the_views_of_a_file() {
+    let dir = scratch("bench_views_file");
+    let views = dir.join("gantry.txt");
+    // Three gantry angles of a parallel-beam projector rotating about +y.
+    std::fs::write(
+        &views,
+        "# dx,dy,dz,ux,uy,uz\n0,0,-1,0,1,0\n-0.6018150232,0,-0.7986355100,0,1,0\n-1,0,0,0,1,0\n",
+    )
+    .unwrap();
+    let args = [
+        "bench",
+        "--phantom",
+        "gaussians",
+        "--phantom-size",
+        "48",
+        "--views-file",
+        views.to_str().unwrap(),
+        "--exr-compression",
+        "none",
+        "--json",
+    ];
+    let out = run_ok(&args);
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["views"], 3, "{j}");
+    assert_eq!(j["views_file"], views.to_str().unwrap());
+    let ms = j["ms_per_view"].as_f64().unwrap();
+    assert!(ms > 0.0 && j["write_ms"].as_f64().unwrap() > 0.0, "{j}");
+    assert!((j["fps"].as_f64().unwrap() - 1000.0 / ms).abs() < 1e-9 * j["fps"].as_f64().unwrap());
+    // The default kernel at pad 2 against the mixture's closed-form projection of each view
+    // (4e-7 here; at 24³ the phantom's Gaussians are too narrow for the voxel grid: 2e-3).
+    let err = j["rel_l2"].as_f64().unwrap();
+    assert!(err < 1e-5, "rel L2 {err}");
+
+    // A missing file is an error naming it; a count and a file together are refused.
+    let missing = dir.join("none.txt");
+    let mut bad = args.to_vec();
+    bad[6] = missing.to_str().unwrap();
+    let out = run(&bad);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("none.txt") && err.contains("views file"),
+        "{err}"
+    );
+    let mut both = args.to_vec();
+    both.extend(["--views", "4"]);
+    assert!(!run(&both).status.success());
+}

@@ -9,9 +9,11 @@ For each volume size N (default 128 and 256) this
    in parallel geometry (`rtk.ThreeDCircularProjectionGeometry`, source-to-detector distance 0),
    one projection at a time on a W×W detector of pixel 1 (W = fvr's default image size,
    ⌈√3·N⌉ + 1): one warm-up view, then the median over --rtk-views gantry angles,
-3. runs `fvr bench /tmp/slN.nrrd --interp K --views V --json` for K = linear and es:7
-   (ms/view = slice + inverse FFT, after the one-time spectrum preparation `prepare_s`),
-   alternating with step 2 for --rounds rounds (speed-up per round, then the median),
+3. runs `fvr bench /tmp/slN.nrrd --interp K --views-file F --json` for K = linear and es:7
+   (ms/view = slice + inverse FFT, after the one-time spectrum preparation `prepare_s`), F the
+   same parallel geometry as RTK's: --fvr-views gantry angles about +y, which include the
+   round's RTK angles; alternating with step 2 for --rounds rounds (speed-up per round, then
+   the median),
 4. checks that both compute the same projection: for a few gantry angles θ it renders
    `fvr render /tmp/slN.nrrd --dir -sinθ,0,-cosθ --up 0,1,0 --size W --interp K` and compares the
    EXR (PyPI OpenEXR) with the RTK projection of the same angle.
@@ -27,7 +29,7 @@ Geometry mapping (RTK → fvr), found by trying every flip/transpose (see `--che
   projected origin at pixel centre ((W−1)/2, (W−1)/2), so the detector origin is −(W−1)/2 in u, v.
 
 Usage: python3 tools/bench_rtk.py [--fvr target-bench/release/fvr] [--sizes 128,256]
-       [--rtk-views 5] [--fvr-views 16] [--rounds 5] [--check-mapping] [--md-out FILE]
+       [--rtk-views 5] [--fvr-views 20] [--rounds 5] [--check-mapping] [--md-out FILE]
        [--json-out FILE]
 """
 
@@ -87,9 +89,25 @@ def rtk_project(vol, width, theta_deg):
     return arr, dt
 
 
-def fvr_bench(fvr, path, interp, views):
-    out = subprocess.run([fvr, "bench", path, "--interp", interp, "--views", str(views), "--json"],
-                         check=True, capture_output=True, text=True).stdout
+def gantry_angles(count, rnd):
+    """The gantry angles (degrees) of timing round `rnd`: `count` evenly spaced, offset per round."""
+    return [360.0 * i / count + 11.0 + 3.0 * rnd for i in range(count)]
+
+
+def gantry_views_file(angles, tmpdir):
+    """A `fvr bench --views-file` of the fvr views that match RTK's gantry angles (see the
+    geometry mapping in the module docs)."""
+    path = os.path.join(tmpdir, "gantry_views.txt")
+    with open(path, "w") as f:
+        for th in angles:
+            t = math.radians(th)
+            f.write(f"{-math.sin(t):.17g},0,{-math.cos(t):.17g},0,1,0\n")
+    return path
+
+
+def fvr_bench(fvr, path, interp, views_file):
+    out = subprocess.run([fvr, "bench", path, "--interp", interp, "--views-file", views_file,
+                          "--json"], check=True, capture_output=True, text=True).stdout
     return json.loads([l for l in out.splitlines() if l.strip()][-1])
 
 
@@ -160,7 +178,8 @@ def main():
     ap.add_argument("--fvr", default=os.path.join(ROOT, "target-bench", "release", "fvr"))
     ap.add_argument("--sizes", default="128,256")
     ap.add_argument("--rtk-views", type=int, default=5, help="timed RTK views after one warm-up")
-    ap.add_argument("--fvr-views", type=int, default=16)
+    ap.add_argument("--fvr-views", type=int, default=20,
+                    help="fvr views timed per round, at gantry angles (best a multiple of --rtk-views)")
     ap.add_argument("--rounds", type=int, default=5, help="alternating RTK / fvr timing rounds")
     ap.add_argument("--angles", default="0,37,90,143.5", help="gantry angles compared (degrees)")
     ap.add_argument("--check-mapping", action="store_true",
@@ -205,12 +224,14 @@ def main():
         rounds = []
         for rnd in range(a.rounds):
             times = []
-            for i in range(a.rtk_views):
-                th = 360.0 * i / a.rtk_views + 11.0 + 3.0 * rnd
+            for th in gantry_angles(a.rtk_views, rnd):
                 _, dt = rtk_project(vol, width, th)
                 times.append(dt * 1e3)
             rtk_ms = statistics.median(times)
-            fv = {interp: fvr_bench(a.fvr, path, interp, a.fvr_views) for interp in ("linear", "es:7")}
+            # fvr times the same geometry: with --fvr-views a multiple of --rtk-views, RTK's
+            # angles of this round are among fvr's.
+            views_file = gantry_views_file(gantry_angles(a.fvr_views, rnd), tmpdir)
+            fv = {interp: fvr_bench(a.fvr, path, interp, views_file) for interp in ("linear", "es:7")}
             rounds.append({"rtk_ms": rtk_ms, "rtk_ms_all": times, "fvr": fv, "load": loadavg()})
             log(f"  N={n} round {rnd}: RTK {rtk_ms:.1f} ms/view (views {[round(t, 1) for t in times]}); "
                 + "; ".join(f"fvr {k} {v['ms_per_view']:.2f} ms/view (slice {v['slice_ms']:.2f}, "
@@ -247,7 +268,8 @@ def main():
                   f"{m['linear_prepare_s']:.2f} s / {m['es7_prepare_s']:.2f} s |")
     md += ["", f"Medians over {a.rounds} rounds; each round: RTK median of {a.rtk_views} views "
                f"(after one warm-up view at the start), then `fvr bench` with {a.fvr_views} views "
-               "(after its warm-up view) for each kernel; speed-up = RTK / fvr per round."]
+               "at gantry angles of the same geometry, RTK's among them (after its warm-up view), "
+               "for each kernel; speed-up = RTK / fvr per round."]
     md += ["", "| volume | gantry θ | rel. L2 fvr es:7 vs RTK | rel. L2 fvr linear vs RTK | "
                "Σ fvr es:7 / Σ RTK | Σ fvr linear / Σ RTK |", "|---|---|---|---|---|---|"]
     for s in record["sizes"]:

@@ -33,9 +33,13 @@ pub struct BenchArgs {
     pub pad: f64,
     #[arg(long, default_value_t = DEFAULT_KERNEL)]
     pub interp: KernelChoice,
-    /// Number of turntable views timed (after one warm-up view).
-    #[arg(long, default_value_t = 16)]
+    /// Number of turntable views timed (after one warm-up view): about +z at 20° elevation.
+    #[arg(long, default_value_t = 16, conflicts_with = "views_file")]
     pub views: usize,
+    /// Time the views of this file instead of a turntable, one `dx,dy,dz[,ux,uy,uz]` per line
+    /// (as `fvr render --views`), e.g. the gantry angles of another projector.
+    #[arg(long)]
+    pub views_file: Option<PathBuf>,
     /// EXR compression used to time writing.
     #[arg(long, default_value = "zip")]
     pub exr_compression: Compression,
@@ -69,7 +73,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let spec = crate::render::build_spectrum(&vol, &mode, &a.mode.gradient, a.pad, a.interp)?;
     let prepare_s = t.elapsed().as_secs_f64();
     let grid = a.view.grid(&vol)?;
-    let views = fvr_geometry::turntable(a.views, [0.0, 0.0, 1.0], 20.0)?;
+    let views = match &a.views_file {
+        Some(path) => crate::render::read_views_file(path)?,
+        None => fvr_geometry::turntable(a.views, [0.0, 0.0, 1.0], 20.0)?,
+    };
     let projector = Projector::new();
     let tmp = std::env::temp_dir().join(format!("fvr-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
@@ -114,7 +121,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         write += t.elapsed().as_secs_f64();
     }
     let _ = std::fs::remove_dir_all(&tmp);
-    let n = a.views as f64;
+    let n = views.len() as f64;
     let ms_per_view = (slice + ifft) * 1e3 / n;
     let p = spec.meta().padded;
     let rel_l2 = (mixture.is_some() && mode == RenderMode::Xray).then(|| err_sum / n);
@@ -129,7 +136,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
             "pad": a.pad,
             "padded": p,
             "image": [grid.width, grid.height],
-            "views": a.views,
+            "views": views.len(),
+            "views_file": a.views_file.as_ref().map(|p| p.display().to_string()),
             "threads": rayon::current_num_threads(),
             "prepare_s": prepare_s,
             "slice_ms": slice * 1e3 / n,

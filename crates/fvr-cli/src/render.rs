@@ -177,15 +177,15 @@ impl BatchArgs {
             let axis = parse_vec3(&self.axis, "--axis")?;
             return Ok(Some(fvr_geometry::turntable(n, axis, self.elevation)?));
         }
-        if let Some(path) = &self.views {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("{}: cannot read the views file", path.display()))?;
-            let v = fvr_geometry::parse_views(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            return Ok(Some(v));
-        }
-        Ok(None)
+        self.views.as_deref().map(read_views_file).transpose()
     }
+}
+
+/// The views of a views file, one `dx,dy,dz[,ux,uy,uz]` per line.
+pub fn read_views_file(path: &std::path::Path) -> Result<Vec<ViewBasis>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read the views file", path.display()))?;
+    fvr_geometry::parse_views(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
 /// `OUT.exr` → `OUT.0007.exr` (the numbering compositing tools expect for sequences).
