@@ -93,3 +93,43 @@ fn bad_inputs_fail_cleanly() {
         &nodir,
     );
 }
+
+/// `--k` beyond 1000 is refused with the same message by every command that takes it.
+#[test]
+fn contour_sharpness_is_bounded_everywhere() {
+    let dir = scratch("e2e-errors-k");
+    let out = dir.join("out.exr");
+    let store = dir.join("out.fvrs");
+    let vol = dir.join("v.nrrd");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "8",
+        "-o",
+        vol.to_str().unwrap(),
+    ]);
+    let (vol, out_s, store_s) = (
+        vol.to_str().unwrap(),
+        out.to_str().unwrap(),
+        store.to_str().unwrap(),
+    );
+    let need = "--k must be at most 1000, got 1001";
+    let k = ["--k", "1001"];
+    let render = [&["render", vol, "--mode", "contour", "-o", out_s][..], &k].concat();
+    assert_fails(&render, need, &out);
+    let bench = [
+        &["bench", "--phantom", "gaussians", "--phantom-size", "8"][..],
+        &["--mode", "contour"],
+        &k,
+    ]
+    .concat();
+    assert_fails(&bench, need, &out);
+    assert_fails(&[&["coeffs"][..], &k].concat(), need, &out);
+    let prepare = [
+        &["prepare", vol, "--modes", "contour", "-o", store_s][..],
+        &k,
+    ]
+    .concat();
+    assert_fails(&prepare, need, &store);
+}

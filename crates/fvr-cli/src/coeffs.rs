@@ -1,7 +1,7 @@
 //! `fvr coeffs`: the transfer coefficients f_l0 and how much of the function they capture.
 
 use crate::common::DegreeArgs;
-use anyhow::{bail, Result};
+use anyhow::Result;
 use fvr_sh::{Transfer, TransferSeries};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -29,9 +29,7 @@ pub struct CoeffsArgs {
 }
 
 pub fn run(a: CoeffsArgs) -> Result<()> {
-    if a.k > 1000 {
-        bail!("--k must be at most 1000, got {}", a.k);
-    }
+    crate::common::check_k(a.k)?;
     let transfer = match a.transfer {
         TransferName::Contour => Transfer::Contour { k: a.k },
         TransferName::Shaded => Transfer::ClampedCosine,

@@ -74,7 +74,7 @@ pub const MAX_RENDER_LMAX: usize = 64;
 
 /// The degree of a spherical-harmonic transfer series: `--lmax L` or `--tolerance T`
 /// (shared by `render`, `reference`, `bench`, `prepare` and `coeffs`).
-#[derive(clap::Args, Clone, Debug)]
+#[derive(clap::Args, Clone, Debug, Default)]
 pub struct DegreeArgs {
     /// Highest spherical-harmonic degree L of the contour or shading series.
     #[arg(long, conflicts_with = "tolerance")]
@@ -298,6 +298,18 @@ impl Stopwatch {
 }
 
 /// Validates `--pad`.
+/// Largest contour sharpness k accepted by `--k`: sin^{2k}θ then has its width in the
+/// hundredths of a radian, far beyond what a series of L ≤ 64 resolves.
+pub const MAX_K: u32 = 1000;
+
+/// Refuses a `--k` beyond [`MAX_K`].
+pub fn check_k(k: u32) -> Result<()> {
+    if k > MAX_K {
+        bail!("--k must be at most {MAX_K}, got {k}");
+    }
+    Ok(())
+}
+
 pub fn check_pad(pad: f64) -> Result<()> {
     if !pad.is_finite() || pad < 1.0 {
         bail!("--pad must be a number ≥ 1 (zero padding factor), got {pad}");

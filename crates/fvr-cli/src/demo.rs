@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use fvr_exr::{AttrValue, Compression, Image, PreviewOptions};
 use fvr_geometry::ImageGrid;
 use fvr_render::{Projector, RenderMode};
-use fvr_sh::GradientOperator;
+use fvr_sh::{GradientOperator, Transfer};
 use fvr_spectrum::{forward_sh_bands, forward_volume, SpectrumSource, DEFAULT_KERNEL};
 use std::path::PathBuf;
 
@@ -37,7 +37,13 @@ pub fn run(a: DemoArgs) -> Result<()> {
     clock.lap(&format!("built the Shepp–Logan phantom ({n}³)"));
     let pad = 2.0;
     let xray = RenderMode::Xray;
-    let contour = RenderMode::Contour { k: 8, lmax: 4 };
+    // The contour degree `fvr render --mode contour` would choose at k = 8 (its default
+    // tolerance).
+    let k = 8;
+    let lmax = crate::common::DegreeArgs::default()
+        .resolve(Transfer::Contour { k }, crate::common::MAX_RENDER_LMAX)?
+        .lmax;
+    let contour = RenderMode::Contour { k, lmax };
     // The phantom's edges are one voxel sharp: central differences would turn them into a
     // comb of spectral aliases, so the contours use the smoothed gradient.
     let gradient = GradientOperator::Gaussian { sigma: 1.5 };

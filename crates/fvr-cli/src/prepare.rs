@@ -1,7 +1,7 @@
 //! `fvr prepare`: compute a volume's spectra once and keep them in a store file.
 
 use crate::common::{check_output_path, load_volume, Degree, DegreeArgs, MAX_RENDER_LMAX};
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use fvr_render::RenderMode;
 use fvr_sh::{GradientOperator, Transfer};
 use fvr_spectrum::{Band, KernelChoice, DEFAULT_KERNEL};
@@ -99,9 +99,7 @@ impl PrepareArgs {
     /// Each mode with the degree of its series (None for X-ray).
     pub fn degrees(&self) -> Result<Vec<(RenderMode, Option<Degree>)>> {
         self.degree.validate(MAX_RENDER_LMAX)?;
-        if self.k > 1000 {
-            bail!("--k must be at most 1000, got {}", self.k);
-        }
+        crate::common::check_k(self.k)?;
         self.modes
             .iter()
             .map(|m| {
@@ -147,9 +145,7 @@ impl PrepareArgs {
 
     /// The library options.
     pub fn options(&self) -> Result<PrepareOptions> {
-        if !self.pad.is_finite() || self.pad < 1.0 {
-            bail!("--pad must be a number ≥ 1, got {}", self.pad);
-        }
+        crate::common::check_pad(self.pad)?;
         self.gradient.validate().context("--gradient")?;
         Ok(PrepareOptions {
             pad: self.pad,

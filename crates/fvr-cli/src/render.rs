@@ -51,9 +51,7 @@ pub struct ModeArgs {
 impl ModeArgs {
     /// The render mode, its degree chosen and logged.
     pub fn mode(&self, basis: &ViewBasis, quiet: bool) -> Result<RenderMode> {
-        if self.k > 1000 {
-            bail!("--k must be at most 1000, got {}", self.k);
-        }
+        crate::common::check_k(self.k)?;
         // Bad values fail in every mode, not only where they are used.
         self.degree.validate(MAX_RENDER_LMAX)?;
         self.gradient.validate().context("--gradient")?;
