@@ -179,3 +179,52 @@ fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
         assert!(err < 1e-6, "frame {f}: {err}");
     }
 }
+
+/// A .fvol is looked up in the cache by the content hash its header records: the store made
+/// from the same volume in another format serves it, without loading the samples; a miss
+/// prepares from the file, and one whose samples are damaged is an error naming the file.
+#[test]
+fn a_fvol_render_finds_the_store_by_its_header() {
+    let dir = scratch("e2e-store-fvol");
+    let cache = dir.join("cache");
+    let nrrd = dir.join("g.nrrd");
+    let fvol = dir.join("g.fvol");
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        "18x20x16",
+        "--seed",
+        "4",
+        "-o",
+        s(&nrrd),
+    ]);
+    run_ok(&["ingest", s(&nrrd), "-o", s(&fvol)]);
+    let out = dir.join("a.exr");
+    let render = |input: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["render", s(input), "-o", s(&out), "--dir", "1,-2,1"];
+        args.extend_from_slice(extra);
+        let o = fvr().env("FVR_CACHE", &cache).args(&args).output().unwrap();
+        (o.status.success(), stderr(&o))
+    };
+    let (ok, log) = render(&nrrd, &[]);
+    assert!(ok && log.contains("prepared"), "{log}");
+    let from_nrrd = fvr_exr::read_exr(&out).unwrap().0;
+    let (ok, log) = render(&fvol, &[]);
+    assert!(ok, "{log}");
+    assert!(log.contains("samples not loaded"), "{log}");
+    assert!(log.contains("reusing the cached store"), "{log}");
+    assert_eq!(fvr_exr::read_exr(&out).unwrap().0.data, from_nrrd.data);
+    // A request no store serves prepares from the .fvol itself.
+    let (ok, log) = render(&fvol, &["--pad", "1.5"]);
+    assert!(ok && log.contains("prepared"), "{log}");
+    // Damaged samples: a miss verifies them first and fails, naming the file.
+    let mut bytes = std::fs::read(&fvol).unwrap();
+    let n = bytes.len();
+    bytes[n - 9] ^= 0x5a;
+    std::fs::write(&fvol, &bytes).unwrap();
+    let (ok, log) = render(&fvol, &["--pad", "3"]);
+    assert!(!ok, "{log}");
+    assert!(log.contains("g.fvol") && log.contains("checksum"), "{log}");
+    assert!(!log.contains("panicked"), "{log}");
+}

@@ -302,26 +302,17 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         ));
         Spectra::Store(Box::new(s))
     } else {
-        let vol = load_volume(&a.input)?;
-        clock.lap(&format!("read {}", a.input.display()));
-        if a.no_cache {
-            Spectra::InCore(build_spectrum(
-                &vol,
-                &mode,
-                &a.mode.gradient,
-                a.pad,
-                a.interp,
-            )?)
-        } else {
-            let opts = fvr_store::PrepareOptions {
-                pad: a.pad,
-                kernel: a.interp,
-                bands: mode.bands(),
-                gradient: a.mode.gradient,
-                memory,
-                ..Default::default()
-            };
-            let cached = fvr_store::prepare_cached(&vol, &opts)?;
+        let opts = fvr_store::PrepareOptions {
+            pad: a.pad,
+            kernel: a.interp,
+            bands: mode.bands(),
+            gradient: a.mode.gradient,
+            memory,
+            ..Default::default()
+        };
+        // Find the store in the cache, or prepare it there.
+        let cached_store = |input: &fvr_store::Input| -> Result<Spectra> {
+            let cached = fvr_store::prepare_cached_in(&fvr_store::cache_dir(), input, &opts)?;
             match &cached.built {
                 None => say(format!(
                     "reusing the cached store {} (no FFT)",
@@ -334,7 +325,35 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
                     r.total_seconds
                 )),
             }
-            Spectra::Store(Box::new(fvr_store::Spectrum::open(&cached.path, memory)?))
+            Ok(Spectra::Store(Box::new(fvr_store::Spectrum::open(
+                &cached.path,
+                memory,
+            )?)))
+        };
+        if !a.no_cache && fvr_volume::fvol::is_fvol(&a.input) {
+            // A .fvol header records the volume's content hash: the cache is searched without
+            // reading the samples, and a miss prepares out of core from the file, as
+            // `fvr prepare` does, so a volume larger than memory renders.
+            let input = fvr_store::Input::Fvol(fvr_store::FvolStream::open(&a.input)?);
+            clock.lap(&format!(
+                "read the header of {} (samples not loaded)",
+                a.input.display()
+            ));
+            cached_store(&input)?
+        } else {
+            let vol = load_volume(&a.input)?;
+            clock.lap(&format!("read {}", a.input.display()));
+            if a.no_cache {
+                Spectra::InCore(build_spectrum(
+                    &vol,
+                    &mode,
+                    &a.mode.gradient,
+                    a.pad,
+                    a.interp,
+                )?)
+            } else {
+                cached_store(&fvr_store::Input::Memory(&vol))?
+            }
         }
     };
     let meta = match &spectra {
