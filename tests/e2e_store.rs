@@ -228,3 +228,64 @@ fn a_fvol_render_finds_the_store_by_its_header() {
     assert!(log.contains("g.fvol") && log.contains("checksum"), "{log}");
     assert!(!log.contains("panicked"), "{log}");
 }
+
+/// `fvr info` describes a spectrum store from its manifest: what it was prepared from and how.
+#[test]
+fn info_describes_a_spectrum_store() {
+    let dir = scratch("e2e-store-info");
+    let nrrd = dir.join("g.nrrd");
+    let fvol = dir.join("g.fvol");
+    let store = dir.join("g.fvrs");
+    run_ok(&["phantom", "gaussians", "--size", "12x10x9", "-o", s(&nrrd)]);
+    run_ok(&["ingest", s(&nrrd), "-o", s(&fvol)]);
+    run_ok(&[
+        "prepare",
+        s(&fvol),
+        "--modes",
+        "xray,contour",
+        "--lmax",
+        "2",
+        "--pad",
+        "1.5",
+        "--interp",
+        "linear",
+        "--precision",
+        "f16",
+        "--zstd-level",
+        "3",
+        "--brick",
+        "4x2",
+        "-o",
+        s(&store),
+    ]);
+    let info = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_slice(&run_ok(&["info", "--json", s(p)]).stdout).unwrap()
+    };
+    let j = info(&store);
+    assert_eq!(j["kind"], "spectrum store (.fvrs)");
+    assert_eq!(j["dims"], serde_json::json!([12, 10, 9]));
+    assert_eq!(j["pad"], 1.5);
+    assert_eq!(j["kernel"], "linear:2");
+    assert_eq!(j["precision"], "f16");
+    assert_eq!(j["brick_rows"], serde_json::json!([4, 2]));
+    // Density and the 6 SH bands of degree ≤ 2 with a non-zero contour coefficient (l = 0, 2).
+    assert_eq!(j["bands"], 7, "{j}");
+    assert_eq!(j["bands_summary"], "density + 6 SH (L = 2)", "{j}");
+    assert!(j["codec"].as_str().unwrap().contains("zstd"), "{j}");
+    assert_eq!(j["file_bytes"], std::fs::metadata(&store).unwrap().len());
+    // The same volume identity as the .fvol it was prepared from.
+    assert_eq!(j["content_hash"], info(&fvol)["content_hash"]);
+    // The text form carries the same facts.
+    let text = String::from_utf8(run_ok(&["info", s(&store)]).stdout).unwrap();
+    assert!(
+        text.contains("kernel: linear:2") && text.contains("precision: f16"),
+        "{text}"
+    );
+    // A truncated store is an error naming the file.
+    let bytes = std::fs::read(&store).unwrap();
+    std::fs::write(&store, &bytes[..bytes.len() - 10]).unwrap();
+    let o = run(&["info", s(&store)]);
+    let err = stderr(&o);
+    assert!(!o.status.success() && err.contains("g.fvrs"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

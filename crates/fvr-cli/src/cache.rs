@@ -41,7 +41,8 @@ fn age(t: SystemTime) -> String {
     }
 }
 
-fn bands_summary(bands: &[Band]) -> String {
+/// A store's bands in short: "density + 15 SH (L = 4)".
+pub(crate) fn bands_summary(bands: &[Band]) -> String {
     let density = bands.contains(&Band::Density);
     let lmax = bands
         .iter()

@@ -1,5 +1,6 @@
 //! `fvr info`: the header of any supported file — volumes (NRRD, NIfTI-1, MetaImage, DICOM
-//! files and folders), `.fvol` volume stores, EXR images — as text or JSON.
+//! files and folders), `.fvol` volume stores, `.fvrs` spectrum stores, EXR images — as text or
+//! JSON.
 
 use anyhow::{bail, Result};
 use fvr_volume::fvol;
@@ -60,13 +61,7 @@ pub fn run(a: InfoArgs) -> Result<()> {
         Kind::Volume => volume_info(&a.file, a.series.as_deref())?,
         Kind::Store => store_info(&a.file)?,
         Kind::Exr => exr_info(&a.file)?,
-        // EXTENSION POINT (fvr-store): describe a spectrum store here — open it with the
-        // fvr-store reader and return its header as a JSON object (the text output is derived
-        // from the JSON by `print_text`). Not implemented by the ingest work.
-        Kind::Spectrum => bail!(
-            "{}: spectrum store (fvr-store): `fvr info` does not describe these yet",
-            a.file.display()
-        ),
+        Kind::Spectrum => spectrum_info(&a.file)?,
     };
     if a.json {
         let obj: serde_json::Map<String, Value> = fields.into_iter().collect();
@@ -192,6 +187,52 @@ fn store_info(path: &Path) -> Result<Fields> {
         "centre_lps" => h.centre_lps,
         "content_hash" => h.hash_hex(),
         "metadata" => meta,
+    })
+}
+
+/// A spectrum store's manifest (read without mapping the bricks; the header and footer
+/// checksums are verified, the bricks' when they are read).
+fn spectrum_info(path: &Path) -> Result<Fields> {
+    let m = fvr_store::read_manifest(path)?;
+    let bands: Vec<fvr_spectrum::Band> = m.bands.iter().map(|&b| b.into()).collect();
+    let file_bytes = std::fs::metadata(path)?.len();
+    // Complex samples of every band: two reals of the stored precision each.
+    let raw_bytes = m.row_len
+        * m.bands.len() as u64
+        * m.padded[1]
+        * m.padded[2]
+        * 2
+        * m.precision.bytes() as u64;
+    let kernel = if m.kernel.beta != 0.0 {
+        format!(
+            "{}:{} (β = {})",
+            m.kernel.family, m.kernel.width, m.kernel.beta
+        )
+    } else {
+        format!("{}:{}", m.kernel.family, m.kernel.width)
+    };
+    Ok(fields! {
+        "file" => path.display().to_string(),
+        "kind" => "spectrum store (.fvrs)",
+        "format_version" => m.format_version,
+        "fvr_version" => m.fvr_version,
+        "dims" => m.dims,
+        "spacing" => m.spacing,
+        "pad" => m.pad,
+        "padded" => m.padded,
+        "kernel" => kernel,
+        "bands" => m.bands.len(),
+        "bands_summary" => crate::cache::bands_summary(&bands),
+        "gradient" => m.gradient,
+        "precision" => m.precision.to_string(),
+        "codec" => format!("{}{}", m.codec, if m.shuffle { " + byte shuffle" } else { "" }),
+        "brick_rows" => m.brick,
+        "row_len" => m.row_len,
+        "halo" => m.halo,
+        "transform" => m.transform,
+        "content_hash" => fvr_store::hex(&m.content_hash),
+        "file_bytes" => file_bytes,
+        "samples_bytes" => raw_bytes,
     })
 }
 

@@ -42,7 +42,7 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Read any supported volume (NRRD, NIfTI, MetaImage, DICOM, raw) into a .fvol store.
     Ingest(ingest::IngestArgs),
-    /// Print the header of a volume, .fvol store or EXR image.
+    /// Print the header of a volume, .fvol volume store, .fvrs spectrum store or EXR image.
     Info(info::InfoArgs),
     /// Compute a volume's spectra once into a store file (out of core within --memory).
     Prepare(prepare::PrepareArgs),
