@@ -308,6 +308,12 @@ fn with_tap_row<S: SpectrumSource + ?Sized, const W: usize, R>(
 }
 
 /// One band (X-ray): the sums stay in registers.
+///
+/// Kernels wider than 2 sum the tap rows column by column with their y·z weights first,
+/// S_x = Σ_(t,u) wz_t·wy_u·G(t, u, x), a multiply-add of whole rows (two taps per 128-bit
+/// vector, no horizontal sum per row), then v = Σ_x wx_x·S_x: es:7 takes 22 % fewer
+/// instructions than with a dot product per row. For linear's two taps the dot product per
+/// row is 4 % fewer (callgrind, five 128³ views).
 #[inline(always)]
 fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
@@ -315,18 +321,38 @@ fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
     n1: usize,
     s: &Planned<W>,
 ) -> Complex32 {
-    let dot = |taps: &[Complex32]| {
-        let mut r = Complex32::new(0.0, 0.0);
-        for (tap, &wx) in taps.iter().zip(&s.wx) {
-            r += tap * wx;
+    if W <= 2 {
+        let dot = |taps: &[Complex32]| {
+            let mut r = Complex32::new(0.0, 0.0);
+            for (tap, &wx) in taps.iter().zip(&s.wx) {
+                r += tap * wx;
+            }
+            r
+        };
+        let mut v = Complex32::new(0.0, 0.0);
+        for (rows, &wz) in s.row.iter().zip(&s.wz) {
+            for (&row, &wy) in rows.iter().zip(&s.wy) {
+                v += with_tap_row(src, data, n1, s, row, W, dot) * (wy * wz);
+            }
         }
-        r
-    };
-    let mut v = Complex32::new(0.0, 0.0);
+        return v;
+    }
+    let mut cols = [[0.0f32; 2]; W];
     for (rows, &wz) in s.row.iter().zip(&s.wz) {
         for (&row, &wy) in rows.iter().zip(&s.wy) {
-            v += with_tap_row(src, data, n1, s, row, W, dot) * (wy * wz);
+            let wyz = wy * wz;
+            with_tap_row(src, data, n1, s, row, W, |taps| {
+                for (c, tap) in cols.iter_mut().zip(taps) {
+                    c[0] += tap.re * wyz;
+                    c[1] += tap.im * wyz;
+                }
+            });
         }
+    }
+    let mut v = Complex32::new(0.0, 0.0);
+    for (c, &wx) in cols.iter().zip(&s.wx) {
+        v.re += c[0] * wx;
+        v.im += c[1] * wx;
     }
     v
 }
