@@ -214,3 +214,111 @@ fn a_crop_wider_than_the_shadow_is_zero_outside_it() {
         assert!(outside > 0);
     }
 }
+
+/// The whole X-ray path (forward FFT, slicer, inverse FFT) at the extremes: axes of 1, 2, odd
+/// and prime length, a single-voxel impulse at a corner and inside, a constant volume, pad 2
+/// and a non-integer pad. Axis-aligned views against exact voxel sums, with the default
+/// kernel; and scaling the volume by 1e-30 or 1e30 scales the image by exactly that much to
+/// f32 rounding (no underflow, overflow or absolute threshold anywhere).
+#[test]
+fn extremes_match_voxel_sums() {
+    let projector = Projector::new();
+    // The bars of the kernel table's es:7 at these pads (an impulse has a white spectrum and a
+    // corner impulse sits where the deapodization is largest: the worst case).
+    let bar = |pad: f64| if pad >= 2.0 { 1e-5 } else { 1e-4 };
+    let mut worst = [0.0f64; 2];
+    for dims in [[1, 1, 1], [2, 2, 2], [1, 5, 3], [13, 7, 2], [17, 1, 11]] {
+        let last = dims.map(|n| n - 1);
+        let centre = dims.map(|n| n / 2);
+        let impulse = |at: [usize; 3]| {
+            Volume::from_fn(
+                dims,
+                [1.0; 3],
+                move |i, j, k| {
+                    if [i, j, k] == at {
+                        1.0
+                    } else {
+                        0.0
+                    }
+                },
+            )
+            .unwrap()
+        };
+        let cases = [
+            (
+                "constant",
+                Volume::from_fn(dims, [1.0; 3], |_, _, _| 1.0).unwrap(),
+            ),
+            ("impulse at the origin corner", impulse([0, 0, 0])),
+            ("impulse at the far corner", impulse(last)),
+            ("impulse inside", impulse(centre)),
+        ];
+        for (what, vol) in &cases {
+            for pad in [2.0, 1.5] {
+                let spec = forward_volume(vol, pad, fvr_spectrum::DEFAULT_KERNEL).unwrap();
+                for dir in [
+                    [1.0, 0.0, 0.0],
+                    [0.0, -1.0, 0.0],
+                    [0.0, 0.0, 1.0],
+                    [0.0, 0.0, -1.0],
+                ] {
+                    let basis = ViewBasis::new(dir, None).unwrap();
+                    let along = |v: [f64; 3]| (0..3).find(|&d| v[d].abs() > 0.5).unwrap();
+                    let grid = ImageGrid::new(
+                        dims[along(basis.right)] + 4,
+                        dims[along(basis.up)] + 6,
+                        1.0,
+                    )
+                    .unwrap();
+                    let img = projector.render(&spec, &[1.0], &basis, &grid);
+                    let want = axis_sums(vol, &basis, &grid);
+                    let peak = want.iter().cloned().fold(0.0, f64::max);
+                    let max_err = img
+                        .data
+                        .iter()
+                        .zip(&want)
+                        .map(|(a, b)| (*a as f64 - b).abs())
+                        .fold(0.0, f64::max)
+                        / peak;
+                    let w = &mut worst[(pad < 2.0) as usize];
+                    *w = w.max(max_err);
+                    assert!(
+                        max_err < bar(pad),
+                        "{dims:?} {what} pad {pad} dir {dir:?}: max error {max_err:.2e} of the peak"
+                    );
+                }
+            }
+        }
+    }
+    println!(
+        "worst max error / peak over the extremes: {:.2e} at pad 2, {:.2e} at pad 1.5",
+        worst[0], worst[1]
+    );
+
+    // Scale: the same impulse at 1e-30 and 1e30 gives the same image times the scale.
+    let dims = [13, 7, 2];
+    let base = Volume::from_fn(dims, [1.0; 3], |i, j, k| ((i + 2 * j + 3 * k) % 5) as f32).unwrap();
+    let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
+    let grid = ImageGrid::default_for(base.extent(), base.spacing(), None).unwrap();
+    let render = |scale: f32| {
+        let mut v = base.clone();
+        v.data_mut().iter_mut().for_each(|x| *x *= scale);
+        let spec = forward_volume(&v, 2.0, fvr_spectrum::DEFAULT_KERNEL).unwrap();
+        projector.render(&spec, &[1.0], &basis, &grid).data
+    };
+    let one = render(1.0);
+    let peak = one.iter().cloned().fold(0.0f32, f32::max) as f64;
+    for scale in [1e-30f32, 1e30] {
+        let img = render(scale);
+        assert!(img.iter().all(|v| v.is_finite()), "scale {scale}");
+        let max_dev = img
+            .iter()
+            .zip(&one)
+            .map(|(a, b)| (*a as f64 / scale as f64 - *b as f64).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            max_dev < 1e-5 * peak,
+            "scale {scale}: image / scale differs from the unscaled image by {max_dev:.2e} (peak {peak})"
+        );
+    }
+}
