@@ -9,7 +9,7 @@
 //! A sample whose taps straddle groups gets one partial sum per group; the partials are added
 //! into the view's slice afterwards, so the groups can be visited in parallel.
 
-use crate::sampler::{as_floats, grid_coordinates, wrap_run, KernelTable};
+use crate::sampler::{as_floats, grid_coordinates, wrap_run, KernelTable, OneBandSum};
 use crate::{by_kernel_width, Projector, Rendered, SliceParams};
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_spectrum::SpectrumSource;
@@ -234,43 +234,42 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
                     table.weights::<W>(s.g[2], &mut wz);
                     let col = (fx + halo) as usize * bands;
                     let (ys, zs) = tap_rows(s);
-                    let mut acc = Complex32::new(0.0, 0.0);
-                    for (&z, &wzv) in zs.iter().zip(&wz) {
-                        if z_block[z] != gz {
-                            continue;
-                        }
-                        let zo = (z - zr.start) * yr.len();
-                        for (&y, &wyv) in ys.iter().zip(&wy) {
-                            if y_block[y] != gy {
-                                continue;
-                            }
-                            let off = (zo + y - yr.start) * row_values + col;
-                            let values = &data[off..off + W * bands];
-                            let mut r = Complex32::new(0.0, 0.0);
-                            if bands == 1 {
-                                // X-ray: the band weight is applied once, below.
-                                for (tap, &wxv) in values.iter().zip(&wx) {
-                                    r += tap * wxv;
-                                }
-                            } else {
-                                let taps = as_floats(values);
-                                for (tap, &wxv) in taps.chunks_exact(2 * bands).zip(&wx) {
-                                    let mut v = Complex32::new(0.0, 0.0);
-                                    for (pair, &c) in tap.chunks_exact(2).zip(w) {
-                                        v.re += pair[0] * c;
-                                        v.im += pair[1] * c;
-                                    }
-                                    r += v * wxv;
-                                }
-                            }
-                            acc += r * (wyv * wzv);
-                        }
-                    }
+                    // The group's tap rows of the sample: (offset in `data`, wy·wz).
+                    let rows = zs
+                        .iter()
+                        .zip(&wz)
+                        .filter(|(&z, _)| z_block[z] == gz)
+                        .flat_map(|(&z, &wzv)| {
+                            let zo = (z - zr.start) * yr.len();
+                            ys.iter().zip(&wy).filter(|(&y, _)| y_block[y] == gy).map(
+                                move |(&y, &wyv)| {
+                                    ((zo + y - yr.start) * row_values + col, wyv * wzv)
+                                },
+                            )
+                        });
                     if bands == 1 {
-                        acc * w[0]
-                    } else {
-                        acc
+                        // X-ray: the band weight is applied once, at the end.
+                        let mut sum = OneBandSum::<W>::new();
+                        for (off, wyz) in rows {
+                            sum.add_row(&data[off..off + W], &wx, wyz);
+                        }
+                        return sum.total(&wx) * w[0];
                     }
+                    let mut acc = Complex32::new(0.0, 0.0);
+                    for (off, wyz) in rows {
+                        let taps = as_floats(&data[off..off + W * bands]);
+                        let mut r = Complex32::new(0.0, 0.0);
+                        for (tap, &wxv) in taps.chunks_exact(2 * bands).zip(&wx) {
+                            let mut v = Complex32::new(0.0, 0.0);
+                            for (pair, &c) in tap.chunks_exact(2).zip(w) {
+                                v.re += pair[0] * c;
+                                v.im += pair[1] * c;
+                            }
+                            r += v * wxv;
+                        }
+                        acc += r * wyz;
+                    }
+                    acc
                 })
                 .collect()
         })

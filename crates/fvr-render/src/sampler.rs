@@ -307,13 +307,61 @@ fn with_tap_row<S: SpectrumSource + ?Sized, const W: usize, R>(
     }
 }
 
-/// One band (X-ray): the sums stay in registers.
+/// Σ_(t,u,x) wz_t·wy_u·wx_x·G(t, u, x) of one band, accumulated one tap row at a time, in
+/// registers.
 ///
 /// Kernels wider than 2 sum the tap rows column by column with their y·z weights first,
 /// S_x = Σ_(t,u) wz_t·wy_u·G(t, u, x), a multiply-add of whole rows (two taps per 128-bit
 /// vector, no horizontal sum per row), then v = Σ_x wx_x·S_x: es:7 takes 22 % fewer
 /// instructions than with a dot product per row. For linear's two taps the dot product per
 /// row is 4 % fewer (callgrind, five 128³ views).
+pub(crate) struct OneBandSum<const W: usize> {
+    cols: [[f32; 2]; W],
+    v: Complex32,
+}
+
+impl<const W: usize> OneBandSum<W> {
+    #[inline(always)]
+    pub(crate) fn new() -> Self {
+        OneBandSum {
+            cols: [[0.0; 2]; W],
+            v: Complex32::new(0.0, 0.0),
+        }
+    }
+
+    /// Adds the W taps of one row with the row's weight wy·wz.
+    #[inline(always)]
+    pub(crate) fn add_row(&mut self, taps: &[Complex32], wx: &[f32; W], wyz: f32) {
+        if W <= 2 {
+            let mut r = Complex32::new(0.0, 0.0);
+            for (tap, &w) in taps.iter().zip(wx) {
+                r += tap * w;
+            }
+            self.v += r * wyz;
+        } else {
+            for (c, tap) in self.cols.iter_mut().zip(taps) {
+                c[0] += tap.re * wyz;
+                c[1] += tap.im * wyz;
+            }
+        }
+    }
+
+    /// The sum of every row added.
+    #[inline(always)]
+    pub(crate) fn total(&self, wx: &[f32; W]) -> Complex32 {
+        if W <= 2 {
+            return self.v;
+        }
+        let mut v = Complex32::new(0.0, 0.0);
+        for (c, &w) in self.cols.iter().zip(wx) {
+            v.re += c[0] * w;
+            v.im += c[1] * w;
+        }
+        v
+    }
+}
+
+/// One band (X-ray), see [`OneBandSum`].
 #[inline(always)]
 fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
@@ -321,40 +369,15 @@ fn read_one<S: SpectrumSource + ?Sized, const W: usize>(
     n1: usize,
     s: &Planned<W>,
 ) -> Complex32 {
-    if W <= 2 {
-        let dot = |taps: &[Complex32]| {
-            let mut r = Complex32::new(0.0, 0.0);
-            for (tap, &wx) in taps.iter().zip(&s.wx) {
-                r += tap * wx;
-            }
-            r
-        };
-        let mut v = Complex32::new(0.0, 0.0);
-        for (rows, &wz) in s.row.iter().zip(&s.wz) {
-            for (&row, &wy) in rows.iter().zip(&s.wy) {
-                v += with_tap_row(src, data, n1, s, row, W, dot) * (wy * wz);
-            }
-        }
-        return v;
-    }
-    let mut cols = [[0.0f32; 2]; W];
+    let mut sum = OneBandSum::<W>::new();
     for (rows, &wz) in s.row.iter().zip(&s.wz) {
         for (&row, &wy) in rows.iter().zip(&s.wy) {
-            let wyz = wy * wz;
             with_tap_row(src, data, n1, s, row, W, |taps| {
-                for (c, tap) in cols.iter_mut().zip(taps) {
-                    c[0] += tap.re * wyz;
-                    c[1] += tap.im * wyz;
-                }
+                sum.add_row(taps, &s.wx, wy * wz)
             });
         }
     }
-    let mut v = Complex32::new(0.0, 0.0);
-    for (c, &wx) in cols.iter().zip(&s.wx) {
-        v.re += c[0] * wx;
-        v.im += c[1] * wx;
-    }
-    v
+    sum.total(&s.wx)
 }
 
 /// Several interleaved bands: re and im of every band accumulate as one contiguous f32 run in
