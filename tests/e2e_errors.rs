@@ -101,14 +101,7 @@ fn contour_sharpness_is_bounded_everywhere() {
     let out = dir.join("out.exr");
     let store = dir.join("out.fvrs");
     let vol = dir.join("v.nrrd");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "8",
-        "-o",
-        vol.to_str().unwrap(),
-    ]);
+    gaussians_nrrd(&vol, "8", 1);
     let (vol, out_s, store_s) = (
         vol.to_str().unwrap(),
         out.to_str().unwrap(),

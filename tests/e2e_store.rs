@@ -13,16 +13,7 @@ fn second_render_reuses_the_cached_store() {
     let dir = scratch("e2e-store-reuse");
     let cache = dir.join("cache");
     let vol = dir.join("g.nrrd");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "20x18x16",
-        "--seed",
-        "12",
-        "-o",
-        s(&vol),
-    ]);
+    gaussians_nrrd(&vol, "20x18x16", 12);
     let out = dir.join("a.exr");
     let render = |extra: &[&str]| {
         let mut args = vec!["render", s(&vol), "-o", s(&out), "--dir", "1,2,-1"];
@@ -189,16 +180,7 @@ fn a_fvol_render_finds_the_store_by_its_header() {
     let cache = dir.join("cache");
     let nrrd = dir.join("g.nrrd");
     let fvol = dir.join("g.fvol");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "18x20x16",
-        "--seed",
-        "4",
-        "-o",
-        s(&nrrd),
-    ]);
+    gaussians_nrrd(&nrrd, "18x20x16", 4);
     run_ok(&["ingest", s(&nrrd), "-o", s(&fvol)]);
     let out = dir.join("a.exr");
     let render = |input: &std::path::Path, extra: &[&str]| {
@@ -236,7 +218,7 @@ fn info_describes_a_spectrum_store() {
     let nrrd = dir.join("g.nrrd");
     let fvol = dir.join("g.fvol");
     let store = dir.join("g.fvrs");
-    run_ok(&["phantom", "gaussians", "--size", "12x10x9", "-o", s(&nrrd)]);
+    gaussians_nrrd(&nrrd, "12x10x9", 1);
     run_ok(&["ingest", s(&nrrd), "-o", s(&fvol)]);
     run_ok(&[
         "prepare",

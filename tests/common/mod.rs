@@ -63,3 +63,19 @@ pub fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
+
+/// Writes `fvr phantom gaussians --size SIZE --seed SEED` to `path` (a NRRD); SIZE is `N` or
+/// `XxYxZ`.
+pub fn gaussians_nrrd(path: &Path, size: &str, seed: u64) {
+    let seed = seed.to_string();
+    run_ok(&[
+        "phantom",
+        "gaussians",
+        "--size",
+        size,
+        "--seed",
+        &seed,
+        "-o",
+        s(path),
+    ]);
+}

@@ -4,7 +4,7 @@
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_phantom::GaussianMixture;
 use fvr_render::Projector;
-use fvr_spectrum::{forward_volume, KernelChoice};
+use fvr_spectrum::{forward_volume, HalfSpectrum, KernelChoice};
 use fvr_volume::Volume;
 
 fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
@@ -52,6 +52,32 @@ fn axis_sums(vol: &Volume, basis: &ViewBasis, grid: &ImageGrid) -> Vec<f64> {
     out
 }
 
+/// The axis-aligned view `dir` of `vol` from `spec` against the exact voxel sums: (relative
+/// L2 error, maximum error over the peak). Pixel centres sit on voxel centres (image sizes
+/// with the parity of the axes they run along), with `margin` pixels more across and 2 more
+/// up than across.
+fn axis_view_error(spec: &HalfSpectrum, vol: &Volume, dir: [f64; 3], margin: usize) -> (f64, f64) {
+    let dims = vol.dims();
+    let basis = ViewBasis::new(dir, None).unwrap();
+    let along = |v: [f64; 3]| (0..3).find(|&d| v[d].abs() > 0.5).unwrap();
+    let grid = ImageGrid::new(
+        dims[along(basis.right)] + margin,
+        dims[along(basis.up)] + margin + 2,
+        1.0,
+    )
+    .unwrap();
+    let img = Projector::new().render(spec, &[1.0], &basis, &grid);
+    let want = axis_sums(vol, &basis, &grid);
+    let max_abs = img
+        .data
+        .iter()
+        .zip(&want)
+        .map(|(a, b)| (*a as f64 - b).abs())
+        .fold(0.0, f64::max);
+    let peak = want.iter().cloned().fold(0.0, f64::max);
+    (rel_l2(&img.data, &want), max_abs / peak)
+}
+
 #[test]
 fn axis_aligned_views_equal_voxel_sums() {
     let dims = [31, 40, 27];
@@ -64,7 +90,6 @@ fn axis_aligned_views_equal_voxel_sums() {
     for (n, v) in vol.data_mut().iter_mut().enumerate() {
         *v += ((n * 7919) % 13) as f32 * 0.01;
     }
-    let projector = Projector::new();
     // Linear interpolation is exact on grid points, but its sinc² correction (applied to the
     // volume) is then not undone, so only the deapodized kernels are exact on axis.
     for interp in [
@@ -80,30 +105,9 @@ fn axis_aligned_views_equal_voxel_sums() {
             [0.0, 0.0, 1.0],
             [0.0, 0.0, -1.0],
         ] {
-            let basis = ViewBasis::new(dir, None).unwrap();
-            // Pixel centres on voxel centres: sizes with the parity of the axes they run along,
-            // and a margin of a few pixels around the volume.
-            let along = |v: [f64; 3]| (0..3).find(|&d| v[d].abs() > 0.5).unwrap();
-            let grid = ImageGrid::new(dims[along(basis.right)] + 6, dims[along(basis.up)] + 8, 1.0)
-                .unwrap();
-            let img = projector.render(&spec, &[1.0], &basis, &grid);
-            let want = axis_sums(&vol, &basis, &grid);
-            let err = rel_l2(&img.data, &want);
-            let max_abs = img
-                .data
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (*a as f64 - b).abs())
-                .fold(0.0, f64::max);
-            let peak = want.iter().cloned().fold(0.0, f64::max);
-            println!(
-                "{interp} dir {dir:?}: rel L2 {err:.2e}, max {:.2e}",
-                max_abs / peak
-            );
-            assert!(
-                err < 1e-5 && max_abs < 1e-5 * peak,
-                "{interp} {dir:?}: {err} {max_abs}"
-            );
+            let (err, max) = axis_view_error(&spec, &vol, dir, 6);
+            println!("{interp} dir {dir:?}: rel L2 {err:.2e}, max {max:.2e}");
+            assert!(err < 1e-5 && max < 1e-5, "{interp} {dir:?}: {err} {max}");
         }
     }
 }
@@ -222,7 +226,6 @@ fn a_crop_wider_than_the_shadow_is_zero_outside_it() {
 /// f32 rounding (no underflow, overflow or absolute threshold anywhere).
 #[test]
 fn extremes_match_voxel_sums() {
-    let projector = Projector::new();
     // The bars of the kernel table's es:7 at these pads (an impulse has a white spectrum and a
     // corner impulse sits where the deapodization is largest: the worst case).
     let bar = |pad: f64| if pad >= 2.0 { 1e-5 } else { 1e-4 };
@@ -262,24 +265,7 @@ fn extremes_match_voxel_sums() {
                     [0.0, 0.0, 1.0],
                     [0.0, 0.0, -1.0],
                 ] {
-                    let basis = ViewBasis::new(dir, None).unwrap();
-                    let along = |v: [f64; 3]| (0..3).find(|&d| v[d].abs() > 0.5).unwrap();
-                    let grid = ImageGrid::new(
-                        dims[along(basis.right)] + 4,
-                        dims[along(basis.up)] + 6,
-                        1.0,
-                    )
-                    .unwrap();
-                    let img = projector.render(&spec, &[1.0], &basis, &grid);
-                    let want = axis_sums(vol, &basis, &grid);
-                    let peak = want.iter().cloned().fold(0.0, f64::max);
-                    let max_err = img
-                        .data
-                        .iter()
-                        .zip(&want)
-                        .map(|(a, b)| (*a as f64 - b).abs())
-                        .fold(0.0, f64::max)
-                        / peak;
+                    let (_, max_err) = axis_view_error(&spec, vol, dir, 4);
                     let w = &mut worst[(pad < 2.0) as usize];
                     *w = w.max(max_err);
                     assert!(
@@ -295,7 +281,8 @@ fn extremes_match_voxel_sums() {
         worst[0], worst[1]
     );
 
-    // Scale: the same impulse at 1e-30 and 1e30 gives the same image times the scale.
+    // Scale: the same volume at 1e-30 and 1e30 gives the same image times the scale.
+    let projector = Projector::new();
     let dims = [13, 7, 2];
     let base = Volume::from_fn(dims, [1.0; 3], |i, j, k| ((i + 2 * j + 3 * k) % 5) as f32).unwrap();
     let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
