@@ -55,7 +55,7 @@ impl PreviewOptions {
 /// Computed from the finite samples of an image ([`ToneMap::new`]):
 ///
 /// * `lo = min` of the finite samples if that minimum is negative by more than
-///   [`RINGING`] of the white point, else `0`;
+///   `RINGING` of the white point, else `0`;
 /// * `hi =` the `percentile`-th percentile of the finite samples by nearest
 ///   rank (the `ceil(p/100 · n)`-th smallest of `n`); if that is `≤ lo`
 ///   (mostly-empty images), `hi =` the maximum instead;

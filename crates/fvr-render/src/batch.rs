@@ -178,7 +178,6 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
     let (ey, ez) = src.group_extent();
     let y_block: Vec<usize> = (0..meta.padded[1]).map(|y| y / ey).collect();
     let z_block: Vec<usize> = (0..meta.padded[2]).map(|z| z / ez).collect();
-    let nz_blocks = meta.padded[2].div_ceil(ez);
     // 2. The (group, sample) pairs, found in parallel, then counting-sorted by group into
     //    `start` / `entries` (sample order kept within a group, so the sums are deterministic).
     let pairs: Vec<(u32, u32)> = samples
@@ -188,7 +187,7 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
             let (ys, zs) = tap_rows(s);
             let (yb, ny) = distinct_blocks(&ys, &y_block);
             let (zb, nz) = distinct_blocks(&zs, &z_block);
-            (0..ny * nz).map(move |k| ((yb[k / nz] * nz_blocks + zb[k % nz]) as u32, i as u32))
+            (0..ny * nz).map(move |k| (src.group_at(yb[k / nz], zb[k % nz]) as u32, i as u32))
         })
         .collect();
     let groups = src.row_groups();
@@ -221,7 +220,7 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
                 return Vec::new();
             }
             let (yr, zr) = src.group_rows(group);
-            let (gy, gz) = (group / nz_blocks, group % nz_blocks);
+            let (gy, gz) = src.group_blocks(group);
             let data = src.group(group);
             members
                 .iter()

@@ -352,7 +352,7 @@ impl Projector {
         data
     }
 
-    /// The projection for `basis` on `grid` of Σ_b weights[b]·band_b.
+    /// The projection for `basis` on `grid` of Σ_b `weights[b]`·band_b.
     ///
     /// For X-ray mode pass one band with weight 1: each pixel is then the line integral of ρ in
     /// world units.

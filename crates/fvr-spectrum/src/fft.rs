@@ -191,7 +191,7 @@ impl PlaneTransform {
         }
     }
 
-    /// Transforms voxel plane `k` (0..dims[2]) of one band: `voxels` holds its Nx·Ny samples,
+    /// Transforms voxel plane `k` (`0..dims[2]`) of one band: `voxels` holds its Nx·Ny samples,
     /// x fastest; `out` receives the `[gy][kx]` plane (`plane_len()` values, overwritten).
     pub fn transform(&self, k: usize, voxels: &[f32], out: &mut [Complex32], s: &mut PlaneScratch) {
         let layout = &self.layout;

@@ -48,7 +48,7 @@ pub struct SpectrumMeta {
     pub spacing: [f64; 3],
     /// Padded FFT size per axis.
     pub padded: [usize; 3],
-    /// The pad factor asked for (each `padded[d]` is the next fast size ≥ pad·dims[d]).
+    /// The pad factor asked for (each `padded[d]` is the next fast size ≥ `pad·dims[d]`).
     pub pad: f64,
     /// The kernel whose deapodization was applied to the volume before the FFT.
     pub kernel: Kernel,
@@ -135,8 +135,8 @@ pub trait SpectrumSource: Sync {
 
     /// Rows per group along ky and kz. Groups (a store's bricks) are the units the source
     /// reads rows in, and tile the (ky, kz) rows on a grid: row (ky, kz) is in group
-    /// `(ky / ey)·⌈n2 / ez⌉ + kz / ez` for extents (ey, ez) and padded sizes n1, n2 along ky,
-    /// kz. A batch of views visits each group once for all its views. A source all in memory
+    /// [`group_at`](Self::group_at)`(ky / ey, kz / ez)` = `(ky / ey)·⌈n2 / ez⌉ + kz / ez` for
+    /// extents (ey, ez) and padded size n2 along kz. A batch of views visits each group once for all its views. A source all in memory
     /// is one group (n1, n2): there no order is cheaper than another.
     fn group_extent(&self) -> (usize, usize);
 
@@ -147,12 +147,26 @@ pub trait SpectrumSource: Sync {
         n1.div_ceil(ey) * n2.div_ceil(ez)
     }
 
+    /// The group at block `by` along ky and `bz` along kz (the rows `by·ey..` and `bz·ez..`
+    /// for extents (ey, ez)): groups are numbered with kz blocks fastest.
+    #[inline]
+    fn group_at(&self, by: usize, bz: usize) -> usize {
+        by * self.meta().padded[2].div_ceil(self.group_extent().1) + bz
+    }
+
+    /// The blocks (by, bz) of group `g`, the inverse of [`group_at`](Self::group_at).
+    #[inline]
+    fn group_blocks(&self, g: usize) -> (usize, usize) {
+        let nz = self.meta().padded[2].div_ceil(self.group_extent().1);
+        (g / nz, g % nz)
+    }
+
     /// The rows of group `g` (in 0..row_groups()): ky in the first range, kz in the second.
     fn group_rows(&self, g: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
         let (ey, ez) = self.group_extent();
         let [_, n1, n2] = self.meta().padded;
-        let nz = n2.div_ceil(ez);
-        let (y0, z0) = (g / nz * ey, g % nz * ez);
+        let (by, bz) = self.group_blocks(g);
+        let (y0, z0) = (by * ey, bz * ez);
         (y0..(y0 + ey).min(n1), z0..(z0 + ez).min(n2))
     }
 

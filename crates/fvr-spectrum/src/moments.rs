@@ -1,6 +1,6 @@
 //! The density and its first moments x·ρ, y·ρ, z·ρ for depth cueing (Totsuka & Levoy 1993):
 //! ∫ (A + B·s)·ρ dt along a ray with s = x·f the signed distance from the plane through the
-//! origin is A·P[ρ] + B·Σ_d f_d·P[x_d·ρ], so four spectra serve every view and every A, B.
+//! origin is `A·P[ρ] + B·Σ_d f_d·P[x_d·ρ]`, so four spectra serve every view and every A, B.
 
 use crate::{forward_bands, Band, HalfSpectrum, KernelChoice, SpectrumError};
 use fvr_volume::Volume;

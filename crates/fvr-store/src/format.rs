@@ -186,7 +186,7 @@ pub struct Manifest {
     pub codec: Codec,
     /// Brick extent in rows: `[by, bz]` (ky, kz).
     pub brick: [u32; 2],
-    /// Stored columns per row (⌊padded[0]/2⌋ + 1 + 2·halo).
+    /// Stored columns per row (`⌊padded[0]/2⌋ + 1 + 2·halo`).
     pub row_len: u64,
     /// Halo columns on each side.
     pub halo: u32,
