@@ -126,3 +126,22 @@ fn contour_sharpness_is_bounded_everywhere() {
     .concat();
     assert_fails(&prepare, need, &store);
 }
+
+/// Output into a pipe its reader has closed (`fvr info … | head`) ends the process quietly,
+/// not with a panic about a failed write to stdout.
+#[test]
+fn a_closed_stdout_pipe_is_not_a_panic() {
+    let dir = scratch("e2e-errors-pipe");
+    let vol = dir.join("v.nrrd");
+    gaussians_nrrd(&vol, "8", 1);
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = fvr()
+        .args(["info", "--json", s(&vol)])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!out.status.success());
+}

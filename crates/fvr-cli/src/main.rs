@@ -50,7 +50,23 @@ enum Command {
     Cache(cache::CacheArgs),
 }
 
+/// Restores the default action of SIGPIPE, which Rust's runtime sets to "ignore": then
+/// `fvr info big.fvol | head` ends quietly when `head` closes the pipe, as Unix tools do,
+/// instead of panicking on the failed write to stdout.
+#[cfg(unix)]
+fn default_sigpipe() {
+    // SAFETY: called first thing in `main`, before any other thread exists; `signal` with
+    // SIG_DFL installs no handler code, it only resets the disposition of one signal.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn default_sigpipe() {}
+
 fn main() -> ExitCode {
+    default_sigpipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(a) => render::run_render(a),
