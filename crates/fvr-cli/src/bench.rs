@@ -1,18 +1,16 @@
 //! `fvr bench`: how fast views render from a prepared spectrum (a benchmark, not a test).
 
-use crate::common::{load_volume, view_attributes, ViewArgs};
-use crate::render::ModeArgs;
+use crate::common::{load_volume, ModeArgs, ViewArgs, INPUT_FORMATS};
 use anyhow::{bail, Result};
-use fvr_exr::{AttrValue, Compression, Image};
+use fvr::{Cache, Compression, KernelChoice, RenderMode, Spectra, SpectraOptions, DEFAULT_KERNEL};
 use fvr_phantom::{GaussianMixture, PhantomKind};
-use fvr_render::{Projector, RenderMode};
-use fvr_spectrum::{KernelChoice, SpectrumSource, DEFAULT_KERNEL};
 use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(clap::Args)]
+#[command(after_help = format!("Inputs: {INPUT_FORMATS}."))]
 pub struct BenchArgs {
-    /// Input volume; or use --phantom.
+    /// Input volume (see below for the formats); or use --phantom.
     #[arg(required_unless_present = "phantom")]
     pub input: Option<PathBuf>,
     /// A built-in phantom instead of an input file (gaussians also reports the error against
@@ -49,12 +47,12 @@ pub struct BenchArgs {
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
-    crate::common::check_pad(a.pad)?;
+    fvr::check_pad(a.pad)?;
     if a.views == 0 || a.views > 100_000 {
         bail!("--views must be in 1..=100000");
     }
-    let first = a.view.basis()?;
-    let mode = a.mode.mode(&first, true)?;
+    let resolved = a.mode.resolve(true)?;
+    let mode = resolved.for_view(&a.view.basis()?);
     let (vol, mixture) = match (&a.input, a.phantom) {
         (Some(p), _) => (load_volume(p)?, None),
         (None, Some(kind)) => {
@@ -70,66 +68,52 @@ pub fn run(a: BenchArgs) -> Result<()> {
         (None, None) => bail!("give an input file or --phantom"),
     };
     let t = Instant::now();
-    let spec = crate::render::build_spectrum(&vol, &mode, &a.mode.gradient, a.pad, a.interp)?;
+    let dims = vol.dims();
+    let opts = SpectraOptions {
+        pad: a.pad,
+        kernel: a.interp,
+        gradient: a.mode.gradient,
+        cache: Cache::Off,
+        ..Default::default()
+    };
+    let spec = Spectra::obtain(&fvr::Input::from_volume(vol), &resolved.bands(), &opts)?;
     let prepare_s = t.elapsed().as_secs_f64();
-    let grid = a.view.grid(&vol)?;
+    let grid = spec.grid(a.view.size, a.view.pixel)?;
     let views = match &a.views_file {
         Some(path) => crate::render::read_views_file(path)?,
         None => fvr_geometry::turntable(a.views, [0.0, 0.0, 1.0], 20.0)?,
     };
-    let projector = Projector::new();
     let tmp = std::env::temp_dir().join(format!("fvr-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let (mut slice, mut ifft, mut write, mut err_sum) = (0.0, 0.0, 0.0, 0.0);
     // One warm-up view: plans, page faults, caches.
-    let w0 = mode
-        .weights(&views[0], &spec.meta().bands)
-        .expect("built for the mode");
-    let _ = projector.render(&spec, &w0, &views[0], &grid);
-    for (i, basis) in views.iter().enumerate() {
-        let weights = mode
-            .weights(basis, &spec.meta().bands)
-            .expect("built for the mode");
-        let img = projector.render(&spec, &weights, basis, &grid);
-        slice += img.slice_seconds;
-        ifft += img.ifft_seconds;
+    fvr::render_views(&spec, &resolved, &views[..1], &grid, 0, false, |_| Ok(true))?;
+    fvr::render_views(&spec, &resolved, &views, &grid, 0, true, |f| {
+        slice += f.slice_seconds;
+        ifft += f.ifft_seconds;
         if let (Some(mix), RenderMode::Xray) = (&mixture, &mode) {
-            let want = mix.project(basis, &grid);
-            let num: f64 = img
-                .data
-                .iter()
-                .zip(&want)
-                .map(|(x, y)| (*x as f64 - y).powi(2))
-                .sum();
-            let den: f64 = want.iter().map(|y| y * y).sum();
-            err_sum += (num / den).sqrt();
+            let want = mix.project(&f.attributes.basis, &grid);
+            err_sum += rel_l2(&f.image.data, &want);
         }
-        let mut attrs = view_attributes(basis, &grid);
-        attrs.push(("fvrMode".into(), AttrValue::Text(mode.name().into())));
         let t = Instant::now();
-        let image = Image {
-            width: img.width,
-            height: img.height,
-            data: img.data,
-        };
-        fvr_exr::write_exr(
-            &tmp.join(format!("b.{i:04}.exr")),
-            &image,
-            &attrs,
+        f.write(
+            &tmp.join(format!("b.{:04}.exr", f.index)),
+            None,
             a.exr_compression,
         )?;
         write += t.elapsed().as_secs_f64();
-    }
+        Ok(true)
+    })?;
     let _ = std::fs::remove_dir_all(&tmp);
     let n = views.len() as f64;
     let ms_per_view = (slice + ifft) * 1e3 / n;
     let p = spec.meta().padded;
-    let rel_l2 = (mixture.is_some() && mode == RenderMode::Xray).then(|| err_sum / n);
+    let rel_err = (mixture.is_some() && mode == RenderMode::Xray).then(|| err_sum / n);
     if a.json {
         let out = serde_json::json!({
             "input": a.input.as_ref().map(|p| p.display().to_string()),
             "phantom": a.phantom.map(|k| k.to_string()),
-            "dims": vol.dims(),
+            "dims": dims,
             "mode": mode.name(),
             "bands": spec.meta().band_count(),
             "interp": a.interp.to_string(),
@@ -146,16 +130,16 @@ pub fn run(a: BenchArgs) -> Result<()> {
             "write_ms": write * 1e3 / n,
             "exr_compression": a.exr_compression.to_string(),
             "fps": 1000.0 / ms_per_view,
-            "rel_l2": rel_l2,
+            "rel_l2": rel_err,
         });
         println!("{}", serde_json::to_string(&out)?);
     } else {
         println!(
             "{} {}x{}x{} {} bands {} pad {} → image {}x{}: prepare {:.2} s; per view: slice {:.2} ms, inverse FFT {:.2} ms, total {:.2} ms ({:.1} fps); write {:.2} ms ({}){}",
             mode.name(),
-            vol.dims()[0],
-            vol.dims()[1],
-            vol.dims()[2],
+            dims[0],
+            dims[1],
+            dims[2],
             spec.meta().band_count(),
             a.interp,
             a.pad,
@@ -168,8 +152,19 @@ pub fn run(a: BenchArgs) -> Result<()> {
             1000.0 / ms_per_view,
             write * 1e3 / n,
             a.exr_compression,
-            rel_l2.map(|e| format!("; rel L2 vs closed form {e:.2e}")).unwrap_or_default()
+            rel_err.map(|e| format!("; rel L2 vs closed form {e:.2e}")).unwrap_or_default()
         );
     }
     Ok(())
+}
+
+/// Relative L2 distance of an image from a reference.
+fn rel_l2(got: &[f32], want: &[f64]) -> f64 {
+    let num: f64 = got
+        .iter()
+        .zip(want)
+        .map(|(x, y)| (*x as f64 - y).powi(2))
+        .sum();
+    let den: f64 = want.iter().map(|y| y * y).sum();
+    (num / den).sqrt()
 }

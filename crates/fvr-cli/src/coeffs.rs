@@ -29,12 +29,12 @@ pub struct CoeffsArgs {
 }
 
 pub fn run(a: CoeffsArgs) -> Result<()> {
-    crate::common::check_k(a.k)?;
+    fvr::check_k(a.k)?;
     let transfer = match a.transfer {
         TransferName::Contour => Transfer::Contour { k: a.k },
         TransferName::Shaded => Transfer::ClampedCosine,
     };
-    let degree = a.degree.resolve(transfer, fvr_sh::MAX_LMAX)?;
+    let degree = a.degree.request().resolve(transfer, fvr_sh::MAX_LMAX)?;
     let lmax = degree.lmax;
     let series = TransferSeries::new(transfer, lmax);
     let energy = series.energy();
@@ -67,7 +67,7 @@ pub fn run(a: CoeffsArgs) -> Result<()> {
     };
     println!(
         "transfer {} ({what}), L = {lmax} ({})",
-        crate::common::transfer_name(transfer),
+        fvr::transfer_name(transfer),
         degree.reason()
     );
     println!("{:>4}  {:>24}", "l", "f_l0");

@@ -1,15 +1,21 @@
-//! Pieces shared by the subcommands: loading inputs, views, output files, timing.
+//! Pieces shared by the subcommands: flag groups mapped onto the library's types, output
+//! paths, timing. The policy behind them lives in the `fvr` library crate.
 
 use anyhow::{bail, Context, Result};
-use fvr_exr::{AttrValue, Compression, Image, PreviewOptions};
-use fvr_geometry::{parse_vec3, ImageGrid, ImageSize, Vec3, ViewBasis};
-use fvr_sh::{lmax_for_tolerance, needed_bands, Transfer, TransferSeries};
-use fvr_volume::Volume;
+use fvr::{DegreeRequest, ImageSize, ModeKind, ModeRequest, ResolvedMode, ViewBasis};
+use fvr_exr::Compression;
+use fvr_geometry::parse_vec3;
+use fvr_sh::GradientOperator;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// The input formats every command that reads a volume accepts (named in each `--help`).
+pub const INPUT_FORMATS: &str = "NRRD (.nrrd, .nhdr), NIfTI-1 (.nii, .nii.gz, .hdr/.img), \
+MetaImage (.mha, .mhd), a DICOM series (a folder, or a .dcm file), a raw file via `fvr ingest`, \
+or an fvr volume store (.fvol)";
+
 /// Opens any supported volume file in the patient frame of `formats/geometry.md`.
-pub fn load_volume(path: &Path) -> Result<Volume> {
+pub fn load_volume(path: &Path) -> Result<fvr::Volume> {
     if !path.exists() {
         bail!("{}: no such file or directory", path.display());
     }
@@ -45,32 +51,11 @@ impl ViewArgs {
         ViewBasis::new(dir, up).context("bad view")
     }
 
-    /// The pixel grid for a volume.
-    pub fn grid(&self, vol: &Volume) -> Result<ImageGrid> {
-        self.grid_for(vol.dims(), vol.spacing())
-    }
-
-    /// The pixel grid for a volume of `dims` voxels of `spacing` (e.g. a store's).
-    pub fn grid_for(&self, dims: [usize; 3], spacing: [f64; 3]) -> Result<ImageGrid> {
-        let extent: [f64; 3] = std::array::from_fn(|d| dims[d] as f64 * spacing[d]);
-        let mut grid = ImageGrid::default_for(extent, spacing, self.pixel)?;
-        if let Some(s) = self.size {
-            grid = ImageGrid::new(s.width, s.height, grid.pixel)?;
-        }
-        Ok(grid)
+    /// The pixel grid for a volume of `dims` voxels of `spacing`.
+    pub fn grid_for(&self, dims: [usize; 3], spacing: [f64; 3]) -> Result<fvr::ImageGrid> {
+        Ok(fvr::image_grid(dims, spacing, self.size, self.pixel)?)
     }
 }
-
-/// Default tolerance of the contour series: the smallest L capturing ≥ 90 % of sin^{2k}θ's
-/// L2 norm. At the paper's k = 8 that is L = 4 (15 spectra, 97.31 % of the norm, 94.70 % of
-/// the energy); L = 2 captures only 88.41 %.
-pub const DEFAULT_CONTOUR_TOLERANCE: f64 = 0.1;
-/// Default degree of the clamped-cosine series: L = 2 captures 99.2 % of its energy (99.6 %
-/// of its norm; the irradiance result of Ramamoorthi & Hanrahan).
-pub const DEFAULT_SHADED_LMAX: usize = 2;
-/// Highest degree the renderers and `prepare` accept (a contour at L = 64 needs 2145
-/// spectra).
-pub const MAX_RENDER_LMAX: usize = 64;
 
 /// The degree of a spherical-harmonic transfer series: `--lmax L` or `--tolerance T`
 /// (shared by `render`, `reference`, `bench`, `prepare` and `coeffs`).
@@ -86,131 +71,102 @@ pub struct DegreeArgs {
     pub tolerance: Option<f64>,
 }
 
-/// How a series' degree was chosen.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum DegreeChoice {
-    /// Given with `--lmax`.
-    Lmax,
-    /// The smallest L within `--tolerance T`.
-    Tolerance(f64),
-    /// The smallest L within the transfer function's default tolerance.
-    DefaultTolerance(f64),
-    /// The transfer function's default degree.
-    DefaultLmax,
-}
-
-/// The degree of a transfer function's series, resolved from [`DegreeArgs`].
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Degree {
-    pub transfer: Transfer,
-    pub lmax: usize,
-    pub choice: DegreeChoice,
-}
-
-/// Number of spectra (SH bands (l, m) with a non-zero coefficient) of a series to degree L.
-fn spectra_count(transfer: Transfer, lmax: usize) -> usize {
-    (0..=lmax)
-        .filter(|&l| !transfer.band_vanishes(l))
-        .map(|l| 2 * l + 1)
-        .sum()
-}
-
 impl DegreeArgs {
-    /// Checks the values alone (before the mode is known): `--tolerance` a finite number
-    /// ≥ 0, `--lmax` at most `max_lmax`.
-    pub fn validate(&self, max_lmax: usize) -> Result<()> {
-        if let Some(t) = self.tolerance {
-            if !(t.is_finite() && t >= 0.0) {
-                bail!("--tolerance must be a finite number ≥ 0, got {t}");
-            }
+    /// The library's request.
+    pub fn request(&self) -> DegreeRequest {
+        DegreeRequest {
+            lmax: self.lmax,
+            tolerance: self.tolerance,
         }
-        if let Some(l) = self.lmax {
-            if l > max_lmax {
-                bail!("--lmax {l} is above the supported {max_lmax}");
-            }
-        }
-        Ok(())
-    }
-
-    /// The degree L of `transfer`'s series: `--lmax`, else the smallest L within
-    /// `--tolerance`, else the transfer function's default ([`DEFAULT_CONTOUR_TOLERANCE`]
-    /// for contours, [`DEFAULT_SHADED_LMAX`] for the clamped cosine). Fails when the result
-    /// exceeds `max_lmax`.
-    pub fn resolve(&self, transfer: Transfer, max_lmax: usize) -> Result<Degree> {
-        self.validate(max_lmax)?;
-        let default = match transfer {
-            Transfer::Contour { .. } => DegreeChoice::DefaultTolerance(DEFAULT_CONTOUR_TOLERANCE),
-            Transfer::ClampedCosine => DegreeChoice::DefaultLmax,
-        };
-        let choice = match (self.lmax, self.tolerance) {
-            (Some(_), _) => DegreeChoice::Lmax,
-            (None, Some(t)) => DegreeChoice::Tolerance(t),
-            (None, None) => default,
-        };
-        let lmax = match choice {
-            DegreeChoice::Lmax => self.lmax.expect("--lmax given"),
-            DegreeChoice::Tolerance(t) | DegreeChoice::DefaultTolerance(t) => {
-                lmax_for_tolerance(transfer, t).context("--tolerance")?
-            }
-            DegreeChoice::DefaultLmax => DEFAULT_SHADED_LMAX,
-        };
-        let degree = Degree {
-            transfer,
-            lmax,
-            choice,
-        };
-        if lmax > max_lmax {
-            bail!(
-                "the {} for {} is {lmax} ({} spectra), above the supported {max_lmax}: \
-                 use a larger --tolerance or --lmax",
-                degree.reason(),
-                transfer_name(transfer),
-                spectra_count(transfer, lmax)
-            );
-        }
-        Ok(degree)
     }
 }
 
-/// The transfer function as a formula: `sin^16 θ`, `max(cos θ, 0)`.
-pub fn transfer_name(transfer: Transfer) -> String {
-    match transfer {
-        Transfer::Contour { k } => format!("sin^{} θ", 2 * k as u64),
-        Transfer::ClampedCosine => "max(cos θ, 0)".to_string(),
+/// Logs a series' degree as `fvr: <mode> series to degree L = …`.
+pub fn log_degree(mode: &str, d: &fvr::Degree) {
+    eprintln!("fvr: {mode} series to degree {}", d.summary());
+}
+
+/// What a pixel measures.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mode {
+    /// Line integral of the density (an X-ray-like projection).
+    Xray,
+    /// Contours: boundaries seen edge-on, weighted by |∇ρ|² (Nagy, Novotni & Klein).
+    Contour,
+    /// Diffuse shading of boundaries by a directional light, weighted by |∇ρ|².
+    Shaded,
+}
+
+impl From<Mode> for ModeKind {
+    fn from(m: Mode) -> Self {
+        match m {
+            Mode::Xray => ModeKind::Xray,
+            Mode::Contour => ModeKind::Contour,
+            Mode::Shaded => ModeKind::Shaded,
+        }
     }
 }
 
-impl Degree {
-    /// How the degree was chosen, e.g. `smallest L within --tolerance 0.05`.
-    pub fn reason(&self) -> String {
-        match self.choice {
-            DegreeChoice::Lmax => "--lmax".to_string(),
-            DegreeChoice::Tolerance(t) => format!("smallest L within --tolerance {t}"),
-            DegreeChoice::DefaultTolerance(t) => {
-                format!("smallest L within the default --tolerance {t}")
+/// Mode parameters shared by `render`, `reference` and `bench`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ModeArgs {
+    #[arg(long, value_enum, default_value = "xray")]
+    pub mode: Mode,
+    /// Contour sharpness k of sin^{2k}θ (contour mode).
+    #[arg(long, default_value_t = fvr::DEFAULT_K)]
+    pub k: u32,
+    #[command(flatten)]
+    pub degree: DegreeArgs,
+    /// Direction toward the light, X,Y,Z (shaded mode; default: from the camera, −dir).
+    #[arg(long, allow_hyphen_values = true)]
+    pub light: Option<String>,
+    /// Depth cueing A,B (xray mode): weight every sample by A + B·s, s its signed distance
+    /// along the view from the plane through the origin (world units).
+    #[arg(long, allow_hyphen_values = true)]
+    pub depth_cue: Option<String>,
+    /// Gradient operator: central, sobel or gaussian:σ (σ in voxels).
+    #[arg(long, default_value = "central")]
+    pub gradient: GradientOperator,
+}
+
+impl ModeArgs {
+    /// The library's request, from the flags.
+    pub fn request(&self) -> Result<ModeRequest> {
+        let light = self
+            .light
+            .as_deref()
+            .map(|l| parse_vec3(l, "--light"))
+            .transpose()?;
+        let depth_cue = match &self.depth_cue {
+            None => None,
+            Some(text) => {
+                let parts: Vec<f64> = text
+                    .split(',')
+                    .map(|p| p.trim().parse::<f64>())
+                    .collect::<Result<_, _>>()
+                    .ok()
+                    .filter(|v: &Vec<f64>| v.len() == 2 && v.iter().all(|x| x.is_finite()))
+                    .with_context(|| format!("--depth-cue {text:?}: expected A,B (two numbers)"))?;
+                Some((parts[0], parts[1]))
             }
-            DegreeChoice::DefaultLmax => "default".to_string(),
+        };
+        Ok(ModeRequest {
+            kind: self.mode.into(),
+            k: self.k,
+            degree: self.degree.request(),
+            light,
+            depth_cue,
+            gradient: self.gradient,
+        })
+    }
+
+    /// The resolved mode, its degree logged unless `quiet`.
+    pub fn resolve(&self, quiet: bool) -> Result<ResolvedMode> {
+        let r = self.request()?.resolve()?;
+        if let (Some(d), false) = (&r.degree, quiet) {
+            log_degree(r.request.kind.name(), d);
         }
-    }
-
-    /// One line describing the series: `L = 4: 15 spectra, capturing 97.31 % of the norm
-    /// (94.70 % of the energy) of sin^16 θ (smallest L within --tolerance 0.05)`.
-    pub fn summary(&self) -> String {
-        let series = TransferSeries::new(self.transfer, self.lmax);
-        format!(
-            "L = {}: {} spectra, capturing {:.2} % of the norm ({:.2} % of the energy) of {} ({})",
-            self.lmax,
-            needed_bands(&series, self.lmax).len(),
-            100.0 * series.captured_norm_fraction(self.lmax),
-            100.0 * series.captured_fraction(self.lmax),
-            transfer_name(self.transfer),
-            self.reason()
-        )
-    }
-
-    /// Logs the summary to stderr as `fvr: <mode> series to degree L = …`.
-    pub fn log(&self, mode: &str) {
-        eprintln!("fvr: {mode} series to degree {}", self.summary());
+        Ok(r)
     }
 }
 
@@ -247,31 +203,6 @@ pub fn check_output_path(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The header attributes describing a view.
-pub fn view_attributes(basis: &ViewBasis, grid: &ImageGrid) -> Vec<(String, AttrValue)> {
-    let v = |a: Vec3| AttrValue::V3F([a[0] as f32, a[1] as f32, a[2] as f32]);
-    vec![
-        ("fvrDir".into(), v(basis.forward)),
-        ("fvrUp".into(), v(basis.up_hint)),
-        ("fvrRight".into(), v(basis.right)),
-        ("fvrImageUp".into(), v(basis.up)),
-        ("fvrPixelSize".into(), AttrValue::F64(grid.pixel)),
-        (
-            "fvrVersion".into(),
-            AttrValue::Text(env!("CARGO_PKG_VERSION").into()),
-        ),
-    ]
-}
-
-/// Writes the EXR and, if asked, the PNG preview.
-pub fn write_outputs(out: &OutputArgs, image: Image, attrs: &[(String, AttrValue)]) -> Result<()> {
-    fvr_exr::write_exr(&out.output, &image, attrs, out.exr_compression)?;
-    if let Some(png) = &out.png {
-        fvr_exr::write_png_preview(png, &image, &PreviewOptions::default())?;
-    }
-    Ok(())
-}
-
 /// Prints how long a stage took, to stderr.
 pub struct Stopwatch {
     start: Instant,
@@ -288,123 +219,17 @@ impl Stopwatch {
 
     /// Logs `what` with the time since the last lap, and restarts.
     pub fn lap(&mut self, what: &str) -> f64 {
-        let s = self.start.elapsed().as_secs_f64();
+        let s = self.lap_quiet();
         if !self.quiet {
             eprintln!("fvr: {what}: {:.1} ms", s * 1e3);
         }
-        self.start = Instant::now();
         s
     }
-}
 
-/// Validates `--pad`.
-/// Largest contour sharpness k accepted by `--k`: sin^{2k}θ then has its width in the
-/// hundredths of a radian, far beyond what a series of L ≤ 64 resolves.
-pub const MAX_K: u32 = 1000;
-
-/// Refuses a `--k` beyond [`MAX_K`].
-pub fn check_k(k: u32) -> Result<()> {
-    if k > MAX_K {
-        bail!("--k must be at most {MAX_K}, got {k}");
-    }
-    Ok(())
-}
-
-pub fn check_pad(pad: f64) -> Result<()> {
-    if !pad.is_finite() || pad < 1.0 {
-        bail!("--pad must be a number ≥ 1 (zero padding factor), got {pad}");
-    }
-    Ok(())
-}
-
-impl Stopwatch {
     /// Restarts and returns the seconds since the last lap, without logging.
     pub fn lap_quiet(&mut self) -> f64 {
         let s = self.start.elapsed().as_secs_f64();
         self.start = Instant::now();
         s
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn args(lmax: Option<usize>, tolerance: Option<f64>) -> DegreeArgs {
-        DegreeArgs { lmax, tolerance }
-    }
-
-    #[test]
-    fn degree_defaults_choices_and_limits() {
-        let k8 = Transfer::Contour { k: 8 };
-        let cc = Transfer::ClampedCosine;
-        let pct = |x: f64| format!("{:.2}", 100.0 * x);
-        // The default contour tolerance keeps the paper's L = 4 at k = 8; L = 2 falls short.
-        let d = args(None, None).resolve(k8, MAX_RENDER_LMAX).unwrap();
-        assert_eq!(d.lmax, 4);
-        assert_eq!(
-            d.choice,
-            DegreeChoice::DefaultTolerance(DEFAULT_CONTOUR_TOLERANCE)
-        );
-        let s = TransferSeries::new(k8, 4);
-        assert!(s.captured_norm_fraction(4) >= 1.0 - DEFAULT_CONTOUR_TOLERANCE);
-        assert!(s.captured_norm_fraction(2) < 1.0 - DEFAULT_CONTOUR_TOLERANCE);
-        assert_eq!(pct(s.captured_norm_fraction(2)), "88.41");
-        // Shading defaults to a degree, not a tolerance (the numbers of its doc comment).
-        let d = args(None, None).resolve(cc, MAX_RENDER_LMAX).unwrap();
-        assert_eq!(
-            (d.lmax, d.choice),
-            (DEFAULT_SHADED_LMAX, DegreeChoice::DefaultLmax)
-        );
-        let s = TransferSeries::new(cc, DEFAULT_SHADED_LMAX);
-        assert_eq!(pct(s.captured_fraction(2)), "99.22");
-        assert_eq!(pct(s.captured_norm_fraction(2)), "99.61");
-        // Explicit choices.
-        let d = args(Some(6), None).resolve(k8, MAX_RENDER_LMAX).unwrap();
-        assert_eq!((d.lmax, d.choice), (6, DegreeChoice::Lmax));
-        let d = args(None, Some(0.05)).resolve(k8, MAX_RENDER_LMAX).unwrap();
-        assert_eq!((d.lmax, d.choice), (4, DegreeChoice::Tolerance(0.05)));
-        assert_eq!(
-            d.summary(),
-            "L = 4: 15 spectra, capturing 97.31 % of the norm (94.70 % of the energy) of \
-             sin^16 θ (smallest L within --tolerance 0.05)"
-        );
-        let d = args(None, Some(0.01)).resolve(k8, MAX_RENDER_LMAX).unwrap();
-        assert_eq!(d.lmax, 6);
-        assert!(
-            d.summary().starts_with("L = 6: 28 spectra"),
-            "{}",
-            d.summary()
-        );
-        // Zero tolerance is the exact contour series.
-        assert_eq!(args(None, Some(0.0)).resolve(k8, 64).unwrap().lmax, 16);
-        // Rejected values, whatever the transfer function.
-        for bad in [-1.0, f64::NAN, f64::INFINITY] {
-            let e = args(None, Some(bad)).validate(64).unwrap_err().to_string();
-            assert!(e.contains("--tolerance"), "{e}");
-            assert!(args(None, Some(bad)).resolve(cc, 64).is_err());
-        }
-        let e = args(Some(65), None)
-            .resolve(k8, 64)
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("--lmax 65"), "{e}");
-        assert_eq!(args(Some(65), None).resolve(k8, 1024).unwrap().lmax, 65);
-        // A tolerance whose L exceeds the limit fails and says what it would need.
-        let k1000 = Transfer::Contour { k: 1000 };
-        let need = lmax_for_tolerance(k1000, 0.001).unwrap();
-        assert!(need > 64);
-        let e = args(None, Some(0.001))
-            .resolve(k1000, 64)
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains(&format!("is {need} (")) && e.contains("above the supported 64"),
-            "{e}"
-        );
-        assert_eq!(
-            args(None, Some(0.001)).resolve(k1000, 1024).unwrap().lmax,
-            need
-        );
     }
 }

@@ -1,12 +1,8 @@
 //! `fvr demo`: the built-in default job, no input file needed.
 
-use crate::common::{view_attributes, Stopwatch};
+use crate::common::Stopwatch;
 use anyhow::{Context, Result};
-use fvr_exr::{AttrValue, Compression, Image, PreviewOptions};
-use fvr_geometry::ImageGrid;
-use fvr_render::{Projector, RenderMode};
-use fvr_sh::{GradientOperator, Transfer};
-use fvr_spectrum::{forward_sh_bands, forward_volume, SpectrumSource, DEFAULT_KERNEL};
+use fvr::{Cache, Compression, ModeKind, ModeRequest, Spectra, SpectraOptions};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -33,87 +29,67 @@ pub fn run(a: DemoArgs) -> Result<()> {
         .with_context(|| format!("{}: cannot create the output directory", a.out.display()))?;
     let mut clock = Stopwatch::new(false);
     let n = a.size;
-    let vol = fvr_phantom::shepp_logan([n; 3], [1.0; 3])?;
+    let input = fvr::Input::from_volume(fvr_phantom::shepp_logan([n; 3], [1.0; 3])?);
     clock.lap(&format!("built the Shepp–Logan phantom ({n}³)"));
-    let pad = 2.0;
-    let xray = RenderMode::Xray;
-    // The contour degree `fvr render --mode contour` would choose at k = 8 (its default
-    // tolerance).
-    let k = 8;
-    let lmax = crate::common::DegreeArgs::default()
-        .resolve(Transfer::Contour { k }, crate::common::MAX_RENDER_LMAX)?
-        .lmax;
-    let contour = RenderMode::Contour { k, lmax };
-    // The phantom's edges are one voxel sharp: central differences would turn them into a
-    // comb of spectral aliases, so the contours use the smoothed gradient.
-    let gradient = GradientOperator::Gaussian { sigma: 1.5 };
-    let spectra = [
-        (
-            "xray",
-            xray.clone(),
-            forward_volume(&vol, pad, DEFAULT_KERNEL)?,
-        ),
-        (
-            "contour",
-            contour.clone(),
-            forward_sh_bands(&vol, &gradient, &contour.sh_pairs(), pad, DEFAULT_KERNEL)?,
-        ),
-    ];
-    let p = spectra[0].2.meta().padded;
+    // X-ray, and the contours `fvr render --mode contour` would give at k = 8 (its default
+    // tolerance). The phantom's edges are one voxel sharp: central differences would turn
+    // them into a comb of spectral aliases, so the contours use the smoothed gradient.
+    let gradient = fvr::GradientOperator::Gaussian { sigma: 1.5 };
+    let modes = [ModeKind::Xray, ModeKind::Contour].map(|kind| ModeRequest {
+        kind,
+        gradient,
+        ..Default::default()
+    });
+    let opts = SpectraOptions {
+        gradient,
+        cache: Cache::Off,
+        ..Default::default()
+    };
+    let mut jobs = Vec::new();
+    for m in &modes {
+        let mode = m.resolve()?;
+        let spectra = Spectra::obtain(&input, &mode.bands(), &opts)?;
+        jobs.push((mode, spectra));
+    }
+    let p = jobs[0].1.meta().padded;
     clock.lap(&format!(
-        "forward FFTs {}x{}x{} ({DEFAULT_KERNEL}, pad {pad}): 1 density band and 15 contour bands (k = 8, L = 4)",
-        p[0], p[1], p[2]
+        "forward FFTs {}x{}x{} ({}, pad {}): {} density band and {} contour bands (k = {}, L = {})",
+        p[0],
+        p[1],
+        p[2],
+        opts.kernel,
+        opts.pad,
+        jobs[0].1.meta().band_count(),
+        jobs[1].1.meta().band_count(),
+        modes[1].k,
+        jobs[1].0.degree.map(|d| d.lmax).unwrap_or(0)
     ));
-    let projector = Projector::new();
-    let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None)?;
+    let grid = jobs[0].1.grid(None, None)?;
     // A turntable about the head's long axis (z), head up.
-    let views = fvr_geometry::turntable(a.views, [0.0, 0.0, 1.0], 0.0)?;
-    let mut render_s = [0.0; 2];
+    let views = fvr::turntable(a.views, [0.0, 0.0, 1.0], 0.0)?;
+    let mut render_ms = Vec::new();
+    let mut written: Vec<Vec<String>> = vec![Vec::new(); a.views];
     let mut write_s = 0.0;
-    for (v, basis) in views.iter().enumerate() {
-        let mut line = Vec::new();
-        for (m, (name, mode, spec)) in spectra.iter().enumerate() {
-            let weights = mode
-                .weights(basis, &spec.meta().bands)
-                .expect("built for the mode");
-            let img = projector.render(spec, &weights, basis, &grid);
-            render_s[m] += clock.lap_quiet();
-            let mut attrs = view_attributes(basis, &grid);
-            attrs.push(("fvrMode".into(), AttrValue::Text(mode.name().into())));
-            if let RenderMode::Contour { k, lmax } = mode {
-                attrs.push(("fvrK".into(), AttrValue::I32(*k as i32)));
-                attrs.push(("fvrLmax".into(), AttrValue::I32(*lmax as i32)));
-                attrs.push(("fvrGradient".into(), AttrValue::Text(gradient.to_string())));
-            }
-            attrs.push(("fvrPad".into(), AttrValue::F64(pad)));
-            attrs.push((
-                "fvrInterp".into(),
-                AttrValue::Text(DEFAULT_KERNEL.to_string()),
-            ));
-            attrs.push(("fvrFrame".into(), AttrValue::I32(v as i32)));
-            let image = Image {
-                width: img.width,
-                height: img.height,
-                data: img.data,
-            };
-            let exr = a.out.join(format!("shepp-logan-{name}.{v:04}.exr"));
-            let png = a.out.join(format!("shepp-logan-{name}.{v:04}.png"));
-            fvr_exr::write_exr(&exr, &image, &attrs, Compression::Zip)?;
-            fvr_exr::write_png_preview(&png, &image, &PreviewOptions::default())?;
-            write_s += clock.lap_quiet();
-            line.push(format!("{}  {}", exr.display(), png.display()));
-        }
+    for (mode, spectra) in &jobs {
+        let name = mode.request.kind.name();
+        let stats = fvr::render_views(spectra, mode, &views, &grid, 0, true, |f| {
+            let t = std::time::Instant::now();
+            let exr = a.out.join(format!("shepp-logan-{name}.{:04}.exr", f.index));
+            let png = a.out.join(format!("shepp-logan-{name}.{:04}.png", f.index));
+            f.write(&exr, Some(&png), Compression::Zip)?;
+            write_s += t.elapsed().as_secs_f64();
+            written[f.index].push(format!("{}  {}", exr.display(), png.display()));
+            Ok(true)
+        })?;
+        render_ms.push((stats.slice_seconds + stats.ifft_seconds) * 1e3 / a.views as f64);
+    }
+    for line in written {
         println!("{}", line.join("  "));
     }
-    let per = |s: f64| s * 1e3 / a.views as f64;
     eprintln!(
         "fvr: rendered {} views of {}x{}: {:.1} ms per X-ray view, {:.1} ms per contour view (slice + inverse FFT); {:.1} ms per view writing EXR + PNG",
-        a.views,
-        grid.width,
-        grid.height,
-        per(render_s[0]),
-        per(render_s[1]),
-        per(write_s)
+        a.views, grid.width, grid.height, render_ms[0], render_ms[1],
+        write_s * 1e3 / a.views as f64
     );
     Ok(())
 }

@@ -1,13 +1,12 @@
 //! `fvr prepare`: compute a volume's spectra once and keep them in a store file.
 
-use crate::common::{check_output_path, load_volume, Degree, DegreeArgs, MAX_RENDER_LMAX};
-use anyhow::{Context, Result};
-use fvr_render::RenderMode;
-use fvr_sh::{GradientOperator, Transfer};
+use crate::common::{check_output_path, DegreeArgs, INPUT_FORMATS};
+use anyhow::{bail, Context, Result};
+use fvr_sh::GradientOperator;
 use fvr_spectrum::{Band, KernelChoice, DEFAULT_KERNEL};
 use fvr_store::{
-    format_size, parse_size, FvolStream, Input, Precision, PrepareOptions, PrepareReport,
-    Transform, DEFAULT_BRICK, DEFAULT_ZSTD_LEVEL,
+    format_size, parse_size, Precision, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK,
+    DEFAULT_ZSTD_LEVEL,
 };
 use std::path::PathBuf;
 use std::time::Instant;
@@ -24,9 +23,10 @@ pub enum PrepareMode {
 }
 
 #[derive(clap::Args)]
+#[command(after_help = format!("Inputs: {INPUT_FORMATS}."))]
 pub struct PrepareArgs {
-    /// Input volume (.fvol, NRRD, NIfTI, MetaImage, …). A .fvol store is streamed slab by
-    /// slab; any other format is read into memory first.
+    /// Input volume (see below for the formats). A .fvol store is streamed slab by slab; any
+    /// other format is read into memory first.
     pub input: PathBuf,
     /// Modes the store must serve; the union of their bands is stored.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "xray")]
@@ -96,40 +96,24 @@ fn parse_brick(s: &str) -> Result<[usize; 2], String> {
 }
 
 impl PrepareArgs {
-    /// Each mode with the degree of its series (None for X-ray).
-    pub fn degrees(&self) -> Result<Vec<(RenderMode, Option<Degree>)>> {
-        self.degree.validate(MAX_RENDER_LMAX)?;
-        crate::common::check_k(self.k)?;
+    /// Each mode, resolved by the library (its series' degree chosen).
+    pub fn modes(&self) -> Result<Vec<fvr::ResolvedMode>> {
         self.modes
             .iter()
             .map(|m| {
-                Ok(match m {
-                    PrepareMode::Xray => (RenderMode::Xray, None),
-                    PrepareMode::Contour => {
-                        let d = self
-                            .degree
-                            .resolve(Transfer::Contour { k: self.k }, MAX_RENDER_LMAX)?;
-                        (
-                            RenderMode::Contour {
-                                k: self.k,
-                                lmax: d.lmax,
-                            },
-                            Some(d),
-                        )
-                    }
-                    PrepareMode::Shaded => {
-                        let d = self
-                            .degree
-                            .resolve(Transfer::ClampedCosine, MAX_RENDER_LMAX)?;
-                        (
-                            RenderMode::Shaded {
-                                light: [0.0, 0.0, 1.0],
-                                lmax: d.lmax,
-                            },
-                            Some(d),
-                        )
-                    }
-                })
+                let kind = match m {
+                    PrepareMode::Xray => fvr::ModeKind::Xray,
+                    PrepareMode::Contour => fvr::ModeKind::Contour,
+                    PrepareMode::Shaded => fvr::ModeKind::Shaded,
+                };
+                Ok(fvr::ModeRequest {
+                    kind,
+                    k: self.k,
+                    degree: self.degree.request(),
+                    gradient: self.gradient,
+                    ..Default::default()
+                }
+                .resolve()?)
             })
             .collect()
     }
@@ -137,7 +121,7 @@ impl PrepareArgs {
     /// The union of the modes' bands.
     pub fn bands(&self) -> Result<Vec<Band>> {
         let mut bands = Vec::new();
-        for (mode, _) in self.degrees()? {
+        for mode in self.modes()? {
             bands.extend(mode.bands());
         }
         Ok(fvr_store::canonical_bands(&bands))
@@ -145,7 +129,7 @@ impl PrepareArgs {
 
     /// The library options.
     pub fn options(&self) -> Result<PrepareOptions> {
-        crate::common::check_pad(self.pad)?;
+        fvr::check_pad(self.pad)?;
         self.gradient.validate().context("--gradient")?;
         Ok(PrepareOptions {
             pad: self.pad,
@@ -215,9 +199,9 @@ fn log_report(r: &PrepareReport, voxels: u64) {
 pub fn run(a: PrepareArgs) -> Result<()> {
     let opts = a.options()?;
     if !a.quiet {
-        for (mode, d) in a.degrees()? {
-            if let Some(d) = d {
-                d.log(mode.name());
+        for mode in a.modes()? {
+            if let Some(d) = &mode.degree {
+                crate::common::log_degree(mode.request.kind.name(), d);
             }
         }
     }
@@ -225,12 +209,9 @@ pub fn run(a: PrepareArgs) -> Result<()> {
         check_output_path(o)?;
     }
     let start = Instant::now();
-    let volume;
-    let input = if fvr_volume::fvol::is_fvol(&a.input) {
-        Input::Fvol(FvolStream::open(&a.input)?)
-    } else {
-        volume = load_volume(&a.input)?;
-        Input::Memory(&volume)
+    let source = fvr::open(&a.input)?;
+    let Some(input) = source.prepare_input() else {
+        bail!("{}: is a spectrum store already", a.input.display());
     };
     let d = input.dims();
     let voxels = (d[0] * d[1] * d[2]) as u64;

@@ -4,8 +4,8 @@
 //! Phantoms are defined in world units in the geometry of `formats/geometry.md` (volume
 //! centred on the origin) and sampled at voxel centres.
 
+use fvr_core::{InvalidVolume, Volume};
 use fvr_geometry::{dot, ImageGrid, Vec3, ViewBasis};
-use fvr_volume::{Volume, VolumeError};
 use std::f64::consts::PI;
 use std::str::FromStr;
 
@@ -83,7 +83,7 @@ fn half_extent(dims: [usize; 3], spacing: Vec3) -> Vec3 {
 }
 
 /// Samples the Shepp–Logan head at voxel centres.
-pub fn shepp_logan(dims: [usize; 3], spacing: Vec3) -> Result<Volume, VolumeError> {
+pub fn shepp_logan(dims: [usize; 3], spacing: Vec3) -> Result<Volume, InvalidVolume> {
     let half = half_extent(dims, spacing);
     let prepared: Vec<(Ellipsoid, f64, f64)> = SHEPP_LOGAN_KAK_SLANEY
         .iter()
@@ -211,7 +211,7 @@ impl GaussianMixture {
     }
 
     /// Samples the mixture at voxel centres.
-    pub fn sample(&self, dims: [usize; 3], spacing: Vec3) -> Result<Volume, VolumeError> {
+    pub fn sample(&self, dims: [usize; 3], spacing: Vec3) -> Result<Volume, InvalidVolume> {
         Volume::from_fn(dims, spacing, |i, j, k| {
             let x: Vec3 = std::array::from_fn(|d| {
                 ([i, j, k][d] as f64 - (dims[d] as f64 - 1.0) / 2.0) * spacing[d]
@@ -244,7 +244,7 @@ impl GaussianMixture {
 }
 
 /// A uniform ball of density 1 and radius 0.8 of the smallest half-extent, centred.
-pub fn sphere(dims: [usize; 3], spacing: Vec3) -> Result<Volume, VolumeError> {
+pub fn sphere(dims: [usize; 3], spacing: Vec3) -> Result<Volume, InvalidVolume> {
     let radius = sphere_radius(dims, spacing);
     Volume::from_fn(dims, spacing, |i, j, k| {
         let r2: f64 = (0..3)
@@ -272,7 +272,7 @@ pub fn build(
     dims: [usize; 3],
     spacing: Vec3,
     seed: u64,
-) -> Result<Volume, VolumeError> {
+) -> Result<Volume, InvalidVolume> {
     match kind {
         PhantomKind::SheppLogan => shepp_logan(dims, spacing),
         PhantomKind::Gaussians => {

@@ -7,9 +7,9 @@
 //! the outermost voxel centres; along a ray parallel to an axis through voxel centres its
 //! integral is exactly the voxel sum times the spacing.
 
+use fvr_core::Volume;
 use fvr_geometry::{ImageGrid, Vec3, ViewBasis};
 use fvr_sh::{GradientOperator, TransferSeries};
-use fvr_volume::Volume;
 use rayon::prelude::*;
 
 /// Largest step allowed, in units of the smallest voxel spacing.

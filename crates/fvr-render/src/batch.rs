@@ -10,7 +10,7 @@
 //! into the view's slice afterwards, so the groups can be visited in parallel.
 
 use crate::sampler::{as_floats, grid_coordinates, wrap_run, KernelTable, OneBandSum};
-use crate::{by_kernel_width, Projector, Rendered, SliceParams};
+use crate::{by_kernel_width, Projector, RenderError, Rendered, SliceParams};
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_spectrum::SpectrumSource;
 use rayon::prelude::*;
@@ -62,9 +62,14 @@ impl Projector {
         src: &S,
         views: &[(Vec<f32>, ViewBasis)],
         grid: &ImageGrid,
-    ) -> Vec<Rendered> {
+    ) -> Result<Vec<Rendered>, RenderError> {
+        for (w, _) in views {
+            crate::check_weights(src, w)?;
+        }
         // Samples and slice positions are indexed in u32.
-        self.render_batch_within(src, views, grid, u32::MAX as usize / 2)
+        let images = self.render_batch_within(src, views, grid, u32::MAX as usize / 2);
+        src.failure().map_err(RenderError::Source)?;
+        Ok(images)
     }
 
     /// [`render_batch`](Self::render_batch) with at most `limit` slice samples per pass.
@@ -78,7 +83,7 @@ impl Projector {
         if src.row_groups() <= 1 {
             return views
                 .iter()
-                .map(|(w, basis)| self.render(src, w, basis, grid))
+                .map(|(w, basis)| self.render_unchecked(src, w, basis, grid))
                 .collect();
         }
         // Split a batch with more samples than `limit` (for u32 indices: only a caller asking
@@ -91,7 +96,7 @@ impl Projector {
             if views.len() == 1 || per_view[0] > limit {
                 // One view too large to index: through the cache row by row.
                 let (w, basis) = &views[0];
-                let mut out = vec![self.render(src, w, basis, grid)];
+                let mut out = vec![self.render_unchecked(src, w, basis, grid)];
                 out.extend(self.render_batch_within(src, &views[1..], grid, limit));
                 return out;
             }
@@ -369,7 +374,7 @@ mod tests {
             let p = Projector::new();
             let want: Vec<Vec<f32>> = views
                 .iter()
-                .map(|(w, b)| p.render(&src.inner, w, b, &grid).data)
+                .map(|(w, b)| p.render(&src.inner, w, b, &grid).unwrap().data)
                 .collect();
             let one = Projector::samples_per_view(&src, &views[0].1, &grid);
             // One pass; passes of about two views; and a limit below one view (row by row).

@@ -7,10 +7,10 @@
 //! output's pixel size, cropped to W×H (see [`image_fft_sizes`] for how Mx, My are chosen).
 
 mod batch;
-pub mod mode;
 mod sampler;
 pub use batch::BATCH_BYTES_PER_SAMPLE;
-pub use mode::RenderMode;
+/// The modes live beside the band rules in `fvr-sh` ([`fvr_sh::mode`]).
+pub use fvr_sh::{mode, RenderMode};
 pub use sampler::KernelTable;
 use sampler::Sampler;
 
@@ -23,6 +23,28 @@ use rustfft::FftPlanner;
 use std::f64::consts::PI;
 use std::sync::Arc;
 use std::sync::Mutex;
+
+/// Why a view could not be rendered.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// The weights do not match the spectrum's bands.
+    #[error("{got} band weights for a spectrum of {bands} bands")]
+    Weights { got: usize, bands: usize },
+    /// The spectrum's source failed (a store brick that fails its checksum): no image.
+    #[error(transparent)]
+    Source(fvr_spectrum::SourceError),
+}
+
+fn check_weights<S: SpectrumSource + ?Sized>(src: &S, weights: &[f32]) -> Result<(), RenderError> {
+    let bands = src.meta().band_count();
+    if weights.len() != bands {
+        return Err(RenderError::Weights {
+            got: weights.len(),
+            bands,
+        });
+    }
+    Ok(())
+}
 
 /// A rendered image, row-major, row 0 at the top.
 #[derive(Clone, Debug, PartialEq)]
@@ -356,7 +378,27 @@ impl Projector {
     ///
     /// For X-ray mode pass one band with weight 1: each pixel is then the line integral of ρ in
     /// world units.
+    ///
+    /// # Errors
+    /// [`RenderError::Weights`] when `weights` does not hold one weight per band;
+    /// [`RenderError::Source`] when the source delivered data that failed its checks (a
+    /// corrupt store brick): the image is then not returned.
     pub fn render<S: SpectrumSource + ?Sized>(
+        &self,
+        src: &S,
+        weights: &[f32],
+        basis: &ViewBasis,
+        grid: &ImageGrid,
+    ) -> Result<Rendered, RenderError> {
+        check_weights(src, weights)?;
+        let image = self.render_unchecked(src, weights, basis, grid);
+        src.failure().map_err(RenderError::Source)?;
+        Ok(image)
+    }
+
+    /// [`render`](Self::render) without asking the source for failures (the batch pass asks
+    /// once for all its views).
+    fn render_unchecked<S: SpectrumSource + ?Sized>(
         &self,
         src: &S,
         weights: &[f32],
@@ -364,7 +406,6 @@ impl Projector {
         grid: &ImageGrid,
     ) -> Rendered {
         let meta = src.meta();
-        assert_eq!(weights.len(), meta.band_count(), "one weight per band");
         let started = std::time::Instant::now();
         let sp = SliceParams::new(src, basis, grid);
         let table = KernelTable::new(meta.kernel);

@@ -1,12 +1,12 @@
 //! Contour and shaded modes: the Fourier path against the spatial reference of the same
 //! truncated series, symmetries, and the degenerate inputs.
 
+use fvr_core::Volume;
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_phantom::{GaussianBlob, GaussianMixture};
 use fvr_render::{Projector, RenderMode};
 use fvr_sh::GradientOperator;
-use fvr_spectrum::{forward_sh_bands, HalfSpectrum, SpectrumSource, DEFAULT_KERNEL};
-use fvr_volume::Volume;
+use fvr_spectrum::{forward_spectrum, HalfSpectrum, SpectrumSource, DEFAULT_KERNEL};
 
 fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
     let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
@@ -41,10 +41,10 @@ fn smooth_phantom(n: usize, sigma: f64) -> Volume {
 }
 
 fn spectrum(vol: &Volume, mode: &RenderMode) -> HalfSpectrum {
-    forward_sh_bands(
+    forward_spectrum(
         vol,
         &GradientOperator::Central,
-        &mode.sh_pairs(),
+        &mode.bands(),
         2.0,
         DEFAULT_KERNEL,
     )
@@ -58,7 +58,7 @@ fn fourier(
     grid: &ImageGrid,
 ) -> Vec<f32> {
     let w = mode.weights(basis, &spec.meta().bands).unwrap();
-    Projector::new().render(spec, &w, basis, grid).data
+    Projector::new().render(spec, &w, basis, grid).unwrap().data
 }
 
 fn reference(vol: &Volume, mode: &RenderMode, basis: &ViewBasis, grid: &ImageGrid) -> Vec<f64> {

@@ -1,12 +1,12 @@
 //! Depth cueing: exact from the moment spectra.
 
+use fvr_core::Volume;
 use fvr_geometry::{dot, ImageGrid, ViewBasis};
 use fvr_phantom::GaussianMixture;
 use fvr_render::{Projector, RenderMode};
 use fvr_spectrum::{
-    forward_moment_bands, forward_volume, HalfSpectrum, SpectrumSource, DEFAULT_KERNEL,
+    forward_spectrum, forward_volume, HalfSpectrum, SpectrumSource, DEFAULT_KERNEL,
 };
-use fvr_volume::Volume;
 
 fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
     let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
@@ -16,7 +16,7 @@ fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
 
 fn render(spec: &HalfSpectrum, mode: &RenderMode, basis: &ViewBasis, grid: &ImageGrid) -> Vec<f32> {
     let w = mode.weights(basis, &spec.meta().bands).unwrap();
-    Projector::new().render(spec, &w, basis, grid).data
+    Projector::new().render(spec, &w, basis, grid).unwrap().data
 }
 
 const VIEWS: [[f64; 3]; 2] = [[0.2, -0.4, 1.0], [1.0, 1.0, 0.3]];
@@ -28,7 +28,14 @@ fn without_slope_depth_cue_is_the_scaled_projection() {
     let vol = GaussianMixture::seeded(dims, sp, 8)
         .sample(dims, sp)
         .unwrap();
-    let moments = forward_moment_bands(&vol, 2.0, DEFAULT_KERNEL).unwrap();
+    let moments = forward_spectrum(
+        &vol,
+        &fvr_sh::GradientOperator::Central,
+        &fvr_spectrum::DEPTH_CUE_BANDS,
+        2.0,
+        DEFAULT_KERNEL,
+    )
+    .unwrap();
     let plain = forward_volume(&vol, 2.0, DEFAULT_KERNEL).unwrap();
     for dir in VIEWS {
         let basis = ViewBasis::new(dir, None).unwrap();
@@ -53,7 +60,14 @@ fn slope_term_matches_the_closed_form() {
     let sp = [1.0, 0.9, 1.1];
     let mix = GaussianMixture::seeded(dims, sp, 8);
     let vol = mix.sample(dims, sp).unwrap();
-    let moments = forward_moment_bands(&vol, 2.0, DEFAULT_KERNEL).unwrap();
+    let moments = forward_spectrum(
+        &vol,
+        &fvr_sh::GradientOperator::Central,
+        &fvr_spectrum::DEPTH_CUE_BANDS,
+        2.0,
+        DEFAULT_KERNEL,
+    )
+    .unwrap();
     for dir in VIEWS {
         let basis = ViewBasis::new(dir, None).unwrap();
         let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
@@ -92,7 +106,14 @@ fn slope_term_matches_the_spatial_reference() {
         b.centre = b.centre.map(|c| c * 0.2);
     }
     let vol = mix.sample(dims, sp).unwrap();
-    let moments = forward_moment_bands(&vol, 2.0, DEFAULT_KERNEL).unwrap();
+    let moments = forward_spectrum(
+        &vol,
+        &fvr_sh::GradientOperator::Central,
+        &fvr_spectrum::DEPTH_CUE_BANDS,
+        2.0,
+        DEFAULT_KERNEL,
+    )
+    .unwrap();
     for dir in VIEWS {
         let basis = ViewBasis::new(dir, None).unwrap();
         let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();

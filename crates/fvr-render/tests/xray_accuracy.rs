@@ -1,11 +1,11 @@
 //! X-ray projections from the Fourier path against exact answers: voxel sums for
 //! axis-aligned views and the closed-form projection of Gaussian mixtures for oblique ones.
 
+use fvr_core::Volume;
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_phantom::GaussianMixture;
 use fvr_render::Projector;
 use fvr_spectrum::{forward_volume, HalfSpectrum, KernelChoice};
-use fvr_volume::Volume;
 
 fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
     let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
@@ -66,7 +66,9 @@ fn axis_view_error(spec: &HalfSpectrum, vol: &Volume, dir: [f64; 3], margin: usi
         1.0,
     )
     .unwrap();
-    let img = Projector::new().render(spec, &[1.0], &basis, &grid);
+    let img = Projector::new()
+        .render(spec, &[1.0], &basis, &grid)
+        .unwrap();
     let want = axis_sums(vol, &basis, &grid);
     let max_abs = img
         .data
@@ -137,7 +139,7 @@ fn oblique_gaussians_match_the_closed_form() {
         for dir in [[1.0, 2.0, 3.0], [-0.4, 0.3, -0.8], [0.7, -0.7, 0.1]] {
             let basis = ViewBasis::new(dir, None).unwrap();
             let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
-            let img = projector.render(&spec, &[1.0], &basis, &grid);
+            let img = projector.render(&spec, &[1.0], &basis, &grid).unwrap();
             let want = mix.project(&basis, &grid);
             let err = rel_l2(&img.data, &want);
             println!("{interp} pad {pad} dir {dir:?}: rel L2 {err:.2e}");
@@ -158,7 +160,7 @@ fn image_sum_equals_the_volume_integral() {
     for dir in [[0.3, 0.2, 1.0], [0.0, 0.0, 1.0], [-1.0, 1.0, 1.0]] {
         let basis = ViewBasis::new(dir, None).unwrap();
         let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
-        let img = projector.render(&spec, &[1.0], &basis, &grid);
+        let img = projector.render(&spec, &[1.0], &basis, &grid).unwrap();
         let sum: f64 = img.data.iter().map(|&v| v as f64).sum::<f64>() * grid.pixel * grid.pixel;
         let rel = (sum - vol.integral()).abs() / vol.integral();
         println!("dir {dir:?}: sum rel err {rel:.2e}");
@@ -183,7 +185,7 @@ fn a_crop_wider_than_the_shadow_is_zero_outside_it() {
         let basis = ViewBasis::new(dir, None).unwrap();
         let (mx, my) = fvr_render::image_fft_sizes(&spec, &basis, &grid);
         assert!(mx < grid.width && my < grid.height, "{mx}x{my}");
-        let img = projector.render(&spec, &[1.0], &basis, &grid);
+        let img = projector.render(&spec, &[1.0], &basis, &grid).unwrap();
         let want = mix.project(&basis, &grid);
         let err = rel_l2(&img.data, &want);
         println!("dir {dir:?}: period {mx}x{my}, rel L2 {err:.2e}");
@@ -291,7 +293,7 @@ fn extremes_match_voxel_sums() {
         let mut v = base.clone();
         v.data_mut().iter_mut().for_each(|x| *x *= scale);
         let spec = forward_volume(&v, 2.0, fvr_spectrum::DEFAULT_KERNEL).unwrap();
-        projector.render(&spec, &[1.0], &basis, &grid).data
+        projector.render(&spec, &[1.0], &basis, &grid).unwrap().data
     };
     let one = render(1.0);
     let peak = one.iter().cloned().fold(0.0f32, f32::max) as f64;

@@ -64,4 +64,7 @@ pub enum ShError {
         /// Length required.
         expected: usize,
     },
+    /// Bands whose SH members are not contiguous (see [`crate::bands::fill_bands`]).
+    #[error("the SH bands must be contiguous (canonical band order)")]
+    BandOrder,
 }

@@ -45,7 +45,7 @@
 
 use crate::error::ShError;
 use crate::sh::{RealShBasis, MAX_LMAX};
-use fvr_volume::Volume;
+use fvr_core::Volume;
 use rayon::prelude::*;
 use std::fmt;
 use std::ops::Range;

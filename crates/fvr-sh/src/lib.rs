@@ -51,8 +51,10 @@
 //! not a substitute for relative accuracy: coefficients near l = 2k are tiny (f_128,0 ≈
 //! 1.3e-38 for k = 64) and quadrature returns them as rounding noise.
 
+pub mod bands;
 mod error;
 mod gradient;
+pub mod mode;
 mod quadrature;
 mod sh;
 mod transfer;
@@ -62,6 +64,7 @@ pub use gradient::{
     gradient_at, gradient_slab, gradient_slab_f64, sh_volume_slab, GradientOperator,
     MAX_GAUSSIAN_SIGMA,
 };
+pub use mode::RenderMode;
 pub use quadrature::{gauss_legendre, project_zonal};
 pub use sh::{
     legendre_p, legendre_p_all, real_sh, real_sh_all, sh_count, sh_index, RealShBasis, MAX_LMAX,

@@ -3,8 +3,8 @@
 mod common;
 
 use common::Rng;
+use fvr_core::Volume;
 use fvr_sh::*;
-use fvr_volume::Volume;
 use std::f64::consts::PI;
 
 fn ops() -> Vec<GradientOperator> {

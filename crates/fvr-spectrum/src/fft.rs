@@ -96,16 +96,17 @@ unsafe impl Sync for SharedMut {}
 /// the bands can be generated plane by plane (e.g. spherical-harmonic volumes from one
 /// gradient evaluation) rather than held whole. Every voxel is multiplied by the kernel's
 /// deapodization before the transform.
-pub fn forward_bands<F>(
+pub fn forward_bands<F, E>(
     dims: [usize; 3],
     spacing: [f64; 3],
     pad: f64,
     kernel: Kernel,
     bands: &[Band],
     fill_plane: F,
-) -> Result<HalfSpectrum, SpectrumError>
+) -> Result<HalfSpectrum, E>
 where
-    F: Fn(usize, &mut [f32]) + Sync,
+    F: Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
+    E: From<SpectrumError> + Send,
 {
     let layout = PaddedLayout::new(dims, pad)?;
     let meta = SpectrumMeta {
@@ -117,7 +118,7 @@ where
         bands: bands.to_vec(),
     };
     let [_, n1, n2] = layout.padded;
-    let mut halves = transform_planes(&layout, kernel, bands.len(), fill_plane);
+    let mut halves = transform_planes(&layout, kernel, bands.len(), fill_plane)?;
     let mut out = crate::alloc::zeroed_spectrum(meta.row_len() * bands.len() * n1 * n2);
     for (band, half) in halves.iter_mut().enumerate() {
         fft_along_z(&layout, half);
@@ -236,12 +237,12 @@ pub fn halo_source(n0: usize, halo: usize, c: usize) -> (usize, bool) {
 
 /// Pass 1 for all bands: per padded z-plane, fill, deapodize, r2c along x and c2c along y.
 /// Returns one `[z][y][x]` array with ⌊n0/2⌋+1 columns per band.
-fn transform_planes(
+fn transform_planes<E: Send>(
     layout: &PaddedLayout,
     kernel: Kernel,
     bands: usize,
-    fill_plane: impl Fn(usize, &mut [f32]) + Sync,
-) -> Vec<Vec<Complex32>> {
+    fill_plane: impl Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
+) -> Result<Vec<Vec<Complex32>>, E> {
     let [nx, ny, _] = layout.dims;
     let n2 = layout.padded[2];
     let plan = PlaneTransform::new(*layout, kernel);
@@ -260,19 +261,20 @@ fn transform_planes(
     per_plane
         .into_par_iter()
         .enumerate()
-        .for_each(|(gz, mut planes)| {
+        .try_for_each(|(gz, mut planes)| {
             let Some(k) = layout.voxel_index(2, gz) else {
-                return;
+                return Ok(());
             };
             let mut voxels = vec![0.0f32; bands * nx * ny];
-            fill_plane(k, &mut voxels);
+            fill_plane(k, &mut voxels)?;
             let mut scratch = plan.scratch();
             for (band, plane) in planes.iter_mut().enumerate() {
                 let vb = &voxels[band * nx * ny..(band + 1) * nx * ny];
                 plan.transform(k, vb, plane, &mut scratch);
             }
-        });
-    halves
+            Ok(())
+        })?;
+    Ok(halves)
 }
 
 /// Pass 2: in-place c2c FFT along z of one band, over tiles of x columns, one y at a time.
@@ -414,6 +416,7 @@ mod tests {
         let kernel = Kernel::exp_semicircle(4, 2.0);
         let spec = forward_bands(dims, [1.0; 3], 2.0, kernel, &[Band::Density], |k, out| {
             out.copy_from_slice(&vals[k * 20..(k + 1) * 20]);
+            Ok::<(), SpectrumError>(())
         })
         .unwrap();
         let meta = spec.meta().clone();

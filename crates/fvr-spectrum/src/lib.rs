@@ -16,17 +16,13 @@
 pub mod alloc;
 pub mod fft;
 pub mod kernel;
-pub mod moments;
-pub mod sh_bands;
 
 pub use fft::{
     fast_size, fft_columns, forward_bands, halo_source, PaddedLayout, PlaneScratch, PlaneTransform,
     COLUMN_TILE,
 };
 pub use kernel::{Kernel, KernelChoice, DEFAULT_KERNEL};
-pub use moments::{forward_moment_bands, DEPTH_CUE_BANDS};
 use rustfft::num_complex::Complex32;
-pub use sh_bands::{forward_sh_bands, sh_band};
 
 /// Errors while building spectra.
 #[derive(Debug, thiserror::Error)]
@@ -35,9 +31,14 @@ pub enum SpectrumError {
     BadPad(f64),
     #[error("padded size {0}x{1}x{2} is too large")]
     TooLarge(usize, usize, usize),
+    /// Filling the bands (gradients, SH volumes) failed.
     #[error("cannot build the bands: {0}")]
-    Bands(String),
+    Bands(#[from] fvr_sh::ShError),
 }
+
+/// Why a [`SpectrumSource`] could not deliver its samples (for a store: the file and the
+/// brick, as `fvr_store::StoreError`, which callers may downcast to).
+pub type SourceError = Box<dyn std::error::Error + Send + Sync + 'static>;
 
 /// Everything the slicer needs to know about a spectrum besides its samples.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,26 +57,7 @@ pub struct SpectrumMeta {
     pub bands: Vec<Band>,
 }
 
-/// What one band of a spectrum is the transform of.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Band {
-    /// The density ρ itself (X-ray mode).
-    Density,
-    /// The spherical-harmonic volume V_lm = |∇ρ|²·Y_lm(∇ρ/|∇ρ|) (contour and shaded modes).
-    Sh { l: u16, m: i16 },
-    /// The first moment x_d·ρ along world axis d (depth cueing).
-    Moment { axis: u8 },
-}
-
-impl std::fmt::Display for Band {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Band::Density => write!(f, "density"),
-            Band::Sh { l, m } => write!(f, "sh({l},{m})"),
-            Band::Moment { axis } => write!(f, "moment({})", ["x", "y", "z"][*axis as usize % 3]),
-        }
-    }
-}
+pub use fvr_core::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 
 impl SpectrumMeta {
     /// Number of interleaved bands.
@@ -170,6 +152,14 @@ pub trait SpectrumSource: Sync {
         (y0..(y0 + ey).min(n1), z0..(z0 + ez).min(n2))
     }
 
+    /// Err if any row or group handed out so far came from data that failed its checks (a
+    /// store's brick whose checksum does not match: such rows read as NaN). The projector
+    /// asks after every render and returns the error instead of the image, so no caller can
+    /// forget to. Sources that cannot fail (memory) keep the default.
+    fn failure(&self) -> Result<(), SourceError> {
+        Ok(())
+    }
+
     /// The samples of group `g`, its rows z-major: row (ky, kz) starts at
     /// `((kz − z.start)·y.len() + (ky − y.start))·row_len()·bands` for the ranges (y, z) of
     /// [`group_rows`](SpectrumSource::group_rows). One call per group: no per-row cost.
@@ -260,23 +250,48 @@ impl SpectrumSource for HalfSpectrum {
     }
 }
 
-/// The single-band (X-ray) half spectrum of a volume.
-pub fn forward_volume(
-    volume: &fvr_volume::Volume,
+/// The half spectrum of `bands` of a volume, interleaved in canonical order, in memory.
+///
+/// Each z-plane of every band is filled by the one band rule ([`fvr_sh::bands::fill_bands`]:
+/// density, SH volumes from the gradient by `op`, moments) right before its 2D transforms;
+/// the band volumes are never held whole in memory. `op` matters only for SH bands.
+pub fn forward_spectrum(
+    volume: &fvr_core::Volume,
+    op: &fvr_sh::GradientOperator,
+    bands: &[Band],
     pad: f64,
     kernel: KernelChoice,
 ) -> Result<HalfSpectrum, SpectrumError> {
-    let dims = volume.dims();
-    let plane = dims[0] * dims[1];
-    let data = volume.data();
+    let bands = canonical_bands(bands);
     forward_bands(
-        dims,
+        volume.dims(),
         volume.spacing(),
         pad,
         kernel.kernel(pad),
-        &[Band::Density],
-        |k, out| {
-            out.copy_from_slice(&data[k * plane..(k + 1) * plane]);
+        &bands,
+        |k, out| -> Result<(), SpectrumError> {
+            Ok(fvr_sh::bands::fill_bands(
+                volume,
+                op,
+                &bands,
+                k..k + 1,
+                out,
+            )?)
         },
+    )
+}
+
+/// The single-band (X-ray) half spectrum of a volume: [`forward_spectrum`] of the density.
+pub fn forward_volume(
+    volume: &fvr_core::Volume,
+    pad: f64,
+    kernel: KernelChoice,
+) -> Result<HalfSpectrum, SpectrumError> {
+    forward_spectrum(
+        volume,
+        &fvr_sh::GradientOperator::Central,
+        &[Band::Density],
+        pad,
+        kernel,
     )
 }

@@ -9,7 +9,8 @@
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_render::{Projector, RenderMode};
 use fvr_spectrum::SpectrumSource;
-use fvr_store::{CacheRequest, FvolStream, Input, PrepareOptions, Spectrum};
+use fvr_store::{CacheRequest, Input, PrepareOptions, Spectrum};
+use fvr_volume::fvol::FvolReader;
 use std::time::Instant;
 
 fn main() {
@@ -32,8 +33,9 @@ fn main() {
         }
     };
     let volume;
-    let input = if fvr_volume::fvol::is_fvol(&path) {
-        Input::Fvol(FvolStream::open(&path).unwrap())
+    let reader = fvr_volume::fvol::is_fvol(&path).then(|| FvolReader::open(&path).unwrap());
+    let input = if let Some(reader) = &reader {
+        Input::Fvol(reader)
     } else {
         volume = fvr_volume::open_lps(&path).unwrap();
         Input::Memory(&volume)
@@ -75,7 +77,7 @@ fn main() {
     let grid = ImageGrid::default_for(extent, m.spacing, None).unwrap();
     let basis = ViewBasis::new([0.3, -0.5, 0.81], None).unwrap();
     let w = mode.weights(&basis, &m.bands).unwrap();
-    let img = Projector::new().render(&spec, &w, &basis, &grid);
+    let img = Projector::new().render(&spec, &w, &basis, &grid).unwrap();
     spec.check().unwrap();
     lap(&format!("render {}x{}", img.width, img.height));
     println!(

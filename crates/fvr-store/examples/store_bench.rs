@@ -41,7 +41,7 @@ fn render<S: SpectrumSource>(
     grid: &ImageGrid,
 ) -> Vec<f32> {
     let w = mode.weights(basis, &s.meta().bands).unwrap();
-    p.render(s, &w, basis, grid).data
+    p.render(s, &w, basis, grid).unwrap().data
 }
 
 fn best<T>(n: usize, mut f: impl FnMut() -> T) -> (f64, T) {

@@ -35,17 +35,3 @@ pub fn read_complex_le<E>(
     }
     Ok(())
 }
-
-/// Fills `v` by `read` with little-endian f32 values.
-pub fn read_f32_le<E>(
-    v: &mut [f32],
-    read: impl FnOnce(&mut [u8]) -> Result<(), E>,
-) -> Result<(), E> {
-    read(bytemuck::cast_slice_mut(v))?;
-    if cfg!(target_endian = "big") {
-        for x in v.iter_mut() {
-            *x = f32::from_bits(x.to_bits().swap_bytes());
-        }
-    }
-    Ok(())
-}

@@ -53,7 +53,10 @@ pub enum StoreError {
     Budget { budget: u64, what: String },
     /// Building the bands (gradients, SH volumes) failed.
     #[error("cannot build the bands: {0}")]
-    Bands(String),
+    Bands(#[from] fvr_sh::ShError),
+    /// Reading the input volume failed (its file named in the message).
+    #[error(transparent)]
+    Volume(#[from] fvr_volume::VolumeError),
     /// From the in-core transform.
     #[error(transparent)]
     Spectrum(#[from] fvr_spectrum::SpectrumError),
@@ -70,3 +73,12 @@ impl StoreError {
 
 /// Shorthand.
 pub type Result<T, E = StoreError> = std::result::Result<T, E>;
+
+impl From<fvr_core::AtomicWriteError> for StoreError {
+    fn from(e: fvr_core::AtomicWriteError) -> Self {
+        StoreError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
+}

@@ -75,34 +75,10 @@ impl std::fmt::Display for Codec {
     }
 }
 
-/// A band as the manifest records it (mirrors [`fvr_spectrum::Band`]; variant order is part of
-/// the format).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
-pub enum BandSpec {
-    Density,
-    Sh { l: u16, m: i16 },
-    Moment { axis: u8 },
-}
-
-impl From<Band> for BandSpec {
-    fn from(b: Band) -> Self {
-        match b {
-            Band::Density => BandSpec::Density,
-            Band::Sh { l, m } => BandSpec::Sh { l, m },
-            Band::Moment { axis } => BandSpec::Moment { axis },
-        }
-    }
-}
-
-impl From<BandSpec> for Band {
-    fn from(b: BandSpec) -> Self {
-        match b {
-            BandSpec::Density => Band::Density,
-            BandSpec::Sh { l, m } => Band::Sh { l, m },
-            BandSpec::Moment { axis } => Band::Moment { axis },
-        }
-    }
-}
+/// A band as the manifest records it: [`Band`] itself, whose serde form (variant order and
+/// fields) is part of the format (`formats/spectrum.md`; the compatibility test opens stores
+/// written before the type moved to `fvr-core`).
+pub type BandSpec = Band;
 
 /// The interpolation kernel whose deapodization the spectrum carries.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -211,7 +187,7 @@ impl Manifest {
             padded: self.padded.map(|d| d as usize),
             pad: self.pad,
             kernel,
-            bands: self.bands.iter().map(|&b| b.into()).collect(),
+            bands: self.bands.clone(),
         };
         if meta.halo() != self.halo as usize || meta.row_len() as u64 != self.row_len {
             return Err(corrupt(format!(

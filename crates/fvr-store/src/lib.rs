@@ -2,7 +2,7 @@
 //! memory-mapped, brick-compressed spectrum store the slicer reads (`formats/spectrum.md`).
 //!
 //! * [`prepare`] / [`prepare_input`] / [`prepare_cached`]: a volume → the bands it needs
-//!   (density, SH volumes generated slab by slab with `fvr_sh::sh_volume_slab`, moments) →
+//!   (density, SH volumes, moments, generated slab by slab by `fvr_sh::bands`) →
 //!   the deapodized, padded forward FFT, in core ([`fvr_spectrum::forward_bands`]) or out of
 //!   core ([`forward_out_of_core`]: z-slabs, then pencils written straight as bricks, within
 //!   a memory budget) → bricks (f32 or f16, optional byte shuffle, optional zstd) → a store
@@ -27,26 +27,22 @@
 //! was chosen over memory-mapping the input because mapped pages count as resident and stay
 //! so as long as the mapping lives; reads into a slab buffer keep the bound.
 //!
-//! # Rendering from a store (what `fvr render` calls)
+//! # Preparing and opening a store
 //!
 //! ```no_run
-//! # fn demo(vol: &fvr_volume::Volume, mode: &fvr_render::RenderMode,
-//! #         basis: &fvr_geometry::ViewBasis, grid: &fvr_geometry::ImageGrid)
-//! #         -> Result<(), Box<dyn std::error::Error>> {
-//! use fvr_spectrum::SpectrumSource;
-//! let opts = fvr_store::PrepareOptions {
-//!     bands: mode.bands(),
-//!     ..Default::default() // pad 2, es:7, central gradient, f32, memory = RAM / 4
-//! };
-//! // (a) Reuse a cached store that serves the request (exact or superset), or build one.
+//! # fn demo(vol: &fvr_core::Volume) -> Result<(), fvr_store::StoreError> {
+//! let opts = fvr_store::PrepareOptions::default(); // X-ray band, pad 2, es:7, f32
+//! // Reuse a cached store that serves the request (exact or superset), or build one.
 //! let cached = fvr_store::prepare_cached(vol, &opts)?;
-//! // (b) Any store file, cached or given directly: in memory if it fits, else mapped.
+//! // In memory if it fits the budget, else mapped and read through a brick cache.
 //! let spec = fvr_store::Spectrum::open(&cached.path, opts.memory)?;
-//! let weights = mode.weights(basis, &spec.meta().bands).expect("store serves the mode");
-//! let image = fvr_render::Projector::new().render(&spec, &weights, basis, grid);
-//! spec.check()?; // a corrupt brick is an error, never a silently wrong image
-//! # let _ = image; Ok(()) }
+//! # let _ = spec; Ok(()) }
 //! ```
+//!
+//! Rendering (modes, views, batches, images with their metadata) is the `fvr` crate's
+//! library entry point; the projector reads a store through
+//! [`fvr_spectrum::SpectrumSource`], whose `failure` reports a corrupt brick so a render
+//! returns that error instead of an image.
 
 mod brick;
 mod bytes;
@@ -77,10 +73,10 @@ pub use format::{
 };
 pub use ooc::{forward_out_of_core, OocPlan, OocStats};
 pub use prepare::{
-    canonical_bands, choose_transform, content_hash, default_memory, fill_bands, format_size, hex,
+    canonical_bands, choose_transform, content_hash, default_memory, format_size, hex,
     in_core_bytes, manifest_for, parse_size, prepare, prepare_input, prepare_into,
-    prepare_with_hash, Built, FvolStream, Input, PrepareOptions, PrepareReport, Transform,
-    DEFAULT_BRICK, DEFAULT_ZSTD_LEVEL,
+    prepare_with_hash, Built, Input, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK,
+    DEFAULT_ZSTD_LEVEL,
 };
 pub use reader::{read_manifest, RowRef, SpectrumStore, DEFAULT_CACHE_BYTES};
 pub use source::{ByteSource, MemSource, MmapSource};

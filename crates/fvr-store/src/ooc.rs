@@ -239,7 +239,7 @@ impl TempFile {
 /// Runs the two passes of `plan`.
 ///
 /// `fill_slab(z_range, out)` writes the voxel planes `z_range` of every band, band-major
-/// (`bands` blocks of Nx·Ny·len samples, x fastest), as [`fvr_sh::sh_volume_slab`] does.
+/// (`bands` blocks of Nx·Ny·len samples, x fastest), as [`fvr_sh::bands::fill_bands`] does.
 /// `encode(brick, values)` turns the values of brick `brick` (rows in brick order, see
 /// [`crate::BrickGrid`]) into whatever `write` appends; it runs in parallel, `write` in brick
 /// index order.
@@ -253,7 +253,7 @@ pub fn forward_out_of_core<E, F, C, W>(
 ) -> Result<OocStats>
 where
     E: Send,
-    F: Fn(Range<usize>, &mut [f32]) -> Result<(), String> + Sync,
+    F: Fn(Range<usize>, &mut [f32]) -> Result<()> + Sync,
     C: Fn(usize, &[Complex32]) -> Result<E> + Sync,
     W: FnMut(usize, E) -> Result<()>,
 {
@@ -284,7 +284,7 @@ where
         let z1 = (z0 + plan.slab).min(nz);
         let zs = z1 - z0;
         let vox = &mut vox[..nb * nxy * zs];
-        fill_slab(z0..z1, vox).map_err(StoreError::Bands)?;
+        fill_slab(z0..z1, vox)?;
         let vox = &*vox;
         let out = &mut out[..zs * nb * plane_len];
         let side = &mut side[..zs * nb * side_len];

@@ -3,13 +3,13 @@
 
 use crate::brick::encode_brick;
 use crate::error::{Result, StoreError};
-use crate::format::{BandSpec, Codec, KernelSpec, Manifest, Precision, FORMAT_VERSION};
+use crate::format::{Codec, KernelSpec, Manifest, Precision, FORMAT_VERSION};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
 use crate::writer::{write_atomically, write_spectrum, StoreWriter};
-use fvr_sh::{sh_volume_slab, GradientOperator};
+use fvr_sh::GradientOperator;
 use fvr_spectrum::{forward_bands, Band, KernelChoice, PaddedLayout, DEFAULT_KERNEL};
+use fvr_volume::fvol::FvolReader;
 use fvr_volume::Volume;
-use rayon::prelude::*;
 use std::io::Write;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -206,121 +206,17 @@ pub fn format_size(b: u64) -> String {
     }
 }
 
-/// BLAKE3 of a volume's dims, spacing and samples (f32 little-endian): the content part of a
-/// store's identity. The file format the volume came from does not enter, only what the
-/// transform sees. The definition is that of `fvr_volume::fvol::content_hash` (the hash a
-/// `.fvol` header records), computed here on all threads.
-pub fn content_hash(volume: &Volume) -> [u8; 32] {
-    let mut h = blake3::Hasher::new();
-    h.update(b"fvr-volume-content-v1\0");
-    for d in volume.dims() {
-        h.update(&(d as u64).to_le_bytes());
-    }
-    for s in volume.spacing() {
-        h.update(&s.to_le_bytes());
-    }
-    let mut bytes = Vec::new();
-    for chunk in volume.data().chunks(1 << 20) {
-        bytes.resize(chunk.len() * 4, 0);
-        bytes
-            .par_chunks_mut(4 << 12)
-            .zip(chunk.par_chunks(1 << 12))
-            .for_each(|(b, v)| {
-                for (o, x) in b.chunks_exact_mut(4).zip(v) {
-                    o.copy_from_slice(&x.to_le_bytes());
-                }
-            });
-        h.update_rayon(&bytes);
-    }
-    *h.finalize().as_bytes()
-}
+pub use fvr_core::content_hash;
 
 /// The volume a store is prepared from.
 pub enum Input<'a> {
     /// A volume in memory. The memory budget does not count it.
     Memory(&'a Volume),
     /// A `.fvol` volume store (`formats/volume.md`), read slab by slab from the file (plus the
-    /// gradient operator's halo planes), so the input is never held whole: the budget counts
+    /// gradient operator's halo planes) by the one `.fvol` reader
+    /// ([`fvr_volume::fvol::FvolReader`]), so the input is never held whole: the budget counts
     /// the planes read.
-    Fvol(FvolStream),
-}
-
-/// A `.fvol` file opened for streaming.
-pub struct FvolStream {
-    path: PathBuf,
-    file: std::fs::File,
-    header_size: u64,
-    dims: [usize; 3],
-    spacing: [f64; 3],
-    hash: [u8; 32],
-}
-
-impl FvolStream {
-    /// Opens `path`, reading only the header (checked by `fvr_volume::fvol::read_header`, which
-    /// also checks the file length): cheap, so a cache lookup never reads the samples. The
-    /// samples' checksum is verified by [`verify`](Self::verify), which `prepare` runs before
-    /// it reads them.
-    pub fn open(path: &Path) -> Result<Self> {
-        let h =
-            fvr_volume::fvol::read_header(path).map_err(|e| StoreError::Invalid(e.to_string()))?;
-        let file = std::fs::File::open(path).map_err(|e| StoreError::io(path, e))?;
-        Ok(FvolStream {
-            path: path.to_path_buf(),
-            file,
-            header_size: h.header_size,
-            dims: h.dims,
-            spacing: h.spacing,
-            hash: h.content_hash,
-        })
-    }
-
-    /// Checks the CRC-32 of header and samples (the footer's) in one sequential pass with a
-    /// small buffer.
-    pub fn verify(&self) -> Result<()> {
-        use std::os::unix::fs::FileExt;
-        let path = &self.path;
-        let nxy = (self.dims[0] * self.dims[1]) as u64;
-        let body = self.header_size + 4 * nxy * self.dims[2] as u64;
-        let mut crc = crc32fast::Hasher::new();
-        let mut buf = vec![0u8; 4 << 20];
-        let mut at = 0;
-        while at < body {
-            let n = (body - at).min(buf.len() as u64) as usize;
-            self.file
-                .read_exact_at(&mut buf[..n], at)
-                .map_err(|e| StoreError::io(path, e))?;
-            crc.update(&buf[..n]);
-            at += n as u64;
-        }
-        let mut foot = [0u8; 24];
-        self.file
-            .read_exact_at(&mut foot, body)
-            .map_err(|e| StoreError::io(path, e))?;
-        let stored = u32::from_le_bytes(foot[12..16].try_into().expect("4 bytes"));
-        if u64::from_le_bytes(foot[0..8].try_into().expect("8 bytes")) != body
-            || stored != crc.finalize()
-        {
-            return Err(StoreError::Invalid(format!(
-                "{}: volume store checksum mismatch (the samples are corrupt)",
-                path.display()
-            )));
-        }
-        Ok(())
-    }
-
-    /// Voxel planes `z` as a volume of those planes.
-    fn planes(&self, z: Range<usize>) -> Result<Volume, String> {
-        use std::os::unix::fs::FileExt;
-        let nxy = self.dims[0] * self.dims[1];
-        let mut data = vec![0.0f32; nxy * z.len()];
-        crate::bytes::read_f32_le(&mut data, |b| {
-            self.file
-                .read_exact_at(b, self.header_size + 4 * (nxy * z.start) as u64)
-        })
-        .map_err(|e| format!("{}: {e}", self.path.display()))?;
-        Volume::new([self.dims[0], self.dims[1], z.len()], self.spacing, data)
-            .map_err(|e| e.to_string())
-    }
+    Fvol(&'a FvolReader),
 }
 
 impl Input<'_> {
@@ -328,7 +224,7 @@ impl Input<'_> {
     pub fn dims(&self) -> [usize; 3] {
         match self {
             Input::Memory(v) => v.dims(),
-            Input::Fvol(f) => f.dims,
+            Input::Fvol(f) => f.header().dims,
         }
     }
 
@@ -336,7 +232,7 @@ impl Input<'_> {
     pub fn spacing(&self) -> [f64; 3] {
         match self {
             Input::Memory(v) => v.spacing(),
-            Input::Fvol(f) => f.spacing,
+            Input::Fvol(f) => f.header().spacing,
         }
     }
 
@@ -344,7 +240,7 @@ impl Input<'_> {
     pub fn content_hash(&self) -> [u8; 32] {
         match self {
             Input::Memory(v) => content_hash(v),
-            Input::Fvol(f) => f.hash,
+            Input::Fvol(f) => f.header().content_hash,
         }
     }
 
@@ -352,128 +248,46 @@ impl Input<'_> {
     fn plane_bytes(&self) -> u64 {
         match self {
             Input::Memory(_) => 0,
-            Input::Fvol(f) => 4 * (f.dims[0] * f.dims[1]) as u64,
+            Input::Fvol(f) => 4 * (f.header().dims[0] * f.header().dims[1]) as u64,
         }
     }
 
-    /// [`fill_bands`] for this input.
+    /// Planes `z` of `bands` (canonical order), band-major, by the one band rule
+    /// ([`fvr_sh::bands::fill_bands_at`]); a `.fvol` input reads the planes it needs (with the
+    /// gradient's halo) from its file.
     pub fn fill(
         &self,
         op: &GradientOperator,
         bands: &[Band],
         z: Range<usize>,
         out: &mut [f32],
-    ) -> Result<(), String> {
+    ) -> Result<()> {
         match self {
-            Input::Memory(v) => fill_bands(v, op, bands, z, out),
+            Input::Memory(v) => Ok(fvr_sh::bands::fill_bands(v, op, bands, z, out)?),
             Input::Fvol(f) => {
-                let r = if bands.iter().any(needs_gradient) {
-                    op.radius()
-                } else {
-                    0
-                };
-                let nz = f.dims[2];
+                let r = fvr_sh::bands::halo_planes(bands, op);
+                let [nx, ny, nz] = f.header().dims;
                 let a = z.start.saturating_sub(r);
                 let b = (z.end + r).min(nz);
-                // The gradients of planes z read at most r planes beyond them, which the
-                // sub-volume holds; at the volume's own faces its faces are the volume's.
-                let sub = f.planes(a..b)?;
-                fill_bands_at(&sub, a, nz, op, bands, z.start - a..z.end - a, out)
+                let mut planes = vec![0f32; nx * ny * (b - a)];
+                f.read_planes(a..b, &mut planes)?;
+                let sub = Volume::new([nx, ny, b - a], f.header().spacing, planes)
+                    .map_err(fvr_volume::VolumeError::from)?;
+                Ok(fvr_sh::bands::fill_bands_at(
+                    &sub,
+                    a,
+                    nz,
+                    op,
+                    bands,
+                    z.start - a..z.end - a,
+                    out,
+                )?)
             }
         }
     }
 }
 
-/// Hex of a hash.
-pub fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// Bands sorted (density, then SH by l and m, then moments) without duplicates.
-pub fn canonical_bands(bands: &[Band]) -> Vec<Band> {
-    let mut v = bands.to_vec();
-    v.sort_unstable();
-    v.dedup();
-    v
-}
-
-/// Whether a band is computed from gradients.
-fn needs_gradient(b: &Band) -> bool {
-    matches!(b, Band::Sh { .. })
-}
-
-/// Writes the planes `z` of `bands` (in canonical order) of `vol`, band-major, as
-/// [`fvr_sh::sh_volume_slab`] does: the density is the volume itself, SH bands come from
-/// `sh_volume_slab`, the moment x_d·ρ uses the world coordinate of the voxel centre.
-pub fn fill_bands(
-    vol: &Volume,
-    op: &GradientOperator,
-    bands: &[Band],
-    z: Range<usize>,
-    out: &mut [f32],
-) -> Result<(), String> {
-    fill_bands_at(vol, 0, vol.dims()[2], op, bands, z, out)
-}
-
-/// [`fill_bands`] of planes `z` of `vol`, which holds planes `z0..` of a volume of `nz`
-/// planes (the moment bands need the planes' place in the whole volume).
-fn fill_bands_at(
-    vol: &Volume,
-    z0: usize,
-    nz: usize,
-    op: &GradientOperator,
-    bands: &[Band],
-    z: Range<usize>,
-    out: &mut [f32],
-) -> Result<(), String> {
-    let [nx, ny, _] = vol.dims();
-    let nxy = nx * ny;
-    let s = nxy * z.len();
-    assert_eq!(out.len(), bands.len() * s, "slab size");
-    let data = &vol.data()[z.start * nxy..z.end * nxy];
-    let sh: Vec<(usize, isize)> = bands
-        .iter()
-        .filter_map(|b| match *b {
-            Band::Sh { l, m } => Some((l as usize, m as isize)),
-            _ => None,
-        })
-        .collect();
-    let mut i = 0;
-    while i < bands.len() {
-        let block = &mut out[i * s..];
-        match bands[i] {
-            Band::Density => {
-                block[..s].copy_from_slice(data);
-                i += 1;
-            }
-            Band::Sh { .. } => {
-                // Canonical order keeps the SH bands contiguous.
-                let n = sh.len();
-                debug_assert!(bands[i..i + n].iter().all(needs_gradient));
-                sh_volume_slab(vol, op, &sh, z.clone(), &mut block[..n * s])
-                    .map_err(|e| e.to_string())?;
-                i += n;
-            }
-            Band::Moment { axis } => {
-                let d = axis as usize % 3;
-                let n = [nx, ny, nz][d];
-                let sp = vol.spacing()[d];
-                // As `Volume::voxel_centre`, in f64.
-                let coord = |i: usize| (i as f64 - (n as f64 - 1.0) / 2.0) * sp;
-                for (v, (o, &r)) in block[..s].iter_mut().zip(data).enumerate() {
-                    let i = match d {
-                        0 => v % nx,
-                        1 => (v / nx) % ny,
-                        _ => z0 + z.start + v / nxy,
-                    };
-                    *o = (coord(i) * r as f64) as f32;
-                }
-                i += 1;
-            }
-        }
-    }
-    Ok(())
-}
+pub use fvr_core::{canonical_bands, hex};
 
 /// Peak bytes of the in-core transform for `bands` bands (the padded half spectra of pass 1
 /// plus the interleaved output).
@@ -492,11 +306,7 @@ fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
     if bands.is_empty() {
         return bad("no bands requested".into());
     }
-    if let Some(b) = bands.iter().find(|b| match b {
-        Band::Sh { l, m } => m.unsigned_abs() > *l,
-        Band::Moment { axis } => *axis > 2,
-        Band::Density => false,
-    }) {
+    if let Some(b) = bands.iter().find(|b| !b.is_valid()) {
         return bad(format!("invalid band {b}"));
     }
     opts.gradient
@@ -541,9 +351,9 @@ pub fn manifest_for(
         kernel: KernelSpec::of(&kernel),
         gradient: bands
             .iter()
-            .any(needs_gradient)
+            .any(Band::needs_gradient)
             .then(|| opts.gradient.to_string()),
-        bands: bands.iter().map(|&b| BandSpec::from(b)).collect(),
+        bands: bands.clone(),
         precision: opts.precision,
         shuffle: opts.shuffle,
         codec: opts.codec(),
@@ -607,7 +417,7 @@ pub fn prepare_with_hash(
     };
     let temp_dir = opts.temp_dir.clone().unwrap_or(dir);
     let mut written = start;
-    let b = write_atomically(output, |w| {
+    let b = write_atomically(output, |w| -> Result<Built<()>> {
         let b = prepare_into(input, opts, content_hash, &temp_dir, w)?;
         written = Instant::now();
         Ok(Built {
@@ -674,15 +484,9 @@ pub fn prepare_into<W: Write>(
     let fill = |z: Range<usize>, o: &mut [f32]| input.fill(&op, &bands, z, o);
     match transform {
         Transform::InCore | Transform::Auto => {
-            let failure = std::sync::Mutex::new(None);
             let spec = forward_bands(dims, input.spacing(), opts.pad, kernel, &bands, |k, o| {
-                if let Err(e) = fill(k..k + 1, o) {
-                    *failure.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
-                }
+                fill(k..k + 1, o)
             })?;
-            if let Some(e) = failure.into_inner().unwrap_or_else(|p| p.into_inner()) {
-                return Err(StoreError::Bands(e));
-            }
             let manifest = manifest_for(input, opts, content_hash, opts.brick, Transform::InCore)?;
             let transform_seconds = start.elapsed().as_secs_f64();
             let mut w = StoreWriter::new(out, manifest.clone())?;
@@ -699,7 +503,7 @@ pub fn prepare_into<W: Write>(
             })
         }
         Transform::OutOfCore => {
-            let radius = bands.iter().any(needs_gradient).then(|| op.radius());
+            let radius = bands.iter().any(Band::needs_gradient).then(|| op.radius());
             let plan = OocPlan::new(
                 layout,
                 &kernel,

@@ -304,6 +304,11 @@ impl SpectrumStore {
 }
 
 impl SpectrumSource for SpectrumStore {
+    fn failure(&self) -> std::result::Result<(), fvr_spectrum::SourceError> {
+        self.check()
+            .map_err(|e| Box::new(e) as fvr_spectrum::SourceError)
+    }
+
     type Row<'a> = RowRef;
     type Group<'a> = BrickData;
 

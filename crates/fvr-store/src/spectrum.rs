@@ -107,6 +107,11 @@ impl Spectrum {
 }
 
 impl SpectrumSource for Spectrum {
+    fn failure(&self) -> std::result::Result<(), fvr_spectrum::SourceError> {
+        self.check()
+            .map_err(|e| Box::new(e) as fvr_spectrum::SourceError)
+    }
+
     type Row<'a> = SpectrumRow<'a>;
     type Group<'a> = SpectrumGroup<'a>;
 

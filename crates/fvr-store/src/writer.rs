@@ -10,7 +10,6 @@ use fvr_spectrum::{HalfSpectrum, SpectrumSource};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
 use std::io::Write;
-use std::path::{Path, PathBuf};
 
 /// Appends bricks to a store, then the index, manifest and footer.
 pub struct StoreWriter<W: Write> {
@@ -156,69 +155,4 @@ pub fn write_spectrum<W: Write>(w: &mut StoreWriter<W>, spec: &HalfSpectrum) -> 
     Ok(())
 }
 
-/// The temporary name a store is written under before it is renamed to `path`: hidden (a
-/// leading dot), in the same directory (so the rename is atomic), unique per process, time
-/// and call, and never ending in `.fvrs` (so no lookup ever matches it).
-pub fn temp_name(path: &Path) -> PathBuf {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos())
-        .unwrap_or(0);
-    let file = path
-        .file_name()
-        .map(|f| f.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "store".into());
-    let name = format!(
-        ".{file}.tmp-{}-{nanos}-{}",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    );
-    path.with_file_name(name)
-}
-
-/// Marker in every temporary name (what `fvr cache gc` looks for).
-pub const TEMP_MARKER: &str = ".tmp-";
-
-/// Creates `path` atomically: `write` fills a buffered temporary file in the same directory,
-/// which is flushed, fsynced and renamed over `path` only if `write` succeeded (then the
-/// directory is fsynced too). On error, or if the process dies, `path` is untouched; a
-/// leftover temporary file is never mistaken for a store (see [`temp_name`]).
-pub fn write_atomically<T>(
-    path: &Path,
-    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<T>,
-) -> Result<T> {
-    let tmp = temp_name(path);
-    let file = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&tmp)
-        .map_err(|e| StoreError::io(&tmp, e))?;
-    let mut buf = std::io::BufWriter::with_capacity(1 << 20, file);
-    let result = (|| {
-        let v = write(&mut buf)?;
-        let file = buf
-            .into_inner()
-            .map_err(|e| StoreError::io(&tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| StoreError::io(&tmp, e))?;
-        drop(file);
-        std::fs::rename(&tmp, path).map_err(|e| StoreError::io(path, e))?;
-        if let Some(dir) = path.parent() {
-            let dir = if dir.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                dir
-            };
-            // Makes the rename itself durable; not all platforms can open directories.
-            if let Ok(d) = std::fs::File::open(dir) {
-                let _ = d.sync_all();
-            }
-        }
-        Ok(v)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
+pub use fvr_core::atomic::{temp_name, write_atomically, TEMP_MARKER};

@@ -123,9 +123,11 @@ fn committed_stores_still_open_and_render() {
         let weights = mode.weights(&basis, &store.meta().bands).unwrap();
         let a = Projector::new()
             .render(&store, &weights, &basis, &grid)
+            .unwrap()
             .data;
         let b = Projector::new()
             .render(&fresh, &weights, &basis, &grid)
+            .unwrap()
             .data;
         store.check().unwrap();
         let num: f64 = a

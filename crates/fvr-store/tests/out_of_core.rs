@@ -148,7 +148,8 @@ fn streamed_fvol_input_equals_the_volume_in_memory() {
     let vol = volume([14, 11, 13], [1.0, 0.8, 1.1], 21);
     let path = tmp.path().join("v.fvol");
     fvr_volume::fvol::write(&path, &vol, &Default::default()).unwrap();
-    let input = fvr_store::Input::Fvol(fvr_store::FvolStream::open(&path).unwrap());
+    let reader = fvr_volume::fvol::FvolReader::open(&path).unwrap();
+    let input = fvr_store::Input::Fvol(&reader);
     assert_eq!(input.content_hash(), fvr_store::content_hash(&vol));
     assert_eq!(
         fvr_store::content_hash(&vol),
@@ -191,14 +192,14 @@ fn streamed_fvol_input_equals_the_volume_in_memory() {
     let n = b.len();
     b[n - 100] ^= 1;
     std::fs::write(&path, b).unwrap();
-    let f = fvr_store::FvolStream::open(&path).unwrap(); // the header is fine
+    let f = fvr_volume::fvol::FvolReader::open(&path).unwrap(); // the header is fine
     let err = f.verify().unwrap_err();
     assert!(err.to_string().contains("checksum"), "{err}");
     let opts = PrepareOptions {
         memory: 1 << 30,
         ..Default::default()
     };
-    let input = fvr_store::Input::Fvol(f);
+    let input = fvr_store::Input::Fvol(&f);
     let err = fvr_store::prepare_into(&input, &opts, [0; 32], tmp.path(), Vec::new())
         .err()
         .unwrap();

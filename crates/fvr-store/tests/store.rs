@@ -32,7 +32,7 @@ fn render<S: SpectrumSource>(
     g: &ImageGrid,
 ) -> Vec<f32> {
     let w = mode.weights(basis, &s.meta().bands).unwrap();
-    Projector::new().render(s, &w, basis, g).data
+    Projector::new().render(s, &w, basis, g).unwrap().data
 }
 
 fn opts(bands: Vec<Band>) -> PrepareOptions {
@@ -316,12 +316,14 @@ fn a_batch_of_views_decodes_each_brick_once() {
         let bricks = one_by_one.grid().count() as u64;
         let want: Vec<Vec<f32>> = requests
             .iter()
-            .map(|(w, b)| Projector::new().render(&one_by_one, w, b, &g).data)
+            .map(|(w, b)| Projector::new().render(&one_by_one, w, b, &g).unwrap().data)
             .collect();
         let per_view = one_by_one.cache_stats().decodes;
 
         let batched = open_bytes(bytes, 0);
-        let got = Projector::new().render_batch(&batched, &requests, &g);
+        let got = Projector::new()
+            .render_batch(&batched, &requests, &g)
+            .unwrap();
         batched.check().unwrap();
         let decodes = batched.cache_stats().decodes;
         println!(

@@ -35,3 +35,18 @@ impl VolumeError {
         }
     }
 }
+
+impl From<fvr_core::InvalidVolume> for VolumeError {
+    fn from(e: fvr_core::InvalidVolume) -> Self {
+        VolumeError::Invalid(e.0)
+    }
+}
+
+impl From<fvr_core::AtomicWriteError> for VolumeError {
+    fn from(e: fvr_core::AtomicWriteError) -> Self {
+        VolumeError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
+}

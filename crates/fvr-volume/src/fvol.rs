@@ -30,8 +30,6 @@ pub const FOOTER_LEN: usize = 24;
 pub const MAX_METADATA: usize = 1 << 24;
 /// Offset of the metadata section in the header.
 const META_OFFSET: usize = 172;
-/// Prefix of the content hash input.
-const HASH_DOMAIN: &[u8] = b"fvr-volume-content-v1\0";
 
 /// Everything a store's header holds.
 #[derive(Clone, Debug, PartialEq)]
@@ -65,7 +63,7 @@ pub struct FvolHeader {
 impl FvolHeader {
     /// The content hash as 64 lowercase hex digits.
     pub fn hash_hex(&self) -> String {
-        hex(&self.content_hash)
+        fvr_core::hex(&self.content_hash)
     }
 
     /// Values of the metadata records named `key`, in order.
@@ -124,10 +122,6 @@ impl StoreInfo {
     }
 }
 
-fn hex(b: &[u8]) -> String {
-    b.iter().map(|x| format!("{x:02x}")).collect()
-}
-
 fn type_code(t: Option<ScalarType>) -> u8 {
     match t {
         None => 0,
@@ -143,39 +137,9 @@ fn type_from_code(c: u8) -> Option<ScalarType> {
     }
 }
 
-/// BLAKE3 of the domain string `fvr-volume-content-v1\0`, the dims (3 × u64), the spacing
-/// (3 × f64) and the samples (f32), all little-endian. Independent of provenance, so the same
-/// volume ingested from different formats has the same hash.
-pub fn content_hash(vol: &Volume) -> [u8; 32] {
-    let mut h = blake3::Hasher::new();
-    h.update(HASH_DOMAIN);
-    for d in vol.dims() {
-        h.update(&(d as u64).to_le_bytes());
-    }
-    for s in vol.spacing() {
-        h.update(&s.to_le_bytes());
-    }
-    hash_samples(&mut h, vol.data());
-    *h.finalize().as_bytes()
-}
-
-fn hash_samples(h: &mut blake3::Hasher, data: &[f32]) {
-    if cfg!(target_endian = "little") {
-        // The in-memory bytes are the little-endian encoding.
-        let mut buf = Vec::with_capacity(1 << 18);
-        for chunk in data.chunks(1 << 16) {
-            buf.clear();
-            for v in chunk {
-                buf.extend_from_slice(&v.to_le_bytes());
-            }
-            h.update(&buf);
-        }
-    } else {
-        for v in data {
-            h.update(&v.to_le_bytes());
-        }
-    }
-}
+/// The content hash a store's header records: [`fvr_core::content_hash`] (defined there,
+/// once, for every crate).
+pub use fvr_core::content_hash;
 
 fn sample_range(data: &[f32]) -> [f64; 2] {
     let (lo, hi) = data
@@ -250,7 +214,7 @@ pub fn write(path: &Path, vol: &Volume, info: &StoreInfo) -> Result<FvolHeader, 
     };
     let head = encode_header(&header).map_err(|m| VolumeError::format(path, m))?;
     let step = Step::begin("writing volume store", vol.data().len() as u64);
-    payload::write_atomic(path, |w: &mut dyn Write| {
+    payload::write_file(path, |w: &mut dyn Write| {
         let mut crc = crc32fast::Hasher::new();
         w.write_all(&head)?;
         crc.update(&head);
@@ -287,15 +251,7 @@ pub fn is_fvol(path: &Path) -> bool {
         .unwrap_or(false)
 }
 
-fn le_u32(b: &[u8], o: usize) -> u32 {
-    u32::from_le_bytes(b[o..o + 4].try_into().unwrap())
-}
-fn le_u64(b: &[u8], o: usize) -> u64 {
-    u64::from_le_bytes(b[o..o + 8].try_into().unwrap())
-}
-fn le_f64(b: &[u8], o: usize) -> f64 {
-    f64::from_le_bytes(b[o..o + 8].try_into().unwrap())
-}
+use fvr_core::le::{f64_at as le_f64, u32_at as le_u32, u64_at as le_u64};
 
 /// Parses and checks a header given its first bytes (at least the whole header) and the file
 /// length.
@@ -420,7 +376,8 @@ fn decode_header(path: &Path, b: &[u8], file_len: u64) -> Result<FvolHeader, Vol
     })
 }
 
-fn check_footer(path: &Path, foot: &[u8], body: u64, crc: u32) -> Result<(), VolumeError> {
+/// The footer's magic, body length and version (everything but the checksum).
+fn check_footer_structure(path: &Path, foot: &[u8], body: u64) -> Result<(), VolumeError> {
     let err = |m: String| VolumeError::format(path, m);
     if foot[16..24] != FOOTER_MAGIC {
         return Err(err(
@@ -439,6 +396,15 @@ fn check_footer(path: &Path, foot: &[u8], body: u64, crc: u32) -> Result<(), Vol
             "volume store footer version {v} is newer than this fvr reads (up to {VERSION})"
         )));
     }
+    if v == 0 {
+        return Err(err("volume store footer version 0 is invalid".into()));
+    }
+    Ok(())
+}
+
+fn check_footer(path: &Path, foot: &[u8], body: u64, crc: u32) -> Result<(), VolumeError> {
+    check_footer_structure(path, foot, body)?;
+    let err = |m: String| VolumeError::format(path, m);
     let stored = le_u32(foot, 12);
     if stored != crc {
         return Err(err(format!(
@@ -478,43 +444,164 @@ pub fn read_header(path: &Path) -> Result<FvolHeader, VolumeError> {
 
 /// Reads a store: header and body checksums verified, samples returned as a [`Volume`].
 pub fn read(path: &Path) -> Result<(FvolHeader, Volume), VolumeError> {
-    let f = File::open(path).map_err(|e| VolumeError::io(path, e))?;
-    let len = f.metadata().map_err(|e| VolumeError::io(path, e))?.len();
-    let mut r = BufReader::with_capacity(1 << 16, f);
-    let (head, h) = read_head(path, &mut r, len)?;
-    let mut crc = crc32fast::Hasher::new();
-    crc.update(&head);
-    let n = h.voxels() as usize;
-    // The file length was checked against the header: the buffer is what the file holds.
-    let mut data = Vec::with_capacity(n);
-    let step = Step::begin("reading volume store", n as u64);
-    let mut buf = vec![0u8; (4 * n).min(1 << 20)];
-    let mut left = 4 * n;
-    while left > 0 {
-        let k = left.min(buf.len());
-        r.read_exact(&mut buf[..k]).map_err(|e| match e.kind() {
-            io::ErrorKind::UnexpectedEof => {
-                VolumeError::format(path, "truncated volume store (file shrank while reading)")
-            }
-            _ => VolumeError::io(path, e),
-        })?;
-        crc.update(&buf[..k]);
-        data.extend(
-            buf[..k]
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
-        );
-        step.advance(k as u64 / 4);
-        left -= k;
+    let r = FvolReader::open(path)?;
+    let vol = r.read_volume()?;
+    Ok((r.header, vol))
+}
+
+/// The one reader of `.fvol` files that streams (everyone who reads samples without mapping
+/// them goes through it: [`read`], [`crate::open`], and the out-of-core prepare, which reads
+/// slabs of planes).
+///
+/// [`open`](Self::open) reads and checks the header (magic, version, size, checksum, frame,
+/// dims, spacing, file length) and the footer's structure (magic, version, body length) —
+/// cheap, so a cache lookup by the header's content hash never reads the samples;
+/// [`verify`](Self::verify) checks the body checksum in one sequential pass;
+/// [`read_planes`](Self::read_planes) reads any range of z-planes;
+/// [`read_volume`](Self::read_volume) reads all of them, checksum verified on the way.
+#[derive(Debug)]
+pub struct FvolReader {
+    path: std::path::PathBuf,
+    file: File,
+    header: FvolHeader,
+}
+
+impl FvolReader {
+    /// Opens `path`: header and footer structure checked, samples not read.
+    pub fn open(path: &Path) -> Result<Self, VolumeError> {
+        let mut file = File::open(path).map_err(|e| VolumeError::io(path, e))?;
+        let len = file.metadata().map_err(|e| VolumeError::io(path, e))?.len();
+        let (_, header) = read_head(path, &mut file, len)?;
+        let r = FvolReader {
+            path: path.to_path_buf(),
+            file,
+            header,
+        };
+        let foot = r.footer()?;
+        check_footer_structure(path, &foot, r.body_len())?;
+        Ok(r)
     }
-    drop(step);
-    let mut foot = [0u8; FOOTER_LEN];
-    r.read_exact(&mut foot)
-        .map_err(|e| VolumeError::io(path, e))?;
-    check_footer(path, &foot, h.header_size + 4 * n as u64, crc.finalize())?;
-    let vol = Volume::new(h.dims, h.spacing, data)
-        .map_err(|e| VolumeError::format(path, e.to_string()))?;
-    Ok((h, vol))
+
+    /// The header.
+    pub fn header(&self) -> &FvolHeader {
+        &self.header
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn body_len(&self) -> u64 {
+        self.header.header_size + 4 * self.header.voxels()
+    }
+
+    fn read_at(&self, buf: &mut [u8], at: u64) -> Result<(), VolumeError> {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::FileExt;
+            self.file
+                .read_exact_at(buf, at)
+                .map_err(|e| match e.kind() {
+                    io::ErrorKind::UnexpectedEof => VolumeError::format(
+                        &self.path,
+                        "truncated volume store (file shrank while reading)",
+                    ),
+                    _ => VolumeError::io(&self.path, e),
+                })
+        }
+        #[cfg(not(unix))]
+        {
+            use std::io::{Seek, SeekFrom};
+            let mut f = &self.file;
+            f.seek(SeekFrom::Start(at))
+                .and_then(|_| f.read_exact(buf))
+                .map_err(|e| VolumeError::io(&self.path, e))
+        }
+    }
+
+    fn footer(&self) -> Result<[u8; FOOTER_LEN], VolumeError> {
+        let mut foot = [0u8; FOOTER_LEN];
+        self.read_at(&mut foot, self.body_len())?;
+        Ok(foot)
+    }
+
+    /// Checks the CRC-32 of header and samples against the footer, in one sequential pass
+    /// with a small buffer.
+    pub fn verify(&self) -> Result<(), VolumeError> {
+        let body = self.body_len();
+        let mut crc = crc32fast::Hasher::new();
+        let mut buf = vec![0u8; (body as usize).min(4 << 20)];
+        let step = Step::begin("verifying volume store", body);
+        let mut at = 0;
+        while at < body {
+            let n = (body - at).min(buf.len() as u64) as usize;
+            self.read_at(&mut buf[..n], at)?;
+            crc.update(&buf[..n]);
+            step.advance(n as u64);
+            at += n as u64;
+        }
+        check_footer(&self.path, &self.footer()?, body, crc.finalize())
+    }
+
+    /// Reads voxel planes `z` (x fastest) into `out`, which holds `nx·ny·z.len()` samples.
+    /// Unverified: call [`verify`](Self::verify) first where the samples must be trusted.
+    pub fn read_planes(
+        &self,
+        z: std::ops::Range<usize>,
+        out: &mut [f32],
+    ) -> Result<(), VolumeError> {
+        let [nx, ny, nz] = self.header.dims;
+        if z.start > z.end || z.end > nz || out.len() != nx * ny * z.len() {
+            return Err(VolumeError::Invalid(format!(
+                "planes {z:?} of a volume of {nz} planes into {} samples",
+                out.len()
+            )));
+        }
+        let mut bytes = vec![0u8; (4 * out.len()).min(1 << 20)];
+        let start = self.header.header_size + 4 * (nx * ny * z.start) as u64;
+        let mut done = 0;
+        for chunk in out.chunks_mut(bytes.len() / 4) {
+            let b = &mut bytes[..4 * chunk.len()];
+            self.read_at(b, start + 4 * done as u64)?;
+            fvr_core::le::f32s_from_le(b, chunk);
+            done += chunk.len();
+        }
+        Ok(())
+    }
+
+    /// All samples as a [`Volume`], header and body checksums verified while reading.
+    pub fn read_volume(&self) -> Result<Volume, VolumeError> {
+        let h = &self.header;
+        let path = &self.path;
+        let mut crc = crc32fast::Hasher::new();
+        let mut head = vec![0u8; h.header_size as usize];
+        self.read_at(&mut head, 0)?;
+        crc.update(&head);
+        let n = h.voxels() as usize;
+        // The file length was checked against the header: the buffer is what the file holds.
+        let mut data = vec![0f32; n];
+        let step = Step::begin("reading volume store", n as u64);
+        let mut r = BufReader::with_capacity(1 << 16, &self.file);
+        io::Seek::seek(&mut r, io::SeekFrom::Start(h.header_size))
+            .map_err(|e| VolumeError::io(path, e))?;
+        let mut buf = vec![0u8; (4 * n).min(1 << 20)];
+        for chunk in data.chunks_mut(buf.len() / 4) {
+            let b = &mut buf[..4 * chunk.len()];
+            r.read_exact(b).map_err(|e| match e.kind() {
+                io::ErrorKind::UnexpectedEof => {
+                    VolumeError::format(path, "truncated volume store (file shrank while reading)")
+                }
+                _ => VolumeError::io(path, e),
+            })?;
+            crc.update(b);
+            fvr_core::le::f32s_from_le(b, chunk);
+            step.advance(chunk.len() as u64);
+        }
+        drop(step);
+        check_footer(path, &self.footer()?, self.body_len(), crc.finalize())?;
+        Volume::new(h.dims, h.spacing, data).map_err(|e| VolumeError::format(path, e.to_string()))
+    }
 }
 
 /// A store whose samples are memory-mapped.
@@ -554,11 +641,11 @@ impl MappedFvol {
 
     /// A copy of the samples as a [`Volume`].
     pub fn to_volume(&self) -> Result<Volume, VolumeError> {
-        Volume::new(
+        Ok(Volume::new(
             self.header.dims,
             self.header.spacing,
             self.samples().to_vec(),
-        )
+        )?)
     }
 }
 
@@ -601,13 +688,7 @@ pub fn open_mapped(path: &Path, verify: bool) -> Result<MappedFvol, VolumeError>
             crc.finalize(),
         )?;
     } else {
-        let foot = &map[body..body + FOOTER_LEN];
-        if foot[16..24] != FOOTER_MAGIC || le_u64(foot, 0) != body as u64 {
-            return Err(VolumeError::format(
-                path,
-                "bad footer (truncated or overwritten volume store)",
-            ));
-        }
+        check_footer_structure(path, &map[body..body + FOOTER_LEN], body as u64)?;
     }
     Ok(MappedFvol { header, map })
 }

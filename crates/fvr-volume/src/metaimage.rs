@@ -385,16 +385,16 @@ pub fn write(path: &Path, vol: &Volume) -> Result<(), VolumeError> {
         let stem = &name[..name.len() - 4];
         let raw_name = format!("{stem}.raw");
         let raw_path = path.with_file_name(&raw_name);
-        payload::write_atomic(&raw_path, |w: &mut dyn Write| {
-            payload::write_f32_le(w, vol.data())
+        payload::write_file(&raw_path, |w: &mut dyn Write| {
+            fvr_core::le::write_f32s(w, vol.data())
         })?;
         let text = header_text(vol, &raw_name);
-        payload::write_atomic(path, |w: &mut dyn Write| w.write_all(text.as_bytes()))
+        payload::write_file(path, |w: &mut dyn Write| w.write_all(text.as_bytes()))
     } else {
         let text = header_text(vol, "LOCAL");
-        payload::write_atomic(path, |w: &mut dyn Write| {
+        payload::write_file(path, |w: &mut dyn Write| {
             w.write_all(text.as_bytes())?;
-            payload::write_f32_le(w, vol.data())
+            fvr_core::le::write_f32s(w, vol.data())
         })
     }
 }

@@ -470,16 +470,16 @@ fn header_bytes(vol: &Volume) -> Result<Vec<u8>, VolumeError> {
 pub fn write(path: &Path, vol: &Volume) -> Result<(), VolumeError> {
     let header = header_bytes(vol)?;
     let gz = lower_name(path).ends_with(".gz");
-    payload::write_atomic(path, |w: &mut dyn Write| {
+    payload::write_file(path, |w: &mut dyn Write| {
         if gz {
             let mut e = flate2::write::GzEncoder::new(w, flate2::Compression::fast());
             e.write_all(&header)?;
-            payload::write_f32_le(&mut e, vol.data())?;
+            fvr_core::le::write_f32s(&mut e, vol.data())?;
             e.finish()?;
             Ok(())
         } else {
             w.write_all(&header)?;
-            payload::write_f32_le(w, vol.data())
+            fvr_core::le::write_f32s(w, vol.data())
         }
     })
 }

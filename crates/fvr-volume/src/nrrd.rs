@@ -26,9 +26,9 @@ pub fn write(path: &Path, vol: &Volume) -> Result<(), VolumeError> {
          spacings: {} {} {}\nkinds: domain domain domain\nendian: little\nencoding: raw\n\n",
         d[0], d[1], d[2], s[0], s[1], s[2]
     );
-    payload::write_atomic(path, |w: &mut dyn Write| {
+    payload::write_file(path, |w: &mut dyn Write| {
         w.write_all(header.as_bytes())?;
-        payload::write_f32_le(w, vol.data())
+        fvr_core::le::write_f32s(w, vol.data())
     })
 }
 

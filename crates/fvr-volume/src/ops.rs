@@ -83,7 +83,7 @@ pub fn crop(vol: &Volume, b: &CropBox) -> Result<Volume, VolumeError> {
             out.extend_from_slice(&vol.data()[s..s + nd[0]]);
         }
     }
-    Volume::new(nd, vol.spacing(), out)
+    Ok(Volume::new(nd, vol.spacing(), out)?)
 }
 
 /// Box-filter downsampling by an integer factor `f`: each output voxel is the mean of an
@@ -123,7 +123,11 @@ pub fn downsample(vol: &Volume, f: usize, progress: &dyn Progress) -> Result<Vol
         progress.advance(1);
     }
     progress.end();
-    Volume::new(nd, std::array::from_fn(|a| sp[a] * f as f64), out)
+    Ok(Volume::new(
+        nd,
+        std::array::from_fn(|a| sp[a] * f as f64),
+        out,
+    )?)
 }
 
 /// Resizes so that the longest side has `n` voxels (the others scaled by the same factor and
@@ -164,7 +168,7 @@ pub fn resize(vol: &Volume, n: usize, progress: &dyn Progress) -> Result<Volume,
         progress.advance(nd[axis] as u64);
     }
     progress.end();
-    Volume::new(nd, spacing, cur)
+    Ok(Volume::new(nd, spacing, cur)?)
 }
 
 /// Filter taps of output sample `o` along an axis of `n_in` samples resized to `n_out`.

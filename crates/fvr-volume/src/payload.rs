@@ -5,7 +5,7 @@
 //! anything of that size is allocated, decompresses with a hard limit of exactly the expected
 //! byte count, and reports short or corrupt data as [`VolumeError::Format`].
 
-use std::fs::{self, File};
+use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
@@ -609,42 +609,14 @@ fn read_hex(
     Ok(())
 }
 
-/// Writes `path` atomically: the content goes to `path.tmp-<pid>`, which is synced and renamed
-/// over `path`; on any error the temporary file is removed and `path` is left untouched.
-pub(crate) fn write_atomic(
+/// Writes `path` through the one atomic writer ([`fvr_core::write_atomically`]: a hidden
+/// temporary beside it, fsynced and renamed; on any error the temporary file is removed and
+/// `path` is left untouched).
+pub(crate) fn write_file(
     path: &Path,
     body: impl FnOnce(&mut dyn Write) -> io::Result<()>,
 ) -> Result<(), VolumeError> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".tmp-{}", std::process::id()));
-    let tmp = PathBuf::from(tmp);
-    let result = (|| -> io::Result<()> {
-        let file = File::create(&tmp)?;
-        let mut w = io::BufWriter::with_capacity(1 << 20, file);
-        body(&mut w)?;
-        let file = w.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        drop(file);
-        fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = fs::remove_file(&tmp);
-        return Err(VolumeError::io(path, e));
-    }
-    Ok(())
-}
-
-/// Writes samples as little-endian `f32` bytes.
-pub(crate) fn write_f32_le(w: &mut dyn Write, data: &[f32]) -> io::Result<()> {
-    let mut buf = Vec::with_capacity(1 << 16);
-    for chunk in data.chunks(1 << 14) {
-        buf.clear();
-        for v in chunk {
-            buf.extend_from_slice(&v.to_le_bytes());
-        }
-        w.write_all(&buf)?;
-    }
-    Ok(())
+    fvr_core::write_atomically(path, |w| body(w).map_err(|e| VolumeError::io(path, e)))
 }
 
 /// Resolves a data file name given in a header relative to the header's folder.

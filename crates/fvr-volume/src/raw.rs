@@ -75,7 +75,7 @@ pub fn read_raw(
 
 /// Writes the samples of `vol` as raw little-endian `f32`, x fastest, no header; atomic.
 pub fn write_raw(path: &Path, vol: &Volume) -> Result<(), VolumeError> {
-    payload::write_atomic(path, |w: &mut dyn Write| {
-        payload::write_f32_le(w, vol.data())
+    payload::write_file(path, |w: &mut dyn Write| {
+        fvr_core::le::write_f32s(w, vol.data())
     })
 }

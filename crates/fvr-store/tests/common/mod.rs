@@ -99,19 +99,9 @@ pub fn rel_l2(a: &[f32], b: &[f32]) -> f64 {
 
 /// The in-core spectrum of the same bands, for comparison.
 pub fn in_core(vol: &Volume, opts: &PrepareOptions) -> HalfSpectrum {
-    let bands = fvr_store::canonical_bands(&opts.bands);
-    let op = opts.gradient;
-    fvr_spectrum::forward_bands(
-        vol.dims(),
-        vol.spacing(),
-        opts.pad,
-        opts.kernel.kernel(opts.pad),
-        &bands,
-        |k, out| fvr_store::fill_bands(vol, &op, &bands, k..k + 1, out).unwrap(),
-    )
-    .unwrap()
+    fvr_spectrum::forward_spectrum(vol, &opts.gradient, &opts.bands, opts.pad, opts.kernel).unwrap()
 }
 
 pub fn sh_bands(lmax: usize) -> Vec<Band> {
-    fvr_render::RenderMode::Contour { k: 8, lmax }.bands()
+    fvr_sh::RenderMode::Contour { k: 8, lmax }.bands()
 }

@@ -1,8 +1,10 @@
-//! What a pixel measures, and which spectra that needs ("model only what a scene requires").
+//! What a pixel measures, and which spectra that needs ("model only what a scene requires"):
+//! the modes, the bands each reads (in canonical order) and their per-view weights. How each
+//! band is filled is [`crate::bands`].
 
-use fvr_geometry::{Vec3, ViewBasis};
-use fvr_sh::{needed_bands, view_weights, Transfer, TransferSeries};
-use fvr_spectrum::{sh_band, Band};
+use crate::{needed_bands, view_weights, Transfer, TransferSeries};
+use fvr_core::{sh_band, Band, Vec3, DEPTH_CUE_BANDS};
+use fvr_geometry::ViewBasis;
 
 /// A rendering mode with everything that decides its bands and per-view weights.
 #[derive(Clone, Debug, PartialEq)]
@@ -59,7 +61,7 @@ impl RenderMode {
     pub fn bands(&self) -> Vec<Band> {
         match self {
             RenderMode::Xray => vec![Band::Density],
-            RenderMode::DepthCued { .. } => fvr_spectrum::DEPTH_CUE_BANDS.to_vec(),
+            RenderMode::DepthCued { .. } => DEPTH_CUE_BANDS.to_vec(),
             _ => self
                 .sh_pairs()
                 .into_iter()

@@ -1,0 +1,93 @@
+//! The EXR header of every image fvr writes: one typed struct, turned into attributes in one
+//! place ([`FrameAttributes::to_exr`]). `formats/exr.md` specifies each attribute.
+
+use fvr_exr::AttrValue;
+use fvr_geometry::{Vec3, ViewBasis};
+use fvr_render::RenderMode;
+use fvr_sh::GradientOperator;
+
+/// How an image was computed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Method {
+    /// From spectra: the pad factor and the interpolation kernel family they were made for.
+    Fourier { pad: f64, interp: String },
+    /// By ray marching (`exact`: the untruncated transfer function), `step` in voxels.
+    Reference { exact: bool, step: f64 },
+}
+
+/// Everything an image's header states.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameAttributes {
+    /// The view.
+    pub basis: ViewBasis,
+    /// Pixel side in world units.
+    pub pixel: f64,
+    /// The mode, with its parameters (k, L, light, depth cue).
+    pub mode: RenderMode,
+    /// The gradient operator of the SH bands (contour and shaded modes).
+    pub gradient: GradientOperator,
+    pub method: Method,
+    /// (frame index, frame count) of an image sequence.
+    pub frame: Option<(usize, usize)>,
+}
+
+fn v3(a: Vec3) -> AttrValue {
+    AttrValue::V3F([a[0] as f32, a[1] as f32, a[2] as f32])
+}
+
+impl FrameAttributes {
+    /// The attributes, in the order they are written.
+    pub fn to_exr(&self) -> Vec<(String, AttrValue)> {
+        let b = &self.basis;
+        let mut a: Vec<(&str, AttrValue)> = vec![
+            ("fvrDir", v3(b.forward)),
+            ("fvrUp", v3(b.up_hint)),
+            ("fvrRight", v3(b.right)),
+            ("fvrImageUp", v3(b.up)),
+            ("fvrPixelSize", AttrValue::F64(self.pixel)),
+            (
+                "fvrVersion",
+                AttrValue::Text(env!("CARGO_PKG_VERSION").into()),
+            ),
+            ("fvrMode", AttrValue::Text(self.mode.name().into())),
+        ];
+        let gradient = || AttrValue::Text(self.gradient.to_string());
+        match &self.mode {
+            RenderMode::Xray => {}
+            RenderMode::DepthCued { a: ca, b: cb } => {
+                a.push(("fvrDepthCue", AttrValue::V2F([*ca as f32, *cb as f32])));
+            }
+            RenderMode::Contour { k, lmax } => {
+                a.push(("fvrK", AttrValue::I32(*k as i32)));
+                a.push(("fvrLmax", AttrValue::I32(*lmax as i32)));
+                a.push(("fvrGradient", gradient()));
+            }
+            RenderMode::Shaded { light, lmax } => {
+                a.push(("fvrLight", v3(*light)));
+                a.push(("fvrLmax", AttrValue::I32(*lmax as i32)));
+                a.push(("fvrGradient", gradient()));
+            }
+        }
+        match &self.method {
+            Method::Fourier { pad, interp } => {
+                a.push(("fvrPad", AttrValue::F64(*pad)));
+                a.push(("fvrInterp", AttrValue::Text(interp.clone())));
+                a.push(("fvrMethod", AttrValue::Text("fourier".into())));
+            }
+            Method::Reference { exact, step } => {
+                let m = if *exact {
+                    "reference-exact"
+                } else {
+                    "reference"
+                };
+                a.push(("fvrMethod", AttrValue::Text(m.into())));
+                a.push(("fvrStep", AttrValue::F64(*step)));
+            }
+        }
+        if let Some((i, n)) = self.frame {
+            a.push(("fvrFrame", AttrValue::I32(i as i32)));
+            a.push(("fvrFrameCount", AttrValue::I32(n as i32)));
+        }
+        a.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+    }
+}

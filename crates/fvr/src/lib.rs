@@ -1,0 +1,76 @@
+//! fvr: Fourier volume rendering with contour extraction — the library entry point.
+//!
+//! This crate holds the policy between the stages, so that the `fvr` command line, a Python
+//! binding or any Rust program get the same behaviour from the same calls:
+//!
+//! 1. [`open`] an input: any volume format (NRRD, NIfTI-1, MetaImage, DICOM series, raw via
+//!    `fvr_volume`), a `.fvol` volume store (streamed) or a `.fvrs` spectrum store.
+//! 2. Say what a pixel measures: a [`ModeRequest`] (X-ray, contour, shaded; degree of the
+//!    series by `lmax` or `tolerance`; light; depth cue; gradient), [resolved](ModeRequest::resolve)
+//!    once into a [`ResolvedMode`] that gives the [`RenderMode`] of each view.
+//! 3. [`Spectra::obtain`] the bands that mode reads: reuse a cached store that serves them,
+//!    prepare one (within a memory budget, out of core when needed), open the store given,
+//!    or transform in memory for one use ([`Cache::Off`]).
+//! 4. [`render_views`]: single views, turntables ([`turntable`]), view lists; batches of one
+//!    pass over a store read through its brick cache. Each [`Frame`] carries its header
+//!    ([`FrameAttributes`], the one EXR attribute set of `formats/exr.md`) and
+//!    [writes](Frame::write) itself atomically.
+//!
+//! Errors are typed ([`Error`]): a corrupt store brick is [`Error::Store`] naming the file
+//! and the brick, returned instead of an image.
+//!
+//! # Example: a contour image of a phantom, to an EXR
+//!
+//! ```
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! use fvr::{Cache, ModeKind, ModeRequest, Spectra, SpectraOptions, ViewBasis};
+//!
+//! let volume = fvr_phantom::shepp_logan([40; 3], [1.0; 3])?;
+//! let input = fvr::Input::from_volume(volume);
+//! // Contours of sin^16 θ, L chosen by the default tolerance (L = 4: 15 spectra).
+//! let mode = ModeRequest::new(ModeKind::Contour).resolve()?;
+//! let options = SpectraOptions {
+//!     cache: Cache::Off, // in memory, for this render only
+//!     ..Default::default()
+//! };
+//! let spectra = Spectra::obtain(&input, &mode.bands(), &options)?;
+//! let view = ViewBasis::new([0.0, 1.0, 0.0], Some([0.0, 0.0, 1.0]))?; // anterior–posterior
+//! let grid = spectra.grid(None, None)?;
+//! let out = std::env::temp_dir().join(format!("fvr-doc-{}.exr", std::process::id()));
+//! fvr::render_views(&spectra, &mode, &[view], &grid, fvr::DEFAULT_BATCH_MEMORY, false, |f| {
+//!     assert_eq!(f.attributes.mode.name(), "contour");
+//!     f.write(&out, None, fvr::Compression::Zip)?;
+//!     Ok(true)
+//! })?;
+//! assert!(out.exists());
+//! # std::fs::remove_file(&out)?;
+//! # Ok(()) }
+//! ```
+
+mod attributes;
+mod degree;
+mod error;
+mod input;
+mod mode;
+mod reference;
+mod render;
+mod spectra;
+
+pub use attributes::{FrameAttributes, Method};
+pub use degree::{
+    check_k, check_pad, transfer_name, Degree, DegreeChoice, DegreeRequest,
+    DEFAULT_CONTOUR_TOLERANCE, DEFAULT_K, DEFAULT_PAD, DEFAULT_SHADED_LMAX, MAX_K, MAX_RENDER_LMAX,
+};
+pub use error::{Error, Result};
+pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
+pub use mode::{ModeKind, ModeRequest, ResolvedMode};
+pub use reference::{mode_field, reference_view};
+pub use render::{batch_size, frame_path, render_views, Frame, RenderStats, DEFAULT_BATCH_MEMORY};
+pub use spectra::{image_grid, Cache, Origin, Spectra, SpectraOptions};
+
+pub use fvr_core::{Band, Vec3, Volume};
+pub use fvr_exr::{Compression, Image};
+pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
+pub use fvr_render::RenderMode;
+pub use fvr_sh::GradientOperator;
+pub use fvr_spectrum::{KernelChoice, DEFAULT_KERNEL};

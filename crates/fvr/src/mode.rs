@@ -1,0 +1,159 @@
+//! What the user asks a pixel to measure, before the view is known: the mode, its series'
+//! degree, the light (fixed, or a headlight that follows the camera), depth cueing and the
+//! gradient operator — resolved into a [`RenderMode`] per view.
+
+use crate::degree::{check_k, Degree, DegreeRequest, DEFAULT_K, MAX_RENDER_LMAX};
+use crate::error::{invalid, Result};
+use fvr_core::{norm, Vec3};
+use fvr_geometry::ViewBasis;
+use fvr_render::RenderMode;
+use fvr_sh::{GradientOperator, Transfer};
+
+/// The kinds of image fvr renders.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ModeKind {
+    /// Line integral of the density (an X-ray-like projection).
+    Xray,
+    /// Contours: boundaries seen edge-on, weighted by |∇ρ|² (Nagy, Novotni & Klein).
+    Contour,
+    /// Diffuse shading of boundaries by a directional light, weighted by |∇ρ|².
+    Shaded,
+}
+
+impl ModeKind {
+    /// The name the CLI and the EXR header use.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModeKind::Xray => "xray",
+            ModeKind::Contour => "contour",
+            ModeKind::Shaded => "shaded",
+        }
+    }
+}
+
+/// A mode as asked for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModeRequest {
+    pub kind: ModeKind,
+    /// Contour sharpness k of sin^{2k}θ (contour mode).
+    pub k: u32,
+    /// The degree of the contour or shading series.
+    pub degree: DegreeRequest,
+    /// Direction toward the light (shaded mode); None: a headlight, −dir of every view.
+    pub light: Option<Vec3>,
+    /// Depth cueing (A, B) (X-ray mode): every sample weighted by A + B·s.
+    pub depth_cue: Option<(f64, f64)>,
+    /// Gradient operator of the SH bands.
+    pub gradient: GradientOperator,
+}
+
+impl Default for ModeRequest {
+    fn default() -> Self {
+        ModeRequest {
+            kind: ModeKind::Xray,
+            k: DEFAULT_K,
+            degree: DegreeRequest::default(),
+            light: None,
+            depth_cue: None,
+            gradient: GradientOperator::Central,
+        }
+    }
+}
+
+impl ModeRequest {
+    /// A request of `kind` with every default.
+    pub fn new(kind: ModeKind) -> Self {
+        ModeRequest {
+            kind,
+            ..Default::default()
+        }
+    }
+
+    /// The degree of the mode's series (None for X-ray), after checking every value — bad
+    /// values fail in every mode, not only where they are used.
+    pub fn degree(&self) -> Result<Option<Degree>> {
+        check_k(self.k)?;
+        self.degree.validate(MAX_RENDER_LMAX)?;
+        self.gradient
+            .validate()
+            .map_err(|e| invalid(format!("--gradient: {e}")))?;
+        if self.depth_cue.is_some() && self.kind != ModeKind::Xray {
+            return Err(invalid("--depth-cue applies to --mode xray only"));
+        }
+        if let Some((a, b)) = self.depth_cue {
+            if !(a.is_finite() && b.is_finite()) {
+                return Err(invalid(format!("--depth-cue must be finite, got {a},{b}")));
+            }
+        }
+        if let Some(l) = self.light {
+            let n = norm(l);
+            if !(n.is_finite() && n > 0.0) {
+                return Err(invalid(format!(
+                    "--light must be a non-zero direction, got {l:?}"
+                )));
+            }
+        }
+        Ok(match self.kind {
+            ModeKind::Xray => None,
+            ModeKind::Contour => Some(
+                self.degree
+                    .resolve(Transfer::Contour { k: self.k }, MAX_RENDER_LMAX)?,
+            ),
+            ModeKind::Shaded => Some(
+                self.degree
+                    .resolve(Transfer::ClampedCosine, MAX_RENDER_LMAX)?,
+            ),
+        })
+    }
+
+    /// The render mode for one view (a headlight follows the camera).
+    pub fn for_view(&self, lmax: Option<usize>, basis: &ViewBasis) -> RenderMode {
+        let lmax = lmax.unwrap_or(0);
+        match self.kind {
+            ModeKind::Xray => match self.depth_cue {
+                None => RenderMode::Xray,
+                Some((a, b)) => RenderMode::DepthCued { a, b },
+            },
+            ModeKind::Contour => RenderMode::Contour { k: self.k, lmax },
+            ModeKind::Shaded => {
+                let l =
+                    self.light
+                        .unwrap_or([-basis.forward[0], -basis.forward[1], -basis.forward[2]]);
+                let n = norm(l);
+                RenderMode::Shaded {
+                    light: [l[0] / n, l[1] / n, l[2] / n],
+                    lmax,
+                }
+            }
+        }
+    }
+
+    /// The resolved mode: the degree chosen once, and the mode of any view from it.
+    pub fn resolve(&self) -> Result<ResolvedMode> {
+        Ok(ResolvedMode {
+            request: self.clone(),
+            degree: self.degree()?,
+        })
+    }
+}
+
+/// A [`ModeRequest`] whose degree is chosen: what a renderer needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ResolvedMode {
+    pub request: ModeRequest,
+    /// The series' degree (None for X-ray).
+    pub degree: Option<Degree>,
+}
+
+impl ResolvedMode {
+    /// The mode of one view.
+    pub fn for_view(&self, basis: &ViewBasis) -> RenderMode {
+        self.request.for_view(self.degree.map(|d| d.lmax), basis)
+    }
+
+    /// The bands it reads (the same for every view).
+    pub fn bands(&self) -> Vec<fvr_core::Band> {
+        self.for_view(&ViewBasis::new([0.0, 0.0, -1.0], None).expect("a valid view"))
+            .bands()
+    }
+}

@@ -1,0 +1,249 @@
+//! Finding or preparing the spectra an input needs: a cached store (reused, or prepared in
+//! the cache within the memory budget, in or out of core), a store given directly, or an
+//! in-memory transform for one use.
+
+use crate::error::{invalid, Result};
+use crate::input::Input;
+use fvr_core::Band;
+use fvr_geometry::{ImageGrid, ImageSize};
+use fvr_render::RenderMode;
+use fvr_sh::GradientOperator;
+use fvr_spectrum::{HalfSpectrum, KernelChoice, SpectrumMeta, SpectrumSource, DEFAULT_KERNEL};
+use fvr_store::{PrepareOptions, PrepareReport, Spectrum};
+use std::path::PathBuf;
+
+/// Where spectra are kept.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum Cache {
+    /// The user's cache directory (`$FVR_CACHE`, else `~/.cache/fvr`).
+    #[default]
+    Default,
+    /// A cache in this directory.
+    Dir(PathBuf),
+    /// No store: the spectra are built in memory for this use only.
+    Off,
+}
+
+/// How spectra are made when they must be made.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpectraOptions {
+    /// Zero-padding factor of the 3D FFT (≥ 1).
+    pub pad: f64,
+    /// The interpolation kernel the spectra are deapodized for.
+    pub kernel: KernelChoice,
+    /// Gradient operator of the SH bands.
+    pub gradient: GradientOperator,
+    /// Memory for spectra in bytes: a store that fits is decoded into memory, a larger one
+    /// is read through a brick cache of this size; preparing stays within it.
+    pub memory: u64,
+    pub cache: Cache,
+}
+
+impl Default for SpectraOptions {
+    fn default() -> Self {
+        SpectraOptions {
+            pad: crate::DEFAULT_PAD,
+            kernel: DEFAULT_KERNEL,
+            gradient: GradientOperator::Central,
+            memory: fvr_store::default_memory(),
+            cache: Cache::Default,
+        }
+    }
+}
+
+/// How the spectra were obtained (for logs).
+#[derive(Debug)]
+pub enum Origin {
+    /// Transformed in memory for this use (no store).
+    Built,
+    /// A store given as the input.
+    Opened(PathBuf),
+    /// A cached store that already served the request: no FFT.
+    Reused(PathBuf),
+    /// Prepared into the cache now.
+    Prepared(Box<PrepareReport>),
+}
+
+enum Body {
+    InCore(HalfSpectrum),
+    Store(Box<Spectrum>),
+}
+
+/// Spectra ready to render from.
+pub struct Spectra {
+    body: Body,
+    origin: Origin,
+}
+
+impl Spectra {
+    /// The spectra of `bands` for `input`: the input itself when it is a store; else a
+    /// cached store that serves the request (the same kernel family and pad, a superset of
+    /// the bands), or one prepared into the cache (a `.fvol` input is streamed from its file,
+    /// out of core when it exceeds the budget); or, with [`Cache::Off`], an in-memory
+    /// transform of exactly these bands.
+    pub fn obtain(input: &Input, bands: &[Band], opts: &SpectraOptions) -> Result<Spectra> {
+        crate::check_pad(opts.pad)?;
+        if let Input::Store { path, .. } = input {
+            let s = Spectrum::open(path, opts.memory)?;
+            return Ok(Spectra {
+                body: Body::Store(Box::new(s)),
+                origin: Origin::Opened(path.clone()),
+            });
+        }
+        let dir = match &opts.cache {
+            Cache::Off => {
+                let volume = match input {
+                    Input::Volume { volume, .. } => volume,
+                    // A streamed .fvol is read whole only when asked for no store.
+                    Input::Fvol(f) => &f.read_volume()?,
+                    Input::Store { .. } => unreachable!("handled above"),
+                };
+                let h = fvr_spectrum::forward_spectrum(
+                    volume,
+                    &opts.gradient,
+                    bands,
+                    opts.pad,
+                    opts.kernel,
+                )?;
+                return Ok(Spectra {
+                    body: Body::InCore(h),
+                    origin: Origin::Built,
+                });
+            }
+            Cache::Default => fvr_store::cache_dir(),
+            Cache::Dir(d) => d.clone(),
+        };
+        let prep = input.prepare_input().expect("not a store");
+        let popts = PrepareOptions {
+            pad: opts.pad,
+            kernel: opts.kernel,
+            bands: bands.to_vec(),
+            gradient: opts.gradient,
+            memory: opts.memory,
+            ..Default::default()
+        };
+        let cached = fvr_store::prepare_cached_in(&dir, &prep, &popts)?;
+        let s = Spectrum::open(&cached.path, opts.memory)?;
+        let origin = match cached.built {
+            None => Origin::Reused(cached.path),
+            Some(r) => Origin::Prepared(Box::new(r)),
+        };
+        Ok(Spectra {
+            body: Body::Store(Box::new(s)),
+            origin,
+        })
+    }
+
+    /// Wraps an in-memory spectrum.
+    pub fn in_memory(h: HalfSpectrum) -> Spectra {
+        Spectra {
+            body: Body::InCore(h),
+            origin: Origin::Built,
+        }
+    }
+
+    /// How they were obtained.
+    pub fn origin(&self) -> &Origin {
+        &self.origin
+    }
+
+    /// Layout and provenance.
+    pub fn meta(&self) -> &SpectrumMeta {
+        match &self.body {
+            Body::InCore(h) => h.meta(),
+            Body::Store(s) => s.meta(),
+        }
+    }
+
+    /// The store, when the spectra come from one.
+    pub fn store(&self) -> Option<&Spectrum> {
+        match &self.body {
+            Body::Store(s) => Some(s),
+            Body::InCore(_) => None,
+        }
+    }
+
+    /// Whether every sample is in memory (no brick cache between the slicer and them).
+    pub fn all_in_memory(&self) -> bool {
+        match &self.body {
+            Body::InCore(_) => true,
+            Body::Store(s) => s.in_memory(),
+        }
+    }
+
+    /// Err naming what the spectra hold and what `mode` needs, when they cannot serve it.
+    pub fn check_serves(&self, mode: &RenderMode) -> Result<()> {
+        let meta = self.meta();
+        let probe = fvr_geometry::ViewBasis::new([0.0, 0.0, -1.0], None)?;
+        if mode.weights(&probe, &meta.bands).is_none() {
+            let list = |b: &[Band]| {
+                b.iter()
+                    .map(|b| b.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            return Err(invalid(format!(
+                "the spectra hold {} but {} mode needs {}",
+                list(&meta.bands),
+                mode.name(),
+                list(&mode.bands())
+            )));
+        }
+        Ok(())
+    }
+
+    /// The image grid for these spectra's volume: `size` (default: holds the whole volume
+    /// in every view) and `pixel` (default: the smallest voxel spacing).
+    pub fn grid(&self, size: Option<ImageSize>, pixel: Option<f64>) -> Result<ImageGrid> {
+        let m = self.meta();
+        image_grid(m.dims, m.spacing, size, pixel)
+    }
+
+    pub(crate) fn source(&self) -> &dyn SourceRender {
+        match &self.body {
+            Body::InCore(h) => h,
+            Body::Store(s) => s.as_ref(),
+        }
+    }
+}
+
+/// The image grid for a volume of `dims` voxels of `spacing`: `size` (default: holds the
+/// whole volume in every view) and `pixel` (default: the smallest voxel spacing).
+pub fn image_grid(
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    size: Option<ImageSize>,
+    pixel: Option<f64>,
+) -> Result<ImageGrid> {
+    let extent: [f64; 3] = std::array::from_fn(|d| dims[d] as f64 * spacing[d]);
+    let mut grid = ImageGrid::default_for(extent, spacing, pixel)?;
+    if let Some(s) = size {
+        grid = ImageGrid::new(s.width, s.height, grid.pixel)?;
+    }
+    Ok(grid)
+}
+
+/// Object-safe rendering over either kind of source (the projector is generic).
+pub(crate) trait SourceRender {
+    fn render_batch(
+        &self,
+        p: &fvr_render::Projector,
+        views: &[(Vec<f32>, fvr_geometry::ViewBasis)],
+        grid: &ImageGrid,
+    ) -> Result<Vec<fvr_render::Rendered>>;
+    fn samples_per_view(&self, basis: &fvr_geometry::ViewBasis, grid: &ImageGrid) -> usize;
+}
+
+impl<S: SpectrumSource> SourceRender for S {
+    fn render_batch(
+        &self,
+        p: &fvr_render::Projector,
+        views: &[(Vec<f32>, fvr_geometry::ViewBasis)],
+        grid: &ImageGrid,
+    ) -> Result<Vec<fvr_render::Rendered>> {
+        Ok(p.render_batch(self, views, grid)?)
+    }
+    fn samples_per_view(&self, basis: &fvr_geometry::ViewBasis, grid: &ImageGrid) -> usize {
+        fvr_render::Projector::samples_per_view(self, basis, grid)
+    }
+}
