@@ -2,16 +2,38 @@
 """An independent reader of spectrum stores, written from formats/spectrum.md alone (it shares
 no code with crates/fvr-store): parses header, footer, index and the bincode manifest, checks
 every checksum, decodes bricks (codec None; zstd when the `zstandard` module is installed),
-and, with --check-compat, compares the density band of the committed compatibility store
-with numpy's FFT of the same closed-form volume, deapodized for the recorded kernel.
+and optionally prints rows or checks the samples against numpy's FFT of the volume,
+deapodized for the recorded kernel with the kernel definitions of formats/spectrum.md
+("Kernels"). Pure python + numpy.
 
 Usage:
   tools/read_spectrum_store.py STORE.fvrs            # print the manifest, verify everything
   tools/read_spectrum_store.py --check-compat crates/fvr-store/tests/data/v1-f32.fvrs
+  tools/read_spectrum_store.py STORE.fvrs [--rows KY,KZ [KY,KZ ...]]
+                               [--check-fft VOLUME.f32 [--tolerance T]] [--deapodization]
+
+  --rows KY,KZ ...   after verifying, print every stored value of those rows (all columns,
+                     halo included, all bands), one per line:
+                         value KY KZ C BAND RE IM
+                     C the stored column (kx = C - halo), BAND the index in the manifest's
+                     band list, RE and IM the sample exactly as decoded (binary64, Python
+                     repr: shortest text that reads back to the same double; the f32 value
+                     widened, or the f16 value times its f32 scale).
+  --check-fft RAW    RAW holds the input volume as little-endian f32, x fastest, the
+                     manifest's dims: compare every `Density` and `Moment` band with numpy's
+                     FFT (binary64) of the deapodized, centred, zero-padded band; fails when
+                     max |difference| / max |F| of a band exceeds the tolerance (default
+                     1e-5 for f32 stores, 1e-3 for f16). SH bands are not checked.
+  --deapodization    print the per-axis deapodization factors 1/psi_hat, one per line:
+                         deapod AXIS I VALUE
+  --check-compat     the committed compatibility stores: --check-fft with the closed-form
+                     volume of crates/fvr-store/tests/compat.rs.
+
+Exit status 0 when everything checks out; a failed check raises (status 1).
 """
+import argparse
 import math
 import struct
-import sys
 import zlib
 
 import numpy as np
@@ -108,7 +130,16 @@ def open_store(path):
     manifest = b[man_off:man_off + man_len]
     assert crc(manifest) == man_crc, "manifest CRC"
     m = parse_manifest(manifest)
+    assert m["format_version"] == version, "manifest version differs from the footer's"
     entries = [struct.unpack_from("<QIII", index, 24 * i) for i in range(count)]
+    for i, (off, stored_len, _, _) in enumerate(entries):
+        assert 16 <= off and off + stored_len <= index_off, f"brick {i} outside [16, I)"
+    n0, n1, n2 = m["padded"]
+    by, bz = m["brick"]
+    assert by > 0 and bz > 0, "zero brick extent"
+    assert count == -(-n1 // by) * -(-n2 // bz), f"{count} index entries"
+    assert m["halo"] == halo_of(m["kernel"]), "halo disagrees with the kernel"
+    assert m["row_len"] == n0 // 2 + 1 + 2 * m["halo"], "row_len disagrees with the kernel"
     return b, m, entries
 
 
@@ -161,59 +192,204 @@ def rows(b, m, entries):
     return out
 
 
-def es_fourier(xi, width, beta):
-    # psi_hat(xi) = W * int_0^{pi/2} exp(beta (cos t - 1)) cos(pi xi W sin t) cos t dt
-    t = np.linspace(0.0, math.pi / 2, 4097)
-    f = np.exp(beta * (np.cos(t) - 1)) * np.cos(math.pi * xi * width * np.sin(t)) * np.cos(t)
-    w = np.ones_like(t)
-    w[1:-1:2], w[2:-1:2] = 4, 2
-    return width * (f * w).sum() * (t[1] - t[0]) / 3
+# Kernels (formats/spectrum.md, "Kernels"). Every function takes the manifest's kernel
+# record {"family", "width", "beta"}; all arithmetic is binary64.
+
+FIXED_WIDTH = {"nearest": 1, "linear": 2, "cubic": 4}
+
+
+def kernel_width(k):
+    w = FIXED_WIDTH.get(k["family"], k["width"])
+    assert k["family"] in FIXED_WIDTH or k["family"] in ("kaiser-bessel", "es"), k
+    assert w == k["width"], f"kernel {k} has the wrong width"
+    return w
+
+
+def halo_of(k):
+    return -(-kernel_width(k) // 2)  # ceil(W / 2)
+
+
+def sinc(x):
+    if x == 0.0:
+        return 1.0
+    a = math.pi * x
+    return math.sin(a) / a
+
+
+def bessel_i0(x):
+    q = x * x / 4.0
+    term = total = k = 1.0
+    while term > 1e-17 * total:
+        term *= q / (k * k)
+        total += term
+        k += 1.0
+    return total
+
+
+def psi(k, z):
+    """The kernel psi(z), z in grid units of the padded spectrum."""
+    a = abs(z)
+    fam, w, beta = k["family"], float(kernel_width(k)), k["beta"]
+    if fam == "nearest":
+        return 1.0 if a < 0.5 else (0.5 if a == 0.5 else 0.0)
+    if fam == "linear":
+        return max(1.0 - a, 0.0)
+    if fam == "cubic":
+        if a < 1.0:
+            return (4.0 - 6.0 * a * a + 3.0 * a * a * a) / 6.0
+        b = 2.0 - a
+        return b * (b * b) / 6.0 if a < 2.0 else 0.0
+    t = 2.0 * a / w
+    s = 1.0 - t * t
+    if fam == "kaiser-bessel":
+        return 0.0 if s < 0.0 else bessel_i0(beta * math.sqrt(s))
+    return 0.0 if s <= 0.0 else math.exp(beta * (math.sqrt(s) - 1.0))  # es
+
+
+def psi_hat(k, xi):
+    """The kernel's Fourier transform, integral of psi(z) exp(-2 pi i xi z) dz."""
+    fam, w, beta = k["family"], float(kernel_width(k)), k["beta"]
+    if fam == "nearest":
+        return sinc(xi)
+    if fam == "linear":
+        s = sinc(xi)
+        return s * s
+    if fam == "cubic":
+        s = sinc(xi)
+        return (s * s) * (s * s)
+    if fam == "kaiser-bessel":
+        y = math.pi * w * xi
+        d = beta * beta - y * y
+        if d > 0.0:
+            r = math.sqrt(d)
+            return w * math.sinh(r) / r
+        if d < 0.0:
+            r = math.sqrt(-d)
+            return w * math.sin(r) / r
+        return w
+    # es: composite Simpson, 2048 panels, of
+    # W * int_0^{pi/2} exp(beta (cos t - 1)) cos(pi xi W sin t) cos t dt, summed in this order.
+    def f(t):
+        return math.exp(beta * (math.cos(t) - 1.0)) * math.cos(math.pi * xi * w * math.sin(t)) * math.cos(t)
+
+    n = 2048
+    h = (math.pi / 2.0) / n
+    s = f(0.0) + f(math.pi / 2.0)
+    for i in range(1, n):
+        s += (4.0 if i % 2 == 1 else 2.0) * f(i * h)
+    return w * s * h / 3.0
+
+
+def deapodization(k, n_vox, n_pad):
+    """1/psi_hat((i - floor(N/2)) / n) for the N voxels of one axis."""
+    c = float(n_vox // 2)
+    return np.array([1.0 / psi_hat(k, (i - c) / n_pad) for i in range(n_vox)])
+
+
+def band_volume(m, band, vol):
+    """The real volume of a Density or Moment band, as f32 (None for SH bands)."""
+    if band[0] == "density":
+        return vol
+    if band[0] == "moment":
+        d = band[1] % 3
+        n, sp = m["dims"][d], m["spacing"][d]
+        x = (np.arange(n) - (n - 1) / 2.0) * sp  # world coordinate of the voxel centre
+        shape = [1, 1, 1]
+        shape[d] = n
+        return (x.reshape(shape) * vol).astype(np.float32).astype(np.float64)
+    return None
+
+
+def check_fft(path, b, m, entries, vol, tolerance=None):
+    """Compares the Density and Moment bands with numpy's FFT of vol ([x][y][z], f32 values)."""
+    if tolerance is None:
+        tolerance = 1e-5 if m["precision"] == "f32" else 1e-3
+    n = m["padded"]
+    k = m["kernel"]
+    deap = [deapodization(k, nd, n[d]) for d, nd in enumerate(m["dims"])]
+    idx = [(np.arange(nd) - nd // 2) % n[d] for d, nd in enumerate(m["dims"])]
+    spec = rows(b, m, entries)
+    h = m["halo"]
+    checked = 0
+    for bi, band in enumerate(m["bands"]):
+        rho = band_volume(m, band, vol)
+        if rho is None:
+            continue
+        # voxel * D0[i] * (D1[j] * D2[k]) in binary64, rounded to f32 once.
+        wyz = deap[1][None, :, None] * deap[2][None, None, :]
+        v = ((rho * deap[0][:, None, None]) * wyz).astype(np.float32).astype(np.float64)
+        grid = np.zeros(n)
+        grid[np.ix_(*idx)] = v
+        F = np.fft.fftn(grid)  # [kx][ky][kz], unnormalised, exp(-2 pi i k x / n)
+        worst = 0.0
+        for c in range(m["row_len"]):
+            kx = (c - h) % n[0]
+            worst = max(worst, np.abs(spec[:, :, c, bi] - F[kx].T).max())
+        scale = np.abs(F).max()
+        rel = worst / scale if scale > 0 else worst
+        print(f"{path}: band {band} ({k['family']}:{k['width']}) vs numpy FFT, "
+              f"max |difference| / max |F| = {rel:.2e}")
+        assert rel <= tolerance, f"band {band}: {rel:.3e} > tolerance {tolerance:g}"
+        checked += 1
+    assert checked > 0, "no Density or Moment band to check"
+
+
+def compat_volume(m):
+    nx, ny, nz = m["dims"]
+    i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
+    return (np.sin(0.7 * i + 0.3 * j) * np.cos(0.5 * k) + 0.1 * ((i * j + k) % 5)).astype(
+        np.float32
+    ).astype(np.float64)
+
+
+def raw_volume(path, m):
+    nx, ny, nz = m["dims"]
+    v = np.fromfile(path, "<f4")
+    assert v.size == nx * ny * nz, f"{path}: {v.size} values, expected {nx}x{ny}x{nz}"
+    return v.reshape(nz, ny, nx).transpose(2, 1, 0).astype(np.float64)  # -> [x][y][z]
 
 
 def check_compat(path):
     b, m, entries = open_store(path)
-    assert m["kernel"]["family"] == "es"
-    nx, ny, nz = m["dims"]
-    i, j, k = np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij")
-    vol = (np.sin(0.7 * i + 0.3 * j) * np.cos(0.5 * k) + 0.1 * ((i * j + k) % 5)).astype(
-        np.float32
-    ).astype(np.float64)
-    n = m["padded"]
-    grid = np.zeros(n)
-    deap = []
-    for d, nd in enumerate(m["dims"]):
-        c = nd // 2
-        deap.append(
-            np.array([1 / es_fourier((q - c) / n[d], m["kernel"]["width"], m["kernel"]["beta"])
-                      for q in range(nd)])
-        )
-    v = vol * deap[0][:, None, None] * deap[1][None, :, None] * deap[2][None, None, :]
-    idx = [(np.arange(nd) - nd // 2) % n[d] for d, nd in enumerate(m["dims"])]
-    grid[np.ix_(*idx)] = v
-    F = np.fft.fftn(grid)  # [kx][ky][kz]
-    spec = rows(b, m, entries)
-    band = m["bands"].index(("density",))
-    h = m["halo"]
-    worst = 0.0
-    for c in range(m["row_len"]):
-        kx = (c - h) % n[0]
-        got = spec[:, :, c, band]  # [kz][ky]
-        want = F[kx].T  # F at (kx, ky, kz) -> [kz][ky]
-        worst = max(worst, np.abs(got - want).max())
-    scale = np.abs(F).max()
-    print(f"{path}: density band vs numpy FFT, max |difference| / max |F| = {worst / scale:.2e}")
-    assert worst / scale < 1e-5
+    check_fft(path, b, m, entries, compat_volume(m))
+
+
+def parse_row(s):
+    ky, kz = s.split(",")
+    return int(ky), int(kz)
 
 
 def main():
-    if sys.argv[1] == "--check-compat":
-        check_compat(sys.argv[2])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("store")
+    p.add_argument("--check-compat", action="store_true")
+    p.add_argument("--rows", nargs="+", type=parse_row, metavar="KY,KZ")
+    p.add_argument("--check-fft", metavar="VOLUME.f32")
+    p.add_argument("--tolerance", type=float)
+    p.add_argument("--deapodization", action="store_true")
+    a = p.parse_args()
+    if a.check_compat:
+        check_compat(a.store)
         return
-    b, m, entries = open_store(sys.argv[1])
+    b, m, entries = open_store(a.store)
     for key, value in m.items():
         print(f"{key}: {value}")
     spec = rows(b, m, entries)
     print(f"{len(entries)} bricks verified; {spec.size} values, max |value| {np.abs(spec).max():.6g}")
+    if a.deapodization:
+        for d, nd in enumerate(m["dims"]):
+            for i, v in enumerate(deapodization(m["kernel"], nd, m["padded"][d])):
+                print(f"deapod {d} {i} {float(v)!r}")
+    if a.check_fft:
+        check_fft(a.store, b, m, entries, raw_volume(a.check_fft, m), a.tolerance)
+    n0, n1, n2 = m["padded"]
+    for ky, kz in a.rows or []:
+        assert 0 <= ky < n1 and 0 <= kz < n2, f"row ({ky}, {kz}) outside {n1}x{n2}"
+        row = spec[kz, ky]
+        for c in range(m["row_len"]):
+            for band in range(len(m["bands"])):
+                z = row[c, band]
+                print(f"value {ky} {kz} {c} {band} {float(z.real)!r} {float(z.imag)!r}")
 
 
 if __name__ == "__main__":
