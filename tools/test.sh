@@ -13,3 +13,5 @@ export FVR_REQUIRE_OPENEXR=1
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release
+# The small core crates once more without --release, so debug_assert! and overflow checks run.
+cargo test -p fvr-core -p fvr-geometry

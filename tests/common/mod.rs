@@ -79,3 +79,8 @@ pub fn gaussians_nrrd(path: &Path, size: &str, seed: u64) {
         s(path),
     ]);
 }
+
+/// Whether any frame `OUT.NNNN.ext` of a sequence named after `out` exists.
+pub fn frame_exists(out: &Path) -> bool {
+    (0..16).any(|i| fvr::frame_path(out, i).exists())
+}

@@ -2,6 +2,7 @@
 //! files and folders), `.fvol` volume stores, `.fvrs` spectrum stores, EXR images — as text or
 //! JSON.
 
+use crate::common::INPUT_FORMATS;
 use anyhow::{bail, Result};
 use fvr_volume::fvol;
 use serde_json::{json, Value};
@@ -9,6 +10,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
+#[command(after_help = format!("Inputs: {INPUT_FORMATS}, or an fvr spectrum store (.fvrs)."))]
 pub struct InfoArgs {
     /// The file (or DICOM folder) to describe.
     pub file: PathBuf,

@@ -5,6 +5,7 @@
 //! gaps, uneven spacing, ...) are printed to stderr and recorded in the store.
 
 use crate::common::check_output_path;
+use crate::common::INPUT_FORMATS;
 use anyhow::{bail, Context, Result};
 use fvr_volume::fvol::{self, StoreInfo};
 use fvr_volume::ops;
@@ -14,6 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 #[derive(clap::Args)]
+#[command(after_help = format!("Inputs: {INPUT_FORMATS}."))]
 pub struct IngestArgs {
     /// Input: a volume file (NRRD, NIfTI-1, MetaImage, .fvol, DICOM), a folder of DICOM files,
     /// several DICOM files, or a raw file with the --raw-* flags.

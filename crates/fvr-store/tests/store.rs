@@ -162,7 +162,15 @@ fn a_corrupt_brick_is_an_error_naming_file_and_brick() {
     bytes[at] ^= 0x10;
     let store = open_bytes(bytes.clone(), 1 << 26);
     let g = grid(&vol);
-    let img = render(&store, &RenderMode::Xray, &views()[0], &g);
+    // The render itself returns the store's error, not an image.
+    let w = RenderMode::Xray
+        .weights(&views()[0], &store.meta().bands)
+        .unwrap();
+    let r = Projector::new().render(&store, &w, &views()[0], &g);
+    let Err(fvr_render::RenderError::Source(e)) = r else {
+        panic!("a corrupt brick gave an image")
+    };
+    assert!(e.to_string().contains("brick 0"), "{e}");
     let err = store.check().unwrap_err();
     let msg = err.to_string();
     assert!(
@@ -170,8 +178,6 @@ fn a_corrupt_brick_is_an_error_naming_file_and_brick() {
         "{msg}"
     );
     assert!(msg.contains("test-store") && msg.contains("brick 0") && msg.contains("checksum"));
-    // Not a plausible image: the corrupt brick's rows were NaN.
-    assert!(img.iter().any(|v| v.is_nan()));
     // Sticky: still an error on the next check, and from verify and load.
     assert!(store.check().is_err());
     assert!(store.verify().is_err());
@@ -182,7 +188,10 @@ fn a_corrupt_brick_is_an_error_naming_file_and_brick() {
     std::fs::write(&path, &bytes).unwrap();
     let spec = Spectrum::open(&path, 1).unwrap(); // budget 1 byte: mapped, not loaded
     assert!(!spec.in_memory());
-    render(&spec, &RenderMode::Xray, &views()[1], &g);
+    let w = RenderMode::Xray
+        .weights(&views()[1], &spec.meta().bands)
+        .unwrap();
+    assert!(Projector::new().render(&spec, &w, &views()[1], &g).is_err());
     let msg = spec.check().unwrap_err().to_string();
     assert!(
         msg.contains(&path.display().to_string()) && msg.contains("brick 0"),

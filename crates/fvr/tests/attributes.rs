@@ -1,0 +1,89 @@
+//! The EXR attribute set and its spec (`formats/exr.md`) cannot drift apart: every name the
+//! struct writes is in the spec's table with the same EXR type, and every name in the table
+//! is written by some mode or method.
+
+use fvr::{FrameAttributes, GradientOperator, Method, RenderMode, ViewBasis};
+use fvr_exr::AttrValue;
+use std::collections::{BTreeMap, BTreeSet};
+
+fn type_name(v: &AttrValue) -> &'static str {
+    match v {
+        AttrValue::I32(_) => "int",
+        AttrValue::F32(_) => "float",
+        AttrValue::F64(_) => "double",
+        AttrValue::Text(_) => "string",
+        AttrValue::V2F(_) => "v2f",
+        AttrValue::V3F(_) => "v3f",
+        _ => "other",
+    }
+}
+
+#[test]
+fn the_attribute_set_matches_formats_exr_md() {
+    let spec =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../formats/exr.md"))
+            .unwrap();
+    let table: BTreeMap<String, String> = spec
+        .lines()
+        .filter_map(|l| {
+            let cells: Vec<&str> = l.split('|').map(str::trim).collect();
+            let name = cells.get(1)?.strip_prefix("`fvr")?.strip_suffix('`')?;
+            let ty = cells.get(2)?.trim_matches('`');
+            Some((format!("fvr{name}"), ty.to_string()))
+        })
+        .collect();
+    assert!(table.len() >= 15, "{table:?}");
+    let basis = ViewBasis::new([1.0, 2.0, 3.0], None).unwrap();
+    let modes = [
+        RenderMode::Xray,
+        RenderMode::DepthCued { a: 1.0, b: 0.1 },
+        RenderMode::Contour { k: 8, lmax: 4 },
+        RenderMode::Shaded {
+            light: [0.0, 0.0, 1.0],
+            lmax: 2,
+        },
+    ];
+    let methods = [
+        Method::Fourier {
+            pad: 2.0,
+            interp: "es:7".into(),
+        },
+        Method::Reference {
+            exact: true,
+            step: 0.25,
+        },
+    ];
+    let mut written = BTreeSet::new();
+    for mode in &modes {
+        for method in &methods {
+            for frame in [None, Some((3, 8))] {
+                let a = FrameAttributes {
+                    basis,
+                    pixel: 0.5,
+                    mode: mode.clone(),
+                    gradient: GradientOperator::Sobel,
+                    method: method.clone(),
+                    frame,
+                };
+                let attrs = a.to_exr();
+                let names: BTreeSet<_> = attrs.iter().map(|(n, _)| n.clone()).collect();
+                assert_eq!(names.len(), attrs.len(), "no attribute twice");
+                for (name, value) in &attrs {
+                    assert_eq!(
+                        table.get(name).map(String::as_str),
+                        Some(type_name(value)),
+                        "{name} in formats/exr.md with its type"
+                    );
+                    written.insert(name.clone());
+                }
+                assert_eq!(names.contains("fvrFrame"), frame.is_some());
+                assert_eq!(names.contains("fvrLmax"), mode.series().is_some());
+            }
+        }
+    }
+    let listed: BTreeSet<_> = table.keys().cloned().collect();
+    assert_eq!(
+        written, listed,
+        "every attribute of the spec is written by some image"
+    );
+}

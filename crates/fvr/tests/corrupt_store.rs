@@ -1,0 +1,92 @@
+//! A brick that fails its checksum is an error returned to whoever asked for the image —
+//! never NaN in an image, and no frame reaches the caller.
+
+use fvr::{Cache, Error, ModeKind, ModeRequest, Spectra, SpectraOptions};
+use std::path::PathBuf;
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("fvr-lib-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Flips one byte every 16 KiB over the middle 80 % of the file (the bricks), so every view
+/// reads a corrupt brick.
+fn corrupt(path: &std::path::Path) {
+    let mut b = std::fs::read(path).unwrap();
+    let n = b.len();
+    let mut at = n / 10;
+    while at < n * 9 / 10 {
+        b[at] ^= 0x5a;
+        at += 16 << 10;
+    }
+    std::fs::write(path, b).unwrap();
+}
+
+#[test]
+fn a_corrupt_brick_is_an_error_not_an_image() {
+    let dir = scratch("corrupt");
+    let vol = fvr_phantom::shepp_logan([24; 3], [1.0; 3]).unwrap();
+    let store = dir.join("s.fvrs");
+    let popts = fvr_store::PrepareOptions {
+        brick: [2, 2],
+        ..Default::default()
+    };
+    fvr_store::prepare(&vol, &popts, &store).unwrap();
+    // Intact, it renders.
+    let mode = ModeRequest::new(ModeKind::Xray).resolve().unwrap();
+    let views = fvr::turntable(3, [0.0, 0.0, 1.0], 15.0).unwrap();
+    for memory in [1u64 << 30, 64 << 10] {
+        let input = fvr::open(&store).unwrap();
+        let opts = SpectraOptions {
+            memory,
+            cache: Cache::Off,
+            ..Default::default()
+        };
+        let s = Spectra::obtain(&input, &mode.bands(), &opts).unwrap();
+        let grid = s.grid(None, None).unwrap();
+        let mut n = 0;
+        fvr::render_views(&s, &mode, &views, &grid, 1 << 20, true, |f| {
+            assert!(f.image.data.iter().all(|v| v.is_finite()));
+            n += 1;
+            Ok(true)
+        })
+        .unwrap();
+        assert_eq!(n, 3);
+    }
+    corrupt(&store);
+    // Decoded into memory: the open fails. Through the brick cache: the render fails.
+    for memory in [1u64 << 30, 64 << 10] {
+        let input = fvr::open(&store).unwrap();
+        let opts = SpectraOptions {
+            memory,
+            cache: Cache::Off,
+            ..Default::default()
+        };
+        let err = match Spectra::obtain(&input, &mode.bands(), &opts) {
+            Err(e) => e,
+            Ok(s) => {
+                assert!(!s.all_in_memory(), "a whole-store load checks every brick");
+                let grid = s.grid(None, None).unwrap();
+                let mut frames = 0;
+                let r = fvr::render_views(&s, &mode, &views, &grid, 1 << 20, true, |_| {
+                    frames += 1;
+                    Ok(true)
+                });
+                assert_eq!(frames, 0, "no frame of a corrupt store reaches the caller");
+                r.unwrap_err()
+            }
+        };
+        let msg = err.to_string();
+        assert!(
+            matches!(
+                err,
+                Error::Store(fvr_store::StoreError::CorruptBrick { .. })
+            ),
+            "{err:?}"
+        );
+        assert!(msg.contains("s.fvrs") && msg.contains("brick"), "{msg}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
