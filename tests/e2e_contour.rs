@@ -73,7 +73,7 @@ fn coeffs_prints_the_papers_numbers() {
 fn tolerance_chooses_the_degree_and_says_so() {
     let dir = scratch("e2e-tol");
     let vol = dir.join("g.nrrd");
-    run_ok(&["phantom", "gaussians", "--size", "8", "-o", s(&vol)]);
+    phantom(&vol, "gaussians", &["--size", "8"]);
     let out = dir.join("c.exr");
     let fvr_lmax = |path: &std::path::Path| {
         let (_, attrs) = fvr_exr::read_exr(path).unwrap();
@@ -150,16 +150,7 @@ fn tolerance_chooses_the_degree_and_says_so() {
 fn contour_and_shaded_cli_agree_with_their_references_on_axis() {
     let dir = scratch("e2e-contour");
     let vol = dir.join("g.nrrd");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "32",
-        "--seed",
-        "5",
-        "-o",
-        s(&vol),
-    ]);
+    phantom(&vol, "gaussians", &["--size", "32", "--seed", "5"]);
     for mode in ["contour", "shaded"] {
         let f = dir.join(format!("{mode}-f.exr"));
         let r = dir.join(format!("{mode}-r.exr"));
@@ -224,7 +215,7 @@ fn contour_and_shaded_cli_agree_with_their_references_on_axis() {
 fn bad_mode_parameters_fail_cleanly() {
     let dir = scratch("e2e-contour-bad");
     let vol = dir.join("g.nrrd");
-    run_ok(&["phantom", "sphere", "--size", "8", "-o", s(&vol)]);
+    phantom(&vol, "sphere", &["--size", "8"]);
     let out = dir.join("o.exr");
     for (args, needle) in [
         (vec!["--mode", "contour", "--tolerance", "-1"], "tolerance"),

@@ -63,7 +63,7 @@ fn bad_inputs_fail_cleanly() {
     assert_fails(&["render", s(&unknown), "-o", o], "quaternion", &out);
 
     let good = dir.join("good.nrrd");
-    run_ok(&["phantom", "sphere", "--size", "8", "-o", s(&good)]);
+    phantom(&good, "sphere", &["--size", "8"]);
     assert_fails(
         &["render", s(&good), "-o", o, "--dir", "0,0,0"],
         "direction",

@@ -30,16 +30,11 @@ fn f64s(v: &serde_json::Value) -> Vec<f64> {
 fn the_same_phantom_in_every_format_gives_identical_stores() {
     let dir = scratch("e2e-ingest-formats");
     let nrrd = dir.join("p.nrrd");
-    run_ok(&[
-        "phantom",
+    phantom(
+        &nrrd,
         "shepp-logan",
-        "--size",
-        "24x20x16",
-        "--spacing",
-        "1,1.5,2",
-        "-o",
-        s(&nrrd),
-    ]);
+        &["--size", "24x20x16", "--spacing", "1, 1.5, 2"],
+    );
     let vol = fvr_volume::open_lps(&nrrd).unwrap();
     let nii = dir.join("p.nii");
     let niigz = dir.join("p.nii.gz");
@@ -105,7 +100,7 @@ fn the_same_phantom_in_every_format_gives_identical_stores() {
 fn options_window_crop_downsample_resize() {
     let dir = scratch("e2e-ingest-ops");
     let nrrd = dir.join("p.nrrd");
-    run_ok(&["phantom", "sphere", "--size", "32", "-o", s(&nrrd)]);
+    phantom(&nrrd, "sphere", &["--size", "32"]);
     let vol = fvr_volume::open_lps(&nrrd).unwrap();
     let (lo, hi) = vol.value_range();
     let out = dir.join("o.fvol");

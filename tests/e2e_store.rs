@@ -49,16 +49,7 @@ fn second_render_reuses_the_cached_store() {
 fn a_store_renders_directly_and_damage_is_an_error() {
     let dir = scratch("e2e-store-direct");
     let vol = dir.join("g.nrrd");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "18",
-        "--seed",
-        "3",
-        "-o",
-        s(&vol),
-    ]);
+    phantom(&vol, "gaussians", &["--size", "18", "--seed", "3"]);
     let store = dir.join("g.fvrs");
     run_ok(&["prepare", s(&vol), "--modes", "xray", "-o", s(&store)]);
     let out = dir.join("s.exr");
@@ -143,16 +134,7 @@ fn a_store_renders_directly_and_damage_is_an_error() {
 fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
     let dir = scratch("e2e-store-batch");
     let vol = dir.join("g.nrrd");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "20",
-        "--seed",
-        "4",
-        "-o",
-        s(&vol),
-    ]);
+    phantom(&vol, "gaussians", &["--size", "20", "--seed", "4"]);
     let store = dir.join("g.fvrs");
     run_ok(&["prepare", s(&vol), "--modes", "xray", "-o", s(&store)]);
     let mapped = dir.join("m.exr");

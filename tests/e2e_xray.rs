@@ -23,18 +23,18 @@ fn attr<'a>(attrs: &'a [(String, fvr_exr::AttrValue)], name: &str) -> &'a fvr_ex
 fn oblique_gaussians_match_the_closed_form_through_the_cli() {
     let dir = scratch("e2e-gauss");
     let vol = dir.join("g.nrrd");
-    run_ok(&[
-        "phantom",
+    phantom(
+        &vol,
         "gaussians",
-        "--size",
-        "40x44x36",
-        "--spacing",
-        "1,1,1.25",
-        "--seed",
-        "4",
-        "-o",
-        s(&vol),
-    ]);
+        &[
+            "--size",
+            "40x44x36",
+            "--spacing",
+            "1, 1, 1.25",
+            "--seed",
+            "4",
+        ],
+    );
     let mix = GaussianMixture::seeded([40, 44, 36], [1.0, 1.0, 1.25], 4);
     for (cmd, bar) in [("render", 1e-4), ("reference", 1e-2)] {
         let out = dir.join(format!("{cmd}.exr"));
@@ -126,18 +126,18 @@ fn image_orientation_follows_the_contract() {
 fn whole_image_sums_to_the_volume_integral() {
     let dir = scratch("e2e-sum");
     let vol_path = dir.join("s.nrrd");
-    run_ok(&[
-        "phantom",
+    phantom(
+        &vol_path,
         "gaussians",
-        "--size",
-        "33x30x27",
-        "--spacing",
-        "0.9,1,1.1",
-        "--seed",
-        "9",
-        "-o",
-        s(&vol_path),
-    ]);
+        &[
+            "--size",
+            "33x30x27",
+            "--spacing",
+            "0.9, 1, 1.1",
+            "--seed",
+            "9",
+        ],
+    );
     let vol = fvr_volume::open_lps(&vol_path).unwrap();
     let out = dir.join("s.exr");
     run_ok(&[
@@ -162,7 +162,7 @@ fn whole_image_sums_to_the_volume_integral() {
 fn png_preview_and_exr_are_written() {
     let dir = scratch("e2e-png");
     let vol = dir.join("p.nrrd");
-    run_ok(&["phantom", "sphere", "--size", "20", "-o", s(&vol)]);
+    phantom(&vol, "sphere", &["--size", "20"]);
     let out = dir.join("p.exr");
     let png = dir.join("p.png");
     run_ok(&[
@@ -208,7 +208,7 @@ fn independent_reader_agrees() {
     }
     let dir = scratch("e2e-indep");
     let vol = dir.join("g.nrrd");
-    run_ok(&["phantom", "gaussians", "--size", "24", "-o", s(&vol)]);
+    phantom(&vol, "gaussians", &["--size", "24"]);
     let out = dir.join("g.exr");
     run_ok(&[
         "render",
@@ -280,16 +280,7 @@ fn demo_writes_a_turntable() {
 fn turntable_sequence_reads_back_in_order() {
     let dir = scratch("e2e-turntable");
     let vol = dir.join("g.nrrd");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "20x22x18",
-        "--seed",
-        "3",
-        "-o",
-        s(&vol),
-    ]);
+    phantom(&vol, "gaussians", &["--size", "20x22x18", "--seed", "3"]);
     let out = dir.join("turn.exr");
     let png = dir.join("turn.png");
     run_ok(&[
@@ -363,16 +354,7 @@ fn turntable_sequence_reads_back_in_order() {
 fn depth_cue_with_zero_slope_is_plain_xray() {
     let dir = scratch("e2e-depthcue");
     let vol = dir.join("g.nrrd");
-    run_ok(&[
-        "phantom",
-        "gaussians",
-        "--size",
-        "24",
-        "--seed",
-        "2",
-        "-o",
-        s(&vol),
-    ]);
+    phantom(&vol, "gaussians", &["--size", "24", "--seed", "2"]);
     let plain = dir.join("plain.exr");
     let cued = dir.join("cued.exr");
     let sloped = dir.join("sloped.exr");

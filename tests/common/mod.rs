@@ -41,43 +41,28 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
-/// `../shared/data` relative to the repository root, if present.
-pub fn shared_data() -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("skipping: ../shared/data is absent");
-        None
-    }
-}
-
-/// Relative L2 distance of `a` from `b`.
-pub fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
-    assert_eq!(a.len(), b.len());
-    let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
-    let den: f64 = b.iter().map(|y| y * y).sum();
-    (num / den).sqrt()
-}
+#[allow(unused_imports)]
+pub use fvr_testkit::{rel_l2, shared_data};
 
 pub fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// Writes `fvr phantom gaussians --size SIZE --seed SEED` to `path` (a NRRD); SIZE is `N` or
-/// `XxYxZ`.
+/// Runs `fvr phantom KIND ARGS… -o PATH` (a NRRD).
+pub fn phantom(path: &Path, kind: &str, args: &[&str]) {
+    let mut all = vec!["phantom", kind];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["-o", s(path)]);
+    run_ok(&all);
+}
+
+/// `fvr phantom gaussians --size SIZE --seed SEED` to `path`; SIZE is `N` or `XxYxZ`.
 pub fn gaussians_nrrd(path: &Path, size: &str, seed: u64) {
-    let seed = seed.to_string();
-    run_ok(&[
-        "phantom",
+    phantom(
+        path,
         "gaussians",
-        "--size",
-        size,
-        "--seed",
-        &seed,
-        "-o",
-        s(path),
-    ]);
+        &["--size", size, "--seed", &seed.to_string()],
+    );
 }
 
 /// Whether any frame `OUT.NNNN.ext` of a sequence named after `out` exists.

@@ -105,22 +105,55 @@ pub fn run(a: BenchArgs) -> Result<()> {
         Ok(true)
     })?;
     let _ = std::fs::remove_dir_all(&tmp);
-    let n = views.len() as f64;
+    let timing = Timing {
+        views: views.len(),
+        slice,
+        ifft,
+        write,
+        prepare_s,
+        rel_err: (mixture.is_some() && mode == RenderMode::Xray)
+            .then(|| err_sum / views.len() as f64),
+    };
+    report(&a, &timing, dims, &mode, spec.meta(), &grid)
+}
+
+/// The measured seconds of a bench run.
+struct Timing {
+    views: usize,
+    slice: f64,
+    ifft: f64,
+    write: f64,
+    prepare_s: f64,
+    /// Mean relative L2 against the closed form (Gaussian phantom, X-ray).
+    rel_err: Option<f64>,
+}
+
+/// Prints a bench run as one JSON object or one line.
+fn report(
+    a: &BenchArgs,
+    t: &Timing,
+    dims: [usize; 3],
+    mode: &RenderMode,
+    meta: &fvr_spectrum::SpectrumMeta,
+    grid: &fvr::ImageGrid,
+) -> Result<()> {
+    let (slice, ifft, write, prepare_s, rel_err) =
+        (t.slice, t.ifft, t.write, t.prepare_s, t.rel_err);
+    let n = t.views as f64;
     let ms_per_view = (slice + ifft) * 1e3 / n;
-    let p = spec.meta().padded;
-    let rel_err = (mixture.is_some() && mode == RenderMode::Xray).then(|| err_sum / n);
+    let p = meta.padded;
     if a.json {
         let out = serde_json::json!({
             "input": a.input.as_ref().map(|p| p.display().to_string()),
             "phantom": a.phantom.map(|k| k.to_string()),
             "dims": dims,
             "mode": mode.name(),
-            "bands": spec.meta().band_count(),
+            "bands": meta.band_count(),
             "interp": a.interp.to_string(),
             "pad": a.pad,
             "padded": p,
             "image": [grid.width, grid.height],
-            "views": views.len(),
+            "views": t.views,
             "views_file": a.views_file.as_ref().map(|p| p.display().to_string()),
             "threads": rayon::current_num_threads(),
             "prepare_s": prepare_s,
@@ -140,7 +173,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
             dims[0],
             dims[1],
             dims[2],
-            spec.meta().band_count(),
+            meta.band_count(),
             a.interp,
             a.pad,
             grid.width,

@@ -90,7 +90,7 @@ pub fn run(a: CacheArgs) -> Result<()> {
                     (_, true) => "temporary (unfinished or running prepare)".to_string(),
                     (None, false) => "unreadable".to_string(),
                     (Some(m), false) => {
-                        let bands: Vec<Band> = m.bands.iter().map(|&b| b.into()).collect();
+                        let bands: Vec<Band> = m.bands.clone();
                         format!(
                             "{}x{}x{} pad {} {}:{} {} {}{}, {}, input {}",
                             m.dims[0],

@@ -196,7 +196,7 @@ fn store_info(path: &Path) -> Result<Fields> {
 /// checksums are verified, the bricks' when they are read).
 fn spectrum_info(path: &Path) -> Result<Fields> {
     let m = fvr_store::read_manifest(path)?;
-    let bands: Vec<fvr_spectrum::Band> = m.bands.iter().map(|&b| b.into()).collect();
+    let bands: Vec<fvr_spectrum::Band> = m.bands.clone();
     let file_bytes = std::fs::metadata(path)?.len();
     // Complex samples of every band: two reals of the stored precision each.
     let raw_bytes = m.row_len

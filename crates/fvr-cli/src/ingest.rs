@@ -7,8 +7,8 @@
 use crate::common::check_output_path;
 use crate::common::INPUT_FORMATS;
 use anyhow::{bail, Context, Result};
+use fvr::{Crop, VolumeOps};
 use fvr_volume::fvol::{self, StoreInfo};
-use fvr_volume::ops;
 use fvr_volume::{Endian, LpsPlacement, OpenOptions, Progress, ScalarType, Scan};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
@@ -148,15 +148,9 @@ fn parse_window(s: &str) -> Result<(f32, f32)> {
     }
 }
 
-/// What `--crop` asks for.
-enum Crop {
-    Auto,
-    Box(ops::CropBox),
-}
-
-fn parse_crop(s: &str) -> Result<Crop> {
+fn parse_crop(s: &str, threshold: Option<f32>) -> Result<Crop> {
     if s.trim().eq_ignore_ascii_case("auto") {
-        return Ok(Crop::Auto);
+        return Ok(Crop::Auto { threshold });
     }
     let bad = || anyhow::anyhow!("--crop {s:?}: expected auto or X0:X1,Y0:Y1,Z0:Z1");
     let parts: Vec<&str> = s.split(',').collect();
@@ -172,6 +166,37 @@ fn parse_crop(s: &str) -> Result<Crop> {
         ];
     }
     Ok(Crop::Box(b))
+}
+
+/// Parses `SLOPE,INTERCEPT`.
+fn parse_rescale(text: &str) -> Result<(f64, f64)> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .ok()
+        .filter(|v: &Vec<f64>| v.len() == 2 && v.iter().all(|x| x.is_finite()))
+        .ok_or_else(|| anyhow::anyhow!("--rescale {text:?}: expected SLOPE,INTERCEPT"))?;
+    Ok((v[0], v[1]))
+}
+
+impl IngestArgs {
+    /// The volume operations the flags ask for.
+    fn ops(&self) -> Result<VolumeOps> {
+        let ops = VolumeOps {
+            window: self.window.as_deref().map(parse_window).transpose()?,
+            rescale: self.rescale.as_deref().map(parse_rescale).transpose()?,
+            crop: self
+                .crop
+                .as_deref()
+                .map(|c| parse_crop(c, self.crop_threshold))
+                .transpose()?,
+            downsample: self.downsample,
+            resize: self.resize,
+        };
+        ops.validate()?;
+        Ok(ops)
+    }
 }
 
 fn read_input(a: &IngestArgs, progress: Arc<Bars>) -> Result<Scan> {
@@ -236,14 +261,7 @@ fn names(paths: &[PathBuf]) -> String {
 
 pub fn run(a: IngestArgs) -> Result<()> {
     check_output_path(&a.output)?;
-    if a.downsample == Some(0) {
-        bail!("--downsample must be an integer >= 1");
-    }
-    if a.resize == Some(0) {
-        bail!("--resize must be an integer >= 1");
-    }
-    let window = a.window.as_deref().map(parse_window).transpose()?;
-    let crop = a.crop.as_deref().map(parse_crop).transpose()?;
+    let ops = a.ops()?;
     let bars = Bars::new(a.quiet);
     let say = |m: String| {
         if !a.quiet {
@@ -266,7 +284,7 @@ pub fn run(a: IngestArgs) -> Result<()> {
     ));
     let mut info = StoreInfo::from_scan(&scan);
     // Axis-aligned scans move into LPS without a copy when already in LPS order.
-    let (mut vol, placement) = if scan.is_oblique() {
+    let (vol, placement) = if scan.is_oblique() {
         scan.lps_volume(bars.as_ref())?
     } else {
         let map = scan.lps_mapping()?;
@@ -280,63 +298,12 @@ pub fn run(a: IngestArgs) -> Result<()> {
         eprintln!("fvr: note: {m}");
         info.metadata.push(("operation".into(), m));
     }
-    if let Some((lo, hi)) = window {
-        ops::window(&mut vol, lo, hi)?;
-        info.metadata
-            .push(("operation".into(), format!("window {lo},{hi}")));
-    }
-    if let Some(text) = &a.rescale {
-        let v: Vec<f64> = text
-            .split(',')
-            .map(|p| p.trim().parse::<f64>())
-            .collect::<Result<_, _>>()
-            .ok()
-            .filter(|v: &Vec<f64>| v.len() == 2 && v.iter().all(|x| x.is_finite()))
-            .ok_or_else(|| anyhow::anyhow!("--rescale {text:?}: expected SLOPE,INTERCEPT"))?;
-        for x in vol.data_mut() {
-            *x = (v[0] * *x as f64 + v[1]) as f32;
-        }
-        info.metadata
-            .push(("operation".into(), format!("rescale {},{}", v[0], v[1])));
-    }
-    match crop {
-        None => {}
-        Some(c) => {
-            let b = match c {
-                Crop::Box(b) => b,
-                Crop::Auto => {
-                    let t = a
-                        .crop_threshold
-                        .unwrap_or_else(|| ops::default_background(&vol));
-                    match ops::auto_crop_box(&vol, t) {
-                        Some(b) => b,
-                        None => bail!(
-                            "--crop auto: no voxel above the background threshold {t} (the \
-                             volume is empty; give --crop-threshold)"
-                        ),
-                    }
-                }
-            };
-            vol = ops::crop(&vol, &b).map_err(|e| anyhow::anyhow!("--crop: {e}"))?;
-            let m = format!(
-                "crop {}:{},{}:{},{}:{}",
-                b[0][0], b[0][1], b[1][0], b[1][1], b[2][0], b[2][1]
-            );
+    let (vol, done) = ops.apply(vol, bars.as_ref())?;
+    for m in done {
+        if m.starts_with("crop") {
             say(m.clone());
-            info.metadata.push(("operation".into(), m));
         }
-    }
-    if let Some(f) = a.downsample {
-        if f > 1 {
-            vol = ops::downsample(&vol, f, bars.as_ref())?;
-            info.metadata
-                .push(("operation".into(), format!("downsample {f} (box)")));
-        }
-    }
-    if let Some(n) = a.resize {
-        vol = ops::resize(&vol, n, bars.as_ref())?;
-        info.metadata
-            .push(("operation".into(), format!("resize {n} (tent filter)")));
+        info.metadata.push(("operation".into(), m));
     }
     info.metadata.push((
         "tool".into(),

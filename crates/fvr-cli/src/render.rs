@@ -176,26 +176,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             views.len()
         ));
     }
-    // Frames are written on their own thread while the next ones render, so EXR compression
-    // does not add to the render time of a sequence.
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Frame>(2);
-    let (out, compression) = (a.out.clone(), a.out.exr_compression);
-    let writer = std::thread::spawn(move || -> Result<f64> {
-        let mut seconds = 0.0;
-        for f in rx {
-            let t = std::time::Instant::now();
-            let (exr, png) = match f.attributes.frame {
-                Some((i, _)) => (
-                    fvr::frame_path(&out.output, i),
-                    out.png.as_ref().map(|p| fvr::frame_path(p, i)),
-                ),
-                None => (out.output.clone(), out.png.clone()),
-            };
-            f.write(&exr, png.as_deref(), compression)?;
-            seconds += t.elapsed().as_secs_f64();
-        }
-        Ok(seconds)
-    });
+    let (tx, writer) = spawn_writer(a.out.clone());
     let stats = fvr::render_views(
         &spectra,
         &mode,
@@ -212,11 +193,57 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         .join()
         .map_err(|_| anyhow::anyhow!("the EXR writer thread panicked"))??;
     let stats = stats?;
+    log_render(&stats, &grid, write_s, &spectra, &mut clock, &say);
+    Ok(())
+}
+
+/// Frames are written on their own thread while the next ones render, so EXR compression
+/// does not add to the render time of a sequence. Returns the sender and the thread, which
+/// yields the seconds spent writing.
+fn spawn_writer(
+    out: OutputArgs,
+) -> (
+    std::sync::mpsc::SyncSender<Frame>,
+    std::thread::JoinHandle<Result<f64>>,
+) {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Frame>(2);
+    let writer = std::thread::spawn(move || -> Result<f64> {
+        let mut seconds = 0.0;
+        for f in rx {
+            let t = std::time::Instant::now();
+            let (exr, png) = match f.attributes.frame {
+                Some((i, _)) => (
+                    fvr::frame_path(&out.output, i),
+                    out.png.as_ref().map(|p| fvr::frame_path(p, i)),
+                ),
+                None => (out.output.clone(), out.png.clone()),
+            };
+            f.write(&exr, png.as_deref(), out.exr_compression)?;
+            seconds += t.elapsed().as_secs_f64();
+        }
+        Ok(seconds)
+    });
+    (tx, writer)
+}
+
+/// The per-view timings and the brick cache's decodes.
+fn log_render(
+    stats: &fvr::RenderStats,
+    grid: &fvr::ImageGrid,
+    write_s: f64,
+    spectra: &Spectra,
+    clock: &mut Stopwatch,
+    say: &dyn Fn(String),
+) {
     let n = stats.views as f64;
     clock.lap(&format!(
         "{} view(s) of {}x{}: {:.2} ms slice + {:.2} ms inverse FFT per view; writing {:.2} ms per view (overlapped)",
-        stats.views, grid.width, grid.height,
-        stats.slice_seconds * 1e3 / n, stats.ifft_seconds * 1e3 / n, write_s * 1e3 / n
+        stats.views,
+        grid.width,
+        grid.height,
+        stats.slice_seconds * 1e3 / n,
+        stats.ifft_seconds * 1e3 / n,
+        write_s * 1e3 / n
     ));
     if let Some(store) = spectra.store().and_then(|s| s.store()) {
         let c = store.cache_stats();
@@ -227,7 +254,6 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             store.grid().count()
         ));
     }
-    Ok(())
 }
 
 #[derive(clap::Args)]

@@ -150,9 +150,9 @@ fn reference_openexr_reads_every_compression() {
             if (label == "random") != c.is_lossless() {
                 continue;
             }
-            let exr = dir.path(&format!("{label}-{name}.exr"));
+            let exr = dir.join(format!("{label}-{name}.exr"));
             write_exr(&exr, image, &attrs, c).unwrap();
-            let raw = dir.path(&format!("{label}-{name}.f32"));
+            let raw = dir.join(format!("{label}-{name}.f32"));
             write_raw_f32(&raw, &image.data);
             let mut args = attribute_args();
             args.extend(compression.iter().cloned());
@@ -177,7 +177,7 @@ fn reference_openexr_reads_every_compression() {
             // ... and decoded like fvr_exr decodes it (bit-exact for PXR24;
             // DWA decoders may differ by a few half ULPs).
             let (ours, _) = read_exr(&exr).unwrap();
-            let decoded = dir.path(&format!("{label}-{name}-decoded.f32"));
+            let decoded = dir.join(format!("{label}-{name}-decoded.f32"));
             write_raw_f32(&decoded, &ours.data);
             let mut args = compression.to_vec();
             if c != Compression::Pxr24 {
@@ -200,12 +200,12 @@ fn checker_reports_mismatches() {
     }
     let dir = TestDir::new("independent-mismatch");
     let image = smooth_image(9, 5);
-    let exr = dir.path("m.exr");
+    let exr = dir.join("m.exr");
     write_exr(&exr, &image, &attributes(), Compression::Zip).unwrap();
 
     let mut wrong = image.data.clone();
     wrong[2 * 9 + 4] = f32::from_bits(wrong[2 * 9 + 4].to_bits() ^ 1); // one ULP
-    let raw = dir.path("m.f32");
+    let raw = dir.join("m.f32");
     write_raw_f32(&raw, &wrong);
     let out = check_exr(&exr, &raw, &image, &[]);
     assert_eq!(out.status.code(), Some(1), "{out:?}");
@@ -242,7 +242,7 @@ fn iinfo_lists_the_attributes() {
     let _ = probe;
     let dir = TestDir::new("iinfo");
     let image = smooth_image(61, 37);
-    let exr = dir.path("i.exr");
+    let exr = dir.join("i.exr");
     write_exr(&exr, &image, &attributes(), Compression::Piz).unwrap();
     let out = Command::new("iinfo").arg("-v").arg(&exr).output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);

@@ -49,7 +49,7 @@ const LINEAR_MAX: PreviewOptions = PreviewOptions {
 #[test]
 fn linear_ramp_decodes_to_exact_values() {
     let dir = TestDir::new("png-ramp");
-    let path = dir.path("ramp.png");
+    let path = dir.join("ramp.png");
     // 256 columns 0..=255, two rows (the second one doubled and clamped).
     let image = Image::from_fn(256, 2, |x, y| (x * (y + 1)) as f32);
     write_png_preview(&path, &image, &LINEAR_MAX).unwrap();
@@ -67,13 +67,13 @@ fn linear_ramp_decodes_to_exact_values() {
     assert_eq!(d.gamma, Some(1.0));
     let comment = d.comment.unwrap();
     assert!(comment.contains("lo=0 hi=510"), "{comment}");
-    assert_eq!(dir.entries(), vec!["ramp.png".to_string()]);
+    assert_eq!(dir.listing(), vec!["ramp.png".to_string()]);
 }
 
 #[test]
 fn ramp_with_exact_257_steps() {
     let dir = TestDir::new("png-257");
-    let path = dir.path("r.png");
+    let path = dir.join("r.png");
     let image = Image::from_fn(1, 256, |_, y| y as f32);
     write_png_preview(&path, &image, &LINEAR_MAX).unwrap();
     let d = decode(&path);
@@ -83,7 +83,7 @@ fn ramp_with_exact_257_steps() {
 #[test]
 fn default_options_use_gamma_and_robust_max() {
     let dir = TestDir::new("png-default");
-    let path = dir.path("d.png");
+    let path = dir.join("d.png");
     // 1000 pixels 0..1 plus one hot pixel: the 99.9th percentile ignores it.
     let mut data: Vec<f32> = (0..1000).map(|i| i as f32 / 999.0).collect();
     data.push(1.0e9);
@@ -121,7 +121,7 @@ fn constant_and_non_finite_images_are_black() {
     .into_iter()
     .enumerate()
     {
-        let path = dir.path(&format!("c{i}.png"));
+        let path = dir.join(format!("c{i}.png"));
         let image = Image {
             width: 4,
             height: 3,
@@ -137,7 +137,7 @@ fn constant_and_non_finite_images_are_black() {
 #[test]
 fn errors_name_the_file_and_leave_nothing() {
     let dir = TestDir::new("png-errors");
-    let missing = dir.path("missing/p.png");
+    let missing = dir.join("missing/p.png");
     let err =
         write_png_preview(&missing, &Image::zeros(2, 2), &PreviewOptions::default()).unwrap_err();
     assert!(matches!(err, ExrError::Io { .. }), "{err}");
@@ -146,7 +146,7 @@ fn errors_name_the_file_and_leave_nothing() {
         "{err}"
     );
 
-    let path = dir.path("p.png");
+    let path = dir.join("p.png");
     let bad = PreviewOptions {
         percentile: 0.0,
         gamma: 1.0,
@@ -158,5 +158,5 @@ fn errors_name_the_file_and_leave_nothing() {
     let err =
         write_png_preview(&path, &Image::zeros(0, 2), &PreviewOptions::default()).unwrap_err();
     assert!(matches!(err, ExrError::InvalidImage { .. }), "{err}");
-    assert!(dir.entries().is_empty(), "{:?}", dir.entries());
+    assert!(dir.listing().is_empty(), "{:?}", dir.listing());
 }

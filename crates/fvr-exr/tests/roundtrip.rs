@@ -24,7 +24,7 @@ fn lossless_compressions_are_bit_exact_for_any_non_nan_value() {
     for (i, &(w, h)) in SIZES.iter().enumerate() {
         let image = random_image(w, h, i as u64 + 1);
         for c in Compression::ALL.into_iter().filter(|c| c.is_lossless()) {
-            let path = dir.path(&format!("{w}x{h}-{c}.exr"));
+            let path = dir.join(format!("{w}x{h}-{c}.exr"));
             write_exr(&path, &image, &[], c).unwrap();
             let (back, back_attrs) = read_exr(&path).unwrap();
             assert_eq!((back.width, back.height), (w, h), "{c} {w}x{h}");
@@ -59,7 +59,7 @@ fn lossless_compressions_keep_nan_and_special_values() {
         }
     });
     for c in Compression::ALL.into_iter().filter(|c| c.is_lossless()) {
-        let path = dir.path(&format!("{c}.exr"));
+        let path = dir.join(format!("{c}.exr"));
         write_exr(&path, &image, &[], c).unwrap();
         let (back, _) = read_exr(&path).unwrap();
         assert!(bits(&back.data) == bits(&image.data), "{c}");
@@ -70,7 +70,7 @@ fn lossless_compressions_keep_nan_and_special_values() {
 fn row_zero_is_the_top_row() {
     let dir = TestDir::new("orientation");
     let image = Image::from_fn(3, 2, |x, y| (10 * y + x) as f32);
-    let path = dir.path("o.exr");
+    let path = dir.join("o.exr");
     write_exr(&path, &image, &[], Compression::None).unwrap();
     let (back, _) = read_exr(&path).unwrap();
     assert_eq!(back.data, vec![0.0, 1.0, 2.0, 10.0, 11.0, 12.0]);
@@ -93,7 +93,7 @@ fn pxr24_is_within_its_documented_error() {
             }
         },
     });
-    let path = dir.path("p.exr");
+    let path = dir.join("p.exr");
     write_exr(&path, &image, &[], Compression::Pxr24).unwrap();
     let (back, _) = read_exr(&path).unwrap();
     let mut inexact = 0;
@@ -129,7 +129,7 @@ fn dwa_is_lossy_but_close_for_smooth_images() {
     });
     let max = image.data.iter().copied().fold(0.0f32, f32::max);
     for c in [Compression::Dwaa, Compression::Dwab] {
-        let path = dir.path(&format!("{c}.exr"));
+        let path = dir.join(format!("{c}.exr"));
         write_exr(&path, &image, &[], c).unwrap();
         let (back, _) = read_exr(&path).unwrap();
         let worst = image
@@ -179,7 +179,7 @@ fn attributes_round_trip() {
     ]);
     let image = Image::from_fn(5, 4, |x, y| (x * y) as f32);
     for c in [Compression::Zip, Compression::Piz, Compression::Pxr24] {
-        let path = dir.path(&format!("a-{c}.exr"));
+        let path = dir.join(format!("a-{c}.exr"));
         write_exr(&path, &image, &given, c).unwrap();
         let (_, back) = read_exr(&path).unwrap();
         let mut expected = given.clone();
@@ -200,7 +200,7 @@ fn attributes_round_trip() {
 #[test]
 fn invalid_attributes_are_errors_and_write_nothing() {
     let dir = TestDir::new("badattrs");
-    let path = dir.path("bad.exr");
+    let path = dir.join("bad.exr");
     let image = Image::zeros(2, 2);
     let cases: Vec<(Vec<(String, AttrValue)>, &str)> = vec![
         (
@@ -240,14 +240,14 @@ fn invalid_attributes_are_errors_and_write_nothing() {
         assert!(msg.contains(needle), "{msg} lacks {needle}");
         assert!(msg.starts_with(&path.display().to_string()), "{msg}");
         assert_eq!(err.path(), path.as_path());
-        assert!(dir.entries().is_empty(), "{:?}", dir.entries());
+        assert!(dir.listing().is_empty(), "{:?}", dir.listing());
     }
 }
 
 #[test]
 fn invalid_images_are_errors_and_write_nothing() {
     let dir = TestDir::new("badimage");
-    let path = dir.path("bad.exr");
+    let path = dir.join("bad.exr");
     for image in [
         Image::zeros(0, 5),
         Image::zeros(5, 0),
@@ -261,18 +261,18 @@ fn invalid_images_are_errors_and_write_nothing() {
         assert!(matches!(err, ExrError::InvalidImage { .. }), "{err}");
         assert!(err.to_string().contains("bad.exr"), "{err}");
     }
-    assert!(dir.entries().is_empty());
+    assert!(dir.listing().is_empty());
 }
 
 #[test]
 fn missing_directory_is_an_error_naming_the_path() {
     let dir = TestDir::new("missingdir");
-    let path = dir.path("no/such/dir/out.exr");
+    let path = dir.join("no/such/dir/out.exr");
     let err = write_exr(&path, &Image::zeros(2, 2), &[], Compression::Zip).unwrap_err();
     let msg = err.to_string();
     assert!(matches!(err, ExrError::Io { .. }), "{msg}");
     assert!(msg.contains(&path.display().to_string()), "{msg}");
-    assert!(dir.entries().is_empty(), "{:?}", dir.entries());
+    assert!(dir.listing().is_empty(), "{:?}", dir.listing());
 }
 
 #[test]
@@ -280,19 +280,19 @@ fn failed_rename_removes_the_temporary_file() {
     let dir = TestDir::new("rename");
     // The destination is a non-empty directory: everything succeeds up to
     // the rename, which fails.
-    let path = dir.path("out.exr");
+    let path = dir.join("out.exr");
     std::fs::create_dir(&path).unwrap();
     std::fs::write(path.join("keep"), b"x").unwrap();
     let err = write_exr(&path, &Image::zeros(4, 4), &[], Compression::Zip).unwrap_err();
     assert!(matches!(err, ExrError::Io { .. }), "{err}");
     assert!(err.to_string().contains("rename"), "{err}");
-    assert_eq!(dir.entries(), vec!["out.exr".to_string()]);
+    assert_eq!(dir.listing(), vec!["out.exr".to_string()]);
 }
 
 #[test]
 fn overwrite_is_atomic_and_errors_keep_the_old_file() {
     let dir = TestDir::new("overwrite");
-    let path = dir.path("out.exr");
+    let path = dir.join("out.exr");
     write_exr(&path, &Image::zeros(2, 2), &[], Compression::Zip).unwrap();
     let first = std::fs::read(&path).unwrap();
 
@@ -307,13 +307,13 @@ fn overwrite_is_atomic_and_errors_keep_the_old_file() {
     let ones = Image::from_fn(3, 1, |_, _| 1.0);
     write_exr(&path, &ones, &[], Compression::Rle).unwrap();
     assert_eq!(read_exr(&path).unwrap().0, ones);
-    assert_eq!(dir.entries(), vec!["out.exr".to_string()]);
+    assert_eq!(dir.listing(), vec!["out.exr".to_string()]);
 }
 
 #[test]
 fn read_errors_name_the_file() {
     let dir = TestDir::new("readerr");
-    let missing = dir.path("missing.exr");
+    let missing = dir.join("missing.exr");
     let err = read_exr(&missing).unwrap_err();
     assert!(matches!(err, ExrError::Io { .. }), "{err}");
     assert!(
@@ -321,7 +321,7 @@ fn read_errors_name_the_file() {
         "{err}"
     );
 
-    let junk = dir.path("junk.exr");
+    let junk = dir.join("junk.exr");
     std::fs::write(&junk, b"this is not an OpenEXR file").unwrap();
     let err = read_exr(&junk).unwrap_err();
     assert!(matches!(err, ExrError::Exr { .. }), "{err}");
@@ -358,7 +358,7 @@ fn files_from_other_writers() {
     };
 
     // A `half` Y channel and a Latin-1 text attribute.
-    let half = dir.path("half.exr");
+    let half = dir.join("half.exr");
     let samples = vec![
         exr::prelude::f16::from_f32(0.5),
         exr::prelude::f16::from_f32(-2.0),
@@ -372,7 +372,7 @@ fn files_from_other_writers() {
     );
 
     // No Y channel.
-    let rgb = dir.path("r.exr");
+    let rgb = dir.join("r.exr");
     write(&rgb, "R", FlatSamples::F32(vec![1.0, 2.0]), b"x");
     let err = read_exr(&rgb).unwrap_err();
     assert!(matches!(err, ExrError::MissingChannel { .. }), "{err}");
@@ -396,7 +396,7 @@ fn output_is_byte_identical_for_identical_input() {
     let mut reversed = many.clone();
     reversed.reverse();
     for c in Compression::ALL {
-        let (a, b) = (dir.path("a.exr"), dir.path("b.exr"));
+        let (a, b) = (dir.join("a.exr"), dir.join("b.exr"));
         write_exr(&a, &image, &many, c).unwrap();
         write_exr(&b, &image, &reversed, c).unwrap();
         assert!(

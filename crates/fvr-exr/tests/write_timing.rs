@@ -22,7 +22,7 @@ fn write_times_1024() {
         // Render-like: smooth structure, optionally plus a little noise.
         let image = Image::from_fn(1024, 1024, |x, y| {
             let (fx, fy) = (x as f32 / 1024.0, y as f32 / 1024.0);
-            ((fx * 9.0).sin() * (fy * 7.0).cos()).abs() * 3.0 + rng.uniform(0.0, noise)
+            ((fx * 9.0).sin() * (fy * 7.0).cos()).abs() * 3.0 + rng.range_f32(0.0, noise)
         });
         report(&dir, &image, noise);
     }
@@ -34,7 +34,7 @@ fn report(dir: &TestDir, image: &Image, noise: f32) {
          (write incl. fsync + rename; read):"
     );
     for c in Compression::ALL {
-        let path = dir.path(&format!("t-{c}.exr"));
+        let path = dir.join(format!("t-{c}.exr"));
         let writes: Vec<Duration> = (0..5)
             .map(|_| {
                 let t = Instant::now();
@@ -59,7 +59,7 @@ fn report(dir: &TestDir, image: &Image, noise: f32) {
             size as f64 / (4.0 * 1024.0 * 1024.0) * 100.0
         );
     }
-    let path = dir.path("t.png");
+    let path = dir.join("t.png");
     let t = Instant::now();
     write_png_preview(&path, image, &PreviewOptions::default()).unwrap();
     println!("  png preview {:.1} ms", t.elapsed().as_secs_f64() * 1e3);

@@ -7,12 +7,7 @@ use fvr_phantom::{GaussianBlob, GaussianMixture};
 use fvr_render::{Projector, RenderMode};
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{forward_spectrum, HalfSpectrum, SpectrumSource, DEFAULT_KERNEL};
-
-fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
-    let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
-    let den: f64 = b.iter().map(|y| y * y).sum();
-    (num / den).sqrt()
-}
+use fvr_testkit::rel_l2;
 
 /// A few broad blobs: smooth enough that trilinear (reference) and band-limited (Fourier)
 /// interpolation of the contour field agree.

@@ -7,12 +7,7 @@ use fvr_render::{Projector, RenderMode};
 use fvr_spectrum::{
     forward_spectrum, forward_volume, HalfSpectrum, SpectrumSource, DEFAULT_KERNEL,
 };
-
-fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
-    let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
-    let den: f64 = b.iter().map(|y| y * y).sum();
-    (num / den).sqrt()
-}
+use fvr_testkit::rel_l2;
 
 fn render(spec: &HalfSpectrum, mode: &RenderMode, basis: &ViewBasis, grid: &ImageGrid) -> Vec<f32> {
     let w = mode.weights(basis, &spec.meta().bands).unwrap();

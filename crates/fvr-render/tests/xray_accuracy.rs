@@ -6,12 +6,7 @@ use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_phantom::GaussianMixture;
 use fvr_render::Projector;
 use fvr_spectrum::{forward_volume, HalfSpectrum, KernelChoice};
-
-fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
-    let num: f64 = a.iter().zip(b).map(|(x, y)| (*x as f64 - y).powi(2)).sum();
-    let den: f64 = b.iter().map(|y| y * y).sum();
-    (num / den).sqrt()
-}
+use fvr_testkit::rel_l2;
 
 /// The exact line integral along axis `axis` (±1) of the voxel samples, as an image in the
 /// orientation of the contract for the view along that axis.

@@ -14,6 +14,7 @@ use fvr_store::{
     content_hash, write_spectrum, Input, Precision, PrepareOptions, Spectrum, SpectrumStore,
     StoreWriter, Transform,
 };
+use fvr_testkit::rel_l2;
 use std::time::Instant;
 
 fn views() -> Vec<ViewBasis> {
@@ -21,16 +22,6 @@ fn views() -> Vec<ViewBasis> {
         .iter()
         .map(|&d| ViewBasis::new(d, None).unwrap())
         .collect()
-}
-
-fn rel_l2(a: &[f32], b: &[f32]) -> f64 {
-    let num: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (*x as f64 - *y as f64).powi(2))
-        .sum();
-    let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
-    (num / den).sqrt()
 }
 
 fn render<S: SpectrumSource>(

@@ -98,10 +98,7 @@ impl CacheRequest {
             && m.pad == self.pad
             && m.kernel == KernelSpec::of(&self.kernel)
             && m.precision == self.precision
-            && self
-                .bands
-                .iter()
-                .all(|b| m.bands.iter().any(|s| Band::from(*s) == *b))
+            && self.bands.iter().all(|b| m.bands.contains(b))
             && (!needs_gradient || m.gradient.as_deref() == Some(&self.gradient.to_string()))
     }
 }

@@ -66,33 +66,7 @@ fn numpy_available(test: &str) -> bool {
     false
 }
 
-/// A fresh, empty directory under the system temporary directory (removed by `Drop`).
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new(tag: &str) -> Self {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos();
-        let p = std::env::temp_dir().join(format!(
-            "fvr-store-independent-{tag}-{}-{nanos}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+use fvr_testkit::TempDir;
 
 const DIMS: [usize; 3] = [12, 10, 9];
 const SPACING: [f64; 3] = [1.0, 1.2, 0.8];
@@ -322,7 +296,7 @@ fn python_reader_agrees_with_the_rust_reader() {
     }
     let dir = TempDir::new("agree");
     let data = samples();
-    let raw = dir.path("volume.f32");
+    let raw = dir.join("volume.f32");
     write_raw_f32(&raw, &data);
     let vol = Volume::new(DIMS, SPACING, data).unwrap();
 
@@ -334,7 +308,7 @@ fn python_reader_agrees_with_the_rust_reader() {
         )),
     }
     for case in cases {
-        let path = dir.path(&format!("{}.fvrs", case.name));
+        let path = dir.join(format!("{}.fvrs", case.name));
         fvr_store::prepare(&vol, &case.opts, &path).unwrap();
         let store = SpectrumStore::open(&path).unwrap();
         let meta = store.meta().clone();
@@ -419,7 +393,7 @@ fn python_reader_rejects_a_corrupt_brick() {
     }
     let dir = TempDir::new("corrupt");
     let vol = Volume::new(DIMS, SPACING, samples()).unwrap();
-    let path = dir.path("c.fvrs");
+    let path = dir.join("c.fvrs");
     let opts = PrepareOptions {
         brick: [4, 3],
         memory: 1 << 30,

@@ -21,14 +21,14 @@ fn sample_volume() -> Volume {
 fn written_formats_read_back_identical() {
     let t = TempDir::new("cross-write");
     let vol = sample_volume();
-    nrrd::write(&t.path("v.nrrd"), &vol).unwrap();
-    nifti::write(&t.path("v.nii"), &vol).unwrap();
-    nifti::write(&t.path("v.nii.gz"), &vol).unwrap();
-    metaimage::write(&t.path("v.mha"), &vol).unwrap();
-    metaimage::write(&t.path("v.mhd"), &vol).unwrap();
-    write_raw(&t.path("v.f32"), &vol).unwrap();
+    nrrd::write(&t.join("v.nrrd"), &vol).unwrap();
+    nifti::write(&t.join("v.nii"), &vol).unwrap();
+    nifti::write(&t.join("v.nii.gz"), &vol).unwrap();
+    metaimage::write(&t.join("v.mha"), &vol).unwrap();
+    metaimage::write(&t.join("v.mhd"), &vol).unwrap();
+    write_raw(&t.join("v.f32"), &vol).unwrap();
     let raw = read_raw(
-        &t.path("v.f32"),
+        &t.join("v.f32"),
         vol.dims(),
         ScalarType::F32,
         Endian::Little,
@@ -39,7 +39,7 @@ fn written_formats_read_back_identical() {
     assert_eq!(raw.volume, vol);
     assert_eq!(raw.to_lps().unwrap(), vol);
     for name in ["v.nrrd", "v.nii", "v.nii.gz", "v.mha", "v.mhd"] {
-        let p = t.path(name);
+        let p = t.join(name);
         let scan = open(&p).unwrap();
         assert_eq!(scan.volume, vol, "{name}");
         assert_eq!(open_lps(&p).unwrap(), vol, "{name}");
@@ -127,7 +127,7 @@ fn hand_written_int16_in_every_format_is_identical() {
     ));
     assert!(matches!(
         read_raw(
-            &t.path("missing.raw"),
+            &t.join("missing.raw"),
             [5, 3, 2],
             ty,
             Endian::Little,
@@ -175,26 +175,26 @@ fn scalar_type_and_endian_names() {
 fn open_dispatches_on_extension_and_magic() {
     let t = TempDir::new("cross-open");
     let vol = sample_volume();
-    nrrd::write(&t.path("a.nrrd"), &vol).unwrap();
-    nifti::write(&t.path("b.nii"), &vol).unwrap();
-    nifti::write(&t.path("c.nii.gz"), &vol).unwrap();
-    metaimage::write(&t.path("d.mha"), &vol).unwrap();
+    nrrd::write(&t.join("a.nrrd"), &vol).unwrap();
+    nifti::write(&t.join("b.nii"), &vol).unwrap();
+    nifti::write(&t.join("c.nii.gz"), &vol).unwrap();
+    metaimage::write(&t.join("d.mha"), &vol).unwrap();
     for (from, to, reader) in [
         ("a.nrrd", "a.dat", "nrrd"),
         ("b.nii", "b.dat", "nifti"),
         ("c.nii.gz", "c.dat", "nifti"),
         ("d.mha", "d.dat", "metaimage"),
     ] {
-        assert_eq!(open(&t.path(from)).unwrap().reader, reader);
-        std::fs::copy(t.path(from), t.path(to)).unwrap();
-        let s = open(&t.path(to)).unwrap();
+        assert_eq!(open(&t.join(from)).unwrap().reader, reader);
+        std::fs::copy(t.join(from), t.join(to)).unwrap();
+        let s = open(&t.join(to)).unwrap();
         assert_eq!(s.reader, reader);
         assert_eq!(s.volume, vol);
     }
     let p = t.write("e.dat", b"just some text\n");
     expect_format(open(&p), &p, "unrecognised");
     assert!(matches!(
-        open(&t.path("nothing.nrrd")),
+        open(&t.join("nothing.nrrd")),
         Err(VolumeError::Io { .. })
     ));
 }

@@ -187,7 +187,7 @@ fn sorts_by_position_and_applies_rescale() {
     // A file that is not DICOM is skipped (with a warning).
     t.write("notes.txt", b"hello");
     write_series(&t, &imgs);
-    let scan = open(t.dir()).unwrap();
+    let scan = open(t.path()).unwrap();
     assert_eq!(scan.reader, "dicom");
     assert_eq!(scan.scalar_type, ScalarType::I16);
     assert_eq!(scan.space, Space::LPS);
@@ -219,9 +219,9 @@ fn sorts_by_position_and_applies_rescale() {
     );
     assert!(!scan.warnings.iter().any(|w| w.contains("gap")));
     // Axis-aligned: open_lps keeps the order.
-    assert_eq!(open_lps(t.dir()).unwrap(), scan.volume);
+    assert_eq!(open_lps(t.path()).unwrap(), scan.volume);
     // The same files given as a list, and implicit VR, read the same.
-    let files: Vec<PathBuf> = ["a", "b", "c", "d"].iter().map(|n| t.path(n)).collect();
+    let files: Vec<PathBuf> = ["a", "b", "c", "d"].iter().map(|n| t.join(n)).collect();
     let listed = dicom::read_files(&files, None).unwrap();
     assert_eq!(listed.volume, scan.volume);
     let t2 = TempDir::new("dcm-implicit");
@@ -234,7 +234,7 @@ fn sorts_by_position_and_applies_rescale() {
         })
         .collect();
     write_series(&t2, &imp);
-    assert_eq!(open(t2.dir()).unwrap().volume, scan.volume);
+    assert_eq!(open(t2.path()).unwrap().volume, scan.volume);
 }
 
 #[test]
@@ -253,7 +253,7 @@ fn gaps_uneven_spacing_and_thickness_are_warned() {
     for (n, i) in &imgs {
         t.write(n, &dicom_file(i));
     }
-    let scan = open(t.dir()).unwrap();
+    let scan = open(t.path()).unwrap();
     assert_eq!(scan.volume.spacing()[2], 2.0);
     let w = scan.warnings.join("\n");
     assert!(w.contains("gap: s2 and s3 are 6.000 mm apart"), "{w}");
@@ -266,7 +266,7 @@ fn gaps_uneven_spacing_and_thickness_are_warned() {
             &dicom_file(&Img::new("1.9", 2, 2, *z, pixels(2, 2, 0))),
         );
     }
-    let scan = open(t.dir()).unwrap();
+    let scan = open(t.path()).unwrap();
     assert!(
         scan.warnings.iter().any(|w| w.contains("uneven")),
         "{:?}",
@@ -281,7 +281,7 @@ fn gaps_uneven_spacing_and_thickness_are_warned() {
             &dicom_file(&Img::new("1.9", 2, 2, z, pixels(2, 2, 0))),
         );
     }
-    let scan = open(t.dir()).unwrap();
+    let scan = open(t.path()).unwrap();
     assert!(scan.warnings.is_empty(), "{:?}", scan.warnings);
     assert!((scan.volume.spacing()[2] - 62.7 / 9.0).abs() < 1e-9);
 }
@@ -300,11 +300,11 @@ fn oblique_series_is_resampled_by_open_lps() {
         img.ipp = [0.0, n[1] * k as f64, n[2] * k as f64];
         t.write(&format!("o{k}"), &dicom_file(&img));
     }
-    let scan = open(t.dir()).unwrap();
+    let scan = open(t.path()).unwrap();
     assert!(scan.is_oblique());
     let e = scan.to_lps().unwrap_err();
     assert!(e.to_string().contains("oblique"), "{e}");
-    let vol = open_lps(t.dir()).unwrap();
+    let vol = open_lps(t.path()).unwrap();
     assert_eq!(vol.spacing(), [1.0; 3]);
     // Bounding box: x 5 mm; y and z 5·(cos 20° + sin 20°) ≈ 6.4 mm → 8 voxels.
     assert_eq!(vol.dims(), [6, 8, 8]);
@@ -326,7 +326,7 @@ fn oblique_series_is_resampled_by_open_lps() {
         img.ipp = [0.0, -a.sin() * k as f64, a.cos() * k as f64];
         t.write(&format!("o{k}"), &dicom_file(&img));
     }
-    let scan = open(t.dir()).unwrap();
+    let scan = open(t.path()).unwrap();
     let vol = scan.to_lps_resampled().unwrap();
     let d = vol.dims();
     assert!(d.iter().all(|n| n % 2 == 1), "{d:?}");
@@ -347,27 +347,27 @@ fn mixed_series_are_refused_unless_one_is_chosen() {
             &dicom_file(&Img::new("1.2.840.222", 3, 3, k as f64, pixels(3, 3, k))),
         );
     }
-    let e = open(t.dir()).unwrap_err();
+    let e = open(t.path()).unwrap_err();
     let msg = e.to_string();
     assert!(
         msg.contains("1.2.840.111") && msg.contains("1.2.840.222"),
         "{msg}"
     );
     assert!(msg.contains("--series"), "{msg}");
-    let series = dicom::list_series(t.dir()).unwrap();
+    let series = dicom::list_series(t.path()).unwrap();
     assert_eq!(series.len(), 2);
     assert_eq!(series[0].files.len(), 3);
     let opts = OpenOptions {
         series: Some("1.2.840.222".into()),
         ..Default::default()
     };
-    let scan = fvr_volume::open_with(t.dir(), &opts).unwrap();
+    let scan = fvr_volume::open_with(t.path(), &opts).unwrap();
     assert_eq!(scan.volume.dims(), [3, 3, 3]);
     let opts = OpenOptions {
         series: Some("9.9".into()),
         ..Default::default()
     };
-    let e = fvr_volume::open_with(t.dir(), &opts).unwrap_err();
+    let e = fvr_volume::open_with(t.path(), &opts).unwrap_err();
     assert!(
         e.to_string()
             .contains("no series with SeriesInstanceUID 9.9"),
@@ -386,7 +386,7 @@ fn hostile_dicom_input() {
     // A folder without DICOM files.
     let empty = TempDir::new("dcm-none");
     empty.write("readme.txt", b"not a scan");
-    expect_err(open(empty.dir()), empty.dir(), "no DICOM image file");
+    expect_err(open(empty.path()), empty.path(), "no DICOM image file");
     let img = Img::new("1.2", 4, 4, 0.0, pixels(4, 4, 0));
     let good = dicom_file(&img);
     let px_at = good.len() - 32 - 4; // the OW length field of the pixel data
@@ -430,6 +430,6 @@ fn hostile_dicom_input() {
     let t2 = TempDir::new("dcm-dup");
     t2.write("x1", &good);
     t2.write("x2", &good);
-    let r = open(t2.dir());
+    let r = open(t2.path());
     assert!(r.unwrap_err().to_string().contains("same position"));
 }

@@ -119,7 +119,7 @@ fn round_trip_with_large_metadata_and_mapping() {
             format!("slice_{k:05}_with_a_long_name.dcm"),
         ));
     }
-    let p = t.path("v.fvol");
+    let p = t.join("v.fvol");
     let written = fvol::write(&p, &vol, &info).unwrap();
     assert_eq!(written.header_size, 4 * 4096); // 176 + 300 records of 44 bytes
     let (h, back) = fvol::read(&p).unwrap();

@@ -70,7 +70,7 @@ fn detached_forms_and_header_size() {
     let p = t.write("a.mhd", head("MET_SHORT", "4 3 2", msb, "d.raw").as_bytes());
     let scan = open(&p).unwrap();
     assert_scan(&scan, [4, 3, 2], &expected(&vals));
-    assert_eq!(scan.files, vec![p.clone(), t.path("d.raw")]);
+    assert_eq!(scan.files, vec![p.clone(), t.join("d.raw")]);
     // HeaderSize skips bytes; -1 takes the data from the end.
     t.write("h.raw", &cat(&[b"0123456789ab", &data]));
     let p = t.write(
@@ -181,7 +181,7 @@ fn compressed_and_text_data() {
         "z.zraw",
     );
     let p = t.write("neg.mhd", h3.as_bytes());
-    expect_format(open(&p), &t.path("z.zraw"), "byte skip -1");
+    expect_format(open(&p), &t.join("z.zraw"), "byte skip -1");
     // Text data.
     let h = head("MET_SHORT", "3 1 1", "BinaryData = False\n", "LOCAL");
     let p = t.write("txt.mha", format!("{h}1 -2\n300\n").as_bytes());
@@ -471,7 +471,7 @@ fn writer_round_trips() {
     })
     .unwrap();
     for name in ["w.mha", "w.mhd"] {
-        let p = t.path(name);
+        let p = t.join(name);
         metaimage::write(&p, &vol).unwrap();
         let scan = metaimage::read(&p).unwrap();
         assert_eq!(scan.volume, vol);

@@ -154,9 +154,9 @@ fn hdr_img_pair() {
     t.write("p.hdr", &h.bytes(BE));
     t.write("p.img", &encode(ty, BE, &vals));
     for name in ["p.hdr", "p.img"] {
-        let scan = open(&t.path(name)).unwrap();
+        let scan = open(&t.join(name)).unwrap();
         assert_scan(&scan, [2, 3, 4], &expected(&vals));
-        assert_eq!(scan.files, vec![t.path("p.hdr"), t.path("p.img")]);
+        assert_eq!(scan.files, vec![t.join("p.hdr"), t.join("p.img")]);
     }
     // Compressed image with an offset.
     h.vox_offset = 16.0;
@@ -166,18 +166,18 @@ fn hdr_img_pair() {
         &gzip(&cat(&[&[7u8; 16], &encode(ty, LE, &vals)])),
     );
     assert_scan(
-        &open(&t.path("q.hdr")).unwrap(),
+        &open(&t.join("q.hdr")).unwrap(),
         [2, 3, 4],
         &expected(&vals),
     );
     // Missing image file.
     t.write("r.hdr", &h.bytes(LE));
-    expect_format(open(&t.path("r.hdr")), &t.path("r.img"), "cannot open");
+    expect_format(open(&t.join("r.hdr")), &t.join("r.img"), "cannot open");
     // A single-file header opened as a pair, and a pair header named .nii.
     let mut single = h.clone();
     single.magic = *b"n+1\0";
     t.write("s.hdr", &single.bytes(LE));
-    expect_format(open(&t.path("s.hdr")), &t.path("s.hdr"), "n+1");
+    expect_format(open(&t.join("s.hdr")), &t.join("s.hdr"), "n+1");
     let p = t.write("u.nii", &h.bytes(LE));
     expect_format(open(&p), &p, "ni1");
 }
@@ -476,7 +476,7 @@ fn writer_round_trips() {
     })
     .unwrap();
     for name in ["w.nii", "w.nii.gz"] {
-        let p = t.path(name);
+        let p = t.join(name);
         nifti::write(&p, &vol).unwrap();
         let scan = nifti::read(&p).unwrap();
         assert_eq!(scan.volume, vol);
@@ -484,6 +484,6 @@ fn writer_round_trips() {
     }
     assert_eq!(t.listing(), vec!["w.nii", "w.nii.gz"]);
     let too_big = Volume::new([40000, 1, 1], [1.0; 3], vec![0.0; 40000]).unwrap();
-    assert!(nifti::write(&t.path("x.nii"), &too_big).is_err());
+    assert!(nifti::write(&t.join("x.nii"), &too_big).is_err());
     assert_eq!(t.listing(), vec!["w.nii", "w.nii.gz"]);
 }

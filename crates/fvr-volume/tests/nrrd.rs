@@ -85,7 +85,7 @@ fn write_then_read_round_trips_odd_sizes() {
             (i * 31 + j * 7 + k) as f32 * 0.1 - 2.0
         })
         .unwrap();
-        let p = t.path(&format!("v{n}.nrrd"));
+        let p = t.join(format!("v{n}.nrrd"));
         nrrd::write(&p, &vol).unwrap();
         let scan = nrrd::read(&p).unwrap();
         assert_eq!(scan.volume, vol);
@@ -105,7 +105,7 @@ fn write_then_read_round_trips_odd_sizes() {
 fn written_file_has_the_promised_layout() {
     let t = TempDir::new("nrrd-layout");
     let vol = odd_volume();
-    let p = t.path("v.nrrd");
+    let p = t.join("v.nrrd");
     nrrd::write(&p, &vol).unwrap();
     let bytes = fs::read(&p).unwrap();
     let end = bytes.windows(2).position(|w| w == b"\n\n").unwrap() + 2;
@@ -129,18 +129,18 @@ fn write_is_atomic_and_cleans_up() {
     let t = TempDir::new("nrrd-atomic");
     let vol = odd_volume();
     // Overwriting replaces the file whole.
-    let p = t.path("v.nrrd");
+    let p = t.join("v.nrrd");
     fs::write(&p, b"old").unwrap();
     nrrd::write(&p, &vol).unwrap();
     assert_eq!(nrrd::read(&p).unwrap().volume, vol);
     // Writing into a missing folder fails with an I/O error and leaves nothing.
-    let bad = t.path("missing/v.nrrd");
+    let bad = t.join("missing/v.nrrd");
     assert!(matches!(
         nrrd::write(&bad, &vol),
         Err(VolumeError::Io { .. })
     ));
     // Writing over a directory fails at the rename: the temporary file must be removed.
-    let d = t.path("dir.nrrd");
+    let d = t.join("dir.nrrd");
     fs::create_dir(&d).unwrap();
     fs::write(d.join("keep"), b"x").unwrap();
     assert!(matches!(nrrd::write(&d, &vol), Err(VolumeError::Io { .. })));
@@ -234,7 +234,7 @@ fn text_and_hex_encodings() {
 fn detached_single_file_relative_and_absolute() {
     let t = TempDir::new("nrrd-detached");
     let vals = test_values(ScalarType::I16, 24);
-    fs::create_dir(t.path("sub")).unwrap();
+    fs::create_dir(t.join("sub")).unwrap();
     t.write("sub/d.raw", &encode(ScalarType::I16, BE, &vals));
     let h = header(
         "int16",
@@ -244,8 +244,8 @@ fn detached_single_file_relative_and_absolute() {
     let p = t.write("a.nhdr", h.as_bytes());
     let scan = nrrd::read(&p).unwrap();
     assert_scan(&scan, [4, 3, 2], &expected(&vals));
-    assert_eq!(scan.files, vec![p.clone(), t.path("sub/d.raw")]);
-    let abs = t.path("sub/d.raw");
+    assert_eq!(scan.files, vec![p.clone(), t.join("sub/d.raw")]);
+    let abs = t.join("sub/d.raw");
     let h = header(
         "int16",
         "4 3 2",
@@ -338,7 +338,7 @@ fn detached_list_and_pattern_forms() {
         &format!("{base}data file: slice%03d.raw 2 5 1\n"),
     );
     let p = t.write("g.nhdr", h.as_bytes());
-    expect_format(nrrd::read(&p), &t.path("slice005.raw"), "cannot open");
+    expect_format(nrrd::read(&p), &t.join("slice005.raw"), "cannot open");
     // LIST with nothing after it.
     let h = header("ushort", "3 2 4", &format!("{base}data file: LIST\n"));
     let p = t.write("h.nhdr", h.as_bytes());
@@ -417,7 +417,7 @@ fn line_skip_and_byte_skip() {
         "endian: big\nencoding: gzip\ndata file: g.raw.gz\nbyte skip: -1\n",
     );
     let p = t.write("f.nhdr", h.as_bytes());
-    expect_format(nrrd::read(&p), &t.path("g.raw.gz"), "byte skip -1");
+    expect_format(nrrd::read(&p), &t.join("g.raw.gz"), "byte skip -1");
     // Other negative skips, and skips past the end.
     let h = header(
         "int",
@@ -432,14 +432,14 @@ fn line_skip_and_byte_skip() {
         "endian: big\nencoding: raw\ndata file: d.raw\nline skip: 9\n",
     );
     let p = t.write("h.nhdr", h.as_bytes());
-    expect_format(nrrd::read(&p), &t.path("d.raw"), "line skip");
+    expect_format(nrrd::read(&p), &t.join("d.raw"), "line skip");
     let h = header(
         "int",
         "2 3 2",
         "endian: big\nencoding: raw\ndata file: d.raw\nbyte skip: 100\n",
     );
     let p = t.write("i.nhdr", h.as_bytes());
-    expect_format(nrrd::read(&p), &t.path("d.raw"), "bytes");
+    expect_format(nrrd::read(&p), &t.join("d.raw"), "bytes");
     // byte skip -1 on a file too small.
     t.write("tiny.raw", &data[..20]);
     let h = header(
@@ -448,7 +448,7 @@ fn line_skip_and_byte_skip() {
         "endian: big\nencoding: raw\ndata file: tiny.raw\nbyte skip: -1\n",
     );
     let p = t.write("j.nhdr", h.as_bytes());
-    expect_format(nrrd::read(&p), &t.path("tiny.raw"), "bytes");
+    expect_format(nrrd::read(&p), &t.join("tiny.raw"), "bytes");
 }
 
 #[test]

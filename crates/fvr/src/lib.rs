@@ -52,6 +52,7 @@ mod degree;
 mod error;
 mod input;
 mod mode;
+mod ops;
 mod reference;
 mod render;
 mod spectra;
@@ -64,6 +65,7 @@ pub use degree::{
 pub use error::{Error, Result};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
 pub use mode::{ModeKind, ModeRequest, ResolvedMode};
+pub use ops::{Crop, VolumeOps};
 pub use reference::{mode_field, reference_view};
 pub use render::{batch_size, frame_path, render_views, Frame, RenderStats, DEFAULT_BATCH_MEMORY};
 pub use spectra::{image_grid, Cache, Origin, Spectra, SpectraOptions};

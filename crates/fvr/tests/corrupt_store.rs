@@ -2,14 +2,7 @@
 //! never NaN in an image, and no frame reaches the caller.
 
 use fvr::{Cache, Error, ModeKind, ModeRequest, Spectra, SpectraOptions};
-use std::path::PathBuf;
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("fvr-lib-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use fvr_testkit::TempDir;
 
 /// Flips one byte every 16 KiB over the middle 80 % of the file (the bricks), so every view
 /// reads a corrupt brick.
@@ -26,7 +19,7 @@ fn corrupt(path: &std::path::Path) {
 
 #[test]
 fn a_corrupt_brick_is_an_error_not_an_image() {
-    let dir = scratch("corrupt");
+    let dir = TempDir::new("corrupt");
     let vol = fvr_phantom::shepp_logan([24; 3], [1.0; 3]).unwrap();
     let store = dir.join("s.fvrs");
     let popts = fvr_store::PrepareOptions {
@@ -88,5 +81,4 @@ fn a_corrupt_brick_is_an_error_not_an_image() {
         );
         assert!(msg.contains("s.fvrs") && msg.contains("brick"), "{msg}");
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }

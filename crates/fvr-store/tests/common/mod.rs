@@ -5,7 +5,7 @@ use fvr_phantom::GaussianMixture;
 use fvr_spectrum::{Band, HalfSpectrum, SpectrumSource};
 use fvr_store::{content_hash, prepare_into, Input, PrepareOptions, SpectrumStore};
 use fvr_volume::Volume;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A seeded Gaussian mixture with some white speckle (content up to Nyquist).
 pub fn volume(dims: [usize; 3], spacing: [f64; 3], seed: u64) -> Volume {
@@ -21,33 +21,8 @@ pub fn volume(dims: [usize; 3], spacing: [f64; 3], seed: u64) -> Volume {
     v
 }
 
-/// A fresh, empty directory under the system temporary directory (removed by `Drop`).
-pub struct TempDir(pub PathBuf);
-
-impl TempDir {
-    pub fn new(tag: &str) -> Self {
-        let nanos = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos();
-        let p = std::env::temp_dir().join(format!(
-            "fvr-store-test-{tag}-{}-{nanos}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
+#[allow(unused_imports)]
+pub use fvr_testkit::{rel_l2, TempDir};
 
 /// A store of `vol` built in memory (the out-of-core transform's temporary files go to `tmp`).
 pub fn store_bytes(vol: &Volume, opts: &PrepareOptions, tmp: &Path) -> Vec<u8> {
@@ -84,17 +59,6 @@ pub fn max_rel_diff<A: SpectrumSource, B: SpectrumSource>(a: &A, b: &B) -> f64 {
         }
     }
     num / den
-}
-
-/// Relative L2 difference of two images.
-pub fn rel_l2(a: &[f32], b: &[f32]) -> f64 {
-    let num: f64 = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (*x as f64 - *y as f64).powi(2))
-        .sum();
-    let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
-    (num / den).sqrt()
 }
 
 /// The in-core spectrum of the same bands, for comparison.

@@ -2,56 +2,14 @@
 //! error checks.
 #![allow(dead_code)]
 
-use std::fs;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use fvr_volume::{Endian, ScalarType, Scan, VolumeError};
 
-/// A fresh folder under the system temp dir, removed on drop.
-pub struct TempDir(PathBuf);
-
-impl TempDir {
-    pub fn new(name: &str) -> TempDir {
-        let p = std::env::temp_dir().join(format!("fvr-volume-{name}-{}", std::process::id()));
-        let _ = fs::remove_dir_all(&p);
-        fs::create_dir_all(&p).unwrap();
-        TempDir(p)
-    }
-
-    pub fn path(&self, file: &str) -> PathBuf {
-        self.0.join(file)
-    }
-
-    pub fn dir(&self) -> &Path {
-        &self.0
-    }
-
-    pub fn write(&self, file: &str, bytes: &[u8]) -> PathBuf {
-        let p = self.path(file);
-        // Unlinking first is much faster than truncating an existing file on some filesystems.
-        let _ = fs::remove_file(&p);
-        fs::write(&p, bytes).unwrap();
-        p
-    }
-
-    /// Names of the files in the folder, sorted.
-    pub fn listing(&self) -> Vec<String> {
-        let mut v: Vec<String> = fs::read_dir(&self.0)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .collect();
-        v.sort();
-        v
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
+#[allow(unused_imports)]
+pub use fvr_testkit::TempDir;
 
 /// `n` values exactly representable in `ty` (and in f64), including the type's extremes.
 pub fn test_values(ty: ScalarType, n: usize) -> Vec<f64> {
