@@ -81,7 +81,7 @@ fn the_same_phantom_in_every_format_gives_identical_stores() {
     }
     let (_, (h0, v0)) = &stores[0];
     assert_eq!(v0, &vol);
-    assert_eq!(h0.content_hash, fvol::content_hash(&vol));
+    assert_eq!(h0.content_hash, fvr_core::content_hash(&vol));
     for (name, (h, v)) in &stores[1..] {
         assert_eq!(v.data(), v0.data(), "{name}: samples differ");
         assert_eq!(

@@ -1,7 +1,7 @@
 //! `fvr prepare`: compute a volume's spectra once and keep them in a store file.
 
 use crate::common::{check_output_path, DegreeArgs, INPUT_FORMATS};
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{Band, KernelChoice, DEFAULT_KERNEL};
 use fvr_store::{
@@ -210,10 +210,7 @@ pub fn run(a: PrepareArgs) -> Result<()> {
     }
     let start = Instant::now();
     let source = fvr::open(&a.input)?;
-    let Some(input) = source.prepare_input() else {
-        bail!("{}: is a spectrum store already", a.input.display());
-    };
-    let d = input.dims();
+    let d = source.dims();
     let voxels = (d[0] * d[1] * d[2]) as u64;
     if !a.quiet {
         eprintln!(
@@ -227,40 +224,22 @@ pub fn run(a: PrepareArgs) -> Result<()> {
             format_size(opts.memory)
         );
     }
-    let path = match &a.output {
-        Some(out) => {
-            let r = fvr_store::prepare_input(&input, &opts, out)?;
-            if !a.quiet {
-                log_report(&r, voxels);
-            }
-            r.path
-        }
-        None => {
-            let dir = fvr_store::cache_dir();
-            if a.force {
-                std::fs::create_dir_all(&dir)
-                    .with_context(|| format!("creating the cache {}", dir.display()))?;
-                let hash = input.content_hash();
-                let m = fvr_store::manifest_for(&input, &opts, hash, opts.brick, opts.transform)?;
-                let path = dir.join(fvr_store::store_file_name(&m));
-                let r = fvr_store::prepare_with_hash(&input, &opts, hash, &path)?;
-                if !a.quiet {
-                    log_report(&r, voxels);
-                }
-                r.path
-            } else {
-                let c = fvr_store::prepare_cached_in(&dir, &input, &opts)?;
-                match &c.built {
-                    Some(r) if !a.quiet => log_report(r, voxels),
-                    None if !a.quiet => {
-                        eprintln!("fvr: the cache already holds a store that serves this request")
-                    }
-                    _ => {}
-                }
-                c.path
-            }
-        }
+    let target = match &a.output {
+        Some(out) => fvr::StoreTarget::File(out.clone()),
+        None => fvr::StoreTarget::Cache {
+            dir: fvr_store::cache_dir(),
+            force: a.force,
+        },
     };
+    let done = fvr::prepare(&source, &opts, &target)?;
+    match &done.report {
+        Some(r) if !a.quiet => log_report(r, voxels),
+        None if !a.quiet => {
+            eprintln!("fvr: the cache already holds a store that serves this request")
+        }
+        _ => {}
+    }
+    let path = done.path;
     println!("{}", path.display());
     Ok(())
 }

@@ -24,7 +24,7 @@ pub const TEMP_MARKER: &str = ".tmp-";
 #[derive(Debug, thiserror::Error)]
 #[error("{}: cannot {what}: {source}", path.display())]
 pub struct AtomicWriteError {
-    /// The destination, or the temporary file for failures before the rename.
+    /// The destination (the file the user asked for, not the temporary name).
     pub path: PathBuf,
     /// What failed: `create the temporary file`, `write`, `sync`, `rename into place`.
     pub what: &'static str,
@@ -95,7 +95,7 @@ where
         .write(true)
         .create_new(true)
         .open(&tmp)
-        .map_err(|e| fail(&tmp, "create the temporary file", e))?;
+        .map_err(|e| fail(path, "create the temporary file", e))?;
     let mut guard = TempGuard(Some(tmp.clone()));
     let mut buf = BufWriter::with_capacity(1 << 20, file);
     let value = write(&mut buf)?;

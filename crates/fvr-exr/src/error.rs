@@ -113,3 +113,19 @@ impl ExrError {
         }
     }
 }
+
+impl From<fvr_core::AtomicWriteError> for ExrError {
+    fn from(e: fvr_core::AtomicWriteError) -> Self {
+        ExrError::Io {
+            path: e.path,
+            action: match e.what {
+                "create the temporary file" => "cannot create temporary file",
+                "write" => "cannot write",
+                "sync" => "cannot sync",
+                "rename into place" => "cannot rename temporary file into place",
+                _ => "cannot write",
+            },
+            source: e.source,
+        }
+    }
+}

@@ -10,9 +10,9 @@ use exr::meta::attribute::{LineOrder, Text};
 use exr::meta::header::LayerAttributes;
 use exr::prelude::{ReadChannels, ReadLayers, SmallVec, WritableImage};
 
-use crate::atomic::write_atomically;
 use crate::attr::{check_name, text_to_string};
 use crate::{AttrValue, Compression, ExrError, Image};
+use fvr_core::write_atomically;
 
 /// The name of the one channel written (and read) by this crate: `Y`, which
 /// OpenEXR, OpenImageIO, Nuke and Blender treat as luminance.

@@ -30,7 +30,6 @@
 
 #![warn(missing_docs)]
 
-mod atomic;
 mod attr;
 mod compression;
 mod error;

@@ -2,8 +2,8 @@
 
 use std::path::Path;
 
-use crate::atomic::write_atomically;
 use crate::{ExrError, Image};
+use fvr_core::write_atomically;
 
 /// Negative values down to this fraction of the white point count as ringing, not content,
 /// and are shown black (contour images of sharp phantoms reach −5 % of their peak).

@@ -11,8 +11,8 @@ use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_render::{Projector, RenderMode};
 use fvr_spectrum::{HalfSpectrum, SpectrumSource};
 use fvr_store::{
-    content_hash, write_spectrum, Input, Precision, PrepareOptions, Spectrum, SpectrumStore,
-    StoreWriter, Transform,
+    write_spectrum, Input, Precision, PrepareOptions, Spectrum, SpectrumStore, StoreWriter,
+    Transform,
 };
 use fvr_testkit::rel_l2;
 use std::time::Instant;
@@ -51,7 +51,7 @@ fn store_bytes(spec: &HalfSpectrum, opts: &PrepareOptions, vol: &fvr_volume::Vol
     let m = fvr_store::manifest_for(
         &Input::Memory(vol),
         opts,
-        content_hash(vol),
+        fvr_core::content_hash(vol),
         opts.brick,
         Transform::InCore,
     )
@@ -82,7 +82,7 @@ fn main() {
         fvr_store::prepare_into(
             &Input::Memory(&vol),
             &base,
-            content_hash(&vol),
+            fvr_core::content_hash(&vol),
             &std::env::temp_dir(),
             Vec::new(),
         )

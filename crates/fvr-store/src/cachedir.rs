@@ -3,9 +3,7 @@
 
 use crate::error::{Result, StoreError};
 use crate::format::{KernelSpec, Manifest, Precision};
-use crate::prepare::{
-    content_hash, hex, manifest_for, prepare_with_hash, Input, PrepareOptions, PrepareReport,
-};
+use crate::prepare::{hex, manifest_for, prepare_with_hash, Input, PrepareOptions, PrepareReport};
 use crate::reader::read_manifest;
 use crate::writer::TEMP_MARKER;
 use fvr_sh::GradientOperator;
@@ -59,7 +57,12 @@ pub struct CacheRequest {
 impl CacheRequest {
     /// The request for `volume` prepared with `opts` (hashes the volume).
     pub fn new(volume: &Volume, opts: &PrepareOptions) -> Self {
-        Self::with_hash(content_hash(volume), volume.dims(), volume.spacing(), opts)
+        Self::with_hash(
+            fvr_core::content_hash(volume),
+            volume.dims(),
+            volume.spacing(),
+            opts,
+        )
     }
 
     /// The request for any input (a `.fvol` input is not hashed again: its header has it).
@@ -194,10 +197,23 @@ pub struct CachedStore {
 /// Finds a store in `dir` that serves `input` with `opts`, or prepares one there (under its
 /// [`store_file_name`]).
 pub fn prepare_cached_in(dir: &Path, input: &Input, opts: &PrepareOptions) -> Result<CachedStore> {
+    prepare_in_cache(dir, input, opts, false)
+}
+
+/// [`prepare_cached_in`], or with `force` a new store even when one in `dir` serves the
+/// request (it replaces a store of the same name atomically).
+pub fn prepare_in_cache(
+    dir: &Path,
+    input: &Input,
+    opts: &PrepareOptions,
+    force: bool,
+) -> Result<CachedStore> {
     let hash = input.content_hash();
     let req = CacheRequest::with_hash(hash, input.dims(), input.spacing(), opts);
-    if let Some(path) = find_in_dir(dir, &req) {
-        return Ok(CachedStore { path, built: None });
+    if !force {
+        if let Some(path) = find_in_dir(dir, &req) {
+            return Ok(CachedStore { path, built: None });
+        }
     }
     std::fs::create_dir_all(dir).map_err(|e| StoreError::io(dir, e))?;
     let m = manifest_for(input, opts, hash, opts.brick, opts.transform)?;

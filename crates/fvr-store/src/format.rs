@@ -137,7 +137,7 @@ pub struct Manifest {
     pub format_version: u32,
     /// `CARGO_PKG_VERSION` of the writer.
     pub fvr_version: String,
-    /// BLAKE3 of the input volume ([`crate::content_hash`]).
+    /// BLAKE3 of the input volume ([`fvr_core::content_hash`]).
     pub content_hash: [u8; 32],
     /// Voxels per axis.
     pub dims: [u64; 3],

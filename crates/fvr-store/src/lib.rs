@@ -63,8 +63,8 @@ pub use brick::{
 pub use cache::{BrickCache, BrickData, CacheStats};
 pub use cachedir::{
     cache_dir, clear_cache, find_in_cache, find_in_dir, gc_cache, list_cache, prepare_cached,
-    prepare_cached_in, store_file_name, CacheEntry, CacheRequest, CachedStore, Removed,
-    STALE_TEMP_AGE, STORE_EXT,
+    prepare_cached_in, prepare_in_cache, store_file_name, CacheEntry, CacheRequest, CachedStore,
+    Removed, STALE_TEMP_AGE, STORE_EXT,
 };
 pub use error::{Result, StoreError};
 pub use format::{
@@ -73,10 +73,9 @@ pub use format::{
 };
 pub use ooc::{forward_out_of_core, OocPlan, OocStats};
 pub use prepare::{
-    canonical_bands, choose_transform, content_hash, default_memory, format_size, hex,
-    in_core_bytes, manifest_for, parse_size, prepare, prepare_input, prepare_into,
-    prepare_with_hash, Built, Input, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK,
-    DEFAULT_ZSTD_LEVEL,
+    canonical_bands, choose_transform, default_memory, format_size, hex, in_core_bytes,
+    manifest_for, parse_size, prepare, prepare_input, prepare_into, prepare_with_hash, Built,
+    Input, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK, DEFAULT_ZSTD_LEVEL,
 };
 pub use reader::{read_manifest, RowRef, SpectrumStore, DEFAULT_CACHE_BYTES};
 pub use source::{ByteSource, MemSource, MmapSource};

@@ -206,7 +206,7 @@ pub fn format_size(b: u64) -> String {
     }
 }
 
-pub use fvr_core::content_hash;
+use fvr_core::content_hash;
 
 /// The volume a store is prepared from.
 pub enum Input<'a> {

@@ -80,7 +80,7 @@ fn finds_exact_and_superset_stores() {
         prepare_cached_in(dir.path(), &Input::Memory(&vol), &opts(vec![Band::Density])).unwrap();
     assert!(xray.built.is_none(), "served by the superset");
     let o = opts(vec![Band::Density]);
-    let hash = fvr_store::content_hash(&vol);
+    let hash = fvr_core::content_hash(&vol);
     let m = fvr_store::manifest_for(&Input::Memory(&vol), &o, hash, o.brick, Transform::InCore)
         .unwrap();
     let path = dir.path().join(fvr_store::store_file_name(&m));

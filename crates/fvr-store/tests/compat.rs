@@ -3,10 +3,11 @@
 //! old files are kept next to the new ones:
 //! `cargo test --release -p fvr-store --test compat -- --ignored regenerate`.
 
+use fvr_core::content_hash;
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_render::{Projector, RenderMode};
 use fvr_spectrum::{Band, SpectrumSource};
-use fvr_store::{content_hash, Precision, PrepareOptions, SpectrumStore, Transform};
+use fvr_store::{Precision, PrepareOptions, SpectrumStore, Transform};
 use fvr_volume::Volume;
 use std::path::PathBuf;
 

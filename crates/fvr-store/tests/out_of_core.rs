@@ -150,11 +150,8 @@ fn streamed_fvol_input_equals_the_volume_in_memory() {
     fvr_volume::fvol::write(&path, &vol, &Default::default()).unwrap();
     let reader = fvr_volume::fvol::FvolReader::open(&path).unwrap();
     let input = fvr_store::Input::Fvol(&reader);
-    assert_eq!(input.content_hash(), fvr_store::content_hash(&vol));
-    assert_eq!(
-        fvr_store::content_hash(&vol),
-        fvr_volume::fvol::content_hash(&vol)
-    );
+    assert_eq!(input.content_hash(), fvr_core::content_hash(&vol));
+    assert_eq!(fvr_core::content_hash(&vol), reader.header().content_hash);
     let bands = [
         vec![
             Band::Density,

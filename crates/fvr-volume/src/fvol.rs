@@ -137,9 +137,8 @@ fn type_from_code(c: u8) -> Option<ScalarType> {
     }
 }
 
-/// The content hash a store's header records: [`fvr_core::content_hash`] (defined there,
-/// once, for every crate).
-pub use fvr_core::content_hash;
+// The content hash a store's header records is `fvr_core::content_hash`, defined there once.
+use fvr_core::content_hash;
 
 fn sample_range(data: &[f32]) -> [f64; 2] {
     let (lo, hi) = data

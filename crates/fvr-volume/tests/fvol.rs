@@ -45,7 +45,7 @@ fn committed_version_1_store_still_opens() {
     assert_eq!(h.values("source").collect::<Vec<_>>(), ["tiny.nrrd"]);
     assert_eq!(h.values("reader").collect::<Vec<_>>(), ["nrrd"]);
     assert_eq!(vol, tiny_expected());
-    assert_eq!(fvol::content_hash(&vol), h.content_hash);
+    assert_eq!(fvr_core::content_hash(&vol), h.content_hash);
     // Through the generic entry points too.
     let scan = open(&p).unwrap();
     assert_eq!(scan.reader, "fvol");

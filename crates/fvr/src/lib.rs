@@ -68,7 +68,9 @@ pub use mode::{ModeKind, ModeRequest, ResolvedMode};
 pub use ops::{Crop, VolumeOps};
 pub use reference::{mode_field, reference_view};
 pub use render::{batch_size, frame_path, render_views, Frame, RenderStats, DEFAULT_BATCH_MEMORY};
-pub use spectra::{image_grid, Cache, Origin, Spectra, SpectraOptions};
+pub use spectra::{
+    image_grid, prepare, Cache, Origin, Prepared, Spectra, SpectraOptions, StoreTarget,
+};
 
 pub use fvr_core::{Band, Vec3, Volume};
 pub use fvr_exr::{Compression, Image};

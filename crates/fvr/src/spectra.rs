@@ -247,3 +247,50 @@ impl<S: SpectrumSource> SourceRender for S {
         fvr_render::Projector::samples_per_view(self, basis, grid)
     }
 }
+
+/// Where [`prepare`] puts a store.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum StoreTarget {
+    /// This file (replaced atomically).
+    File(PathBuf),
+    /// The cache in `dir` (see [`fvr_store::cache_dir`]): an existing store that serves the
+    /// request is reused unless `force`.
+    Cache { dir: PathBuf, force: bool },
+}
+
+/// What [`prepare`] did.
+#[derive(Debug)]
+pub struct Prepared {
+    pub path: PathBuf,
+    /// None when the cache already held a store that serves the request.
+    pub report: Option<Box<PrepareReport>>,
+}
+
+/// Prepares the store of `input` with `opts` at `target` (`fvr prepare`).
+pub fn prepare(input: &Input, opts: &PrepareOptions, target: &StoreTarget) -> Result<Prepared> {
+    let Some(source) = input.prepare_input() else {
+        return Err(invalid(format!(
+            "{}: is a spectrum store already",
+            input
+                .path()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default()
+        )));
+    };
+    Ok(match target {
+        StoreTarget::File(out) => {
+            let r = fvr_store::prepare_input(&source, opts, out)?;
+            Prepared {
+                path: r.path.clone(),
+                report: Some(Box::new(r)),
+            }
+        }
+        StoreTarget::Cache { dir, force } => {
+            let c = fvr_store::prepare_in_cache(dir, &source, opts, *force)?;
+            Prepared {
+                path: c.path,
+                report: c.built.map(Box::new),
+            }
+        }
+    })
+}

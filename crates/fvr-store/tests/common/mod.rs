@@ -1,9 +1,10 @@
 //! Shared helpers of the store tests.
 #![allow(dead_code)]
 
+use fvr_core::content_hash;
 use fvr_phantom::GaussianMixture;
 use fvr_spectrum::{Band, HalfSpectrum, SpectrumSource};
-use fvr_store::{content_hash, prepare_into, Input, PrepareOptions, SpectrumStore};
+use fvr_store::{prepare_into, Input, PrepareOptions, SpectrumStore};
 use fvr_volume::Volume;
 use std::path::Path;
 
