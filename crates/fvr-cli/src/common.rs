@@ -137,19 +137,11 @@ impl ModeArgs {
             .as_deref()
             .map(|l| parse_vec3(l, "--light"))
             .transpose()?;
-        let depth_cue = match &self.depth_cue {
-            None => None,
-            Some(text) => {
-                let parts: Vec<f64> = text
-                    .split(',')
-                    .map(|p| p.trim().parse::<f64>())
-                    .collect::<Result<_, _>>()
-                    .ok()
-                    .filter(|v: &Vec<f64>| v.len() == 2 && v.iter().all(|x| x.is_finite()))
-                    .with_context(|| format!("--depth-cue {text:?}: expected A,B (two numbers)"))?;
-                Some((parts[0], parts[1]))
-            }
-        };
+        let depth_cue = self
+            .depth_cue
+            .as_deref()
+            .map(|t| parse_pair("--depth-cue", t, "A,B (two numbers)"))
+            .transpose()?;
         Ok(ModeRequest {
             kind: self.mode.into(),
             k: self.k,
@@ -168,6 +160,18 @@ impl ModeArgs {
         }
         Ok(r)
     }
+}
+
+/// Parses two finite numbers `A,B` given to `flag` (`expected` names them in the error).
+pub fn parse_pair(flag: &str, text: &str, expected: &str) -> Result<(f64, f64)> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .ok()
+        .filter(|v: &Vec<f64>| v.len() == 2 && v.iter().all(|x| x.is_finite()))
+        .with_context(|| format!("{flag} {text:?}: expected {expected}"))?;
+    Ok((v[0], v[1]))
 }
 
 /// Output arguments shared by the rendering commands.

@@ -168,24 +168,16 @@ fn parse_crop(s: &str, threshold: Option<f32>) -> Result<Crop> {
     Ok(Crop::Box(b))
 }
 
-/// Parses `SLOPE,INTERCEPT`.
-fn parse_rescale(text: &str) -> Result<(f64, f64)> {
-    let v: Vec<f64> = text
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .ok()
-        .filter(|v: &Vec<f64>| v.len() == 2 && v.iter().all(|x| x.is_finite()))
-        .ok_or_else(|| anyhow::anyhow!("--rescale {text:?}: expected SLOPE,INTERCEPT"))?;
-    Ok((v[0], v[1]))
-}
-
 impl IngestArgs {
     /// The volume operations the flags ask for.
     fn ops(&self) -> Result<VolumeOps> {
         let ops = VolumeOps {
             window: self.window.as_deref().map(parse_window).transpose()?,
-            rescale: self.rescale.as_deref().map(parse_rescale).transpose()?,
+            rescale: self
+                .rescale
+                .as_deref()
+                .map(|t| crate::common::parse_pair("--rescale", t, "SLOPE,INTERCEPT"))
+                .transpose()?,
             crop: self
                 .crop
                 .as_deref()

@@ -16,6 +16,18 @@ fn render(spec: &HalfSpectrum, mode: &RenderMode, basis: &ViewBasis, grid: &Imag
 
 const VIEWS: [[f64; 3]; 2] = [[0.2, -0.4, 1.0], [1.0, 1.0, 0.3]];
 
+/// The depth-cue spectrum (density and its three first moments) of a volume.
+fn moments(vol: &Volume) -> HalfSpectrum {
+    forward_spectrum(
+        vol,
+        &fvr_sh::GradientOperator::Central,
+        &fvr_spectrum::DEPTH_CUE_BANDS,
+        2.0,
+        DEFAULT_KERNEL,
+    )
+    .unwrap()
+}
+
 #[test]
 fn without_slope_depth_cue_is_the_scaled_projection() {
     let dims = [30, 34, 28];
@@ -23,14 +35,7 @@ fn without_slope_depth_cue_is_the_scaled_projection() {
     let vol = GaussianMixture::seeded(dims, sp, 8)
         .sample(dims, sp)
         .unwrap();
-    let moments = forward_spectrum(
-        &vol,
-        &fvr_sh::GradientOperator::Central,
-        &fvr_spectrum::DEPTH_CUE_BANDS,
-        2.0,
-        DEFAULT_KERNEL,
-    )
-    .unwrap();
+    let moments = moments(&vol);
     let plain = forward_volume(&vol, 2.0, DEFAULT_KERNEL).unwrap();
     for dir in VIEWS {
         let basis = ViewBasis::new(dir, None).unwrap();
@@ -55,14 +60,7 @@ fn slope_term_matches_the_closed_form() {
     let sp = [1.0, 0.9, 1.1];
     let mix = GaussianMixture::seeded(dims, sp, 8);
     let vol = mix.sample(dims, sp).unwrap();
-    let moments = forward_spectrum(
-        &vol,
-        &fvr_sh::GradientOperator::Central,
-        &fvr_spectrum::DEPTH_CUE_BANDS,
-        2.0,
-        DEFAULT_KERNEL,
-    )
-    .unwrap();
+    let moments = moments(&vol);
     for dir in VIEWS {
         let basis = ViewBasis::new(dir, None).unwrap();
         let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
@@ -101,14 +99,7 @@ fn slope_term_matches_the_spatial_reference() {
         b.centre = b.centre.map(|c| c * 0.2);
     }
     let vol = mix.sample(dims, sp).unwrap();
-    let moments = forward_spectrum(
-        &vol,
-        &fvr_sh::GradientOperator::Central,
-        &fvr_spectrum::DEPTH_CUE_BANDS,
-        2.0,
-        DEFAULT_KERNEL,
-    )
-    .unwrap();
+    let moments = moments(&vol);
     for dir in VIEWS {
         let basis = ViewBasis::new(dir, None).unwrap();
         let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();

@@ -17,6 +17,14 @@ fn corrupt(path: &std::path::Path) {
     std::fs::write(path, b).unwrap();
 }
 
+fn options(memory: u64) -> SpectraOptions {
+    SpectraOptions {
+        memory,
+        cache: Cache::Off,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn a_corrupt_brick_is_an_error_not_an_image() {
     let dir = TempDir::new("corrupt");
@@ -32,11 +40,7 @@ fn a_corrupt_brick_is_an_error_not_an_image() {
     let views = fvr::turntable(3, [0.0, 0.0, 1.0], 15.0).unwrap();
     for memory in [1u64 << 30, 64 << 10] {
         let input = fvr::open(&store).unwrap();
-        let opts = SpectraOptions {
-            memory,
-            cache: Cache::Off,
-            ..Default::default()
-        };
+        let opts = options(memory);
         let s = Spectra::obtain(&input, &mode.bands(), &opts).unwrap();
         let grid = s.grid(None, None).unwrap();
         let mut n = 0;
@@ -52,11 +56,7 @@ fn a_corrupt_brick_is_an_error_not_an_image() {
     // Decoded into memory: the open fails. Through the brick cache: the render fails.
     for memory in [1u64 << 30, 64 << 10] {
         let input = fvr::open(&store).unwrap();
-        let opts = SpectraOptions {
-            memory,
-            cache: Cache::Off,
-            ..Default::default()
-        };
+        let opts = options(memory);
         let err = match Spectra::obtain(&input, &mode.bands(), &opts) {
             Err(e) => e,
             Ok(s) => {
