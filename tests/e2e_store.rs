@@ -95,17 +95,17 @@ fn a_store_renders_directly_and_damage_is_an_error() {
         stderr(&o)
     );
     assert!(!c.exists());
-    // One corrupt brick region (a byte flipped every 16 KiB over the bricks): exit code 1,
-    // the store and the brick named, no image — through the brick cache and decoded whole.
+    // One corrupt brick (a byte flipped in brick 0, which holds the DC row every view reads):
+    // exit code 1, the store and the brick named, no image — through the brick cache and
+    // decoded whole.
     let bad = dir.join("bad.fvrs");
     run_ok(&["prepare", s(&vol), "--brick", "2x2", "-o", s(&bad), "-q"]);
+    let at = fvr_store::SpectrumStore::open(&bad)
+        .unwrap()
+        .brick_bytes(0)
+        .unwrap();
     let mut b = std::fs::read(&bad).unwrap();
-    let n = b.len();
-    let mut at = n / 10;
-    while at < n * 9 / 10 {
-        b[at] ^= 0x5a;
-        at += 16 << 10;
-    }
+    b[((at.start + at.end) / 2) as usize] ^= 0x5a;
     std::fs::write(&bad, b).unwrap();
     for memory in ["64KiB", "1GiB"] {
         let o = run(&[
@@ -121,7 +121,7 @@ fn a_store_renders_directly_and_damage_is_an_error() {
         let e = stderr(&o);
         assert_eq!(o.status.code(), Some(1), "{e}");
         assert!(
-            e.contains("bad.fvrs") && e.contains("brick") && !e.contains("panicked"),
+            e.contains("bad.fvrs") && e.contains("brick 0") && !e.contains("panicked"),
             "{e}"
         );
         assert!(!c.exists() && !common::frame_exists(&c), "{e}");

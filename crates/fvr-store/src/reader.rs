@@ -165,6 +165,14 @@ impl SpectrumStore {
         &self.name
     }
 
+    /// Where brick `brick` is stored in the file (bytes), for tools and tests that inspect
+    /// or damage one brick.
+    pub fn brick_bytes(&self, brick: usize) -> Option<std::ops::Range<u64>> {
+        self.index
+            .get(brick)
+            .map(|e| e.offset..e.offset + e.stored_len as u64)
+    }
+
     /// The brick tiling.
     pub fn grid(&self) -> &BrickGrid {
         &self.grid

@@ -1,19 +1,17 @@
-//! A brick that fails its checksum is an error returned to whoever asked for the image —
+//! One brick that fails its checksum is an error returned to whoever asked for the image —
 //! never NaN in an image, and no frame reaches the caller.
 
 use fvr::{Cache, Error, ModeKind, ModeRequest, Spectra, SpectraOptions};
 use fvr_testkit::TempDir;
 
-/// Flips one byte every 16 KiB over the middle 80 % of the file (the bricks), so every view
-/// reads a corrupt brick.
+/// Flips one byte in the middle of brick 0, which holds the DC row every view reads.
 fn corrupt(path: &std::path::Path) {
+    let at = fvr_store::SpectrumStore::open(path)
+        .unwrap()
+        .brick_bytes(0)
+        .unwrap();
     let mut b = std::fs::read(path).unwrap();
-    let n = b.len();
-    let mut at = n / 10;
-    while at < n * 9 / 10 {
-        b[at] ^= 0x5a;
-        at += 16 << 10;
-    }
+    b[((at.start + at.end) / 2) as usize] ^= 0x5a;
     std::fs::write(path, b).unwrap();
 }
 
