@@ -557,6 +557,9 @@ impl FvolReader {
                 out.len()
             )));
         }
+        if out.is_empty() {
+            return Ok(());
+        }
         let mut bytes = vec![0u8; (4 * out.len()).min(1 << 20)];
         let start = self.header.header_size + 4 * (nx * ny * z.start) as u64;
         let mut done = 0;

@@ -205,3 +205,32 @@ fn errors_name_the_file_and_the_problem() {
     let p = t.write("empty.fvol", b"");
     expect_format(fvol::read(&p), &p, "magic");
 }
+
+/// The streaming reader reads any range of planes (an empty one too), refuses ranges outside
+/// the volume, and checks the footer when it opens (a flipped footer magic byte is refused
+/// before any sample is read).
+#[test]
+fn the_streaming_reader_reads_planes_and_checks_the_footer_on_open() {
+    let t = TempDir::new("fvol-reader");
+    let vol = Volume::from_fn([5, 4, 6], [1.0, 2.0, 0.5], |i, j, k| {
+        (i + 10 * j + 100 * k) as f32
+    })
+    .unwrap();
+    let path = t.join("v.fvol");
+    fvol::write(&path, &vol, &StoreInfo::default()).unwrap();
+    let r = fvol::FvolReader::open(&path).unwrap();
+    r.verify().unwrap();
+    let mut planes = vec![0f32; 5 * 4 * 2];
+    r.read_planes(2..4, &mut planes).unwrap();
+    assert_eq!(planes, vol.data()[2 * 20..4 * 20]);
+    r.read_planes(3..3, &mut []).unwrap();
+    assert!(r.read_planes(5..7, &mut vec![0f32; 40]).is_err());
+    assert!(r.read_planes(0..1, &mut vec![0f32; 3]).is_err());
+    assert_eq!(r.read_volume().unwrap(), vol);
+    let mut b = std::fs::read(&path).unwrap();
+    let n = b.len();
+    b[n - 3] ^= 1; // inside the footer magic
+    std::fs::write(&path, &b).unwrap();
+    let e = fvol::FvolReader::open(&path).unwrap_err().to_string();
+    assert!(e.contains("v.fvol") && e.contains("footer"), "{e}");
+}
