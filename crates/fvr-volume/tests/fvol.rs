@@ -224,8 +224,8 @@ fn the_streaming_reader_reads_planes_and_checks_the_footer_on_open() {
     r.read_planes(2..4, &mut planes).unwrap();
     assert_eq!(planes, vol.data()[2 * 20..4 * 20]);
     r.read_planes(3..3, &mut []).unwrap();
-    assert!(r.read_planes(5..7, &mut vec![0f32; 40]).is_err());
-    assert!(r.read_planes(0..1, &mut vec![0f32; 3]).is_err());
+    assert!(r.read_planes(5..7, &mut [0f32; 40]).is_err());
+    assert!(r.read_planes(0..1, &mut [0f32; 3]).is_err());
     assert_eq!(r.read_volume().unwrap(), vol);
     let mut b = std::fs::read(&path).unwrap();
     let n = b.len();
