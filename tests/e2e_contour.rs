@@ -165,7 +165,17 @@ fn contour_and_shaded_cli_agree_with_their_references_on_axis() {
             "--light",
             "0.3,0.4,0.866",
         ];
-        let mut a = vec!["render", s(&vol), "-o", s(&f)];
+        // On axis with pixels on voxel centres the trilinear march integrates exactly the
+        // voxel sums, which the band-limited model's image also gives (the linear model's
+        // image is those sums low-passed by sinc² per axis: 5e-2 away here).
+        let mut a = vec![
+            "render",
+            s(&vol),
+            "-o",
+            s(&f),
+            "--voxel-model",
+            "band-limited",
+        ];
         a.extend(common);
         run_ok(&a);
         let mut b = vec!["reference", s(&vol), "-o", s(&r)];

@@ -36,11 +36,18 @@ fn oblique_gaussians_match_the_closed_form_through_the_cli() {
         ],
     );
     let mix = GaussianMixture::seeded([40, 44, 36], [1.0, 1.0, 1.25], 4);
-    for (cmd, bar) in [("render", 1e-4), ("reference", 1e-2)] {
+    // The closed form is the band-limited model's limit for smooth blobs; the reference
+    // marches the trilinear model (1e-2 from the closed form here).
+    for (cmd, model, bar) in [
+        ("render", "band-limited", 1e-4),
+        ("reference", "linear", 1e-2),
+    ] {
         let out = dir.join(format!("{cmd}.exr"));
         run_ok(&[
             cmd,
             s(&vol),
+            "--voxel-model",
+            model,
             "-o",
             s(&out),
             "--dir",
@@ -97,6 +104,8 @@ fn image_orientation_follows_the_contract() {
         "0,0,-1",
         "--size",
         "24x20",
+        "--voxel-model",
+        "band-limited", // on voxel centres: exactly the column sums
         "-q",
     ]);
     let (img, _) = read_y(&out);
@@ -114,6 +123,8 @@ fn image_orientation_follows_the_contract() {
         "0,0,1",
         "--size",
         "24x20",
+        "--voxel-model",
+        "band-limited",
         "-q",
     ]);
     let (img, _) = read_y(&out);
@@ -436,6 +447,8 @@ fn bench_times_the_views_of_a_file() {
         views.to_str().unwrap(),
         "--exr-compression",
         "none",
+        "--voxel-model",
+        "band-limited",
         "--json",
     ];
     let out = run_ok(&args);
@@ -464,4 +477,123 @@ fn bench_times_the_views_of_a_file() {
     let mut both = args.to_vec();
     both.extend(["--views", "4"]);
     assert!(!run(&both).status.success());
+}
+
+/// `--quality` picks a kernel and pad, says so on stderr and in the header, and keeps its
+/// bound against the closed form (an independent reference) with the image integral within
+/// 1e-3; `--max-error` below the f32 floor, a bound with an explicit kernel, and a store that
+/// cannot honour the request are refused.
+#[test]
+fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
+    let dir = scratch("e2e-quality");
+    let vol = dir.join("g.nrrd");
+    phantom(&vol, "gaussians", &["--size", "40x44x36", "--seed", "4"]);
+    let mix = GaussianMixture::seeded([40, 44, 36], [1.0; 3], 4);
+    let basis = ViewBasis::new([1.0, -2.0, 0.5], Some([0.0, 0.0, 1.0])).unwrap();
+    let grid = ImageGrid::new(80, 70, 1.0).unwrap();
+    let want = mix.project(&basis, &grid);
+    let want_sum: f64 = want.iter().sum();
+    let mut kernels = Vec::new();
+    for (quality, bound) in [("draft", 2e-2), ("balanced", 1e-3), ("exact", 1e-5)] {
+        let out = dir.join(format!("{quality}.exr"));
+        let o = run_ok(&[
+            "render",
+            s(&vol),
+            "-o",
+            s(&out),
+            "--dir",
+            "1,-2,0.5",
+            "--up",
+            "0,0,1",
+            "--size",
+            "80x70",
+            "--pixel",
+            "1",
+            "--voxel-model",
+            "band-limited",
+            "--no-cache",
+            "--quality",
+            quality,
+        ]);
+        let log = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            log.contains("predicted error") && log.contains("bound"),
+            "{log}"
+        );
+        let (img, attrs) = read_y(&out);
+        let err = rel_l2(&img.data, &want);
+        let sum: f64 = img.data.iter().map(|&v| v as f64).sum();
+        eprintln!(
+            "{quality}: {err:.2e}, integral {:+.1e}",
+            sum / want_sum - 1.0
+        );
+        assert!(err <= bound, "{quality}: {err:.2e} over {bound:e}");
+        assert!(
+            (sum / want_sum - 1.0).abs() <= 1e-3,
+            "{quality}: integral {sum} vs {want_sum}"
+        );
+        let fvr_exr::AttrValue::Text(interp) = attr(&attrs, "fvrInterp") else {
+            panic!("fvrInterp is text")
+        };
+        assert!(
+            log.contains(&format!("kernel {interp}")),
+            "{log} / {interp}"
+        );
+        kernels.push(interp.clone());
+    }
+    let refused = |args: &[&str], need: &str| {
+        let o = run(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(need), "{args:?}: {err}");
+    };
+    let out = dir.join("x.exr");
+    let base = ["render", s(&vol), "-o", s(&out), "-q"];
+    refused(
+        &[&base[..], &["--max-error", "1e-9"]].concat(),
+        "below what f32 spectra hold",
+    );
+    refused(&[&base[..], &["--max-error=-1"]].concat(), "positive");
+    refused(
+        &[&base[..], &["--quality", "draft", "--interp", "es:4"]].concat(),
+        "cannot be used with",
+    );
+    // A store made at pad 1.5 with es:4 cannot give 1e-3 (nor draft: its integral is biased),
+    // nor another pad than its own.
+    let store = dir.join("g.fvrs");
+    run_ok(&[
+        "prepare",
+        s(&vol),
+        "-o",
+        s(&store),
+        "--interp",
+        "es:4",
+        "--pad",
+        "1.5",
+        "-q",
+    ]);
+    let from_store = ["render", s(&store), "-o", s(&out), "-q"];
+    refused(
+        &[&from_store[..], &["--quality", "balanced"]].concat(),
+        "cannot give",
+    );
+    refused(
+        &[&from_store[..], &["--pad", "2"]].concat(),
+        "--pad 2 cannot be honoured",
+    );
+    refused(
+        &[&from_store[..], &["--quality", "draft"]].concat(),
+        "cannot give",
+    );
+    // The default store (es:7 at pad 2) gives every named setting.
+    let exact = dir.join("e.fvrs");
+    run_ok(&["prepare", s(&vol), "-o", s(&exact), "-q"]);
+    run_ok(&[
+        "render",
+        s(&exact),
+        "-o",
+        s(&out),
+        "-q",
+        "--quality",
+        "exact",
+    ]);
 }

@@ -4,9 +4,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# The independent EXR reader (PyPI OpenEXR) that the end-to-end tests compare against.
-if ! python3 -c "import OpenEXR, numpy" 2>/dev/null; then
-    python3 -m pip install --quiet --disable-pip-version-check "OpenEXR>=3.3" numpy
+# The independent EXR reader (PyPI OpenEXR) that the end-to-end tests compare against, and
+# the NUFFT (PyPI finufft) behind the accuracy harness's exact images.
+if ! python3 -c "import OpenEXR, numpy, finufft" 2>/dev/null; then
+    python3 -m pip install --quiet --disable-pip-version-check "OpenEXR>=3.3" numpy finufft
 fi
 export FVR_REQUIRE_OPENEXR=1
 
@@ -15,3 +16,6 @@ cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release
 # The small core crates once more without --release, so debug_assert! and overflow checks run.
 cargo test -p fvr-core -p fvr-geometry
+# The speed/accuracy harness, quick: every named setting within its bound on phantoms, white
+# noise and real scans, against exact images computed without fvr's code (tools/accuracy.py).
+python3 tools/accuracy.py --quick --fvr target/release/fvr

@@ -1,8 +1,9 @@
 //! `fvr bench`: how fast views render from a prepared spectrum (a benchmark, not a test).
 
+use crate::common::AccuracyArgs;
 use crate::common::{load_volume, ModeArgs, ViewArgs, INPUT_FORMATS};
 use anyhow::{bail, Result};
-use fvr::{Cache, Compression, KernelChoice, RenderMode, Spectra, SpectraOptions, DEFAULT_KERNEL};
+use fvr::{Cache, Compression, RenderMode, Spectra, SpectraOptions};
 use fvr_phantom::{GaussianMixture, PhantomKind};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -27,10 +28,8 @@ pub struct BenchArgs {
     pub mode: ModeArgs,
     #[command(flatten)]
     pub view: ViewArgs,
-    #[arg(long, default_value_t = 2.0)]
-    pub pad: f64,
-    #[arg(long, default_value_t = DEFAULT_KERNEL)]
-    pub interp: KernelChoice,
+    #[command(flatten)]
+    pub accuracy: AccuracyArgs,
     /// Number of turntable views timed (after one warm-up view): about +z at 20° elevation.
     #[arg(long, default_value_t = 16, conflicts_with = "views_file")]
     pub views: usize,
@@ -47,7 +46,7 @@ pub struct BenchArgs {
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
-    fvr::check_pad(a.pad)?;
+    let choice = a.accuracy.resolve(a.json)?;
     if a.views == 0 || a.views > 100_000 {
         bail!("--views must be in 1..=100000");
     }
@@ -70,8 +69,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let t = Instant::now();
     let dims = vol.dims();
     let opts = SpectraOptions {
-        pad: a.pad,
-        kernel: a.interp,
+        pad: choice.pad,
+        kernel: choice.kernel,
         gradient: a.mode.gradient,
         cache: Cache::Off,
         ..Default::default()
@@ -86,12 +85,14 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let tmp = std::env::temp_dir().join(format!("fvr-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let (mut slice, mut ifft, mut write, mut err_sum) = (0.0, 0.0, 0.0, 0.0);
+    // The mixture's closed form is the band-limited model's limit, not the linear model's.
+    let closed_form_applies = resolved.request.voxel_model == fvr::VoxelModel::BandLimited;
     // One warm-up view: plans, page faults, caches.
     fvr::render_views(&spec, &resolved, &views[..1], &grid, 0, false, |_| Ok(true))?;
     fvr::render_views(&spec, &resolved, &views, &grid, 0, true, |f| {
         slice += f.slice_seconds;
         ifft += f.ifft_seconds;
-        if let (Some(mix), RenderMode::Xray) = (&mixture, &mode) {
+        if let (Some(mix), RenderMode::Xray, true) = (&mixture, &mode, closed_form_applies) {
             let want = mix.project(&f.attributes.basis, &grid);
             err_sum += rel_l2(&f.image.data, &want);
         }
@@ -111,10 +112,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
         ifft,
         write,
         prepare_s,
-        rel_err: (mixture.is_some() && mode == RenderMode::Xray)
+        rel_err: (mixture.is_some() && mode == RenderMode::Xray && closed_form_applies)
             .then(|| err_sum / views.len() as f64),
     };
-    report(&a, &timing, dims, &mode, spec.meta(), &grid)
+    report(&a, &choice, &timing, dims, &mode, spec.meta(), &grid)
 }
 
 /// The measured seconds of a bench run.
@@ -131,6 +132,7 @@ struct Timing {
 /// Prints a bench run as one JSON object or one line.
 fn report(
     a: &BenchArgs,
+    choice: &fvr::AccuracyChoice,
     t: &Timing,
     dims: [usize; 3],
     mode: &RenderMode,
@@ -148,9 +150,13 @@ fn report(
             "phantom": a.phantom.map(|k| k.to_string()),
             "dims": dims,
             "mode": mode.name(),
+            "voxel_model": a.mode.voxel_model.name(),
             "bands": meta.band_count(),
-            "interp": a.interp.to_string(),
-            "pad": a.pad,
+            "interp": choice.kernel.to_string(),
+            "pad": choice.pad,
+            "predicted_error": choice.predicted_error,
+            "quality": a.accuracy.quality.map(|q| q.to_string()),
+            "max_error": a.accuracy.max_error,
             "padded": p,
             "image": [grid.width, grid.height],
             "views": t.views,
@@ -174,8 +180,8 @@ fn report(
             dims[1],
             dims[2],
             meta.band_count(),
-            a.interp,
-            a.pad,
+            choice.kernel,
+            choice.pad,
             grid.width,
             grid.height,
             prepare_s,

@@ -2,6 +2,7 @@
 //! paths, timing. The policy behind them lives in the `fvr` library crate.
 
 use anyhow::{bail, Context, Result};
+use fvr::KernelChoice;
 use fvr::{DegreeRequest, ImageSize, ModeKind, ModeRequest, ResolvedMode, ViewBasis};
 use fvr_exr::Compression;
 use fvr_geometry::parse_vec3;
@@ -127,6 +128,11 @@ pub struct ModeArgs {
     /// Gradient operator: central, sobel or gaussian:σ (σ in voxels).
     #[arg(long, default_value = "central")]
     pub gradient: GradientOperator,
+    /// The continuous model of the voxels whose projection the image is: band-limited (sinc;
+    /// exact for smooth, finely sampled volumes, rings at sharp edges and cut faces) or linear
+    /// (trilinear tents, as a spatial ray march; no ringing).
+    #[arg(long, default_value_t = fvr::DEFAULT_VOXEL_MODEL)]
+    pub voxel_model: fvr::VoxelModel,
 }
 
 impl ModeArgs {
@@ -149,6 +155,7 @@ impl ModeArgs {
             light,
             depth_cue,
             gradient: self.gradient,
+            voxel_model: self.voxel_model,
         })
     }
 
@@ -235,5 +242,48 @@ impl Stopwatch {
         let s = self.start.elapsed().as_secs_f64();
         self.start = Instant::now();
         s
+    }
+}
+
+/// The speed/accuracy trade: a named setting, an error bound, or a kernel and pad.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct AccuracyArgs {
+    /// A named point on the speed/accuracy trade: draft (≤ 2e-2 relative L2), balanced
+    /// (≤ 1e-3) or exact (≤ 1e-5): the fastest measured kernel and pad within it (BENCHMARKS.md).
+    #[arg(long, conflicts_with_all = ["max_error", "pad", "interp"])]
+    pub quality: Option<fvr::Quality>,
+    /// The largest relative L2 error acceptable against the exact image of the voxel model:
+    /// the fastest measured kernel and pad predicted within it.
+    #[arg(long, conflicts_with_all = ["pad", "interp"])]
+    pub max_error: Option<f64>,
+    /// Zero-padding factor of the 3D FFT (≥ 1; non-integers allowed). Default: 2.
+    #[arg(long)]
+    pub pad: Option<f64>,
+    /// Frequency-domain interpolation: nearest, linear, cubic, kaiser-bessel[:W] or es[:W]
+    /// (exponential of semicircle, the default, width 7), each with its deapodization.
+    #[arg(long)]
+    pub interp: Option<KernelChoice>,
+}
+
+impl AccuracyArgs {
+    /// The library's request.
+    pub fn request(&self) -> fvr::AccuracyRequest {
+        match (self.quality, self.max_error) {
+            (Some(q), _) => fvr::AccuracyRequest::Quality(q),
+            (None, Some(e)) => fvr::AccuracyRequest::MaxError(e),
+            (None, None) => fvr::AccuracyRequest::Explicit {
+                kernel: self.interp,
+                pad: self.pad,
+            },
+        }
+    }
+
+    /// The kernel and pad chosen, logged unless `quiet` when a bound chose them.
+    pub fn resolve(&self, quiet: bool) -> Result<fvr::AccuracyChoice> {
+        let c = self.request().resolve()?;
+        if c.bound.is_some() && !quiet {
+            eprintln!("fvr: {}", c.summary());
+        }
+        Ok(c)
     }
 }

@@ -1,9 +1,10 @@
 //! `fvr prepare`: compute a volume's spectra once and keep them in a store file.
 
+use crate::common::AccuracyArgs;
 use crate::common::{check_output_path, DegreeArgs, INPUT_FORMATS};
 use anyhow::{Context, Result};
 use fvr_sh::GradientOperator;
-use fvr_spectrum::{Band, KernelChoice, DEFAULT_KERNEL};
+use fvr_spectrum::Band;
 use fvr_store::{
     format_size, parse_size, Precision, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK,
     DEFAULT_ZSTD_LEVEL,
@@ -41,12 +42,10 @@ pub struct PrepareArgs {
     /// Gradient operator of the SH bands: central, sobel or gaussian:σ (σ in voxels).
     #[arg(long, default_value = "central")]
     pub gradient: GradientOperator,
-    /// Zero-padding factor of the 3D FFT (≥ 1).
-    #[arg(long, default_value_t = 2.0)]
-    pub pad: f64,
-    /// Interpolation kernel the spectrum is deapodized for: es[:W] or linear (as `render`).
-    #[arg(long, default_value_t = DEFAULT_KERNEL)]
-    pub interp: KernelChoice,
+    /// The kernel the spectrum is deapodized for and its pad: --quality, --max-error, or
+    /// --interp and --pad (as `render`).
+    #[command(flatten)]
+    pub accuracy: AccuracyArgs,
     /// Sample precision in the store: f32, or f16 (half the size).
     #[arg(long, default_value = "f32")]
     pub precision: Precision,
@@ -129,11 +128,11 @@ impl PrepareArgs {
 
     /// The library options.
     pub fn options(&self) -> Result<PrepareOptions> {
-        fvr::check_pad(self.pad)?;
+        let choice = self.accuracy.resolve(self.quiet)?;
         self.gradient.validate().context("--gradient")?;
         Ok(PrepareOptions {
-            pad: self.pad,
-            kernel: self.interp,
+            pad: choice.pad,
+            kernel: choice.kernel,
             bands: self.bands()?,
             gradient: self.gradient,
             precision: self.precision,

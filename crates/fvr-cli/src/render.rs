@@ -1,10 +1,11 @@
 //! `fvr render` and `fvr reference`: flags mapped onto the `fvr` library, and logging.
 
+use crate::common::AccuracyArgs;
 use crate::common::{
     check_output_path, load_volume, ModeArgs, OutputArgs, Stopwatch, ViewArgs, INPUT_FORMATS,
 };
 use anyhow::{bail, Context, Result};
-use fvr::{Cache, Frame, KernelChoice, Origin, Spectra, SpectraOptions, ViewBasis, DEFAULT_KERNEL};
+use fvr::{Cache, Frame, Origin, Spectra, SpectraOptions, ViewBasis};
 use fvr_geometry::parse_vec3;
 use std::path::PathBuf;
 
@@ -71,13 +72,8 @@ pub struct RenderArgs {
     pub view: ViewArgs,
     #[command(flatten)]
     pub batch: BatchArgs,
-    /// Zero-padding factor of the 3D FFT (≥ 1; non-integers allowed).
-    #[arg(long, default_value_t = fvr::DEFAULT_PAD)]
-    pub pad: f64,
-    /// Frequency-domain interpolation: nearest, linear, cubic, kaiser-bessel[:W] or es[:W]
-    /// (exponential of semicircle, the default, width 7), each with its deapodization.
-    #[arg(long, default_value_t = DEFAULT_KERNEL)]
-    pub interp: KernelChoice,
+    #[command(flatten)]
+    pub accuracy: AccuracyArgs,
     /// Build the spectrum in memory for this render only: no store, no cache.
     #[arg(long)]
     pub no_cache: bool,
@@ -115,7 +111,7 @@ fn log_origin(s: &Spectra, say: &dyn Fn(String)) {
 }
 
 pub fn run_render(a: RenderArgs) -> Result<()> {
-    fvr::check_pad(a.pad)?;
+    let choice = a.accuracy.resolve(a.quiet)?;
     let single = a.view.basis()?;
     let batch = a.batch.views()?;
     let mode = a.mode.resolve(a.quiet)?;
@@ -140,8 +136,8 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         _ => format!("read {}", a.input.display()),
     });
     let opts = SpectraOptions {
-        pad: a.pad,
-        kernel: a.interp,
+        pad: choice.pad,
+        kernel: choice.kernel,
         gradient: a.mode.gradient,
         memory,
         cache: if a.no_cache {
@@ -152,6 +148,9 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     };
     let spectra = Spectra::obtain(&input, &mode.bands(), &opts)?;
     log_origin(&spectra, &say);
+    spectra
+        .check_accuracy(&a.accuracy.request())
+        .with_context(|| a.input.display().to_string())?;
     if let Err(e) = spectra.check_serves(&mode.for_view(&single)) {
         bail!("{}: {e}", a.input.display());
     }

@@ -11,6 +11,8 @@
 //! - [`atomic`]: the one atomic file writer (hidden unique temporary name, fsync of file and
 //!   directory, removal on every error path and on panic).
 //! - [`content_hash`]: the one content hash of a volume (the identity of a prepared store).
+//! - [`VoxelModel`]: the continuous function the voxel samples stand for (band-limited or
+//!   trilinear), whose projection every image is.
 
 pub mod atomic;
 mod band;
@@ -18,12 +20,14 @@ mod hash;
 pub mod le;
 pub mod vec;
 mod volume;
+mod voxel_model;
 
 pub use atomic::{write_atomically, AtomicWriteError, TEMP_MARKER};
 pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
 pub use vec::{cross, dot, norm, Vec3};
 pub use volume::{InvalidVolume, Volume};
+pub use voxel_model::{sinc, VoxelModel};
 
 /// Lowercase hex of bytes (content hashes in names and logs).
 pub fn hex(bytes: &[u8]) -> String {

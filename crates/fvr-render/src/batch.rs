@@ -11,6 +11,7 @@
 
 use crate::sampler::{as_floats, grid_coordinates, wrap_run, KernelTable, OneBandSum};
 use crate::{by_kernel_width, Projector, RenderError, Rendered, SliceParams};
+use fvr_core::VoxelModel;
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_spectrum::SpectrumSource;
 use rayon::prelude::*;
@@ -119,7 +120,7 @@ impl Projector {
             .iter()
             .map(|(w, basis)| {
                 assert_eq!(w.len(), meta.band_count(), "one weight per band");
-                SliceParams::new(src, basis, grid)
+                SliceParams::new(src, basis, grid, self.model)
             })
             .collect();
         let weights: Vec<&[f32]> = views.iter().map(|(w, _)| w.as_slice()).collect();
@@ -148,6 +149,9 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
     let spacing = meta.spacing;
     let padded = meta.padded.map(|n| n as f64);
     let (n1, n2) = (meta.padded[1] as i64, meta.padded[2] as i64);
+    let model = params
+        .first()
+        .map_or(VoxelModel::BandLimited, |sp| sp.model);
 
     // 1. Plan every sample of every view.
     let per_view: Vec<Vec<BatchSample>> = params
@@ -157,10 +161,10 @@ fn one_pass<S: SpectrumSource + ?Sized, const W: usize>(
             let mut out = Vec::with_capacity(sp.half_columns() * sp.my);
             for a in 0..sp.half_columns() {
                 sp.column_samples(a, sp.col_phase(a), 0..sp.my, |k, b, factor| {
-                    if let Some((g, conj)) = grid_coordinates(k, spacing, padded) {
+                    if let Some((g, conj, weight)) = grid_coordinates(k, spacing, padded, model) {
                         out.push(BatchSample {
                             g,
-                            factor,
+                            factor: factor * weight,
                             conj,
                             view: v as u32,
                             index: (a * sp.my + b) as u32,

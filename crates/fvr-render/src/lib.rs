@@ -14,6 +14,7 @@ pub use fvr_sh::{mode, RenderMode};
 pub use sampler::KernelTable;
 use sampler::Sampler;
 
+pub use fvr_core::VoxelModel;
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_spectrum::{fast_size, SpectrumSource};
 use rayon::prelude::*;
@@ -56,6 +57,9 @@ pub struct Rendered {
     pub slice_seconds: f64,
     /// Seconds spent in the inverse 2D FFT and the crop.
     pub ifft_seconds: f64,
+    /// The image FFT sizes (Mx, My): the image is the periodic band-limited reconstruction of
+    /// the projection with period (Mx·p, My·p) (see [`image_fft_sizes`]).
+    pub period: [usize; 2],
 }
 
 /// Slice columns (a) and rows (b) sampled together; see `fill_slice`.
@@ -151,10 +155,17 @@ struct SliceParams<'a> {
     row_phases: Vec<Complex32>,
     /// The crop's centre pixel (column, row counted from the bottom).
     centre: (usize, usize),
+    /// The continuous model of the voxels whose projection the image is.
+    model: VoxelModel,
 }
 
 impl<'a> SliceParams<'a> {
-    fn new<S: SpectrumSource + ?Sized>(src: &S, basis: &'a ViewBasis, grid: &ImageGrid) -> Self {
+    fn new<S: SpectrumSource + ?Sized>(
+        src: &S,
+        basis: &'a ViewBasis,
+        grid: &ImageGrid,
+        model: VoxelModel,
+    ) -> Self {
         let meta = src.meta();
         let (mx, my) = image_fft_sizes(src, basis, grid);
         let p = grid.pixel;
@@ -187,6 +198,7 @@ impl<'a> SliceParams<'a> {
             scale: scale as f32,
             row_phases,
             centre,
+            model,
         }
     }
 
@@ -255,7 +267,7 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
         .par_chunks_mut(TILE_A * my)
         .enumerate()
         .for_each(|(group, cols)| {
-            let mut sampler = Sampler::<S, W>::new(src, table, weights);
+            let mut sampler = Sampler::<S, W>::new(src, table, weights, sp.model);
             let a0 = group * TILE_A;
             let ncols = cols.len() / my;
             let col_phases: Vec<Complex32> = (a0..a0 + ncols).map(|a| sp.col_phase(a)).collect();
@@ -290,9 +302,18 @@ macro_rules! by_kernel_width {
 pub(crate) use by_kernel_width;
 
 /// Renders views of spectra; holds the FFT plans so repeated views of one size plan once.
-#[derive(Default)]
+///
+/// Every image is the projection of the [`VoxelModel`] the projector was made with
+/// (band-limited by default).
 pub struct Projector {
     plans: Mutex<Plans>,
+    model: VoxelModel,
+}
+
+impl Default for Projector {
+    fn default() -> Self {
+        Projector::with_voxel_model(VoxelModel::BandLimited)
+    }
 }
 
 struct Plans {
@@ -312,6 +333,19 @@ impl Default for Plans {
 impl Projector {
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A projector whose images are projections of `model`.
+    pub fn with_voxel_model(model: VoxelModel) -> Self {
+        Projector {
+            plans: Mutex::default(),
+            model,
+        }
+    }
+
+    /// The voxel model it renders.
+    pub fn voxel_model(&self) -> VoxelModel {
+        self.model
     }
 
     fn plan(
@@ -407,7 +441,7 @@ impl Projector {
     ) -> Rendered {
         let meta = src.meta();
         let started = std::time::Instant::now();
-        let sp = SliceParams::new(src, basis, grid);
+        let sp = SliceParams::new(src, basis, grid, self.model);
         let table = KernelTable::new(meta.kernel);
         // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
         let mut slice = vec![Complex32::new(0.0, 0.0); sp.half_columns() * sp.my];
@@ -434,6 +468,7 @@ impl Projector {
             data,
             slice_seconds,
             ifft_seconds: started.elapsed().as_secs_f64(),
+            period: [sp.mx, sp.my],
         }
     }
 }

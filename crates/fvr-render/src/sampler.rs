@@ -10,6 +10,7 @@
 //! compile-time trip count (unrolled, no bounds checks, weights in registers); `render`
 //! dispatches once per view on the kernel's width.
 
+use fvr_core::VoxelModel;
 use fvr_spectrum::{Kernel, SpectrumSource};
 use rustfft::num_complex::Complex32;
 
@@ -169,6 +170,7 @@ pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
     n2: i64,
     /// Per-band weights of the view.
     weights: &'a [f32],
+    model: VoxelModel,
     /// The look-ahead window: sample number i is planned into `ring[i % LOOKAHEAD]`, once the
     /// sample planned LOOKAHEAD before it has been read out of that entry.
     ring: [Planned<W>; LOOKAHEAD],
@@ -178,7 +180,12 @@ pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
 }
 
 impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
-    pub(crate) fn new(src: &'a S, table: &'a KernelTable, weights: &'a [f32]) -> Self {
+    pub(crate) fn new(
+        src: &'a S,
+        table: &'a KernelTable,
+        weights: &'a [f32],
+        model: VoxelModel,
+    ) -> Self {
         let m = src.meta();
         debug_assert_eq!(m.kernel.width(), W);
         let row_stride = m.row_len() * m.band_count();
@@ -195,6 +202,7 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
             n1: m.padded[1] as i64,
             n2: m.padded[2] as i64,
             weights,
+            model,
             ring: [Planned::EMPTY; LOOKAHEAD],
             planned: 0,
             acc: vec![0.0; 2 * m.band_count()],
@@ -202,9 +210,9 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
     }
 
     /// Plans the sample at world frequency `k` (cycles per world unit) for `slot`: the value
-    /// there is G(κ), κ_d = k_d·s_d, the DTFT of the voxels relative to the padded grid's
-    /// origin, and zero outside the voxel grid's band (|κ_d| > ½), where the volume as a
-    /// band-limited function has no content (such samples are not planned at all).
+    /// there is G(κ)·T(κ), κ_d = k_d·s_d, G the DTFT of the voxels relative to the padded
+    /// grid's origin and T the voxel model's transform ([`grid_coordinates`]); samples where
+    /// the model has no content are not planned at all.
     ///
     /// The window entry this sample takes is first read out: the sample planned LOOKAHEAD
     /// earlier, so the taps of a sample are hinted to the cache that many samples before they
@@ -217,7 +225,8 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
         factor: Complex32,
         out: &mut [Complex32],
     ) {
-        let Some((g, conj)) = grid_coordinates(k, self.spacing, self.padded) else {
+        let Some((g, conj, weight)) = grid_coordinates(k, self.spacing, self.padded, self.model)
+        else {
             return;
         };
         let entry = self.planned % LOOKAHEAD;
@@ -227,7 +236,7 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
         self.planned += 1;
         let s = &mut self.ring[entry];
         s.slot = slot;
-        s.factor = factor;
+        s.factor = factor * weight;
         s.conj = conj;
         let fx = self.table.weights(g[0], &mut s.wx);
         let fy = self.table.weights(g[1], &mut s.wy);
@@ -419,29 +428,35 @@ fn read_bands<S: SpectrumSource + ?Sized, const W: usize>(
     v
 }
 
-/// The stored-half grid coordinates of world frequency `k` (cycles per world unit), and
-/// whether the value there is to be conjugated; None outside the voxel grid's band
-/// (|κ_d| > ½, κ_d = k_d·s_d), where the volume as a band-limited function has no content.
+/// The stored-half grid coordinates of world frequency `k` (cycles per world unit), whether
+/// the value there is to be conjugated, and the voxel model's transform there (which
+/// multiplies the sample); None where the model has no content (band-limited: outside the
+/// voxel grid's band |κ_d| > ½, κ_d = k_d·s_d).
+///
+/// The voxels' DTFT is periodic in κ with period 1, so a frequency beyond the box (linear
+/// model, pixels finer than the voxels) is read at κ wrapped into [−½, ½].
 #[inline(always)]
 pub(crate) fn grid_coordinates(
     k: [f64; 3],
     spacing: [f64; 3],
     padded: [f64; 3],
-) -> Option<([f64; 3], bool)> {
-    let mut g = [0.0f64; 3];
-    for d in 0..3 {
-        let kappa = k[d] * spacing[d];
-        if kappa.abs() > 0.5 + 1e-12 {
-            return None;
-        }
-        g[d] = kappa * padded[d];
-    }
+    model: VoxelModel,
+) -> Option<([f64; 3], bool, f32)> {
+    let kappa: [f64; 3] = std::array::from_fn(|d| k[d] * spacing[d]);
+    let weight = model.transform(kappa)?;
+    let mut g: [f64; 3] = std::array::from_fn(|d| {
+        let wrapped = match model {
+            VoxelModel::BandLimited => kappa[d],
+            VoxelModel::Linear => kappa[d] - kappa[d].round(),
+        };
+        wrapped * padded[d]
+    });
     // Only kx ≥ 0 is stored: G(−κ) = conj G(κ) for a real volume.
     let conj = g[0] < 0.0;
     if conj {
         g = [-g[0], -g[1], -g[2]];
     }
-    Some((g, conj))
+    Some((g, conj, weight as f32))
 }
 
 /// `i` modulo `n`. Taps leave the grid by at most a kernel width, so one add or subtract

@@ -10,6 +10,7 @@
 //!
 //! Kernel offsets `z` are in grid units of the padded spectrum.
 
+use fvr_core::sinc;
 use std::f64::consts::PI;
 use std::fmt;
 use std::str::FromStr;
@@ -50,15 +51,6 @@ fn bessel_i0(x: f64) -> f64 {
         k += 1.0;
     }
     sum
-}
-
-fn sinc(x: f64) -> f64 {
-    if x == 0.0 {
-        1.0
-    } else {
-        let a = PI * x;
-        a.sin() / a
-    }
 }
 
 impl Kernel {

@@ -1,6 +1,7 @@
 //! The EXR header of every image fvr writes: one typed struct, turned into attributes in one
 //! place ([`FrameAttributes::to_exr`]). `formats/exr.md` specifies each attribute.
 
+use fvr_core::VoxelModel;
 use fvr_exr::AttrValue;
 use fvr_geometry::{Vec3, ViewBasis};
 use fvr_render::RenderMode;
@@ -9,8 +10,15 @@ use fvr_sh::GradientOperator;
 /// How an image was computed.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Method {
-    /// From spectra: the pad factor and the interpolation kernel family they were made for.
-    Fourier { pad: f64, interp: String },
+    /// From spectra: the pad factor and the interpolation kernel family they were made for,
+    /// the voxel model whose projection the image is, and the image's period in pixels
+    /// ([`fvr_render::Rendered::period`]).
+    Fourier {
+        pad: f64,
+        interp: String,
+        voxel_model: VoxelModel,
+        period: [usize; 2],
+    },
     /// By ray marching (`exact`: the untruncated transfer function), `step` in voxels.
     Reference { exact: bool, step: f64 },
 }
@@ -69,10 +77,18 @@ impl FrameAttributes {
             }
         }
         match &self.method {
-            Method::Fourier { pad, interp } => {
+            Method::Fourier {
+                pad,
+                interp,
+                voxel_model,
+                period,
+            } => {
                 a.push(("fvrPad", AttrValue::F64(*pad)));
                 a.push(("fvrInterp", AttrValue::Text(interp.clone())));
                 a.push(("fvrMethod", AttrValue::Text("fourier".into())));
+                a.push(("fvrVoxelModel", AttrValue::Text(voxel_model.name().into())));
+                let [mx, my] = period.map(|m| i32::try_from(m).unwrap_or(i32::MAX));
+                a.push(("fvrImagePeriod", AttrValue::V2I([mx, my])));
             }
             Method::Reference { exact, step } => {
                 let m = if *exact {
@@ -82,6 +98,9 @@ impl FrameAttributes {
                 };
                 a.push(("fvrMethod", AttrValue::Text(m.into())));
                 a.push(("fvrStep", AttrValue::F64(*step)));
+                // A trilinear ray march integrates the linear model, always.
+                let linear = VoxelModel::Linear.name();
+                a.push(("fvrVoxelModel", AttrValue::Text(linear.into())));
             }
         }
         if let Some((i, n)) = self.frame {

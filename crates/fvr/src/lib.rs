@@ -53,6 +53,7 @@ mod error;
 mod input;
 mod mode;
 mod ops;
+mod quality;
 mod reference;
 mod render;
 mod spectra;
@@ -64,15 +65,19 @@ pub use degree::{
 };
 pub use error::{Error, Result};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
-pub use mode::{ModeKind, ModeRequest, ResolvedMode};
+pub use mode::{ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
 pub use ops::{Crop, VolumeOps};
+pub use quality::{
+    fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest, Quality, Setting,
+    COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,
+};
 pub use reference::{mode_field, reference_view};
 pub use render::{batch_size, frame_path, render_views, Frame, RenderStats, DEFAULT_BATCH_MEMORY};
 pub use spectra::{
     image_grid, prepare, Cache, Origin, Prepared, Spectra, SpectraOptions, StoreTarget,
 };
 
-pub use fvr_core::{Band, Vec3, Volume};
+pub use fvr_core::{Band, Vec3, Volume, VoxelModel};
 pub use fvr_exr::{Compression, Image};
 pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
 pub use fvr_render::RenderMode;

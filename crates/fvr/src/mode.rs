@@ -4,10 +4,19 @@
 
 use crate::degree::{check_k, Degree, DegreeRequest, DEFAULT_K, MAX_RENDER_LMAX};
 use crate::error::{invalid, Result};
-use fvr_core::{norm, Vec3};
+use fvr_core::{norm, Vec3, VoxelModel};
 use fvr_geometry::ViewBasis;
 use fvr_render::RenderMode;
 use fvr_sh::{GradientOperator, Transfer};
+
+/// The voxel model a [`ModeRequest`] asks for unless told otherwise.
+///
+/// Chosen on the real scans of `../shared/data` (BENCHMARKS.md, "Voxel models"): the
+/// band-limited model rings at sharp edges and at a scan's cut faces (stripes at the slice
+/// period of thick-slice CT, negative mass), the linear model does not and agrees with a
+/// trilinear spatial projector. Closed-form phantoms sampled finely are the band-limited
+/// model's exact case: the exactness tests ask for it.
+pub const DEFAULT_VOXEL_MODEL: VoxelModel = VoxelModel::Linear;
 
 /// The kinds of image fvr renders.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -45,6 +54,8 @@ pub struct ModeRequest {
     pub depth_cue: Option<(f64, f64)>,
     /// Gradient operator of the SH bands.
     pub gradient: GradientOperator,
+    /// The continuous model of the voxels whose projection the image is (every mode).
+    pub voxel_model: VoxelModel,
 }
 
 impl Default for ModeRequest {
@@ -56,6 +67,7 @@ impl Default for ModeRequest {
             light: None,
             depth_cue: None,
             gradient: GradientOperator::Central,
+            voxel_model: DEFAULT_VOXEL_MODEL,
         }
     }
 }

@@ -52,6 +52,13 @@ pub fn reference_view(
             fvr_reference::MAX_STEP_VOXELS
         )));
     }
+    if mode.request.voxel_model != fvr_core::VoxelModel::Linear {
+        return Err(invalid(format!(
+            "the spatial reference marches the trilinear interpolant of the voxels: it renders \
+             --voxel-model linear only, not {}",
+            mode.request.voxel_model
+        )));
+    }
     let field = mode_field(vol, mode, basis, exact)?;
     let img = fvr_reference::project(&field, basis, grid, step);
     Ok(Frame {

@@ -101,12 +101,15 @@ pub fn render_views(
     };
     spectra.check_serves(&mode.for_view(first))?;
     let meta = spectra.meta();
-    let method = Method::Fourier {
+    let voxel_model = mode.request.voxel_model;
+    let method = |period| Method::Fourier {
         pad: meta.pad,
         interp: meta.kernel.family().to_string(),
+        voxel_model,
+        period,
     };
     let per_batch = batch_size(spectra, first, grid, batch_memory);
-    let projector = Projector::new();
+    let projector = Projector::with_voxel_model(voxel_model);
     let count = views.len();
     let mut stats = RenderStats {
         views: count,
@@ -134,7 +137,7 @@ pub fn render_views(
                     pixel: grid.pixel,
                     mode: m,
                     gradient: mode.request.gradient,
-                    method: method.clone(),
+                    method: method(img.period),
                     frame: sequence.then_some((index, count)),
                 },
                 image: Image {

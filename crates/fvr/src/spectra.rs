@@ -163,6 +163,16 @@ impl Spectra {
         }
     }
 
+    /// Err when spectra from a store given as the input cannot honour `req` (an explicit
+    /// kernel or pad other than the store's, or a bound the store is not predicted to meet).
+    /// Spectra prepared or found for the request were made with its kernel and pad.
+    pub fn check_accuracy(&self, req: &crate::AccuracyRequest) -> Result<()> {
+        match self.origin {
+            Origin::Opened(_) => req.check_store(self.meta().kernel.family(), self.meta().pad),
+            _ => Ok(()),
+        }
+    }
+
     /// Whether every sample is in memory (no brick cache between the slicer and them).
     pub fn all_in_memory(&self) -> bool {
         match &self.body {

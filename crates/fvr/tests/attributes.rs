@@ -3,20 +3,7 @@
 //! is written by some mode or method.
 
 use fvr::{FrameAttributes, GradientOperator, Method, RenderMode, ViewBasis};
-use fvr_exr::AttrValue;
 use std::collections::{BTreeMap, BTreeSet};
-
-fn type_name(v: &AttrValue) -> &'static str {
-    match v {
-        AttrValue::I32(_) => "int",
-        AttrValue::F32(_) => "float",
-        AttrValue::F64(_) => "double",
-        AttrValue::Text(_) => "string",
-        AttrValue::V2F(_) => "v2f",
-        AttrValue::V3F(_) => "v3f",
-        _ => "other",
-    }
-}
 
 #[test]
 fn the_attribute_set_matches_formats_exr_md() {
@@ -47,6 +34,8 @@ fn the_attribute_set_matches_formats_exr_md() {
         Method::Fourier {
             pad: 2.0,
             interp: "es:7".into(),
+            voxel_model: fvr::VoxelModel::Linear,
+            period: [90, 72],
         },
         Method::Reference {
             exact: true,
@@ -71,7 +60,7 @@ fn the_attribute_set_matches_formats_exr_md() {
                 for (name, value) in &attrs {
                     assert_eq!(
                         table.get(name).map(String::as_str),
-                        Some(type_name(value)),
+                        Some(value.type_name()),
                         "{name} in formats/exr.md with its type"
                     );
                     written.insert(name.clone());

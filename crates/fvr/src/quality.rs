@@ -1,0 +1,400 @@
+//! The speed/accuracy trade, by name or by bound: `--quality draft|balanced|exact` and
+//! `--max-error E` pick the fastest measured kernel and pad whose predicted error is within
+//! the bound; an explicit kernel and pad are taken as given.
+//!
+//! # The error model
+//! A setting's predicted error is **twice the largest relative L2 distance measured** between
+//! an X-ray image rendered with it and the exact image of the voxel model on the same grid,
+//! over every volume and view of `tools/accuracy.py`: the closed-form phantoms, white noise
+//! (the worst case for interpolation) and every real scan of `../shared/data`, three oblique
+//! views, both voxel models. The exact image is computed without fvr's kernels (FINUFFT of the
+//! voxel values at 1e-12, weighted by the model's transform; `formats/exr.md`,
+//! `fvrImagePeriod`). The predicted integral error is twice the largest relative error of the
+//! image's sum measured the same way. Kernels whose integral is biased — linear, whose
+//! deapodization is right between grid points only while the integral is the grid point at
+//! the origin; cubic and narrow kernels at small pads — never meet [`MAX_INTEGRAL_ERROR`] and
+//! are never chosen by a bound. The relative cost is the measured slice + inverse-FFT time per
+//! view against linear at pad 2, contour L = 4 at 128³ (`tools/bench_settings.py`).
+//! BENCHMARKS.md ("Named settings") lists both measurements and their commands.
+//!
+//! The errors are measured on X-ray images. Contour and shaded bands are transformed and
+//! sliced by the same kernels, but the harness does not yet measure their images against an
+//! exact reference; the series' own truncation (`--lmax`, `--tolerance`) is not part of the
+//! prediction: a named setting never changes L.
+
+use crate::error::{invalid, Result};
+use fvr_spectrum::KernelChoice;
+use std::fmt;
+use std::str::FromStr;
+
+/// The named points on the trade.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Quality {
+    /// Fast previews: relative error ≤ 2e-2.
+    Draft,
+    /// ≤ 1e-3: indistinguishable on screen.
+    Balanced,
+    /// ≤ 1e-5 (≤ 1e-4 on real scans, where an independent reference's own floor is ~3e-5).
+    Exact,
+}
+
+impl Quality {
+    pub const ALL: [Quality; 3] = [Quality::Draft, Quality::Balanced, Quality::Exact];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Quality::Draft => "draft",
+            Quality::Balanced => "balanced",
+            Quality::Exact => "exact",
+        }
+    }
+
+    /// The relative L2 error the setting promises.
+    pub fn bound(self) -> f64 {
+        match self {
+            Quality::Draft => 2e-2,
+            Quality::Balanced => 1e-3,
+            Quality::Exact => 1e-5,
+        }
+    }
+}
+
+impl fmt::Display for Quality {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Quality {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Quality::ALL
+            .into_iter()
+            .find(|q| q.name() == s)
+            .ok_or_else(|| format!("unknown quality '{s}': one of draft, balanced, exact"))
+    }
+}
+
+/// How the user states the accuracy they need.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum AccuracyRequest {
+    /// This kernel and pad (None: the default, or an input store's own), whatever their error.
+    /// The default is [`fvr_spectrum::DEFAULT_KERNEL`] at [`crate::DEFAULT_PAD`].
+    Explicit {
+        kernel: Option<KernelChoice>,
+        pad: Option<f64>,
+    },
+    /// A named setting.
+    Quality(Quality),
+    /// The fastest setting predicted within this relative L2 error.
+    MaxError(f64),
+    /// The defaults: `Explicit` with neither given.
+    #[default]
+    Default,
+}
+
+/// One measured setting of the error model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Setting {
+    pub kernel: KernelChoice,
+    pub pad: f64,
+    /// Predicted relative L2 error (see the module docs).
+    pub predicted_error: f64,
+    /// Predicted relative error of the image's integral.
+    pub predicted_integral: f64,
+    /// Slice cost per view relative to the linear kernel (measured, contour L = 4).
+    pub relative_cost: f64,
+}
+
+/// What a request resolved to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AccuracyChoice {
+    pub kernel: KernelChoice,
+    pub pad: f64,
+    /// The model's prediction (None for a kernel and pad it has not measured).
+    pub predicted_error: Option<f64>,
+    /// The bound asked for (None for an explicit kernel and pad).
+    pub bound: Option<f64>,
+}
+
+impl AccuracyChoice {
+    /// A line for logs: what was chosen and why.
+    pub fn summary(&self) -> String {
+        let pred = match self.predicted_error {
+            Some(e) => format!("predicted error {e:.1e}"),
+            None => "error not modelled".to_string(),
+        };
+        match self.bound {
+            Some(b) => format!(
+                "kernel {} pad {} ({pred}, bound {b:.0e})",
+                self.kernel, self.pad
+            ),
+            None => format!("kernel {} pad {} ({pred})", self.kernel, self.pad),
+        }
+    }
+}
+
+/// The largest relative error of the image's integral a bound accepts: no setting chosen by
+/// name or bound biases the image's total.
+pub const MAX_INTEGRAL_ERROR: f64 = 1e-3;
+
+/// The smallest error a bound may ask for: f32 spectra and images hold about 1e-7 of the
+/// peak, and the error model is measured down to its best setting.
+pub fn min_error() -> f64 {
+    SETTINGS
+        .iter()
+        .map(|s| s.predicted_error)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The model's entry for a kernel and pad, if measured.
+pub fn setting_of(kernel: KernelChoice, pad: f64) -> Option<&'static Setting> {
+    SETTINGS
+        .iter()
+        .find(|s| s.kernel == kernel && (s.pad - pad).abs() < 1e-9)
+}
+
+/// Costs within this factor of the cheapest are a tie: the measured slice times of one cell
+/// vary by up to ~1.5× from run to run on a shared host (BENCHMARKS.md), so among them the
+/// smaller pad wins (its store is (pad/pad')³ smaller and prepares as much faster).
+pub const COST_TIE: f64 = 1.5;
+
+/// The fastest measured setting predicted within `bound` whose image integral stays within
+/// [`MAX_INTEGRAL_ERROR`]: the cheapest, or among settings within [`COST_TIE`] of it the one
+/// with the smallest pad.
+pub fn fastest_within(bound: f64) -> Result<&'static Setting> {
+    if !(bound.is_finite() && bound > 0.0) {
+        return Err(invalid(format!(
+            "--max-error must be a positive number, got {bound}"
+        )));
+    }
+    let eligible: Vec<&Setting> = SETTINGS
+        .iter()
+        .filter(|s| s.predicted_error <= bound && s.predicted_integral <= MAX_INTEGRAL_ERROR)
+        .collect();
+    let cheapest = eligible
+        .iter()
+        .map(|s| s.relative_cost)
+        .fold(f64::INFINITY, f64::min);
+    eligible
+        .into_iter()
+        .filter(|s| s.relative_cost <= COST_TIE * cheapest)
+        .min_by(|a, b| {
+            (a.pad, a.relative_cost)
+                .partial_cmp(&(b.pad, b.relative_cost))
+                .expect("finite pads and costs")
+        })
+        .ok_or_else(|| {
+            invalid(format!(
+                "--max-error {bound:e} is below what f32 spectra hold: the most accurate \
+                 measured setting is predicted at {:.1e}",
+                min_error()
+            ))
+        })
+}
+
+impl AccuracyRequest {
+    /// The bound asked for, if any.
+    pub fn bound(&self) -> Option<f64> {
+        match *self {
+            AccuracyRequest::Quality(q) => Some(q.bound()),
+            AccuracyRequest::MaxError(e) => Some(e),
+            _ => None,
+        }
+    }
+
+    /// The kernel and pad to use, with the prediction.
+    pub fn resolve(&self) -> Result<AccuracyChoice> {
+        let s = match *self {
+            AccuracyRequest::Default => {
+                return AccuracyRequest::Explicit {
+                    kernel: None,
+                    pad: None,
+                }
+                .resolve()
+            }
+            AccuracyRequest::Explicit { kernel, pad } => {
+                let kernel = kernel.unwrap_or(fvr_spectrum::DEFAULT_KERNEL);
+                let pad = pad.unwrap_or(crate::DEFAULT_PAD);
+                crate::check_pad(pad)?;
+                let s = setting_of(kernel, pad);
+                return Ok(AccuracyChoice {
+                    kernel,
+                    pad,
+                    predicted_error: s.map(|s| s.predicted_error),
+                    bound: None,
+                });
+            }
+            AccuracyRequest::Quality(q) => fastest_within(q.bound())?,
+            AccuracyRequest::MaxError(e) => fastest_within(e)?,
+        };
+        Ok(AccuracyChoice {
+            kernel: s.kernel,
+            pad: s.pad,
+            predicted_error: Some(s.predicted_error),
+            bound: self.bound(),
+        })
+    }
+
+    /// Err when spectra made with `kernel` and `pad` (a store given as the input) cannot
+    /// honour the request: a bound they are not predicted to meet, or an explicit kernel or
+    /// pad other than theirs.
+    pub fn check_store(&self, kernel: KernelChoice, pad: f64) -> Result<()> {
+        let made = format!("the store was made with kernel {kernel} pad {pad}");
+        if let AccuracyRequest::Explicit { kernel: k, pad: p } = *self {
+            if let Some(k) = k.filter(|&k| k != kernel) {
+                return Err(invalid(format!(
+                    "{made}: --interp {k} cannot be honoured (prepare a store with it)"
+                )));
+            }
+            if let Some(p) = p.filter(|&p| (p - pad).abs() > 1e-12) {
+                return Err(invalid(format!(
+                    "{made}: --pad {p} cannot be honoured (prepare a store with it)"
+                )));
+            }
+            return Ok(());
+        }
+        let Some(bound) = self.bound() else {
+            return Ok(());
+        };
+        match setting_of(kernel, pad) {
+            Some(s) if s.predicted_error <= bound && s.predicted_integral <= MAX_INTEGRAL_ERROR => {
+                Ok(())
+            }
+            Some(s) => Err(invalid(format!(
+                "{made}, predicted at {:.1e} (integral {:.1e}): it cannot give {bound:.0e}; \
+                 prepare one with this bound instead",
+                s.predicted_error, s.predicted_integral
+            ))),
+            None => Err(invalid(format!(
+                "{made}, whose error is not modelled: it cannot promise {bound:.0e}"
+            ))),
+        }
+    }
+}
+
+/// Shorthand for the table.
+const fn es(width: usize) -> KernelChoice {
+    KernelChoice::ExpSemicircle { width }
+}
+
+/// The measured settings (see the module docs): predicted errors are twice the largest
+/// measured by `tools/accuracy.py`; costs are the slice time per view relative to linear at
+/// pad 2, contour L = 4 at 128³ (`fvr bench`, BENCHMARKS.md "Named settings").
+#[rustfmt::skip]
+pub const SETTINGS: &[Setting] = &[
+    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 5.5e-1, predicted_integral: 1.4e0, relative_cost: 0.99 },
+    Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 2.7e-1, predicted_integral: 6.8e-1, relative_cost: 1.0 },
+    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 1.3e-1, predicted_integral: 2.6e-1, relative_cost: 1.72 },
+    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 5.9e-2, predicted_integral: 1.3e-1, relative_cost: 5.18 },
+    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 1.4e-2, predicted_integral: 2.9e-2, relative_cost: 6.85 },
+    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 1.7e-3, predicted_integral: 4.1e-3, relative_cost: 5.44 },
+    Setting { kernel: es(3), pad: 1.5, predicted_error: 5.6e-2, predicted_integral: 9.5e-2, relative_cost: 2.6 },
+    Setting { kernel: es(3), pad: 2.0, predicted_error: 2.5e-2, predicted_integral: 4.2e-2, relative_cost: 2.53 },
+    Setting { kernel: es(3), pad: 3.0, predicted_error: 1.1e-2, predicted_integral: 1.8e-2, relative_cost: 3.49 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 8.7e-3, predicted_integral: 2.4e-2, relative_cost: 4.15 },
+    Setting { kernel: es(4), pad: 2.0, predicted_error: 2.7e-3, predicted_integral: 4.5e-3, relative_cost: 6.13 },
+    Setting { kernel: es(4), pad: 3.0, predicted_error: 7.5e-4, predicted_integral: 6.8e-4, relative_cost: 6.95 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 1.4e-3, predicted_integral: 2.8e-3, relative_cost: 12.0 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 2.6e-4, predicted_integral: 3.5e-4, relative_cost: 9.72 },
+    Setting { kernel: es(5), pad: 3.0, predicted_error: 5.9e-5, predicted_integral: 6.4e-5, relative_cost: 12.95 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 2.1e-4, predicted_integral: 2.1e-4, relative_cost: 15.26 },
+    Setting { kernel: es(6), pad: 2.0, predicted_error: 2.4e-5, predicted_integral: 1.2e-5, relative_cost: 14.34 },
+    Setting { kernel: es(6), pad: 3.0, predicted_error: 5.0e-6, predicted_integral: 4.8e-6, relative_cost: 14.51 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 2.6e-5, predicted_integral: 2.1e-5, relative_cost: 20.45 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 2.9e-6, predicted_integral: 2.6e-6, relative_cost: 18.25 },
+    Setting { kernel: es(7), pad: 3.0, predicted_error: 1.1e-6, predicted_integral: 4.4e-7, relative_cost: 24.77 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 3.5e-6, predicted_integral: 5.0e-6, relative_cost: 26.41 },
+    Setting { kernel: es(8), pad: 2.0, predicted_error: 1.1e-6, predicted_integral: 1.3e-6, relative_cost: 26.93 },
+    Setting { kernel: es(8), pad: 3.0, predicted_error: 9.6e-7, predicted_integral: 8.7e-7, relative_cost: 30.77 },
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_named_setting_is_predicted_within_its_bound_and_unbiased() {
+        let mut last_cost = 0.0;
+        for q in Quality::ALL {
+            let c = AccuracyRequest::Quality(q).resolve().unwrap();
+            let s = setting_of(c.kernel, c.pad).expect("a measured setting");
+            assert!(s.predicted_error <= q.bound(), "{q}: {s:?}");
+            assert!(s.predicted_integral <= MAX_INTEGRAL_ERROR, "{q}: {s:?}");
+            assert_eq!(c.bound, Some(q.bound()));
+            // Tighter bounds never buy a cheaper setting.
+            assert!(s.relative_cost >= last_cost, "{q}: {s:?}");
+            last_cost = s.relative_cost;
+            assert_eq!(q.name().parse::<Quality>(), Ok(q));
+        }
+        assert!("fast".parse::<Quality>().is_err());
+    }
+
+    /// Each bound picks within [`COST_TIE`] of the cheapest eligible setting, and no eligible
+    /// setting in that tie has a smaller pad.
+    #[test]
+    fn a_bound_picks_the_cheapest_setting_within_it() {
+        for e in [1e-1, 2e-2, 5e-3, 1e-3, 1e-4, 1e-5, 3e-6] {
+            let s = fastest_within(e).unwrap();
+            assert!(s.predicted_error <= e && s.predicted_integral <= MAX_INTEGRAL_ERROR);
+            let eligible: Vec<_> = SETTINGS
+                .iter()
+                .filter(|t| t.predicted_error <= e && t.predicted_integral <= MAX_INTEGRAL_ERROR)
+                .collect();
+            let cheapest = eligible
+                .iter()
+                .map(|t| t.relative_cost)
+                .fold(f64::INFINITY, f64::min);
+            assert!(s.relative_cost <= COST_TIE * cheapest, "{e}: {s:?}");
+            for t in eligible {
+                if t.relative_cost <= COST_TIE * cheapest {
+                    assert!(t.pad >= s.pad, "{e}: {t:?} ties {s:?} with a smaller pad");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bounds_beyond_the_model_are_refused() {
+        for e in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(fastest_within(e).is_err(), "{e}");
+        }
+        let floor = min_error();
+        assert!(fastest_within(floor).is_ok());
+        let msg = fastest_within(floor / 2.0).unwrap_err().to_string();
+        assert!(msg.contains("below what f32 spectra hold"), "{msg}");
+    }
+
+    #[test]
+    fn a_store_is_checked_against_the_request() {
+        let exact = AccuracyRequest::Quality(Quality::Exact);
+        let c = exact.resolve().unwrap();
+        assert!(exact.check_store(c.kernel, c.pad).is_ok());
+        let linear = KernelChoice::Linear;
+        assert!(exact.check_store(linear, 2.0).is_err());
+        let by_hand = AccuracyRequest::Explicit {
+            kernel: None,
+            pad: Some(3.0),
+        };
+        let msg = by_hand.check_store(c.kernel, 2.0).unwrap_err().to_string();
+        assert!(msg.contains("--pad 3 cannot be honoured"), "{msg}");
+        assert!(AccuracyRequest::Default.check_store(linear, 1.5).is_ok());
+    }
+
+    /// The table holds what `tools/accuracy.py` measured: linear's biased integral keeps it out
+    /// of every bound, and wider kernels at a pad are never predicted worse.
+    #[test]
+    fn the_table_is_consistent() {
+        for s in SETTINGS {
+            assert!(s.predicted_error > 0.0 && s.relative_cost > 0.0, "{s:?}");
+            if s.kernel == KernelChoice::Linear {
+                assert!(s.predicted_integral > MAX_INTEGRAL_ERROR);
+            }
+            if let KernelChoice::ExpSemicircle { width } = s.kernel {
+                if let Some(w) = setting_of(es(width + 1), s.pad) {
+                    assert!(w.predicted_error <= s.predicted_error, "{s:?} vs {w:?}");
+                }
+            }
+        }
+    }
+}
