@@ -122,6 +122,7 @@ FULL = [(k, p) for k in ["linear", "cubic", "es:3", "es:4", "es:5", "es:6", "es:
         for p in [1.25, 1.5, 2.0, 3.0]]
 QUICK = [(k, p) for k in ["linear", "es:4", "es:7"] for p in [1.5, 2.0]]
 QUALITIES = {"draft": 2e-2, "balanced": 1e-3, "exact": 1e-5}
+MAX_ERRORS = [1e-3, 1e-4]
 # An independent reference's own floor on real scans (ISSUE 12: ~3e-5), so `exact` is held to
 # 1e-4 there.
 SCAN_EXACT_BOUND = 1e-4
@@ -147,14 +148,17 @@ def volumes(fvr, shared, tmp, quick):
         fv = os.path.join(tmp, f"{kind}.fvol")
         run([fvr, "ingest", nrrd, "-o", fv, "-q"])
         out.append((kind, fv, False))
-    # White noise: the worst case for interpolation (uniform in [0, 1): a density, so the
-    # image integral's relative error is well defined).
-    noise = os.path.join(tmp, "noise.raw")
+    # White noise, the worst case for interpolation: zero-mean (the harshest relative L2; its
+    # integral is ~0, so its relative integral error is not defined and not checked) and
+    # uniform in [0, 1) (a density).
     rng = np.random.default_rng(7)
-    rng.uniform(0.0, 1.0, (20, 24, 22)).astype("<f4").tofile(noise)
-    fv = os.path.join(tmp, "noise.fvol")
-    run([fvr, "ingest", noise, "--raw-dims", "22,24,20", "--raw-type", "f32", "-o", fv, "-q"])
-    out.append(("white-noise", fv, False))
+    for name, values in [("white-noise-signed", rng.standard_normal((20, 24, 22))),
+                         ("white-noise", rng.uniform(0.0, 1.0, (20, 24, 22)))]:
+        noise = os.path.join(tmp, f"{name}.raw")
+        values.astype("<f4").tofile(noise)
+        fv = os.path.join(tmp, f"{name}.fvol")
+        run([fvr, "ingest", noise, "--raw-dims", "22,24,20", "--raw-type", "f32", "-o", fv, "-q"])
+        out.append((name, fv, False))
     data = os.path.join(shared, "data")
     scans = [("ct-chest", "ctchest/CTChest4.nrrd", ["--window", "-1000,3000", "--rescale", "0.001,1"]),
              ("nifti-mr", "nifti-small/anatomical.nii", []),
@@ -232,7 +236,9 @@ def main():
                     ref = exact[key]
                     return rel_l2(img, ref), float(img.sum() / ref.sum() - 1.0)
                 jobs = [(f"{k} pad {p}", ["--interp", k, "--pad", str(p)]) for k, p in settings]
-                jobs += [(f"quality {q}", ["--quality", q]) for q in QUALITIES] if a.qualities else []
+                if a.qualities:
+                    jobs += [(f"quality {q}", ["--quality", q]) for q in QUALITIES]
+                    jobs += [(f"max-error {e:g}", ["--max-error", f"{e:g}"]) for e in MAX_ERRORS]
                 for model in ["band-limited", "linear"]:
                     for label, args in jobs:
                         out = os.path.join(tmp, "img.exr")
@@ -245,12 +251,13 @@ def main():
                                    interp=h["fvrInterp"], pad=float(np.ravel(h["fvrPad"])[0]),
                                    rel_l2=e, integral=integral, wall_s=round(wall, 3))
                         rows.append(row)
-                        if label.startswith("quality "):
-                            q = label.split()[1]
-                            bound = QUALITIES[q]
-                            if q == "exact" and scan:
+                        if label.startswith(("quality ", "max-error ")):
+                            word = label.split()[1]
+                            bound = QUALITIES[word] if label.startswith("quality") else float(word)
+                            if bound < SCAN_EXACT_BOUND and scan:
                                 bound = SCAN_EXACT_BOUND
-                            ok = e <= bound and abs(integral) <= 1e-3
+                            zero_mean = name == "white-noise-signed"
+                            ok = e <= bound and (zero_mean or abs(integral) <= 1e-3)
                             if not ok:
                                 failures.append(row)
                         print(f"{name:12} view {vi} {model:12} {label:18} {h['fvrInterp']:7} "

@@ -215,3 +215,33 @@ fn ct_chest_ap_with_the_linear_model_has_no_stripes() {
         assert!(min > floor * peak, "{model}: minimum {min} (peak {peak})");
     }
 }
+
+/// The extremes of the contour series through `render`, not only the coefficient code: k = 0
+/// (the constant: the image is the projection of |∇ρ|²), 1 and 1000, and L = 64 (2145
+/// spectra), each against the march of the same truncated series.
+#[test]
+fn contour_series_extremes_through_render_match_the_march() {
+    let dims = [12, 11, 10];
+    let spacing = [1.0, 1.2, 0.9];
+    let vol = volume(dims, spacing, 21, 0.0);
+    let basis = ViewBasis::new([0.5, -0.7, 0.5], Some([0.0, 0.0, 1.0])).unwrap();
+    let extent: [f64; 3] = std::array::from_fn(|d| dims[d] as f64 * spacing[d]);
+    let grid = ImageGrid::default_for(extent, spacing, Some(0.45)).unwrap();
+    for (k, lmax) in [(0, 2), (1, 4), (1000, 8), (8, 64), (1000, 64)] {
+        let mode = ModeRequest {
+            k,
+            degree: fvr::DegreeRequest {
+                lmax: Some(lmax),
+                tolerance: None,
+            },
+            ..request(ModeKind::Contour, VoxelModel::Linear)
+        };
+        let img = render(&vol, &mode, &basis, &grid);
+        let want = reference(&vol, &mode, &basis, &grid);
+        let peak = want.iter().cloned().fold(0.0, f64::max);
+        assert!(img.iter().all(|v| v.is_finite()) && peak > 0.0, "k {k} L {lmax}");
+        let e = rel_l2(&img, &want);
+        eprintln!("contour k {k} L {lmax}: {e:.2e} from the march");
+        assert!(e < 1e-2, "k {k} L {lmax}: {e:.2e}");
+    }
+}
