@@ -23,6 +23,9 @@ pub struct CoeffsArgs {
     // --lmax / --tolerance, with the defaults of `render`.
     #[command(flatten)]
     pub degree: DegreeArgs,
+    /// Window on the degrees (none, lanczos, fejer): the coefficients printed are f_l0·σ_l.
+    #[arg(long, default_value_t = fvr_sh::ShWindow::None)]
+    pub sh_window: fvr_sh::ShWindow,
     /// One JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -36,7 +39,8 @@ pub fn run(a: CoeffsArgs) -> Result<()> {
     };
     let degree = a.degree.request().resolve(transfer, fvr_sh::MAX_LMAX)?;
     let lmax = degree.lmax;
-    let series = TransferSeries::new(transfer, lmax);
+    let series = TransferSeries::windowed(transfer, lmax, a.sh_window);
+    let minimum = series.relative_minimum();
     let energy = series.energy();
     let captured = series.captured(lmax);
     let fraction = series.captured_fraction(lmax);
@@ -56,6 +60,8 @@ pub fn run(a: CoeffsArgs) -> Result<()> {
             "captured_fraction": fraction,
             "captured_norm_fraction": norm_fraction,
             "residual": energy - captured,
+            "window": a.sh_window.name(),
+            "relative_minimum": minimum,
             "spectra": bands,
         });
         println!("{}", serde_json::to_string_pretty(&out)?);
@@ -83,5 +89,10 @@ pub fn run(a: CoeffsArgs) -> Result<()> {
     );
     println!("residual F − captured     = {:.12}", energy - captured);
     println!("spectra needed            = {bands}");
+    println!(
+        "series window             = {} (minimum of f_L: {:+.2} % of max f)",
+        a.sh_window,
+        100.0 * minimum
+    );
     Ok(())
 }

@@ -133,6 +133,11 @@ pub struct ModeArgs {
     /// (trilinear tents, as a spatial ray march; no ringing).
     #[arg(long, default_value_t = fvr::DEFAULT_VOXEL_MODEL)]
     pub voxel_model: fvr::VoxelModel,
+    /// Window on the contour or shading series' degrees: none (the paper's plain truncation,
+    /// which has negative lobes), lanczos (σ-factors) or fejer (non-negative; broader lobes).
+    /// `fvr coeffs --sh-window` prints each one's minimum and captured norm.
+    #[arg(long, default_value_t = fvr::ShWindow::None)]
+    pub sh_window: fvr::ShWindow,
 }
 
 impl ModeArgs {
@@ -156,6 +161,7 @@ impl ModeArgs {
             depth_cue,
             gradient: self.gradient,
             voxel_model: self.voxel_model,
+            sh_window: self.sh_window,
         })
     }
 

@@ -10,7 +10,7 @@ mod batch;
 mod sampler;
 pub use batch::BATCH_BYTES_PER_SAMPLE;
 /// The modes live beside the band rules in `fvr-sh` ([`fvr_sh::mode`]).
-pub use fvr_sh::{mode, RenderMode};
+pub use fvr_sh::{mode, RenderMode, ShWindow};
 pub use sampler::KernelTable;
 use sampler::Sampler;
 

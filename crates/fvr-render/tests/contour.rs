@@ -84,7 +84,11 @@ fn reference(vol: &Volume, mode: &RenderMode, basis: &ViewBasis, grid: &ImageGri
 #[test]
 fn contour_matches_the_spatial_reference() {
     let vol = smooth_phantom(48, 6.0);
-    let mode = RenderMode::Contour { k: 8, lmax: 4 };
+    let mode = RenderMode::Contour {
+        k: 8,
+        lmax: 4,
+        window: fvr_render::ShWindow::None,
+    };
     let spec = spectrum(&vol, &mode);
     for (dir, up, bar) in [
         ([0.0, 0.0, 1.0], None, 1e-4),
@@ -110,6 +114,7 @@ fn shaded_matches_the_spatial_reference() {
     let mode = RenderMode::Shaded {
         light: [0.48, 0.6, 0.64],
         lmax: 2,
+        window: fvr_render::ShWindow::None,
     };
     let spec = spectrum(&vol, &mode);
     for dir in [[0.0, 0.0, -1.0], [1.0, -1.0, 0.5]] {
@@ -127,7 +132,11 @@ fn shaded_matches_the_spatial_reference() {
 #[test]
 fn opposite_views_mirror_left_right() {
     let vol = smooth_phantom(40, 5.0);
-    let mode = RenderMode::Contour { k: 8, lmax: 4 };
+    let mode = RenderMode::Contour {
+        k: 8,
+        lmax: 4,
+        window: fvr_render::ShWindow::None,
+    };
     let spec = spectrum(&vol, &mode);
     let grid = ImageGrid::new(57, 50, 1.0).unwrap();
     let d = [0.3, -0.5, 0.8];
@@ -150,7 +159,11 @@ fn opposite_views_mirror_left_right() {
 #[test]
 fn constant_volume_gives_an_all_zero_contour() {
     let vol = Volume::from_fn([12, 10, 9], [1.0, 1.5, 0.7], |_, _, _| 3.5).unwrap();
-    let mode = RenderMode::Contour { k: 8, lmax: 6 };
+    let mode = RenderMode::Contour {
+        k: 8,
+        lmax: 6,
+        window: fvr_render::ShWindow::None,
+    };
     let spec = spectrum(&vol, &mode);
     let basis = ViewBasis::new([1.0, 1.0, 1.0], None).unwrap();
     let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
@@ -179,10 +192,15 @@ fn impulses_and_thin_volumes_give_finite_images() {
     ];
     for vol in cases {
         for mode in [
-            RenderMode::Contour { k: 8, lmax: 4 },
+            RenderMode::Contour {
+                k: 8,
+                lmax: 4,
+                window: fvr_render::ShWindow::None,
+            },
             RenderMode::Shaded {
                 light: [0.0, 0.0, 1.0],
                 lmax: 2,
+                window: fvr_render::ShWindow::None,
             },
         ] {
             let spec = spectrum(&vol, &mode);

@@ -71,5 +71,5 @@ pub use sh::{
 };
 pub use transfer::{
     exact_contour_value, exact_transfer_value, lmax_for_tolerance, needed_bands, series_value,
-    truncated_contour_value, view_weights, Transfer, TransferSeries, MAX_TOLERANCE_LMAX,
+    truncated_contour_value, view_weights, ShWindow, Transfer, TransferSeries, MAX_TOLERANCE_LMAX,
 };

@@ -2,7 +2,7 @@
 //! the modes, the bands each reads (in canonical order) and their per-view weights. How each
 //! band is filled is [`crate::bands`].
 
-use crate::{needed_bands, view_weights, Transfer, TransferSeries};
+use crate::{needed_bands, view_weights, ShWindow, Transfer, TransferSeries};
 use fvr_core::{sh_band, Band, Vec3, DEPTH_CUE_BANDS};
 use fvr_geometry::ViewBasis;
 
@@ -17,11 +17,19 @@ pub enum RenderMode {
     DepthCued { a: f64, b: f64 },
     /// The contour extraction of Nagy, Novotni & Klein (eq. 9–10): ∫ |∇ρ|²·Σ_{l≤L} f_l0·
     /// Y_l0(θ) along the ray, f = sin^{2k} θ, θ between the gradient and the view.
-    Contour { k: u32, lmax: usize },
+    Contour {
+        k: u32,
+        lmax: usize,
+        window: ShWindow,
+    },
     /// Diffuse shading (Entezari et al., eq. 7): ∫ |∇ρ|²·max(n·ℓ, 0) along the ray with the
     /// clamped cosine expanded to degree L, n = −∇ρ/|∇ρ| the outward surface normal of a
     /// bright object and ℓ the unit direction toward the light.
-    Shaded { light: Vec3, lmax: usize },
+    Shaded {
+        light: Vec3,
+        lmax: usize,
+        window: ShWindow,
+    },
 }
 
 impl RenderMode {
@@ -38,12 +46,16 @@ impl RenderMode {
     pub fn series(&self) -> Option<TransferSeries> {
         match *self {
             RenderMode::Xray | RenderMode::DepthCued { .. } => None,
-            RenderMode::Contour { k, lmax } => {
-                Some(TransferSeries::new(Transfer::Contour { k }, lmax))
-            }
-            RenderMode::Shaded { lmax, .. } => {
-                Some(TransferSeries::new(Transfer::ClampedCosine, lmax))
-            }
+            RenderMode::Contour { k, lmax, window } => Some(TransferSeries::windowed(
+                Transfer::Contour { k },
+                lmax,
+                window,
+            )),
+            RenderMode::Shaded { lmax, window, .. } => Some(TransferSeries::windowed(
+                Transfer::ClampedCosine,
+                lmax,
+                window,
+            )),
         }
     }
 
@@ -119,13 +131,22 @@ mod tests {
 
     #[test]
     fn contour_needs_even_bands_only() {
-        let m = RenderMode::Contour { k: 8, lmax: 4 };
+        let m = RenderMode::Contour {
+            k: 8,
+            lmax: 4,
+            window: ShWindow::None,
+        };
         assert_eq!(m.bands().len(), 15);
-        let m = RenderMode::Contour { k: 8, lmax: 6 };
+        let m = RenderMode::Contour {
+            k: 8,
+            lmax: 6,
+            window: ShWindow::None,
+        };
         assert_eq!(m.bands().len(), 28);
         let s = RenderMode::Shaded {
             light: [0.0, 0.0, 1.0],
             lmax: 2,
+            window: ShWindow::None,
         };
         assert_eq!(s.bands().len(), 9, "clamped cosine keeps l = 0, 1, 2");
         assert_eq!(RenderMode::Xray.bands(), vec![Band::Density]);
@@ -133,9 +154,18 @@ mod tests {
 
     #[test]
     fn superset_stores_serve_smaller_requests() {
-        let big = RenderMode::Contour { k: 8, lmax: 6 }.bands();
+        let big = RenderMode::Contour {
+            k: 8,
+            lmax: 6,
+            window: ShWindow::None,
+        }
+        .bands();
         let basis = ViewBasis::new([0.3, 0.2, 1.0], None).unwrap();
-        let small = RenderMode::Contour { k: 8, lmax: 4 };
+        let small = RenderMode::Contour {
+            k: 8,
+            lmax: 4,
+            window: ShWindow::None,
+        };
         let w = small.weights(&basis, &big).unwrap();
         assert_eq!(w.len(), 28);
         // A generic view gives every Y_lm(v) ≠ 0: exactly the 15 bands of L = 4 carry weight.
@@ -147,9 +177,13 @@ mod tests {
         }
         // The other way round the store lacks bands.
         let small_bands = small.bands();
-        assert!(RenderMode::Contour { k: 8, lmax: 6 }
-            .weights(&basis, &small_bands)
-            .is_none());
+        assert!(RenderMode::Contour {
+            k: 8,
+            lmax: 6,
+            window: ShWindow::None
+        }
+        .weights(&basis, &small_bands)
+        .is_none());
         assert!(RenderMode::Xray.weights(&basis, &small_bands).is_none());
     }
 }

@@ -181,15 +181,105 @@ fn pow_u32(x: f64, k: u32) -> f64 {
 pub struct TransferSeries {
     kind: Transfer,
     coeffs: Vec<f64>,
+    window: ShWindow,
+}
+
+/// A window on the degrees of a truncated series: f_l0 is multiplied by σ_l. The plain
+/// truncation (the paper's) has negative lobes where the transfer function is ≥ 0 (sin^16 θ
+/// at L = 4 dips to −12 % of its peak), so contour images go negative; the Fejér (Cesàro-1)
+/// window σ_l = 1 − l/(L + 1) kept the series ≥ 0 for every k and L measured (BENCHMARKS.md,
+/// "Transfer-series windows"), at the price of a broader, lower lobe.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ShWindow {
+    /// σ_l = 1: the plain truncation.
+    #[default]
+    None,
+    /// Lanczos σ-factors, σ_l = sinc(l/(L + 1)): halves the negative lobes.
+    Lanczos,
+    /// Fejér (Cesàro-1) means, σ_l = 1 − l/(L + 1): non-negative in every case measured.
+    Fejer,
+}
+
+impl ShWindow {
+    pub const ALL: [ShWindow; 3] = [ShWindow::None, ShWindow::Lanczos, ShWindow::Fejer];
+
+    /// The name the CLI and the EXR header (`fvrShWindow`) use.
+    pub fn name(self) -> &'static str {
+        match self {
+            ShWindow::None => "none",
+            ShWindow::Lanczos => "lanczos",
+            ShWindow::Fejer => "fejer",
+        }
+    }
+
+    /// σ_l for a series of degree `lmax`.
+    pub fn factor(self, l: usize, lmax: usize) -> f64 {
+        let t = l as f64 / (lmax + 1) as f64;
+        match self {
+            ShWindow::None => 1.0,
+            ShWindow::Lanczos => fvr_core::sinc(t),
+            ShWindow::Fejer => 1.0 - t,
+        }
+    }
+}
+
+impl std::fmt::Display for ShWindow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ShWindow {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        ShWindow::ALL
+            .into_iter()
+            .find(|w| w.name() == s)
+            .ok_or_else(|| format!("unknown series window '{s}': one of none, lanczos, fejer"))
+    }
 }
 
 impl TransferSeries {
     /// Computes f_l0 for l = 0..=lmax.
     pub fn new(kind: Transfer, lmax: usize) -> Self {
+        TransferSeries::windowed(kind, lmax, ShWindow::None)
+    }
+
+    /// f_l0·σ_l for l = 0..=lmax (σ of `window` at degree `lmax`). The energy and captured
+    /// fractions are of the windowed coefficients; [`energy`](Self::energy) stays the
+    /// transfer function's own.
+    pub fn windowed(kind: Transfer, lmax: usize, window: ShWindow) -> Self {
+        let coeffs = kind
+            .coeffs(lmax)
+            .into_iter()
+            .enumerate()
+            .map(|(l, c)| c * window.factor(l, lmax))
+            .collect();
         TransferSeries {
             kind,
-            coeffs: kind.coeffs(lmax),
+            coeffs,
+            window,
         }
+    }
+
+    /// The window on its degrees.
+    pub fn window(&self) -> ShWindow {
+        self.window
+    }
+
+    /// The minimum of the truncated (windowed) series over the sphere relative to the
+    /// transfer function's maximum, sampled at 4001 values of cos θ (negative: the series
+    /// has negative lobes, and so do the images it renders).
+    pub fn relative_minimum(&self) -> f64 {
+        let lmax = self.lmax();
+        let n = 4000;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for i in 0..=n {
+            let c = -1.0 + 2.0 * i as f64 / n as f64;
+            lo = lo.min(series_value(self, lmax, c));
+            hi = hi.max(self.kind.eval(c));
+        }
+        lo / hi
     }
 
     /// The transfer function.
@@ -207,11 +297,13 @@ impl TransferSeries {
         &self.coeffs
     }
 
-    /// f_l0 (computed if l is beyond the stored range).
+    /// f_l0·σ_l (beyond the stored range: the unwindowed f_l0 of a plain series, 0 for a
+    /// windowed one, whose degree ends at its lmax).
     pub fn coeff(&self, l: usize) -> f64 {
-        match self.coeffs.get(l) {
-            Some(&c) => c,
-            None => self.kind.coeff(l),
+        match (self.coeffs.get(l), self.window) {
+            (Some(&c), _) => c,
+            (None, ShWindow::None) => self.kind.coeff(l),
+            (None, _) => 0.0,
         }
     }
 
@@ -220,7 +312,7 @@ impl TransferSeries {
         if lmax < self.coeffs.len() {
             std::borrow::Cow::Borrowed(&self.coeffs[..=lmax])
         } else {
-            std::borrow::Cow::Owned(self.kind.coeffs(lmax))
+            std::borrow::Cow::Owned((0..=lmax).map(|l| self.coeff(l)).collect())
         }
     }
 
@@ -422,4 +514,48 @@ pub fn exact_transfer_value(transfer: Transfer, grad: [f64; 3], view: [f64; 3]) 
 /// When `view` is zero or not finite.
 pub fn exact_contour_value(k: u32, grad: [f64; 3], view: [f64; 3]) -> f64 {
     exact_transfer_value(Transfer::Contour { k }, grad, view)
+}
+
+#[cfg(test)]
+mod window_tests {
+    use super::*;
+
+    /// The Fejér window keeps the series ≥ 0 where the plain truncation dips (sin^16 θ at
+    /// L = 4: −12.4 % of the peak, Lanczos −4.5 %), for sharp and soft contours and for
+    /// shading; every σ is in (0, 1] and σ_0 = 1 (the integral over the sphere is kept).
+    #[test]
+    fn fejer_series_are_non_negative_and_none_is_the_plain_truncation() {
+        for transfer in [
+            Transfer::Contour { k: 1 },
+            Transfer::Contour { k: 2 },
+            Transfer::Contour { k: 8 },
+            Transfer::Contour { k: 32 },
+            Transfer::Contour { k: 200 },
+            Transfer::ClampedCosine,
+        ] {
+            for lmax in [2, 4, 8, 16] {
+                let none = TransferSeries::windowed(transfer, lmax, ShWindow::None);
+                let fejer = TransferSeries::windowed(transfer, lmax, ShWindow::Fejer);
+                assert_eq!(none.coeffs(), TransferSeries::new(transfer, lmax).coeffs());
+                assert!(fejer.relative_minimum() >= -1e-12, "{transfer:?} L {lmax}");
+                for w in ShWindow::ALL {
+                    assert_eq!(w.factor(0, lmax), 1.0);
+                    for l in 1..=lmax {
+                        let s = w.factor(l, lmax);
+                        assert!(s > 0.0 && s <= 1.0, "{w} l {l} L {lmax}: {s}");
+                    }
+                }
+            }
+        }
+        let k8 = TransferSeries::windowed(Transfer::Contour { k: 8 }, 4, ShWindow::None);
+        assert!(
+            (k8.relative_minimum() + 0.1239).abs() < 1e-3,
+            "{}",
+            k8.relative_minimum()
+        );
+        for w in ShWindow::ALL {
+            assert_eq!(w.name().parse::<ShWindow>(), Ok(w));
+        }
+        assert!("hann".parse::<ShWindow>().is_err());
+    }
 }

@@ -17,7 +17,11 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let path = std::path::PathBuf::from(&args[0]);
     let mode = match args.get(1).map(String::as_str) {
-        Some("contour") => RenderMode::Contour { k: 8, lmax: 4 },
+        Some("contour") => RenderMode::Contour {
+            k: 8,
+            lmax: 4,
+            window: fvr_sh::ShWindow::None,
+        },
         _ => RenderMode::Xray,
     };
     let memory = args

@@ -67,7 +67,11 @@ fn main() {
     let path = std::path::PathBuf::from(args.get(1).expect("VOLUME"));
     let vol = fvr_volume::open_lps(&path).unwrap();
     let mode = match args.get(2).map(String::as_str) {
-        Some("contour") => RenderMode::Contour { k: 8, lmax: 4 },
+        Some("contour") => RenderMode::Contour {
+            k: 8,
+            lmax: 4,
+            window: fvr_sh::ShWindow::None,
+        },
         _ => RenderMode::Xray,
     };
     let base = PrepareOptions {

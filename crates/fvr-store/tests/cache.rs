@@ -23,7 +23,12 @@ fn opts(bands: Vec<Band>) -> PrepareOptions {
 }
 
 fn contour(lmax: usize) -> Vec<Band> {
-    RenderMode::Contour { k: 8, lmax }.bands()
+    RenderMode::Contour {
+        k: 8,
+        lmax,
+        window: fvr_sh::ShWindow::None,
+    }
+    .bands()
 }
 
 #[test]

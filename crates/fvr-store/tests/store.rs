@@ -124,7 +124,11 @@ fn renders_through_the_cache_and_decodes_each_brick_once() {
 fn f16_adds_little_error_to_images() {
     let tmp = TempDir::new("f16");
     let vol = volume([20, 20, 20], [1.0; 3], 9);
-    let mode = RenderMode::Contour { k: 8, lmax: 2 };
+    let mode = RenderMode::Contour {
+        k: 8,
+        lmax: 2,
+        window: fvr_sh::ShWindow::None,
+    };
     let o = opts(mode.bands());
     let f32s = open_bytes(store_bytes(&vol, &o, tmp.path()), 1 << 28);
     let f16o = PrepareOptions {
@@ -279,7 +283,11 @@ fn truncated_newer_and_foreign_files_are_refused_clearly() {
 fn out_of_core_store_renders_like_in_core() {
     let tmp = TempDir::new("oocr");
     let vol = volume([18, 16, 15], [1.0; 3], 11);
-    let mode = RenderMode::Contour { k: 8, lmax: 2 };
+    let mode = RenderMode::Contour {
+        k: 8,
+        lmax: 2,
+        window: fvr_sh::ShWindow::None,
+    };
     let o = opts(mode.bands());
     let a = open_bytes(store_bytes(&vol, &o, tmp.path()), 1 << 28);
     let ooc = PrepareOptions {
@@ -307,7 +315,11 @@ fn a_batch_of_views_decodes_each_brick_once() {
         (RenderMode::Xray, fvr_spectrum::DEFAULT_KERNEL),
         (RenderMode::Xray, fvr_spectrum::KernelChoice::Linear),
         (
-            RenderMode::Contour { k: 8, lmax: 4 },
+            RenderMode::Contour {
+                k: 8,
+                lmax: 4,
+                window: fvr_sh::ShWindow::None,
+            },
             fvr_spectrum::KernelChoice::Cubic,
         ),
     ] {

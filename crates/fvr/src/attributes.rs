@@ -65,14 +65,20 @@ impl FrameAttributes {
             RenderMode::DepthCued { a: ca, b: cb } => {
                 a.push(("fvrDepthCue", AttrValue::V2F([*ca as f32, *cb as f32])));
             }
-            RenderMode::Contour { k, lmax } => {
+            RenderMode::Contour { k, lmax, window } => {
                 a.push(("fvrK", AttrValue::I32(*k as i32)));
                 a.push(("fvrLmax", AttrValue::I32(*lmax as i32)));
+                a.push(("fvrShWindow", AttrValue::Text(window.name().into())));
                 a.push(("fvrGradient", gradient()));
             }
-            RenderMode::Shaded { light, lmax } => {
+            RenderMode::Shaded {
+                light,
+                lmax,
+                window,
+            } => {
                 a.push(("fvrLight", v3(*light)));
                 a.push(("fvrLmax", AttrValue::I32(*lmax as i32)));
+                a.push(("fvrShWindow", AttrValue::Text(window.name().into())));
                 a.push(("fvrGradient", gradient()));
             }
         }

@@ -81,5 +81,5 @@ pub use fvr_core::{Band, Vec3, Volume, VoxelModel};
 pub use fvr_exr::{Compression, Image};
 pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
 pub use fvr_render::RenderMode;
-pub use fvr_sh::GradientOperator;
+pub use fvr_sh::{GradientOperator, ShWindow};
 pub use fvr_spectrum::{KernelChoice, DEFAULT_KERNEL};

@@ -7,7 +7,7 @@ use crate::error::{invalid, Result};
 use fvr_core::{norm, Vec3, VoxelModel};
 use fvr_geometry::ViewBasis;
 use fvr_render::RenderMode;
-use fvr_sh::{GradientOperator, Transfer};
+use fvr_sh::{GradientOperator, ShWindow, Transfer};
 
 /// The voxel model a [`ModeRequest`] asks for unless told otherwise.
 ///
@@ -56,6 +56,8 @@ pub struct ModeRequest {
     pub gradient: GradientOperator,
     /// The continuous model of the voxels whose projection the image is (every mode).
     pub voxel_model: VoxelModel,
+    /// The window on the contour or shading series' degrees (none: the paper's truncation).
+    pub sh_window: ShWindow,
 }
 
 impl Default for ModeRequest {
@@ -68,6 +70,7 @@ impl Default for ModeRequest {
             depth_cue: None,
             gradient: GradientOperator::Central,
             voxel_model: DEFAULT_VOXEL_MODEL,
+            sh_window: ShWindow::None,
         }
     }
 }
@@ -126,7 +129,11 @@ impl ModeRequest {
                 None => RenderMode::Xray,
                 Some((a, b)) => RenderMode::DepthCued { a, b },
             },
-            ModeKind::Contour => RenderMode::Contour { k: self.k, lmax },
+            ModeKind::Contour => RenderMode::Contour {
+                k: self.k,
+                lmax,
+                window: self.sh_window,
+            },
             ModeKind::Shaded => {
                 let l =
                     self.light
@@ -135,6 +142,7 @@ impl ModeRequest {
                 RenderMode::Shaded {
                     light: [l[0] / n, l[1] / n, l[2] / n],
                     lmax,
+                    window: self.sh_window,
                 }
             }
         }

@@ -24,10 +24,15 @@ fn the_attribute_set_matches_formats_exr_md() {
     let modes = [
         RenderMode::Xray,
         RenderMode::DepthCued { a: 1.0, b: 0.1 },
-        RenderMode::Contour { k: 8, lmax: 4 },
+        RenderMode::Contour {
+            k: 8,
+            lmax: 4,
+            window: fvr::ShWindow::None,
+        },
         RenderMode::Shaded {
             light: [0.0, 0.0, 1.0],
             lmax: 2,
+            window: fvr::ShWindow::None,
         },
     ];
     let methods = [

@@ -227,9 +227,18 @@ fn contour_series_extremes_through_render_match_the_march() {
     let basis = ViewBasis::new([0.5, -0.7, 0.5], Some([0.0, 0.0, 1.0])).unwrap();
     let extent: [f64; 3] = std::array::from_fn(|d| dims[d] as f64 * spacing[d]);
     let grid = ImageGrid::default_for(extent, spacing, Some(0.45)).unwrap();
-    for (k, lmax) in [(0, 2), (1, 4), (1000, 8), (8, 64), (1000, 64)] {
+    let fejer = fvr::ShWindow::Fejer;
+    for (k, lmax, sh_window) in [
+        (0, 2, fvr::ShWindow::None),
+        (1, 4, fvr::ShWindow::None),
+        (1000, 8, fvr::ShWindow::None),
+        (8, 64, fvr::ShWindow::None),
+        (1000, 64, fvr::ShWindow::None),
+        (8, 4, fejer),
+    ] {
         let mode = ModeRequest {
             k,
+            sh_window,
             degree: fvr::DegreeRequest {
                 lmax: Some(lmax),
                 tolerance: None,
@@ -239,9 +248,19 @@ fn contour_series_extremes_through_render_match_the_march() {
         let img = render(&vol, &mode, &basis, &grid);
         let want = reference(&vol, &mode, &basis, &grid);
         let peak = want.iter().cloned().fold(0.0, f64::max);
-        assert!(img.iter().all(|v| v.is_finite()) && peak > 0.0, "k {k} L {lmax}");
+        assert!(
+            img.iter().all(|v| v.is_finite()) && peak > 0.0,
+            "k {k} L {lmax}"
+        );
         let e = rel_l2(&img, &want);
-        eprintln!("contour k {k} L {lmax}: {e:.2e} from the march");
-        assert!(e < 1e-2, "k {k} L {lmax}: {e:.2e}");
+        eprintln!("contour k {k} L {lmax} {sh_window}: {e:.2e} from the march");
+        assert!(e < 1e-2, "k {k} L {lmax} {sh_window}: {e:.2e}");
+        if sh_window == fejer {
+            // The windowed series is ≥ 0, so is the field the march integrates.
+            assert!(
+                want.iter().all(|&v| v >= -1e-9 * peak),
+                "k {k}: negative march"
+            );
+        }
     }
 }

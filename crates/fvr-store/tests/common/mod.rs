@@ -68,5 +68,10 @@ pub fn in_core(vol: &Volume, opts: &PrepareOptions) -> HalfSpectrum {
 }
 
 pub fn sh_bands(lmax: usize) -> Vec<Band> {
-    fvr_sh::RenderMode::Contour { k: 8, lmax }.bands()
+    fvr_sh::RenderMode::Contour {
+        k: 8,
+        lmax,
+        window: fvr_sh::ShWindow::None,
+    }
+    .bands()
 }
