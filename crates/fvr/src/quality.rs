@@ -10,7 +10,8 @@
 //! views, both voxel models. The exact image is computed without fvr's kernels (FINUFFT of the
 //! voxel values at 1e-12, weighted by the model's transform; `formats/exr.md`,
 //! `fvrImagePeriod`). The predicted integral error is twice the largest relative error of the
-//! image's sum measured the same way. Kernels whose integral is biased — linear, whose
+//! image's sum measured the same way on densities (the zero-mean noise, whose sum is ~0, is
+//! left out). Kernels whose integral is biased — linear, whose
 //! deapodization is right between grid points only while the integral is the grid point at
 //! the origin; cubic and narrow kernels at small pads — never meet [`MAX_INTEGRAL_ERROR`] and
 //! are never chosen by a bound. The relative cost is the measured slice + inverse-FFT time per
@@ -283,30 +284,30 @@ const fn es(width: usize) -> KernelChoice {
 /// pad 2, contour L = 4 at 128³ (`fvr bench`, BENCHMARKS.md "Named settings").
 #[rustfmt::skip]
 pub const SETTINGS: &[Setting] = &[
-    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 5.5e-1, predicted_integral: 1.4e0, relative_cost: 0.99 },
-    Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 2.7e-1, predicted_integral: 6.8e-1, relative_cost: 1.0 },
-    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 1.3e-1, predicted_integral: 2.6e-1, relative_cost: 1.72 },
-    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 5.9e-2, predicted_integral: 1.3e-1, relative_cost: 5.18 },
-    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 1.4e-2, predicted_integral: 2.9e-2, relative_cost: 6.85 },
-    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 1.7e-3, predicted_integral: 4.1e-3, relative_cost: 5.44 },
-    Setting { kernel: es(3), pad: 1.5, predicted_error: 5.6e-2, predicted_integral: 9.5e-2, relative_cost: 2.6 },
-    Setting { kernel: es(3), pad: 2.0, predicted_error: 2.5e-2, predicted_integral: 4.2e-2, relative_cost: 2.53 },
+    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 5.6e-1, predicted_integral: 8.8e-1, relative_cost: 0.99 },
+    Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 3.1e-1, predicted_integral: 4.7e-1, relative_cost: 1.0 },
+    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 1.3e-1, predicted_integral: 1.9e-1, relative_cost: 1.72 },
+    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 5.9e-2, predicted_integral: 5.7e-2, relative_cost: 5.18 },
+    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 1.4e-2, predicted_integral: 1.5e-2, relative_cost: 6.85 },
+    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 1.7e-3, predicted_integral: 2.3e-3, relative_cost: 5.44 },
+    Setting { kernel: es(3), pad: 1.5, predicted_error: 5.6e-2, predicted_integral: 2.8e-2, relative_cost: 2.6 },
+    Setting { kernel: es(3), pad: 2.0, predicted_error: 2.5e-2, predicted_integral: 1.7e-2, relative_cost: 2.53 },
     Setting { kernel: es(3), pad: 3.0, predicted_error: 1.1e-2, predicted_integral: 1.8e-2, relative_cost: 3.49 },
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 8.7e-3, predicted_integral: 2.4e-2, relative_cost: 4.15 },
-    Setting { kernel: es(4), pad: 2.0, predicted_error: 2.7e-3, predicted_integral: 4.5e-3, relative_cost: 6.13 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 8.7e-3, predicted_integral: 4.0e-3, relative_cost: 4.15 },
+    Setting { kernel: es(4), pad: 2.0, predicted_error: 2.7e-3, predicted_integral: 1.4e-3, relative_cost: 6.13 },
     Setting { kernel: es(4), pad: 3.0, predicted_error: 7.5e-4, predicted_integral: 6.8e-4, relative_cost: 6.95 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 1.4e-3, predicted_integral: 2.8e-3, relative_cost: 12.0 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 2.6e-4, predicted_integral: 3.5e-4, relative_cost: 9.72 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 1.4e-3, predicted_integral: 3.0e-4, relative_cost: 12.0 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 2.6e-4, predicted_integral: 7.2e-5, relative_cost: 9.72 },
     Setting { kernel: es(5), pad: 3.0, predicted_error: 5.9e-5, predicted_integral: 6.4e-5, relative_cost: 12.95 },
-    Setting { kernel: es(6), pad: 1.5, predicted_error: 2.1e-4, predicted_integral: 2.1e-4, relative_cost: 15.26 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 2.1e-4, predicted_integral: 6.3e-5, relative_cost: 15.26 },
     Setting { kernel: es(6), pad: 2.0, predicted_error: 2.4e-5, predicted_integral: 1.2e-5, relative_cost: 14.34 },
     Setting { kernel: es(6), pad: 3.0, predicted_error: 5.0e-6, predicted_integral: 4.8e-6, relative_cost: 14.51 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 2.6e-5, predicted_integral: 2.1e-5, relative_cost: 20.45 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 2.9e-6, predicted_integral: 2.6e-6, relative_cost: 18.25 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 2.6e-5, predicted_integral: 8.9e-6, relative_cost: 20.45 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 2.9e-6, predicted_integral: 1.5e-6, relative_cost: 18.25 },
     Setting { kernel: es(7), pad: 3.0, predicted_error: 1.1e-6, predicted_integral: 4.4e-7, relative_cost: 24.77 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 3.5e-6, predicted_integral: 5.0e-6, relative_cost: 26.41 },
-    Setting { kernel: es(8), pad: 2.0, predicted_error: 1.1e-6, predicted_integral: 1.3e-6, relative_cost: 26.93 },
-    Setting { kernel: es(8), pad: 3.0, predicted_error: 9.6e-7, predicted_integral: 8.7e-7, relative_cost: 30.77 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 3.5e-6, predicted_integral: 8.5e-7, relative_cost: 26.41 },
+    Setting { kernel: es(8), pad: 2.0, predicted_error: 1.1e-6, predicted_integral: 5.8e-7, relative_cost: 26.93 },
+    Setting { kernel: es(8), pad: 3.0, predicted_error: 9.6e-7, predicted_integral: 5.3e-7, relative_cost: 30.77 },
 ];
 
 #[cfg(test)]
