@@ -19,6 +19,9 @@ fn attr<'a>(attrs: &'a [(String, fvr_exr::AttrValue)], name: &str) -> &'a fvr_ex
         .1
 }
 
+/// The oblique view and image size of the closed-form comparisons.
+const OBLIQUE_VIEW: [&str; 6] = ["--dir", "1,-2,0.5", "--up", "0,0,1", "--size", "80x70"];
+
 #[test]
 fn oblique_gaussians_match_the_closed_form_through_the_cli() {
     let dir = scratch("e2e-gauss");
@@ -43,23 +46,14 @@ fn oblique_gaussians_match_the_closed_form_through_the_cli() {
         ("reference", "linear", 1e-2),
     ] {
         let out = dir.join(format!("{cmd}.exr"));
-        run_ok(&[
-            cmd,
-            s(&vol),
-            "--voxel-model",
-            model,
-            "-o",
-            s(&out),
-            "--dir",
-            "1,-2,0.5",
-            "--up",
-            "0,0,1",
-            "--size",
-            "80x70",
-            "--pixel",
-            "1.1",
-            "-q",
-        ]);
+        run_ok(
+            &[
+                &[cmd, s(&vol), "--voxel-model", model, "-o", s(&out)][..],
+                &OBLIQUE_VIEW,
+                &["--pixel", "1.1", "-q"],
+            ]
+            .concat(),
+        );
         let (img, attrs) = read_y(&out);
         let basis = ViewBasis::new([1.0, -2.0, 0.5], Some([0.0, 0.0, 1.0])).unwrap();
         let grid = ImageGrid::new(80, 70, 1.1).unwrap();
@@ -496,25 +490,21 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
     let mut kernels = Vec::new();
     for (quality, bound) in [("draft", 2e-2), ("balanced", 1e-3), ("exact", 1e-5)] {
         let out = dir.join(format!("{quality}.exr"));
-        let o = run_ok(&[
-            "render",
-            s(&vol),
-            "-o",
-            s(&out),
-            "--dir",
-            "1,-2,0.5",
-            "--up",
-            "0,0,1",
-            "--size",
-            "80x70",
-            "--pixel",
-            "1",
-            "--voxel-model",
-            "band-limited",
-            "--no-cache",
-            "--quality",
-            quality,
-        ]);
+        let o = run_ok(
+            &[
+                &["render", s(&vol), "-o", s(&out)][..],
+                &OBLIQUE_VIEW,
+                &[
+                    "--pixel",
+                    "1",
+                    "--voxel-model",
+                    "band-limited",
+                    "--no-cache",
+                ],
+                &["--quality", quality],
+            ]
+            .concat(),
+        );
         let log = String::from_utf8_lossy(&o.stderr);
         assert!(
             log.contains("predicted error") && log.contains("bound"),
@@ -541,6 +531,11 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
         );
         kernels.push(interp.clone());
     }
+    // The named settings are distinct points: exact takes a wider kernel than draft.
+    assert_ne!(
+        kernels[0], kernels[2],
+        "draft and exact chose the same kernel"
+    );
     let refused = |args: &[&str], need: &str| {
         let o = run(args);
         let err = String::from_utf8_lossy(&o.stderr);

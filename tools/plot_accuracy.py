@@ -39,7 +39,7 @@ def main():
     ax.plot(*zip(*front), color="grey", lw=1, label="Pareto front")
     for name, bound in [("draft", 2e-2), ("balanced", 1e-3), ("exact", 1e-5)]:
         ax.axhline(bound, ls=":", lw=0.8, color="grey")
-        ax.text(ax.get_xlim()[0] if False else 0.9, bound * 1.1, name, fontsize=7, color="grey")
+        ax.text(0.9, bound * 1.1, name, fontsize=7, color="grey")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("slice + inverse FFT per view, relative to linear at pad 2 (contour L = 4, 128³)")
