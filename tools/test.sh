@@ -4,10 +4,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# The independent EXR reader (PyPI OpenEXR) that the end-to-end tests compare against, and
-# the NUFFT (PyPI finufft) behind the accuracy harness's exact images.
-if ! python3 -c "import OpenEXR, numpy, finufft" 2>/dev/null; then
-    python3 -m pip install --quiet --disable-pip-version-check "OpenEXR>=3.3" numpy finufft
+# The independent EXR reader (PyPI OpenEXR) that the end-to-end tests compare against, zstd
+# for the independent spectrum-store reader (PyPI zstandard), and the NUFFT (PyPI finufft)
+# behind the accuracy harness's exact images.
+if ! python3 -c "import OpenEXR, numpy, finufft, zstandard" 2>/dev/null; then
+    python3 -m pip install --quiet --disable-pip-version-check "OpenEXR>=3.3" numpy finufft \
+        zstandard
 fi
 export FVR_REQUIRE_OPENEXR=1
 
