@@ -207,6 +207,39 @@ def voxel_models(fvr, shared, tmp):
                       flush=True)
 
 
+def precisions(fvr, shared, tmp):
+    """f16 against f32 stores: the error a half-precision store adds, per kernel (prepared with
+    `fvr prepare --precision`, rendered from the store)."""
+    print("| volume | kernel | pad | f32 store rel L2 | f16 store rel L2 | f16 integral error |")
+    print("|---|---|---|---|---|---|")
+    for name, fv, scan in volumes(fvr, shared, tmp, False):
+        vol, spacing = read_fvol(fv)
+        for kern, pad in [("es:5", 2.0), ("es:7", 2.0)]:
+            cells = {}
+            for prec in ["f32", "f16"]:
+                store = os.path.join(tmp, f"{name}-{prec}.fvrs")
+                run([fvr, "prepare", fv, "-o", store, "--interp", kern, "--pad", str(pad),
+                     "--precision", prec, "-q"])
+                worst, worst_i = 0.0, 0.0
+                for view in VIEWS:
+                    out = os.path.join(tmp, "img.exr")
+                    img, h, _, _ = render_store(fvr, store, view, out)
+                    ref = exact_image(vol, spacing, h, img.shape[1], img.shape[0])
+                    worst = max(worst, rel_l2(img, ref))
+                    if name != "white-noise-signed":
+                        worst_i = max(worst_i, abs(img.sum() / ref.sum() - 1.0))
+                cells[prec] = (worst, worst_i)
+            print(f"| {name} | {kern} | {pad:g} | {cells['f32'][0]:.2e} | {cells['f16'][0]:.2e} | "
+                  f"{cells['f16'][1]:.1e} |", flush=True)
+
+
+def render_store(fvr, store, view, out):
+    d, u = view
+    r = run([fvr, "render", store, "--dir", d, "--up", u, "-o", out, "-q"])
+    img, h = read_exr(out)
+    return img, h, 0.0, r.stderr
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="a subset (CI): under 3 minutes")
@@ -217,7 +250,13 @@ def main():
                     help="sweep kernels and pads only")
     ap.add_argument("--voxel-models", action="store_true",
                     help="only the voxel-model table: both models against the ray march on the scans")
+    ap.add_argument("--precisions", action="store_true",
+                    help="only the f16-against-f32 store table")
     a = ap.parse_args()
+    if a.precisions:
+        with tempfile.TemporaryDirectory() as tmp:
+            precisions(a.fvr, a.shared, tmp)
+        return
     if a.voxel_models:
         with tempfile.TemporaryDirectory() as tmp:
             voxel_models(a.fvr, a.shared, tmp)
