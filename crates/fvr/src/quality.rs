@@ -107,6 +107,14 @@ pub struct Setting {
     pub relative_cost: f64,
 }
 
+impl Setting {
+    /// Whether a bound `bound` admits this setting: predicted within it, and its image
+    /// integral within [`MAX_INTEGRAL_ERROR`].
+    pub fn admits(&self, bound: f64) -> bool {
+        self.predicted_error <= bound && self.predicted_integral <= MAX_INTEGRAL_ERROR
+    }
+}
+
 /// What a request resolved to.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AccuracyChoice {
@@ -169,10 +177,7 @@ pub fn fastest_within(bound: f64) -> Result<&'static Setting> {
             "--max-error must be a positive number, got {bound}"
         )));
     }
-    let eligible: Vec<&Setting> = SETTINGS
-        .iter()
-        .filter(|s| s.predicted_error <= bound && s.predicted_integral <= MAX_INTEGRAL_ERROR)
-        .collect();
+    let eligible: Vec<&Setting> = SETTINGS.iter().filter(|s| s.admits(bound)).collect();
     let cheapest = eligible
         .iter()
         .map(|s| s.relative_cost)
@@ -259,9 +264,7 @@ impl AccuracyRequest {
             return Ok(());
         };
         match setting_of(kernel, pad) {
-            Some(s) if s.predicted_error <= bound && s.predicted_integral <= MAX_INTEGRAL_ERROR => {
-                Ok(())
-            }
+            Some(s) if s.admits(bound) => Ok(()),
             Some(s) => Err(invalid(format!(
                 "{made}, predicted at {:.1e} (integral {:.1e}): it cannot give {bound:.0e}; \
                  prepare one with this bound instead",
@@ -338,10 +341,7 @@ mod tests {
         for e in [1e-1, 2e-2, 5e-3, 1e-3, 1e-4, 1e-5, 3e-6] {
             let s = fastest_within(e).unwrap();
             assert!(s.predicted_error <= e && s.predicted_integral <= MAX_INTEGRAL_ERROR);
-            let eligible: Vec<_> = SETTINGS
-                .iter()
-                .filter(|t| t.predicted_error <= e && t.predicted_integral <= MAX_INTEGRAL_ERROR)
-                .collect();
+            let eligible: Vec<_> = SETTINGS.iter().filter(|t| t.admits(e)).collect();
             let cheapest = eligible
                 .iter()
                 .map(|t| t.relative_cost)
