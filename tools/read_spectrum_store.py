@@ -24,7 +24,8 @@ Usage:
                      FFT (binary64) of the deapodized, centred, zero-padded band; fails when
                      max |difference| / max |F| of a band exceeds the tolerance (default
                      1e-5 for f32 stores, 1e-3 for f16). SH bands are not checked.
-  --deapodization    print the per-axis deapodization factors 1/psi_hat, one per line:
+  --deapodization    print the per-axis deapodization factors (1/psi_hat or 1/D, by the
+                     manifest's rule), one per line:
                          deapod AXIS I VALUE
   --check-compat     the committed compatibility stores: --check-fft with the closed-form
                      volume of crates/fvr-store/tests/compat.rs.
@@ -105,6 +106,9 @@ def parse_manifest(b):
     m["row_len"] = r.varint()
     m["halo"] = r.varint()
     m["transform"] = r.string()
+    # Version 2 appended the deapodization rule; version 1 stores divided by psi_hat.
+    m["deapodization"] = r.string() if m["format_version"] >= 2 else "continuous"
+    assert m["deapodization"] in ("continuous", "discrete"), m["deapodization"]
     assert r.pos == len(b), f"manifest has {len(b) - r.pos} trailing bytes"
     return m
 
@@ -117,7 +121,7 @@ def open_store(path):
     b = open(path, "rb").read()
     assert b[:8] == MAGIC, "bad header magic"
     version, flags = struct.unpack_from("<II", b, 8)
-    assert version == 1, f"version {version}"
+    assert version in (1, 2), f"version {version}"
     f = b[-64:]
     assert f[56:64] == MAGIC, "footer magic missing (truncated?)"
     index_off, count, man_off, man_len, index_crc, man_crc, fversion = struct.unpack_from(
@@ -280,10 +284,21 @@ def psi_hat(k, xi):
     return w * s * h / 3.0
 
 
-def deapodization(k, n_vox, n_pad):
-    """1/psi_hat((i - floor(N/2)) / n) for the N voxels of one axis."""
+def tap_transform(k, xi):
+    """D(xi): psi(0) + sum over t = 1 .. floor(W/2) of 2 psi(t) cos(2 pi t xi), in that order."""
+    d = psi(k, 0.0)
+    for t in range(1, kernel_width(k) // 2 + 1):
+        d += 2.0 * psi(k, float(t)) * math.cos(2.0 * math.pi * float(t) * xi)
+    return d
+
+
+def deapodization(m, d):
+    """1/psi_hat(xi) ("continuous") or 1/D(xi) ("discrete"), xi = (i - floor(N/2)) / n, for
+    the N voxels of axis d."""
+    k, n_vox, n_pad = m["kernel"], m["dims"][d], m["padded"][d]
+    g = psi_hat if m["deapodization"] == "continuous" else tap_transform
     c = float(n_vox // 2)
-    return np.array([1.0 / psi_hat(k, (i - c) / n_pad) for i in range(n_vox)])
+    return np.array([1.0 / g(k, (i - c) / n_pad) for i in range(n_vox)])
 
 
 def band_volume(m, band, vol):
@@ -306,7 +321,7 @@ def check_fft(path, b, m, entries, vol, tolerance=None):
         tolerance = 1e-5 if m["precision"] == "f32" else 1e-3
     n = m["padded"]
     k = m["kernel"]
-    deap = [deapodization(k, nd, n[d]) for d, nd in enumerate(m["dims"])]
+    deap = [deapodization(m, d) for d in range(3)]
     idx = [(np.arange(nd) - nd // 2) % n[d] for d, nd in enumerate(m["dims"])]
     spec = rows(b, m, entries)
     h = m["halo"]
@@ -377,8 +392,8 @@ def main():
     spec = rows(b, m, entries)
     print(f"{len(entries)} bricks verified; {spec.size} values, max |value| {np.abs(spec).max():.6g}")
     if a.deapodization:
-        for d, nd in enumerate(m["dims"]):
-            for i, v in enumerate(deapodization(m["kernel"], nd, m["padded"][d])):
+        for d in range(3):
+            for i, v in enumerate(deapodization(m, d)):
                 print(f"deapod {d} {i} {float(v)!r}")
     if a.check_fft:
         check_fft(a.store, b, m, entries, raw_volume(a.check_fft, m), a.tolerance)

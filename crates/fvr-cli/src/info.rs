@@ -223,6 +223,7 @@ fn spectrum_info(path: &Path) -> Result<Fields> {
         "pad" => m.pad,
         "padded" => m.padded,
         "kernel" => kernel,
+        "deapodization" => m.deapodization,
         "bands" => m.bands.len(),
         "bands_summary" => crate::cache::bands_summary(&bands),
         "gradient" => m.gradient,

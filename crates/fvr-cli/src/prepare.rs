@@ -142,6 +142,7 @@ impl PrepareArgs {
             brick: self.brick.unwrap_or(DEFAULT_BRICK),
             transform: self.transform,
             temp_dir: self.temp_dir.clone(),
+            ..PrepareOptions::default()
         })
     }
 }

@@ -5,7 +5,9 @@ use fvr_core::Volume;
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_phantom::GaussianMixture;
 use fvr_render::Projector;
-use fvr_spectrum::{forward_volume, HalfSpectrum, KernelChoice};
+use fvr_spectrum::{
+    forward_bands, forward_volume, Band, Deapodization, HalfSpectrum, KernelChoice, SpectrumError,
+};
 use fvr_testkit::rel_l2;
 
 /// The exact line integral along axis `axis` (±1) of the voxel samples, as an image in the
@@ -87,13 +89,11 @@ fn axis_aligned_views_equal_voxel_sums() {
     for (n, v) in vol.data_mut().iter_mut().enumerate() {
         *v += ((n * 7919) % 13) as f32 * 0.01;
     }
-    // Linear interpolation is exact on grid points, but its sinc² correction (applied to the
-    // volume) is then not undone, so only the deapodized kernels are exact on axis.
-    for interp in [
-        fvr_spectrum::DEFAULT_KERNEL,
-        KernelChoice::ExpSemicircle { width: 8 },
+    for (interp, pad) in [
+        (fvr_spectrum::DEFAULT_KERNEL, 2.0),
+        (KernelChoice::ExpSemicircle { width: 8 }, 2.0),
     ] {
-        let spec = forward_volume(&vol, 2.0, interp).unwrap();
+        let spec = forward_volume(&vol, pad, interp).unwrap();
         for dir in [
             [1.0, 0.0, 0.0],
             [-1.0, 0.0, 0.0],
@@ -103,7 +103,7 @@ fn axis_aligned_views_equal_voxel_sums() {
             [0.0, 0.0, -1.0],
         ] {
             let (err, max) = axis_view_error(&spec, &vol, dir, 6);
-            println!("{interp} dir {dir:?}: rel L2 {err:.2e}, max {max:.2e}");
+            println!("{interp} pad {pad} dir {dir:?}: rel L2 {err:.2e}, max {max:.2e}");
             assert!(err < 1e-5 && max < 1e-5, "{interp} {dir:?}: {err} {max}");
         }
     }
@@ -143,6 +143,29 @@ fn oblique_gaussians_match_the_closed_form() {
     }
 }
 
+/// The spectrum of `vol` deapodized by `rule`.
+fn spectrum_with(
+    vol: &Volume,
+    pad: f64,
+    interp: KernelChoice,
+    rule: Deapodization,
+) -> HalfSpectrum {
+    let [nx, ny, _] = vol.dims();
+    forward_bands(
+        vol.dims(),
+        vol.spacing(),
+        pad,
+        interp.kernel(pad),
+        rule,
+        &[Band::Density],
+        |k, out| {
+            out.copy_from_slice(&vol.data()[k * nx * ny..(k + 1) * nx * ny]);
+            Ok::<(), SpectrumError>(())
+        },
+    )
+    .unwrap()
+}
+
 #[test]
 fn image_sum_equals_the_volume_integral() {
     let dims = [33, 28, 30];
@@ -150,16 +173,39 @@ fn image_sum_equals_the_volume_integral() {
     let vol = GaussianMixture::seeded(dims, sp, 2)
         .sample(dims, sp)
         .unwrap();
-    let spec = forward_volume(&vol, 2.0, fvr_spectrum::DEFAULT_KERNEL).unwrap();
     let projector = Projector::new();
-    for dir in [[0.3, 0.2, 1.0], [0.0, 0.0, 1.0], [-1.0, 1.0, 1.0]] {
+    let sum_error = |spec: &HalfSpectrum, dir: [f64; 3]| {
         let basis = ViewBasis::new(dir, None).unwrap();
         let grid = ImageGrid::default_for(vol.extent(), sp, None).unwrap();
-        let img = projector.render(&spec, &[1.0], &basis, &grid).unwrap();
+        let img = projector.render(spec, &[1.0], &basis, &grid).unwrap();
         let sum: f64 = img.data.iter().map(|&v| v as f64).sum::<f64>() * grid.pixel * grid.pixel;
-        let rel = (sum - vol.integral()).abs() / vol.integral();
-        println!("dir {dir:?}: sum rel err {rel:.2e}");
-        assert!(rel < 1e-4, "{dir:?}: {rel}");
+        (sum - vol.integral()).abs() / vol.integral()
+    };
+    // The spectrum's sample at the origin, the image's integral over its whole period, is on
+    // a grid point: with the discrete deapodization it is exact for every kernel. What the
+    // image misses is what narrow kernels alias beyond its crop. Divided by ψ̂ instead, the
+    // integral carries the kernel's aliasing in full (13 % for linear on a CT head).
+    for (interp, pad, bar) in [
+        (fvr_spectrum::DEFAULT_KERNEL, 2.0, 1e-5),
+        (KernelChoice::ExpSemicircle { width: 4 }, 1.5, 1e-3),
+        (KernelChoice::ExpSemicircle { width: 3 }, 1.5, 2e-3),
+        (KernelChoice::Cubic, 1.5, 2e-3),
+        (KernelChoice::Linear, 1.5, 1e-2),
+    ] {
+        let discrete = spectrum_with(&vol, pad, interp, Deapodization::Discrete);
+        let continuous = spectrum_with(&vol, pad, interp, Deapodization::Continuous);
+        for dir in [[0.3, 0.2, 1.0], [0.0, 0.0, 1.0], [-1.0, 1.0, 1.0]] {
+            let (d, c) = (sum_error(&discrete, dir), sum_error(&continuous, dir));
+            println!("{interp} pad {pad} dir {dir:?}: sum rel err {d:.2e} (continuous {c:.2e})");
+            assert!(d < bar, "{interp} pad {pad} {dir:?}: {d}");
+            // (The most oblique view's crop misses more of what the kernel spreads.)
+            if bar > 1e-5 && dir[0] >= 0.0 {
+                assert!(
+                    d < c / 4.0,
+                    "{interp} pad {pad} {dir:?}: {d} vs continuous {c}"
+                );
+            }
+        }
     }
 }
 

@@ -2,7 +2,7 @@
 //! FFT (x by realfft, then y and z by rustfft in tiles of columns), and pack into the
 //! band-interleaved half spectrum with its halo.
 
-use crate::{Band, HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
+use crate::{Band, Deapodization, HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
 use rayon::prelude::*;
 use realfft::{RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex32;
@@ -101,6 +101,7 @@ pub fn forward_bands<F, E>(
     spacing: [f64; 3],
     pad: f64,
     kernel: Kernel,
+    deapodization: Deapodization,
     bands: &[Band],
     fill_plane: F,
 ) -> Result<HalfSpectrum, E>
@@ -115,10 +116,11 @@ where
         padded: layout.padded,
         pad,
         kernel,
+        deapodization,
         bands: bands.to_vec(),
     };
     let [_, n1, n2] = layout.padded;
-    let mut halves = transform_planes(&layout, kernel, bands.len(), fill_plane)?;
+    let mut halves = transform_planes(&layout, kernel, deapodization, bands.len(), fill_plane)?;
     let mut out = crate::alloc::zeroed_spectrum(meta.row_len() * bands.len() * n1 * n2);
     for (band, half) in halves.iter_mut().enumerate() {
         fft_along_z(&layout, half);
@@ -151,10 +153,10 @@ pub struct PlaneScratch {
 }
 
 impl PlaneTransform {
-    /// Plans the transforms of `layout` with the deapodization of `kernel`.
-    pub fn new(layout: PaddedLayout, kernel: Kernel) -> Self {
+    /// Plans the transforms of `layout` with the deapodization of `kernel` by `rule`.
+    pub fn new(layout: PaddedLayout, kernel: Kernel, rule: Deapodization) -> Self {
         let deapod: [Vec<f64>; 3] =
-            std::array::from_fn(|d| kernel.deapodization(layout.dims[d], layout.padded[d]));
+            std::array::from_fn(|d| kernel.deapodization(layout.dims[d], layout.padded[d], rule));
         let r2c = RealFftPlanner::<f32>::new().plan_fft_forward(layout.padded[0]);
         let fft_y = FftPlanner::<f32>::new().plan_fft_forward(layout.padded[1]);
         PlaneTransform {
@@ -240,12 +242,13 @@ pub fn halo_source(n0: usize, halo: usize, c: usize) -> (usize, bool) {
 fn transform_planes<E: Send>(
     layout: &PaddedLayout,
     kernel: Kernel,
+    rule: Deapodization,
     bands: usize,
     fill_plane: impl Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
 ) -> Result<Vec<Vec<Complex32>>, E> {
     let [nx, ny, _] = layout.dims;
     let n2 = layout.padded[2];
-    let plan = PlaneTransform::new(*layout, kernel);
+    let plan = PlaneTransform::new(*layout, kernel, rule);
     let plane_len = plan.plane_len();
     let mut halves: Vec<Vec<Complex32>> = (0..bands)
         .map(|_| vec![Complex32::new(0.0, 0.0); plane_len * n2])
@@ -414,15 +417,25 @@ mod tests {
         let dims = [5, 4, 3];
         let vals: Vec<f32> = (0..60).map(|i| ((i * 37 % 11) as f32) - 4.0).collect();
         let kernel = Kernel::exp_semicircle(4, 2.0);
-        let spec = forward_bands(dims, [1.0; 3], 2.0, kernel, &[Band::Density], |k, out| {
-            out.copy_from_slice(&vals[k * 20..(k + 1) * 20]);
-            Ok::<(), SpectrumError>(())
-        })
+        let rule = Deapodization::Discrete;
+        let spec = forward_bands(
+            dims,
+            [1.0; 3],
+            2.0,
+            kernel,
+            rule,
+            &[Band::Density],
+            |k, out| {
+                out.copy_from_slice(&vals[k * 20..(k + 1) * 20]);
+                Ok::<(), SpectrumError>(())
+            },
+        )
         .unwrap();
         let meta = spec.meta().clone();
+        assert_eq!(meta.deapodization, rule);
         let layout = PaddedLayout::new(dims, 2.0).unwrap();
         let de: [Vec<f64>; 3] =
-            std::array::from_fn(|d| kernel.deapodization(dims[d], meta.padded[d]));
+            std::array::from_fn(|d| kernel.deapodization(dims[d], meta.padded[d], rule));
         let h = meta.halo() as isize;
         for gz in 0..meta.padded[2] {
             for gy in 0..meta.padded[1] {

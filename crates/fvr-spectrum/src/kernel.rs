@@ -4,9 +4,11 @@
 //! spectrum is convolved with a compact kernel ψ at each sample. In the image (spatial) domain
 //! that convolution multiplies voxel j by ψ̂(j/n), n the padded size of its axis, and adds
 //! aliased copies weighted by ψ̂ beyond |ξ| > 1/2. Dividing every voxel by ψ̂(j/n) *before* the
-//! forward FFT ("deapodization" or "gridding correction") undoes the multiplication exactly for
-//! every view; dividing the image afterwards would be exact only for axis-aligned views,
-//! because ψ̂ is separable along the volume's axes, not the image's.
+//! forward FFT ("deapodization" or "gridding correction") undoes the multiplication for every
+//! view, up to the aliasing; dividing the image afterwards would be exact only for axis-aligned
+//! views, because ψ̂ is separable along the volume's axes, not the image's. Dividing by the
+//! transform of the integer taps instead ([`Deapodization::Discrete`]) makes every sample that
+//! falls on a grid point exact, the image's integral among them.
 //!
 //! Kernel offsets `z` are in grid units of the padded spectrum.
 
@@ -32,6 +34,42 @@ pub enum Kernel {
     /// ψ(z) = exp(β·(√(1 − (2z/W)²) − 1)) for |z| < W/2. Its transform has no closed form and is
     /// computed by quadrature.
     ExpSemicircle { width: usize, beta: f64 },
+}
+
+/// What the voxels are divided by before the forward FFT.
+///
+/// Both cancel the kernel's multiplication of the image by ψ̂ to within its aliasing; they
+/// differ in where the cancellation is exact.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Deapodization {
+    /// 1/ψ̂(ξ), the kernel's continuous transform: right *on average* over a sample's offset
+    /// from the grid, but a sample on a grid point — the origin above all, whose value is the
+    /// image's integral — carries the aliasing Σ_{p≠0} ψ̂(ξ + p) in full. Measured on the CT
+    /// head: the integral of `linear` 13–14 % high, of `es:4` at pad 1.5 2e-3. Version-1
+    /// stores were written this way.
+    Continuous,
+    /// 1/D(ξ), the transform of the kernel's integer taps ([`Kernel::tap_transform`]): every
+    /// sample on a grid point is the exact DFT of the voxels, so the image's integral is
+    /// exact for every kernel and pad, and axis-aligned views are exact up to the padding.
+    /// What fvr writes.
+    #[default]
+    Discrete,
+}
+
+impl Deapodization {
+    /// The name in manifests and headers.
+    pub fn name(self) -> &'static str {
+        match self {
+            Deapodization::Continuous => "continuous",
+            Deapodization::Discrete => "discrete",
+        }
+    }
+}
+
+impl fmt::Display for Deapodization {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// Smallest and largest accepted width of the Kaiser–Bessel and exponential-of-semicircle
@@ -197,12 +235,35 @@ impl Kernel {
         first
     }
 
-    /// The deapodization factors 1/ψ̂(j/n) for the voxels of one axis of `len` voxels placed
-    /// centred in a padded grid of `padded` points (voxel i at signed index i − ⌊len/2⌋).
-    pub fn deapodization(&self, len: usize, padded: usize) -> Vec<f64> {
+    /// The transform of the kernel's integer taps, D(ξ) = Σ_t ψ(t)·e^{−2πitξ} over the integers
+    /// |t| ≤ W/2, summed in f64 as ψ(0) + Σ_{t=1}^{⌊W/2⌋} 2·ψ(t)·cos(2πtξ) in that order.
+    ///
+    /// By Poisson summation D(ξ) = Σ_p ψ̂(ξ + p): the periodised transform. It is what the
+    /// kernel does to a spectrum sampled *on* its grid points (where the taps are the integers),
+    /// above all at the origin, whose sample is the image's integral.
+    pub fn tap_transform(&self, xi: f64) -> f64 {
+        let half = self.width() / 2;
+        let mut d = self.value(0.0);
+        for t in 1..=half {
+            let t = t as f64;
+            d += 2.0 * self.value(t) * (2.0 * PI * t * xi).cos();
+        }
+        d
+    }
+
+    /// The deapodization factors 1/ψ̂(j/n) (or 1/D(j/n), by `rule`) for the voxels of one axis of
+    /// `len` voxels placed centred in a padded grid of `padded` points (voxel i at signed index
+    /// i − ⌊len/2⌋).
+    pub fn deapodization(&self, len: usize, padded: usize, rule: Deapodization) -> Vec<f64> {
         let c = (len / 2) as f64;
         (0..len)
-            .map(|i| 1.0 / self.fourier((i as f64 - c) / padded as f64))
+            .map(|i| {
+                let xi = (i as f64 - c) / padded as f64;
+                1.0 / match rule {
+                    Deapodization::Continuous => self.fourier(xi),
+                    Deapodization::Discrete => self.tap_transform(xi),
+                }
+            })
             .collect()
     }
 
@@ -316,6 +377,40 @@ impl FromStr for KernelChoice {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// D is the periodised ψ̂ (Poisson summation): checked where ψ̂ decays fast enough for the
+    /// sum to converge (cubic, sinc⁴), and in closed form for the tap-only kernels. For `es` the
+    /// difference D − ψ̂ is the kernel's aliasing, small where the kernel is good.
+    #[test]
+    fn tap_transform_is_the_periodised_transform() {
+        for xi in [0.0, 0.1, 0.25, 1.0 / 3.0, 0.5] {
+            let periodised: f64 = (-400..=400)
+                .map(|p| Kernel::Cubic.fourier(xi + p as f64))
+                .sum();
+            let d = Kernel::Cubic.tap_transform(xi);
+            assert!(
+                (d - periodised).abs() < 1e-9,
+                "cubic at {xi}: {d} vs {periodised}"
+            );
+            let closed = 2.0 / 3.0 + (2.0 * PI * xi).cos() / 3.0;
+            assert!((d - closed).abs() < 1e-15, "cubic at {xi}: {d} vs {closed}");
+            assert_eq!(Kernel::Linear.tap_transform(xi), 1.0);
+            assert_eq!(Kernel::Nearest.tap_transform(xi), 1.0);
+        }
+        // Up to the voxels' edge, |ξ| ≤ 1/(2σ).
+        for (k, alias, edge) in [
+            (Kernel::exp_semicircle(3, 1.5), 1e-1, 1.0 / 3.0),
+            (Kernel::exp_semicircle(7, 2.0), 1e-6, 0.25),
+        ] {
+            for xi in [0.0, 0.5 * edge, edge] {
+                let (d, f) = (k.tap_transform(xi), k.fourier(xi));
+                assert!(
+                    d > 0.0 && ((d - f) / f).abs() < alias,
+                    "{k} at {xi}: taps {d}, transform {f}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn linear_transform_is_sinc_squared() {

@@ -21,7 +21,7 @@ pub use fft::{
     fast_size, fft_columns, forward_bands, halo_source, PaddedLayout, PlaneScratch, PlaneTransform,
     COLUMN_TILE,
 };
-pub use kernel::{Kernel, KernelChoice, DEFAULT_KERNEL};
+pub use kernel::{Deapodization, Kernel, KernelChoice, DEFAULT_KERNEL};
 use rustfft::num_complex::Complex32;
 
 /// Errors while building spectra.
@@ -53,6 +53,8 @@ pub struct SpectrumMeta {
     pub pad: f64,
     /// The kernel whose deapodization was applied to the volume before the FFT.
     pub kernel: Kernel,
+    /// Which transform of the kernel the voxels were divided by.
+    pub deapodization: Deapodization,
     /// What each interleaved band holds, in storage order.
     pub bands: Vec<Band>,
 }
@@ -268,6 +270,7 @@ pub fn forward_spectrum(
         volume.spacing(),
         pad,
         kernel.kernel(pad),
+        Deapodization::default(),
         &bands,
         |k, out| -> Result<(), SpectrumError> {
             Ok(fvr_sh::bands::fill_bands(

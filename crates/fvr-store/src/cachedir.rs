@@ -7,7 +7,7 @@ use crate::prepare::{hex, manifest_for, prepare_with_hash, Input, PrepareOptions
 use crate::reader::read_manifest;
 use crate::writer::TEMP_MARKER;
 use fvr_sh::GradientOperator;
-use fvr_spectrum::{Band, Kernel};
+use fvr_spectrum::{Band, Deapodization, Kernel};
 use fvr_volume::Volume;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
@@ -48,6 +48,8 @@ pub struct CacheRequest {
     pub spacing: [f64; 3],
     pub pad: f64,
     pub kernel: Kernel,
+    /// A store deapodized otherwise (a version-1 store: continuous) does not serve it.
+    pub deapodization: Deapodization,
     pub bands: Vec<Band>,
     /// Matters only when an SH band is requested.
     pub gradient: GradientOperator,
@@ -83,6 +85,7 @@ impl CacheRequest {
             spacing,
             pad: opts.pad,
             kernel: opts.kernel.kernel(opts.pad),
+            deapodization: opts.deapodization,
             bands: crate::prepare::canonical_bands(&opts.bands),
             gradient: opts.gradient,
             precision: opts.precision,
@@ -90,7 +93,7 @@ impl CacheRequest {
     }
 
     /// Whether a store with manifest `m` serves this request: same input, dims, spacing, pad,
-    /// kernel and precision, every requested band present, and the same gradient operator if
+    /// kernel, deapodization and precision, every requested band present, and the same gradient operator if
     /// any requested band depends on gradients. Brick shape, shuffle and compression do not
     /// matter.
     pub fn served_by(&self, m: &Manifest) -> bool {
@@ -100,6 +103,7 @@ impl CacheRequest {
             && m.spacing == self.spacing
             && m.pad == self.pad
             && m.kernel == KernelSpec::of(&self.kernel)
+            && m.deapodization == self.deapodization.name()
             && m.precision == self.precision
             && self.bands.iter().all(|b| m.bands.contains(b))
             && (!needs_gradient || m.gradient.as_deref() == Some(&self.gradient.to_string()))
@@ -110,7 +114,7 @@ impl CacheRequest {
 pub fn store_file_name(m: &Manifest) -> String {
     let params = format!(
         "v{};dims={:?};spacing={:?};pad={:?};kernel={}:{}:{:?};bands={:?};gradient={:?};\
-         precision={};shuffle={};codec={};brick={:?}",
+         precision={};shuffle={};codec={};brick={:?};deapodization={}",
         m.format_version,
         m.dims,
         m.spacing,
@@ -123,7 +127,8 @@ pub fn store_file_name(m: &Manifest) -> String {
         m.precision,
         m.shuffle,
         m.codec,
-        m.brick
+        m.brick,
+        m.deapodization
     );
     let p = blake3::hash(params.as_bytes());
     format!(

@@ -2,13 +2,13 @@
 //! footer. Everything is little-endian.
 
 use crate::error::{Result, StoreError};
-use fvr_spectrum::{Band, Kernel, SpectrumMeta};
+use fvr_spectrum::{Band, Deapodization, Kernel, SpectrumMeta};
 use serde::{Deserialize, Serialize};
 
 /// The first and last eight bytes of every store.
 pub const MAGIC: [u8; 8] = *b"FVRSPEC\0";
 /// The format version this code writes, and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// Bytes of the header: magic, version, flags.
 pub const HEADER_LEN: usize = 16;
 /// Bytes of the footer.
@@ -168,6 +168,27 @@ pub struct Manifest {
     pub halo: u32,
     /// `in-core` or `out-of-core` (informative).
     pub transform: String,
+    /// Which transform of the kernel the voxels were divided by: `continuous` (1/ψ̂) or
+    /// `discrete` (1/D, the transform of its integer taps). New in version 2; a version-1
+    /// manifest has no such field and is read as `continuous`.
+    pub deapodization: String,
+}
+
+/// The manifest field that version 2 appended, as a version-1 manifest implies it: bincode's
+/// encoding of the string `continuous`.
+fn version1_tail() -> Vec<u8> {
+    bincode::serde::encode_to_vec(
+        Deapodization::Continuous.name(),
+        bincode::config::standard(),
+    )
+    .expect("a string always serialises")
+}
+
+/// The deapodization a manifest names.
+fn parse_deapodization(name: &str) -> Option<Deapodization> {
+    [Deapodization::Continuous, Deapodization::Discrete]
+        .into_iter()
+        .find(|d| d.name() == name)
 }
 
 impl Manifest {
@@ -187,6 +208,9 @@ impl Manifest {
             padded: self.padded.map(|d| d as usize),
             pad: self.pad,
             kernel,
+            deapodization: parse_deapodization(&self.deapodization).ok_or_else(|| {
+                corrupt(format!("unknown deapodization {:?}", self.deapodization))
+            })?,
             bands: self.bands.clone(),
         };
         if meta.halo() != self.halo as usize || meta.row_len() as u64 != self.row_len {
@@ -217,8 +241,16 @@ impl Manifest {
             .expect("a manifest always serialises")
     }
 
-    /// Decodes stored manifest bytes.
+    /// Decodes stored manifest bytes, of either version (a version-1 manifest is a version-2
+    /// one without the last field, which it implies: see [`Manifest::deapodization`]).
     pub fn decode(bytes: &[u8], file: &str) -> Result<Self> {
+        let upgraded;
+        let bytes = if bytes.first() == Some(&1) {
+            upgraded = [bytes, &version1_tail()].concat();
+            &upgraded[..]
+        } else {
+            bytes
+        };
         let (m, used): (Manifest, usize) =
             bincode::serde::decode_from_slice(bytes, bincode::config::standard()).map_err(|e| {
                 StoreError::Corrupt {

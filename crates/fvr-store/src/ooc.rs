@@ -23,7 +23,7 @@
 //! creation, so a killed process leaves no temporary data behind.
 
 use crate::error::{Result, StoreError};
-use fvr_spectrum::{halo_source, Kernel, PaddedLayout, PlaneTransform};
+use fvr_spectrum::{halo_source, Deapodization, Kernel, PaddedLayout, PlaneTransform};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
 use rustfft::FftPlanner;
@@ -246,6 +246,7 @@ impl TempFile {
 pub fn forward_out_of_core<E, F, C, W>(
     plan: &OocPlan,
     kernel: Kernel,
+    deapodization: Deapodization,
     fill_slab: F,
     temp_dir: &Path,
     encode: C,
@@ -272,7 +273,7 @@ where
     // Pass 1. Buffers are allocated once and reused: first touches of fresh memory are
     // costly (page faults), far more than the copies.
     let clock = Instant::now();
-    let pt = PlaneTransform::new(layout, kernel);
+    let pt = PlaneTransform::new(layout, kernel, deapodization);
     let plane_len = pt.plane_len();
     // (One dummy value per plane when no column is mirrored, so the zip below still visits
     // every plane.)

@@ -7,7 +7,9 @@ use crate::format::{Codec, KernelSpec, Manifest, Precision, FORMAT_VERSION};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
 use crate::writer::{write_atomically, write_spectrum, StoreWriter};
 use fvr_sh::GradientOperator;
-use fvr_spectrum::{forward_bands, Band, KernelChoice, PaddedLayout, DEFAULT_KERNEL};
+use fvr_spectrum::{
+    forward_bands, Band, Deapodization, KernelChoice, PaddedLayout, DEFAULT_KERNEL,
+};
 use fvr_volume::fvol::FvolReader;
 use fvr_volume::Volume;
 use std::io::Write;
@@ -68,6 +70,9 @@ pub struct PrepareOptions {
     pub pad: f64,
     /// Interpolation kernel the spectrum is deapodized for.
     pub kernel: KernelChoice,
+    /// Which of the kernel's transforms the voxels are divided by (default: the transform of
+    /// its integer taps, which keeps the image's integral exact).
+    pub deapodization: Deapodization,
     /// Bands to store (sorted and deduplicated by [`canonical_bands`]).
     pub bands: Vec<Band>,
     /// Gradient operator of the SH bands.
@@ -92,6 +97,7 @@ impl Default for PrepareOptions {
         PrepareOptions {
             pad: 2.0,
             kernel: DEFAULT_KERNEL,
+            deapodization: Deapodization::default(),
             bands: vec![Band::Density],
             gradient: GradientOperator::Central,
             precision: Precision::F32,
@@ -349,6 +355,7 @@ pub fn manifest_for(
         pad: opts.pad,
         padded: layout.padded.map(|d| d as u64),
         kernel: KernelSpec::of(&kernel),
+        deapodization: opts.deapodization.name().to_string(),
         gradient: bands
             .iter()
             .any(Band::needs_gradient)
@@ -484,9 +491,15 @@ pub fn prepare_into<W: Write>(
     let fill = |z: Range<usize>, o: &mut [f32]| input.fill(&op, &bands, z, o);
     match transform {
         Transform::InCore | Transform::Auto => {
-            let spec = forward_bands(dims, input.spacing(), opts.pad, kernel, &bands, |k, o| {
-                fill(k..k + 1, o)
-            })?;
+            let spec = forward_bands(
+                dims,
+                input.spacing(),
+                opts.pad,
+                kernel,
+                opts.deapodization,
+                &bands,
+                |k, o| fill(k..k + 1, o),
+            )?;
             let manifest = manifest_for(input, opts, content_hash, opts.brick, Transform::InCore)?;
             let transform_seconds = start.elapsed().as_secs_f64();
             let mut w = StoreWriter::new(out, manifest.clone())?;
@@ -520,6 +533,7 @@ pub fn prepare_into<W: Write>(
             let stats = forward_out_of_core(
                 &plan,
                 kernel,
+                opts.deapodization,
                 fill,
                 temp_dir,
                 |_, v| encode_brick(v, &enc),

@@ -1,13 +1,13 @@
 //! Format compatibility: stores written by an earlier fvr (committed under tests/data) must
-//! keep opening and rendering. Regenerate only when the format version is bumped *and* the
-//! old files are kept next to the new ones:
+//! keep opening and rendering. Each version keeps its files; `regenerate` writes only those of
+//! the current version (after a version bump, add the new version's cases and keep the old):
 //! `cargo test --release -p fvr-store --test compat -- --ignored regenerate`.
 
 use fvr_core::content_hash;
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_render::{Projector, RenderMode};
-use fvr_spectrum::{Band, SpectrumSource};
-use fvr_store::{Precision, PrepareOptions, SpectrumStore, Transform};
+use fvr_spectrum::{Band, Deapodization, SpectrumSource};
+use fvr_store::{Precision, PrepareOptions, SpectrumStore, Transform, FORMAT_VERSION};
 use fvr_volume::Volume;
 use std::path::PathBuf;
 
@@ -28,27 +28,32 @@ fn bands() -> Vec<Band> {
     ]
 }
 
-/// (file, options) of the committed stores.
-fn cases() -> Vec<(&'static str, PrepareOptions)> {
-    let base = PrepareOptions {
-        pad: 1.25,
-        bands: bands(),
-        brick: [4, 3],
-        memory: 1 << 30,
-        transform: Transform::InCore,
-        ..Default::default()
-    };
-    vec![
-        (
-            // Uncompressed, so tools/read_spectrum_store.py can check it without zstd.
-            "v1-f32.fvrs",
+/// (file, format version, options) of the committed stores. Version 1 divided the voxels by
+/// ψ̂ (continuous deapodization); version 2 records the rule and writes the discrete one.
+fn cases() -> Vec<(String, u32, PrepareOptions)> {
+    let mut out = Vec::new();
+    for (version, deapodization) in [(1, Deapodization::Continuous), (2, Deapodization::Discrete)] {
+        let base = PrepareOptions {
+            pad: 1.25,
+            bands: bands(),
+            brick: [4, 3],
+            memory: 1 << 30,
+            transform: Transform::InCore,
+            deapodization,
+            ..Default::default()
+        };
+        // Uncompressed, so tools/read_spectrum_store.py can check it without zstd.
+        out.push((
+            format!("v{version}-f32.fvrs"),
+            version,
             PrepareOptions {
                 zstd_level: 0,
                 ..base.clone()
             },
-        ),
-        (
-            "v1-f16-shuffle-zstd1.fvrs",
+        ));
+        out.push((
+            format!("v{version}-f16-shuffle-zstd1.fvrs"),
+            version,
             PrepareOptions {
                 precision: Precision::F16,
                 shuffle: true,
@@ -57,8 +62,9 @@ fn cases() -> Vec<(&'static str, PrepareOptions)> {
                 memory: 40_000,
                 ..base
             },
-        ),
-    ]
+        ));
+    }
+    out
 }
 
 fn data(name: &str) -> PathBuf {
@@ -71,8 +77,10 @@ fn data(name: &str) -> PathBuf {
 #[ignore = "writes the committed compatibility stores"]
 fn regenerate() {
     let vol = compat_volume();
-    for (name, opts) in cases() {
-        fvr_store::prepare(&vol, &opts, &data(name)).unwrap();
+    for (name, version, opts) in cases() {
+        if version == FORMAT_VERSION {
+            fvr_store::prepare(&vol, &opts, &data(&name)).unwrap();
+        }
     }
 }
 
@@ -82,11 +90,29 @@ fn committed_stores_still_open_and_render() {
     let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
     let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
     let mode = RenderMode::Xray;
-    for (name, opts) in cases() {
-        let store = SpectrumStore::open(&data(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    for (name, version, opts) in cases() {
+        let store = SpectrumStore::open(&data(&name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         store.verify().unwrap();
         let m = store.manifest();
-        assert_eq!(m.format_version, 1, "{name}");
+        assert_eq!(m.format_version, version, "{name}");
+        assert_eq!(store.meta().deapodization, opts.deapodization, "{name}");
+        // The cache serves a request only from a store deapodized the same way.
+        assert!(
+            fvr_store::CacheRequest::new(&vol, &opts).served_by(m),
+            "{name}"
+        );
+        let other = match opts.deapodization {
+            Deapodization::Continuous => Deapodization::Discrete,
+            Deapodization::Discrete => Deapodization::Continuous,
+        };
+        let flipped = PrepareOptions {
+            deapodization: other,
+            ..opts.clone()
+        };
+        assert!(
+            !fvr_store::CacheRequest::new(&vol, &flipped).served_by(m),
+            "{name}"
+        );
         assert_eq!(
             m.content_hash,
             content_hash(&vol),

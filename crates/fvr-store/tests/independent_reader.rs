@@ -18,7 +18,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use fvr_spectrum::{Band, KernelChoice, SpectrumSource};
+use fvr_spectrum::{Band, Deapodization, KernelChoice, SpectrumSource};
 use fvr_store::{Precision, PrepareOptions, Spectrum, SpectrumStore, Transform};
 use fvr_volume::Volume;
 
@@ -146,6 +146,14 @@ fn cases() -> Vec<Case> {
             opts: PrepareOptions {
                 shuffle: true,
                 ..base("cubic", 1.25, vec![Band::Density])
+            },
+        },
+        Case {
+            // The version-1 rule, 1/psi_hat, still written on request.
+            name: "f32-es4-continuous",
+            opts: PrepareOptions {
+                deapodization: Deapodization::Continuous,
+                ..base("es:4", 1.5, vec![Band::Density])
             },
         },
         Case {
@@ -345,7 +353,9 @@ fn python_reader_agrees_with_the_rust_reader() {
         // The deapodization from the document's ψ̂ equals the code's.
         let deapod = parse_deapodization(&stdout);
         for (d, theirs) in deapod.iter().enumerate() {
-            let ours = meta.kernel.deapodization(meta.dims[d], meta.padded[d]);
+            let ours = meta
+                .kernel
+                .deapodization(meta.dims[d], meta.padded[d], meta.deapodization);
             assert_eq!(theirs.len(), ours.len(), "{}: axis {d}", case.name);
             for (i, (&p, &r)) in theirs.iter().zip(&ours).enumerate() {
                 assert!(

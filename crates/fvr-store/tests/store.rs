@@ -9,6 +9,7 @@ use fvr_render::{Projector, RenderMode};
 use fvr_spectrum::{Band, SpectrumSource};
 use fvr_store::{
     Codec, Precision, PrepareOptions, Spectrum, SpectrumStore, StoreError, Transform, FOOTER_LEN,
+    FORMAT_VERSION,
 };
 use fvr_volume::Volume;
 
@@ -225,16 +226,14 @@ fn truncated_newer_and_foreign_files_are_refused_clearly() {
     // A newer format version, in the footer or the header.
     let mut newer = bytes.clone();
     let n = newer.len();
-    newer[n - FOOTER_LEN + 40] = 2;
+    let next = FORMAT_VERSION as u8 + 1;
+    newer[n - FOOTER_LEN + 40] = next;
     let err = open(newer).unwrap_err();
     assert!(
         matches!(
             err,
-            StoreError::NewerVersion {
-                found: 2,
-                supported: 1,
-                ..
-            }
+            StoreError::NewerVersion { found, supported, .. }
+                if found == next as u32 && supported == FORMAT_VERSION
         ),
         "{err}"
     );

@@ -6,6 +6,7 @@ use fvr_exr::AttrValue;
 use fvr_geometry::{Vec3, ViewBasis};
 use fvr_render::RenderMode;
 use fvr_sh::GradientOperator;
+use fvr_spectrum::Deapodization;
 
 /// How an image was computed.
 #[derive(Clone, Debug, PartialEq)]
@@ -16,6 +17,8 @@ pub enum Method {
     Fourier {
         pad: f64,
         interp: String,
+        /// How the spectra were deapodized (a version-1 store: continuous).
+        deapodization: Deapodization,
         voxel_model: VoxelModel,
         period: [usize; 2],
     },
@@ -86,11 +89,14 @@ impl FrameAttributes {
             Method::Fourier {
                 pad,
                 interp,
+                deapodization,
                 voxel_model,
                 period,
             } => {
                 a.push(("fvrPad", AttrValue::F64(*pad)));
                 a.push(("fvrInterp", AttrValue::Text(interp.clone())));
+                let d = deapodization.name().into();
+                a.push(("fvrDeapodization", AttrValue::Text(d)));
                 a.push(("fvrMethod", AttrValue::Text("fourier".into())));
                 a.push(("fvrVoxelModel", AttrValue::Text(voxel_model.name().into())));
                 let [mx, my] = period.map(|m| i32::try_from(m).unwrap_or(i32::MAX));

@@ -82,4 +82,4 @@ pub use fvr_exr::{Compression, Image};
 pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
 pub use fvr_render::RenderMode;
 pub use fvr_sh::{GradientOperator, ShWindow};
-pub use fvr_spectrum::{KernelChoice, DEFAULT_KERNEL};
+pub use fvr_spectrum::{Deapodization, KernelChoice, DEFAULT_KERNEL};

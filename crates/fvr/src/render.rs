@@ -105,6 +105,7 @@ pub fn render_views(
     let method = |period| Method::Fourier {
         pad: meta.pad,
         interp: meta.kernel.family().to_string(),
+        deapodization: meta.deapodization,
         voxel_model,
         period,
     };

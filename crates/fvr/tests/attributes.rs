@@ -39,6 +39,7 @@ fn the_attribute_set_matches_formats_exr_md() {
         Method::Fourier {
             pad: 2.0,
             interp: "es:7".into(),
+            deapodization: fvr::Deapodization::Discrete,
             voxel_model: fvr::VoxelModel::Linear,
             period: [90, 72],
         },
