@@ -552,8 +552,8 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
         &[&base[..], &["--quality", "draft", "--interp", "es:4"]].concat(),
         "cannot be used with",
     );
-    // A store made at pad 1.5 with es:4 cannot give 1e-3 (nor draft: its integral is biased),
-    // nor another pad than its own.
+    // A store made at pad 1.5 with es:4 (draft's own setting) gives draft but not 1e-3, nor
+    // another pad than its own.
     let store = dir.join("g.fvrs");
     run_ok(&[
         "prepare",
@@ -575,9 +575,25 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
         &[&from_store[..], &["--pad", "2"]].concat(),
         "--pad 2 cannot be honoured",
     );
+    run_ok(&[&from_store[..], &["--quality", "draft"]].concat());
+    // prepare with a bound writes f16 samples where the bound keeps them, and refuses f16
+    // where it cannot.
+    let half = dir.join("h.fvrs");
+    let o = run_ok(&["prepare", s(&vol), "-o", s(&half), "--quality", "draft"]);
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(log.contains("f16 precision"), "{log}");
     refused(
-        &[&from_store[..], &["--quality", "draft"]].concat(),
-        "cannot give",
+        &[
+            "prepare",
+            s(&vol),
+            "-o",
+            s(&half),
+            "--quality",
+            "exact",
+            "--precision",
+            "f16",
+        ],
+        "cannot then keep the bound",
     );
     // The default store (es:7 at pad 2) gives every named setting.
     let exact = dir.join("e.fvrs");

@@ -23,7 +23,7 @@ largest error measured); a named setting over its bound, or an image integral of
 
 Usage:
   tools/accuracy.py [--quick] [--fvr target/release/fvr] [--csv OUT.csv] [--shared ../shared]
-      [--no-qualities]
+      [--no-qualities | --qualities-only]
 
 --quick (CI; well under 3 minutes): two phantoms, white noise, two scans, two views, three
 kernels at two pads, and the named settings.
@@ -214,7 +214,8 @@ def precisions(fvr, shared, tmp):
     print("|---|---|---|---|---|---|")
     for name, fv, scan in volumes(fvr, shared, tmp, False):
         vol, spacing = read_fvol(fv)
-        for kern, pad in [("es:5", 2.0), ("es:7", 2.0)]:
+        # The cells of the named settings: draft, balanced, exact.
+        for kern, pad in [("es:4", 1.5), ("es:5", 2.0), ("es:7", 2.0)]:
             cells = {}
             for prec in ["f32", "f16"]:
                 store = os.path.join(tmp, f"{name}-{prec}.fvrs")
@@ -248,6 +249,8 @@ def main():
     ap.add_argument("--csv", help="write every measurement here")
     ap.add_argument("--no-qualities", dest="qualities", action="store_false",
                     help="sweep kernels and pads only")
+    ap.add_argument("--qualities-only", action="store_true",
+                    help="render only the named settings and bounds (after a refit of the model)")
     ap.add_argument("--voxel-models", action="store_true",
                     help="only the voxel-model table: both models against the ray march on the scans")
     ap.add_argument("--precisions", action="store_true",
@@ -274,7 +277,8 @@ def main():
                         exact[key] = exact_image(vol, spacing, h, img.shape[1], img.shape[0])
                     ref = exact[key]
                     return rel_l2(img, ref), float(img.sum() / ref.sum() - 1.0)
-                jobs = [(f"{k} pad {p}", ["--interp", k, "--pad", str(p)]) for k, p in settings]
+                jobs = [] if a.qualities_only else [
+                    (f"{k} pad {p}", ["--interp", k, "--pad", str(p)]) for k, p in settings]
                 if a.qualities:
                     jobs += [(f"quality {q}", ["--quality", q]) for q in QUALITIES]
                     jobs += [(f"max-error {e:g}", ["--max-error", f"{e:g}"]) for e in MAX_ERRORS]

@@ -46,9 +46,10 @@ pub struct PrepareArgs {
     /// --interp and --pad (as `render`).
     #[command(flatten)]
     pub accuracy: AccuracyArgs,
-    /// Sample precision in the store: f32, or f16 (half the size).
-    #[arg(long, default_value = "f32")]
-    pub precision: Precision,
+    /// Sample precision in the store: f32, or f16 (half the size). Default: f32, or f16 where
+    /// --quality / --max-error allow it.
+    #[arg(long)]
+    pub precision: Option<Precision>,
     /// Byte-shuffle brick values before compression.
     #[arg(long)]
     pub shuffle: bool,
@@ -135,7 +136,7 @@ impl PrepareArgs {
             kernel: choice.kernel,
             bands: self.bands()?,
             gradient: self.gradient,
-            precision: self.precision,
+            precision: choice.precision(self.precision)?,
             shuffle: self.shuffle,
             zstd_level: self.zstd_level,
             memory: self.memory.unwrap_or_else(fvr_store::default_memory),

@@ -11,10 +11,12 @@
 //! voxel values at 1e-12, weighted by the model's transform; `formats/exr.md`,
 //! `fvrImagePeriod`). The predicted integral error is twice the largest relative error of the
 //! image's sum measured the same way on densities (the zero-mean noise, whose sum is ~0, is
-//! left out). Kernels whose integral is biased — linear, whose
-//! deapodization is right between grid points only while the integral is the grid point at
-//! the origin; cubic and narrow kernels at small pads — never meet [`MAX_INTEGRAL_ERROR`] and
-//! are never chosen by a bound. The relative cost is the measured slice + inverse-FFT time per
+//! left out). The stores are deapodized `discrete` (format version 2), so the spectrum's
+//! sample at the origin is exact for every kernel; what an image's integral still misses is
+//! what a narrow kernel's aliasing spreads beyond the crop (linear: 2–5 %, es:4 at pad 1.5:
+//! 3.8e-4). Settings over [`MAX_INTEGRAL_ERROR`] are never chosen by a bound. The predictions
+//! are fitted by `tools/fit_error_model.py` from the harness CSV. The relative cost is the
+//! measured slice + inverse-FFT time per
 //! view against linear at pad 2, contour L = 4 at 128³ (`tools/bench_settings.py`).
 //! BENCHMARKS.md ("Named settings") lists both measurements and their commands.
 //!
@@ -24,7 +26,8 @@
 //! prediction: a named setting never changes L.
 
 use crate::error::{invalid, Result};
-use fvr_spectrum::KernelChoice;
+use fvr_spectrum::{Deapodization, KernelChoice};
+use fvr_store::Precision;
 use std::fmt;
 use std::str::FromStr;
 
@@ -122,11 +125,46 @@ pub struct AccuracyChoice {
     pub pad: f64,
     /// The model's prediction (None for a kernel and pad it has not measured).
     pub predicted_error: Option<f64>,
+    /// The model's prediction of the integral's relative error.
+    pub predicted_integral: Option<f64>,
     /// The bound asked for (None for an explicit kernel and pad).
     pub bound: Option<f64>,
 }
 
 impl AccuracyChoice {
+    /// Whether f16 store samples keep the bound: only for a setting whose f16 store is
+    /// measured ([`F16_SETTINGS`]) and admitted there; never for an explicit kernel and pad,
+    /// which promise nothing.
+    pub fn f16_keeps_bound(&self) -> bool {
+        self.bound
+            .is_some_and(|b| f16_setting_of(self.kernel, self.pad).is_some_and(|s| s.admits(b)))
+    }
+
+    /// The precision of a store prepared for this choice: the one asked for, else f16 where
+    /// the bound allows it (half the bytes), else f32. Asking for f16 under a bound it cannot
+    /// keep is refused.
+    pub fn precision(&self, asked: Option<Precision>) -> Result<Precision> {
+        match (asked, self.bound) {
+            (Some(Precision::F16), Some(b)) if !self.f16_keeps_bound() => {
+                let why = match f16_setting_of(self.kernel, self.pad) {
+                    Some(s) => format!(
+                        "predicted at {:.1e} (integral {:.1e}) with f16 samples",
+                        s.predicted_error, s.predicted_integral
+                    ),
+                    None => "not measured with f16 samples".to_string(),
+                };
+                Err(invalid(format!(
+                    "--precision f16: kernel {} pad {} is {why}: it cannot then keep the \
+                     bound {b:.0e}; use f32",
+                    self.kernel, self.pad
+                )))
+            }
+            (Some(p), _) => Ok(p),
+            (None, _) if self.f16_keeps_bound() => Ok(Precision::F16),
+            (None, _) => Ok(Precision::F32),
+        }
+    }
+
     /// A line for logs: what was chosen and why.
     pub fn summary(&self) -> String {
         let pred = match self.predicted_error {
@@ -154,6 +192,13 @@ pub fn min_error() -> f64 {
         .iter()
         .map(|s| s.predicted_error)
         .fold(f64::INFINITY, f64::min)
+}
+
+/// The model's entry for an f16 store of a kernel and pad, if measured.
+pub fn f16_setting_of(kernel: KernelChoice, pad: f64) -> Option<&'static Setting> {
+    F16_SETTINGS
+        .iter()
+        .find(|s| s.kernel == kernel && (s.pad - pad).abs() < 1e-9)
 }
 
 /// The model's entry for a kernel and pad, if measured.
@@ -228,6 +273,7 @@ impl AccuracyRequest {
                     kernel,
                     pad,
                     predicted_error: s.map(|s| s.predicted_error),
+                    predicted_integral: s.map(|s| s.predicted_integral),
                     bound: None,
                 });
             }
@@ -238,14 +284,21 @@ impl AccuracyRequest {
             kernel: s.kernel,
             pad: s.pad,
             predicted_error: Some(s.predicted_error),
+            predicted_integral: Some(s.predicted_integral),
             bound: self.bound(),
         })
     }
 
     /// Err when spectra made with `kernel` and `pad` (a store given as the input) cannot
-    /// honour the request: a bound they are not predicted to meet, or an explicit kernel or
+    /// honour the request: a bound they are not predicted to meet (the model is measured on
+    /// discrete deapodization: a version-1 store promises no bound), or an explicit kernel or
     /// pad other than theirs.
-    pub fn check_store(&self, kernel: KernelChoice, pad: f64) -> Result<()> {
+    pub fn check_store(
+        &self,
+        kernel: KernelChoice,
+        pad: f64,
+        deapodization: Deapodization,
+    ) -> Result<()> {
         let made = format!("the store was made with kernel {kernel} pad {pad}");
         if let AccuracyRequest::Explicit { kernel: k, pad: p } = *self {
             if let Some(k) = k.filter(|&k| k != kernel) {
@@ -263,6 +316,11 @@ impl AccuracyRequest {
         let Some(bound) = self.bound() else {
             return Ok(());
         };
+        if deapodization != Deapodization::Discrete {
+            return Err(invalid(format!(
+                "{made} and {deapodization} deapodization (a version-1 store), whose error the                  model does not cover: it cannot promise {bound:.0e}; prepare the store again"
+            )));
+        }
         match setting_of(kernel, pad) {
             Some(s) if s.admits(bound) => Ok(()),
             Some(s) => Err(invalid(format!(
@@ -283,34 +341,45 @@ const fn es(width: usize) -> KernelChoice {
 }
 
 /// The measured settings (see the module docs): predicted errors are twice the largest
-/// measured by `tools/accuracy.py`; costs are the slice time per view relative to linear at
+/// measured by `tools/accuracy.py` (fitted by `tools/fit_error_model.py`, rounded up); costs are the slice time per view relative to linear at
 /// pad 2, contour L = 4 at 128³ (`fvr bench`, BENCHMARKS.md "Named settings").
 #[rustfmt::skip]
 pub const SETTINGS: &[Setting] = &[
-    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 5.6e-1, predicted_integral: 8.8e-1, relative_cost: 0.99 },
-    Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 3.1e-1, predicted_integral: 4.7e-1, relative_cost: 1.0 },
-    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 1.3e-1, predicted_integral: 1.9e-1, relative_cost: 1.72 },
-    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 5.9e-2, predicted_integral: 5.7e-2, relative_cost: 5.18 },
-    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 1.4e-2, predicted_integral: 1.5e-2, relative_cost: 6.85 },
-    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 1.7e-3, predicted_integral: 2.3e-3, relative_cost: 5.44 },
-    Setting { kernel: es(3), pad: 1.5, predicted_error: 5.6e-2, predicted_integral: 2.8e-2, relative_cost: 2.6 },
-    Setting { kernel: es(3), pad: 2.0, predicted_error: 2.5e-2, predicted_integral: 1.7e-2, relative_cost: 2.53 },
-    Setting { kernel: es(3), pad: 3.0, predicted_error: 1.1e-2, predicted_integral: 1.8e-2, relative_cost: 3.49 },
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 8.7e-3, predicted_integral: 4.0e-3, relative_cost: 4.15 },
-    Setting { kernel: es(4), pad: 2.0, predicted_error: 2.7e-3, predicted_integral: 1.4e-3, relative_cost: 6.13 },
-    Setting { kernel: es(4), pad: 3.0, predicted_error: 7.5e-4, predicted_integral: 6.8e-4, relative_cost: 6.95 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 1.4e-3, predicted_integral: 3.0e-4, relative_cost: 12.0 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 2.6e-4, predicted_integral: 7.2e-5, relative_cost: 9.72 },
-    Setting { kernel: es(5), pad: 3.0, predicted_error: 5.9e-5, predicted_integral: 6.4e-5, relative_cost: 12.95 },
-    Setting { kernel: es(6), pad: 1.5, predicted_error: 2.1e-4, predicted_integral: 6.3e-5, relative_cost: 15.26 },
-    Setting { kernel: es(6), pad: 2.0, predicted_error: 2.4e-5, predicted_integral: 1.2e-5, relative_cost: 14.34 },
-    Setting { kernel: es(6), pad: 3.0, predicted_error: 5.0e-6, predicted_integral: 4.8e-6, relative_cost: 14.51 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 2.6e-5, predicted_integral: 8.9e-6, relative_cost: 20.45 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 2.9e-6, predicted_integral: 1.5e-6, relative_cost: 18.25 },
-    Setting { kernel: es(7), pad: 3.0, predicted_error: 1.1e-6, predicted_integral: 4.4e-7, relative_cost: 24.77 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 3.5e-6, predicted_integral: 8.5e-7, relative_cost: 26.41 },
+    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-1, predicted_integral: 9.5e-2, relative_cost: 0.99 },
+    Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 4.3e-1, predicted_integral: 5.0e-2, relative_cost: 1.0 },
+    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 2.0e-1, predicted_integral: 3.0e-2, relative_cost: 1.72 },
+    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 9.4e-2, predicted_integral: 1.2e-2, relative_cost: 5.18 },
+    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 2.4e-2, predicted_integral: 2.0e-3, relative_cost: 6.85 },
+    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 3.4e-3, predicted_integral: 4.5e-4, relative_cost: 5.44 },
+    Setting { kernel: es(3), pad: 1.5, predicted_error: 7.6e-2, predicted_integral: 6.6e-3, relative_cost: 2.6 },
+    Setting { kernel: es(3), pad: 2.0, predicted_error: 3.9e-2, predicted_integral: 2.0e-3, relative_cost: 2.53 },
+    Setting { kernel: es(3), pad: 3.0, predicted_error: 2.2e-2, predicted_integral: 2.0e-3, relative_cost: 3.49 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 1.4e-2, predicted_integral: 7.6e-4, relative_cost: 4.15 },
+    Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-3, predicted_integral: 8.3e-5, relative_cost: 6.13 },
+    Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-3, predicted_integral: 6.1e-5, relative_cost: 6.95 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 2.0e-3, predicted_integral: 2.7e-5, relative_cost: 12.0 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 3.6e-4, predicted_integral: 5.2e-6, relative_cost: 9.72 },
+    Setting { kernel: es(5), pad: 3.0, predicted_error: 9.5e-5, predicted_integral: 8.1e-6, relative_cost: 12.95 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 3.0e-4, predicted_integral: 6.5e-6, relative_cost: 15.26 },
+    Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-5, predicted_integral: 7.2e-7, relative_cost: 14.34 },
+    Setting { kernel: es(6), pad: 3.0, predicted_error: 6.7e-6, predicted_integral: 3.9e-7, relative_cost: 14.51 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.5e-5, predicted_integral: 9.8e-7, relative_cost: 20.45 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 4.0e-6, predicted_integral: 4.4e-7, relative_cost: 18.25 },
+    Setting { kernel: es(7), pad: 3.0, predicted_error: 1.2e-6, predicted_integral: 2.7e-7, relative_cost: 24.77 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 4.7e-6, predicted_integral: 1.0e-6, relative_cost: 26.41 },
     Setting { kernel: es(8), pad: 2.0, predicted_error: 1.1e-6, predicted_integral: 5.8e-7, relative_cost: 26.93 },
-    Setting { kernel: es(8), pad: 3.0, predicted_error: 9.6e-7, predicted_integral: 5.3e-7, relative_cost: 30.77 },
+    Setting { kernel: es(8), pad: 3.0, predicted_error: 9.4e-7, predicted_integral: 5.1e-7, relative_cost: 30.77 },
+];
+
+/// The settings of the named qualities with f16 store samples, measured by
+/// `tools/accuracy.py --precisions` (f16 stores prepared and rendered, every harness volume
+/// and view against the exact image; BENCHMARKS.md "f16 stores"): predicted errors are twice
+/// the largest measured (the kernel's error included), costs as for f32.
+#[rustfmt::skip]
+pub const F16_SETTINGS: &[Setting] = &[
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 1.4e-2, predicted_integral: 9.6e-4, relative_cost: 4.15 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 4.2e-4, predicted_integral: 3.4e-4, relative_cost: 9.72 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 3.7e-4, predicted_integral: 3.8e-4, relative_cost: 18.25 },
 ];
 
 #[cfg(test)]
@@ -355,6 +424,35 @@ mod tests {
         }
     }
 
+    /// f16 samples only where the bound keeps them; an explicit setting takes what it is given.
+    #[test]
+    fn f16_only_where_the_bound_keeps_it() {
+        let draft = AccuracyRequest::Quality(Quality::Draft).resolve().unwrap();
+        assert!(draft.f16_keeps_bound());
+        assert_eq!(draft.precision(None).unwrap(), Precision::F16);
+        assert_eq!(
+            draft.precision(Some(Precision::F32)).unwrap(),
+            Precision::F32
+        );
+        let exact = AccuracyRequest::Quality(Quality::Exact).resolve().unwrap();
+        assert_eq!(exact.precision(None).unwrap(), Precision::F32);
+        let msg = exact
+            .precision(Some(Precision::F16))
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("cannot then keep the bound"), "{msg}");
+        // A cell whose f16 store is not measured stays f32.
+        let tight = AccuracyRequest::MaxError(1e-4).resolve().unwrap();
+        assert!(f16_setting_of(tight.kernel, tight.pad).is_none());
+        assert_eq!(tight.precision(None).unwrap(), Precision::F32);
+        let explicit = AccuracyRequest::Default.resolve().unwrap();
+        assert_eq!(explicit.precision(None).unwrap(), Precision::F32);
+        assert_eq!(
+            explicit.precision(Some(Precision::F16)).unwrap(),
+            Precision::F16
+        );
+    }
+
     #[test]
     fn bounds_beyond_the_model_are_refused() {
         for e in [0.0, -1.0, f64::NAN, f64::INFINITY] {
@@ -370,20 +468,30 @@ mod tests {
     fn a_store_is_checked_against_the_request() {
         let exact = AccuracyRequest::Quality(Quality::Exact);
         let c = exact.resolve().unwrap();
-        assert!(exact.check_store(c.kernel, c.pad).is_ok());
+        let d = Deapodization::Discrete;
+        assert!(exact.check_store(c.kernel, c.pad, d).is_ok());
+        // A version-1 store of the same kernel and pad: the model does not cover it.
+        let old = exact.check_store(c.kernel, c.pad, Deapodization::Continuous);
+        assert!(old.unwrap_err().to_string().contains("version-1"));
         let linear = KernelChoice::Linear;
-        assert!(exact.check_store(linear, 2.0).is_err());
+        assert!(exact.check_store(linear, 2.0, d).is_err());
         let by_hand = AccuracyRequest::Explicit {
             kernel: None,
             pad: Some(3.0),
         };
-        let msg = by_hand.check_store(c.kernel, 2.0).unwrap_err().to_string();
+        let msg = by_hand
+            .check_store(c.kernel, 2.0, d)
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("--pad 3 cannot be honoured"), "{msg}");
-        assert!(AccuracyRequest::Default.check_store(linear, 1.5).is_ok());
+        assert!(AccuracyRequest::Default
+            .check_store(linear, 1.5, Deapodization::Continuous)
+            .is_ok());
     }
 
-    /// The table holds what `tools/accuracy.py` measured: linear's biased integral keeps it out
-    /// of every bound, and wider kernels at a pad are never predicted worse.
+    /// The table holds what `tools/accuracy.py` measured: linear's integral (what it spreads
+    /// beyond the crop) keeps it out of every bound, and wider kernels at a pad are never
+    /// predicted worse.
     #[test]
     fn the_table_is_consistent() {
         for s in SETTINGS {

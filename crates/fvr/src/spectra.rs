@@ -168,7 +168,10 @@ impl Spectra {
     /// Spectra prepared or found for the request were made with its kernel and pad.
     pub fn check_accuracy(&self, req: &crate::AccuracyRequest) -> Result<()> {
         match self.origin {
-            Origin::Opened(_) => req.check_store(self.meta().kernel.family(), self.meta().pad),
+            Origin::Opened(_) => {
+                let m = self.meta();
+                req.check_store(m.kernel.family(), m.pad, m.deapodization)
+            }
             _ => Ok(()),
         }
     }
