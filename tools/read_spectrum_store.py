@@ -74,6 +74,23 @@ class Reader:
         return self.raw(self.varint()).decode("utf-8")
 
 
+def read_bands(r):
+    bands = []
+    for _ in range(r.varint()):
+        v = r.varint()
+        if v == 0:
+            bands.append(("density",))
+        elif v == 1:
+            bands.append(("sh", r.varint(), r.zigzag()))
+        elif v == 2:
+            bands.append(("moment", r.byte()))
+        elif v == 3:
+            bands.append(("combined", r.varint()))
+        else:
+            raise ValueError(f"unknown band variant {v}")
+    return bands
+
+
 def parse_manifest(b):
     r = Reader(b)
     m = {}
@@ -85,18 +102,7 @@ def parse_manifest(b):
     m["pad"] = r.f64()
     m["padded"] = [r.varint() for _ in range(3)]
     m["kernel"] = {"family": r.string(), "width": r.varint(), "beta": r.f64()}
-    bands = []
-    for _ in range(r.varint()):
-        v = r.varint()
-        if v == 0:
-            bands.append(("density",))
-        elif v == 1:
-            bands.append(("sh", r.varint(), r.zigzag()))
-        elif v == 2:
-            bands.append(("moment", r.byte()))
-        else:
-            raise ValueError(f"unknown band variant {v}")
-    m["bands"] = bands
+    m["bands"] = read_bands(r)
     m["gradient"] = r.string() if r.byte() == 1 else None
     m["precision"] = ["f32", "f16"][r.varint()]
     m["shuffle"] = bool(r.byte())
@@ -106,9 +112,17 @@ def parse_manifest(b):
     m["row_len"] = r.varint()
     m["halo"] = r.varint()
     m["transform"] = r.string()
-    # Version 2 appended the deapodization rule; version 1 stores divided by psi_hat.
+    # Version 2 appended the deapodization rule and the band combination; version 1 stores
+    # divided by psi_hat and combine nothing.
     m["deapodization"] = r.string() if m["format_version"] >= 2 else "continuous"
     assert m["deapodization"] in ("continuous", "discrete"), m["deapodization"]
+    m["combination"] = None
+    if m["format_version"] >= 2 and r.byte() == 1:
+        sources = read_bands(r)
+        rows = [[r.f64() for _ in range(r.varint())] for _ in range(r.varint())]
+        assert all(len(row) == len(sources) for row in rows), "combination rows"
+        assert m["bands"] == [("combined", i) for i in range(len(rows))], "combined bands"
+        m["combination"] = {"sources": sources, "rows": rows}
     assert r.pos == len(b), f"manifest has {len(b) - r.pos} trailing bytes"
     return m
 

@@ -73,6 +73,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         kernel: choice.kernel,
         gradient: a.mode.gradient,
         cache: Cache::Off,
+        combination: None,
         ..Default::default()
     };
     let spec = Spectra::obtain(&fvr::Input::from_volume(vol), &resolved.bands(), &opts)?;

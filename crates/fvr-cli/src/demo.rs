@@ -43,6 +43,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let opts = SpectraOptions {
         gradient,
         cache: Cache::Off,
+        combination: None,
         ..Default::default()
     };
     let mut jobs = Vec::new();

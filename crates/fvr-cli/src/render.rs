@@ -77,6 +77,10 @@ pub struct RenderArgs {
     /// Build the spectrum in memory for this render only: no store, no cache.
     #[arg(long)]
     pub no_cache: bool,
+    /// Keep every band of the mode in the cached store, even when the views (a turntable,
+    /// --views) need only a few combinations of them.
+    #[arg(long)]
+    pub general_store: bool,
     /// Memory for spectra in bytes (suffixes KiB, MiB, GiB): a store that fits is decoded
     /// into memory, a larger one is read through a brick cache of this size; preparing a new
     /// store stays within it (out of core when needed). Default: a quarter of RAM.
@@ -135,6 +139,22 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         ),
         _ => format!("read {}", a.input.display()),
     });
+    let sequence = batch.is_some();
+    let views = batch.unwrap_or_else(|| vec![single]);
+    let combination = match (&input, a.no_cache || a.general_store) {
+        (fvr::Input::Store { .. }, _) | (_, true) => None,
+        _ => fvr::combination_for(&mode, &views),
+    };
+    if let Some(c) = &combination {
+        say(format!(
+            "the {} views' weights span {} of the mode's {} bands: a store of {} combined \
+             bands serves them (--general-store for all bands)",
+            views.len(),
+            c.rank(),
+            c.sources.len(),
+            c.rank()
+        ));
+    }
     let opts = SpectraOptions {
         pad: choice.pad,
         kernel: choice.kernel,
@@ -145,13 +165,14 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         } else {
             Cache::Default
         },
+        combination,
     };
     let spectra = Spectra::obtain(&input, &mode.bands(), &opts)?;
     log_origin(&spectra, &say);
     spectra
         .check_accuracy(&a.accuracy.request())
         .with_context(|| a.input.display().to_string())?;
-    if let Err(e) = spectra.check_serves(&mode.for_view(&single)) {
+    if let Err(e) = spectra.check_serves(&mode.for_view(&views[0]), &views[0]) {
         bail!("{}: {e}", a.input.display());
     }
     let grid = a
@@ -166,8 +187,6 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         p[2],
         m.kernel
     ));
-    let sequence = batch.is_some();
-    let views = batch.unwrap_or_else(|| vec![single]);
     let per_batch = fvr::batch_size(&spectra, &views[0], &grid, batch_memory);
     if per_batch > 1 && views.len() > 1 {
         say(format!(

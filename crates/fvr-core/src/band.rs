@@ -19,12 +19,15 @@ pub enum Band {
     Sh { l: u16, m: i16 },
     /// The first moment x_d·ρ along world axis d (depth cueing).
     Moment { axis: u8 },
+    /// Combined band `index` of a store shaped by its views: a fixed linear combination of SH
+    /// bands, recorded in the store's manifest ([`crate::Combination`]).
+    Combined { index: u16 },
 }
 
 impl Band {
     /// Whether the band is computed from the volume's gradient (the SH bands).
     pub fn needs_gradient(&self) -> bool {
-        matches!(self, Band::Sh { .. })
+        matches!(self, Band::Sh { .. } | Band::Combined { .. })
     }
 
     /// Whether the band's indices are valid (|m| ≤ l, moment axis 0..=2).
@@ -33,6 +36,7 @@ impl Band {
             Band::Density => true,
             Band::Sh { l, m } => m.unsigned_abs() <= l,
             Band::Moment { axis } => axis <= 2,
+            Band::Combined { .. } => true,
         }
     }
 }
@@ -43,6 +47,7 @@ impl std::fmt::Display for Band {
             Band::Density => write!(f, "density"),
             Band::Sh { l, m } => write!(f, "sh({l},{m})"),
             Band::Moment { axis } => write!(f, "moment({})", ["x", "y", "z"][*axis as usize % 3]),
+            Band::Combined { index } => write!(f, "combined({index})"),
         }
     }
 }

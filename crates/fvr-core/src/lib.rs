@@ -16,6 +16,7 @@
 
 pub mod atomic;
 mod band;
+mod combination;
 mod hash;
 pub mod le;
 pub mod vec;
@@ -24,6 +25,7 @@ mod voxel_model;
 
 pub use atomic::{write_atomically, AtomicWriteError, TEMP_MARKER};
 pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
+pub use combination::{Combination, RANK_TOLERANCE};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
 pub use vec::{cross, dot, norm, Vec3};
 pub use volume::{InvalidVolume, Volume};

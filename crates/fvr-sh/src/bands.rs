@@ -85,6 +85,7 @@ pub fn fill_bands_at(
                 sh_volume_slab(vol, op, &sh, z.clone(), &mut block[..n * s])?;
                 i += n;
             }
+            Band::Combined { .. } => return Err(ShError::CombinedBand),
             Band::Moment { axis } => {
                 let d = axis as usize % 3;
                 let n = [nx, ny, nz][d];

@@ -67,4 +67,7 @@ pub enum ShError {
     /// Bands whose SH members are not contiguous (see [`crate::bands::fill_bands`]).
     #[error("the SH bands must be contiguous (canonical band order)")]
     BandOrder,
+    /// A combined band, which is filled from its sources by the store's writer.
+    #[error("a combined band is filled from the SH bands it combines, not directly")]
+    CombinedBand,
 }

@@ -87,10 +87,16 @@ impl RenderMode {
     ///
     /// Returns None when the spectrum lacks a band the mode needs.
     pub fn weights(&self, basis: &ViewBasis, store_bands: &[Band]) -> Option<Vec<f32>> {
-        let mut out = vec![0.0f32; store_bands.len()];
-        let place = |out: &mut Vec<f32>, band: Band, w: f64| -> Option<()> {
+        let w = self.weights_f64(basis, store_bands)?;
+        Some(w.into_iter().map(|w| w as f32).collect())
+    }
+
+    /// [`RenderMode::weights`] in f64, before the rounding to the slicer's f32.
+    pub fn weights_f64(&self, basis: &ViewBasis, store_bands: &[Band]) -> Option<Vec<f64>> {
+        let mut out = vec![0.0f64; store_bands.len()];
+        let place = |out: &mut Vec<f64>, band: Band, w: f64| -> Option<()> {
             let i = store_bands.iter().position(|b| *b == band)?;
-            out[i] = w as f32;
+            out[i] = w;
             Some(())
         };
         match self {

@@ -50,6 +50,8 @@ pub struct CacheRequest {
     pub kernel: Kernel,
     /// A store deapodized otherwise (a version-1 store: continuous) does not serve it.
     pub deapodization: Deapodization,
+    /// A store shaped by views serves only requests for the same combination.
+    pub combination: Option<fvr_core::Combination>,
     pub bands: Vec<Band>,
     /// Matters only when an SH band is requested.
     pub gradient: GradientOperator,
@@ -86,6 +88,7 @@ impl CacheRequest {
             pad: opts.pad,
             kernel: opts.kernel.kernel(opts.pad),
             deapodization: opts.deapodization,
+            combination: opts.combination.clone(),
             bands: crate::prepare::canonical_bands(&opts.bands),
             gradient: opts.gradient,
             precision: opts.precision,
@@ -104,6 +107,7 @@ impl CacheRequest {
             && m.pad == self.pad
             && m.kernel == KernelSpec::of(&self.kernel)
             && m.deapodization == self.deapodization.name()
+            && m.combination == self.combination
             && m.precision == self.precision
             && self.bands.iter().all(|b| m.bands.contains(b))
             && (!needs_gradient || m.gradient.as_deref() == Some(&self.gradient.to_string()))
@@ -114,7 +118,7 @@ impl CacheRequest {
 pub fn store_file_name(m: &Manifest) -> String {
     let params = format!(
         "v{};dims={:?};spacing={:?};pad={:?};kernel={}:{}:{:?};bands={:?};gradient={:?};\
-         precision={};shuffle={};codec={};brick={:?};deapodization={}",
+         precision={};shuffle={};codec={};brick={:?};deapodization={};combination={:?}",
         m.format_version,
         m.dims,
         m.spacing,
@@ -128,7 +132,8 @@ pub fn store_file_name(m: &Manifest) -> String {
         m.shuffle,
         m.codec,
         m.brick,
-        m.deapodization
+        m.deapodization,
+        m.combination
     );
     let p = blake3::hash(params.as_bytes());
     format!(

@@ -172,16 +172,16 @@ pub struct Manifest {
     /// `discrete` (1/D, the transform of its integer taps). New in version 2; a version-1
     /// manifest has no such field and is read as `continuous`.
     pub deapodization: String,
+    /// For a store shaped by its views: what its `Combined` bands combine. New in version 2.
+    pub combination: Option<fvr_core::Combination>,
 }
 
-/// The manifest field that version 2 appended, as a version-1 manifest implies it: bincode's
-/// encoding of the string `continuous`.
+/// The manifest fields that version 2 appended, as a version-1 manifest implies them:
+/// bincode's encoding of the string `continuous` and of no combination.
 fn version1_tail() -> Vec<u8> {
-    bincode::serde::encode_to_vec(
-        Deapodization::Continuous.name(),
-        bincode::config::standard(),
-    )
-    .expect("a string always serialises")
+    let tail: (&str, Option<fvr_core::Combination>) = (Deapodization::Continuous.name(), None);
+    bincode::serde::encode_to_vec(tail, bincode::config::standard())
+        .expect("a string always serialises")
 }
 
 /// The deapodization a manifest names.
@@ -221,6 +221,22 @@ impl Manifest {
         }
         if meta.bands.is_empty() {
             return Err(corrupt("no bands".into()));
+        }
+        let combined = meta
+            .bands
+            .iter()
+            .any(|b| matches!(b, Band::Combined { .. }));
+        match &self.combination {
+            Some(c) => {
+                if let Some(p) = c.problem() {
+                    return Err(corrupt(format!("band combination: {p}")));
+                }
+                if meta.bands != c.bands() {
+                    return Err(corrupt("bands disagree with the band combination".into()));
+                }
+            }
+            None if combined => return Err(corrupt("combined bands without a combination".into())),
+            None => {}
         }
         if self.brick.contains(&0) {
             return Err(corrupt("zero brick extent".into()));

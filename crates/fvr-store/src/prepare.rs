@@ -6,6 +6,7 @@ use crate::error::{Result, StoreError};
 use crate::format::{Codec, KernelSpec, Manifest, Precision, FORMAT_VERSION};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
 use crate::writer::{write_atomically, write_spectrum, StoreWriter};
+use fvr_core::Combination;
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{
     forward_bands, Band, Deapodization, KernelChoice, PaddedLayout, DEFAULT_KERNEL,
@@ -73,6 +74,9 @@ pub struct PrepareOptions {
     /// Which of the kernel's transforms the voxels are divided by (default: the transform of
     /// its integer taps, which keeps the image's integral exact).
     pub deapodization: Deapodization,
+    /// A store shaped by its views: `bands` must then be the combination's
+    /// ([`Combination::bands`]), each filled as its row's combination of the SH sources.
+    pub combination: Option<Combination>,
     /// Bands to store (sorted and deduplicated by [`canonical_bands`]).
     pub bands: Vec<Band>,
     /// Gradient operator of the SH bands.
@@ -98,6 +102,7 @@ impl Default for PrepareOptions {
             pad: 2.0,
             kernel: DEFAULT_KERNEL,
             deapodization: Deapodization::default(),
+            combination: None,
             bands: vec![Band::Density],
             gradient: GradientOperator::Central,
             precision: Precision::F32,
@@ -315,6 +320,21 @@ fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
     if let Some(b) = bands.iter().find(|b| !b.is_valid()) {
         return bad(format!("invalid band {b}"));
     }
+    match &opts.combination {
+        Some(c) => {
+            if let Some(p) = c.problem() {
+                return bad(format!("invalid band combination: {p}"));
+            }
+            if bands != c.bands() {
+                return bad("a combined store holds exactly its combination's bands".into());
+            }
+        }
+        None => {
+            if bands.iter().any(|b| matches!(b, Band::Combined { .. })) {
+                return bad("combined bands need their combination".into());
+            }
+        }
+    }
     opts.gradient
         .validate()
         .map_err(|e| StoreError::Invalid(e.to_string()))?;
@@ -331,6 +351,35 @@ fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
         return bad("brick extents must be positive".into());
     }
     Ok(bands)
+}
+
+/// Fills planes `z` of the combined bands of `c`, band-major as [`Input::fill`]: the sources
+/// are filled, then each combined band is its row's combination of them (in f64, rounded once).
+fn fill_combined(
+    input: &Input,
+    op: &GradientOperator,
+    c: &Combination,
+    z: Range<usize>,
+    out: &mut [f32],
+) -> Result<()> {
+    let block = out.len() / c.rank();
+    let mut sources = vec![0f32; block * c.sources.len()];
+    input.fill(op, &c.sources, z, &mut sources)?;
+    let mut acc = vec![0f64; block];
+    for (row, o) in c.rows.iter().zip(out.chunks_mut(block)) {
+        acc.iter_mut().for_each(|a| *a = 0.0);
+        for (&cs, src) in row.iter().zip(sources.chunks(block)) {
+            if cs != 0.0 {
+                for (a, &v) in acc.iter_mut().zip(src) {
+                    *a += cs * v as f64;
+                }
+            }
+        }
+        for (o, a) in o.iter_mut().zip(&acc) {
+            *o = *a as f32;
+        }
+    }
+    Ok(())
 }
 
 /// The manifest of a store of `input` with `opts` (brick extent as given).
@@ -356,6 +405,7 @@ pub fn manifest_for(
         padded: layout.padded.map(|d| d as u64),
         kernel: KernelSpec::of(&kernel),
         deapodization: opts.deapodization.name().to_string(),
+        combination: opts.combination.clone(),
         gradient: bands
             .iter()
             .any(Band::needs_gradient)
@@ -488,7 +538,10 @@ pub fn prepare_into<W: Write>(
     let layout = PaddedLayout::new(dims, opts.pad)?;
     let kernel = opts.kernel.kernel(opts.pad);
     let op = opts.gradient;
-    let fill = |z: Range<usize>, o: &mut [f32]| input.fill(&op, &bands, z, o);
+    let fill = |z: Range<usize>, o: &mut [f32]| match &opts.combination {
+        None => input.fill(&op, &bands, z, o),
+        Some(c) => fill_combined(input, &op, c, z, o),
+    };
     match transform {
         Transform::InCore | Transform::Auto => {
             let spec = forward_bands(

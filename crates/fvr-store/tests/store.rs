@@ -367,3 +367,81 @@ fn a_batch_of_views_decodes_each_brick_once() {
         }
     }
 }
+
+/// A store of combined bands: each band is its row's combination of the SH sources, so a view
+/// rendered with the projected weights equals the general store's; the manifest records the
+/// combination, and inconsistent requests are refused.
+#[test]
+fn combined_bands_are_combinations_of_their_sources() {
+    let tmp = TempDir::new("combined");
+    let vol = volume([15, 13, 12], [1.0, 1.2, 0.9], 5);
+    let sources = sh_bands(2);
+    let s = sources.len();
+    let r = std::f64::consts::FRAC_1_SQRT_2;
+    let mut rows = vec![vec![0.0; s], vec![0.0; s]];
+    (rows[0][0], rows[0][s - 1]) = (r, r);
+    rows[1][2] = 1.0;
+    let combination = fvr_core::Combination {
+        sources: sources.clone(),
+        rows,
+    };
+    let combined = PrepareOptions {
+        bands: combination.bands(),
+        combination: Some(combination.clone()),
+        ..opts(vec![])
+    };
+    let store =
+        SpectrumStore::from_bytes(store_bytes(&vol, &combined, tmp.path()), "c.fvrs", 1 << 24)
+            .unwrap();
+    assert_eq!(store.manifest().combination.as_ref(), Some(&combination));
+    assert_eq!(store.meta().bands, combination.bands());
+    let general = in_core(&vol, &opts(sources.clone()));
+    let g = grid(&vol);
+    let basis = &views()[3];
+    // Weights on the combined bands u, and the sources' weights w = Cᵀu they stand for.
+    let u = [0.7f32, -1.3];
+    let w: Vec<f32> = (0..s)
+        .map(|k| {
+            (0..2)
+                .map(|j| combination.rows[j][k] * u[j] as f64)
+                .sum::<f64>() as f32
+        })
+        .collect();
+    let a = Projector::new().render(&store, &u, basis, &g).unwrap().data;
+    let b = Projector::new()
+        .render(&general, &w, basis, &g)
+        .unwrap()
+        .data;
+    let err = fvr_testkit::rel_l2(&a, &b);
+    assert!(err < 1e-5, "{err:e}");
+    // Bands other than the combination's, or combined bands without one, are refused.
+    for bad in [
+        PrepareOptions {
+            bands: sources.clone(),
+            ..combined.clone()
+        },
+        PrepareOptions {
+            combination: None,
+            ..combined.clone()
+        },
+        PrepareOptions {
+            combination: Some(fvr_core::Combination {
+                sources: vec![Band::Density],
+                rows: vec![vec![1.0]],
+            }),
+            bands: vec![Band::Combined { index: 0 }],
+            ..combined.clone()
+        },
+    ] {
+        let err = fvr_store::prepare_into(
+            &fvr_store::Input::Memory(&vol),
+            &bad,
+            fvr_core::content_hash(&vol),
+            tmp.path(),
+            Vec::new(),
+        )
+        .err()
+        .expect("refused");
+        assert!(matches!(err, StoreError::Invalid(_)), "{err}");
+    }
+}

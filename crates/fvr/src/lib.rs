@@ -74,10 +74,11 @@ pub use quality::{
 pub use reference::{mode_field, reference_view};
 pub use render::{batch_size, frame_path, render_views, Frame, RenderStats, DEFAULT_BATCH_MEMORY};
 pub use spectra::{
-    image_grid, prepare, Cache, Origin, Prepared, Spectra, SpectraOptions, StoreTarget,
+    combination_for, image_grid, prepare, Cache, Origin, Prepared, Spectra, SpectraOptions,
+    StoreTarget, VIEW_TOLERANCE,
 };
 
-pub use fvr_core::{Band, Vec3, Volume, VoxelModel};
+pub use fvr_core::{Band, Combination, Vec3, Volume, VoxelModel};
 pub use fvr_exr::{Compression, Image};
 pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
 pub use fvr_render::RenderMode;

@@ -99,7 +99,7 @@ pub fn render_views(
     let Some(first) = views.first() else {
         return Ok(RenderStats::default());
     };
-    spectra.check_serves(&mode.for_view(first))?;
+    spectra.check_serves(&mode.for_view(first), first)?;
     let meta = spectra.meta();
     let voxel_model = mode.request.voxel_model;
     let method = |period| Method::Fourier {
@@ -121,8 +121,12 @@ pub fn render_views(
         let modes: Vec<_> = chunk.iter().map(|b| mode.for_view(b)).collect();
         let mut requests = Vec::with_capacity(chunk.len());
         for (basis, m) in chunk.iter().zip(&modes) {
-            let w = m.weights(basis, &meta.bands).ok_or_else(|| {
-                crate::error::invalid(format!("the spectra cannot serve {} mode", m.name()))
+            let w = spectra.weights(m, basis).ok_or_else(|| {
+                crate::error::invalid(format!(
+                    "the spectra cannot serve {} mode for the view {:?}",
+                    m.name(),
+                    basis.forward
+                ))
             })?;
             requests.push((w, *basis));
         }

@@ -4,8 +4,8 @@
 
 use crate::error::{invalid, Result};
 use crate::input::Input;
-use fvr_core::Band;
-use fvr_geometry::{ImageGrid, ImageSize};
+use fvr_core::{Band, Combination, RANK_TOLERANCE};
+use fvr_geometry::{ImageGrid, ImageSize, ViewBasis};
 use fvr_render::RenderMode;
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{HalfSpectrum, KernelChoice, SpectrumMeta, SpectrumSource, DEFAULT_KERNEL};
@@ -37,6 +37,10 @@ pub struct SpectraOptions {
     /// is read through a brick cache of this size; preparing stays within it.
     pub memory: u64,
     pub cache: Cache,
+    /// Prepare (or reuse) a store of these combined bands instead of the mode's bands
+    /// ([`combination_for`]); used only when the spectra go through a store (not with
+    /// [`Cache::Off`]) and never for a store given as the input.
+    pub combination: Option<Combination>,
 }
 
 impl Default for SpectraOptions {
@@ -47,8 +51,34 @@ impl Default for SpectraOptions {
             gradient: GradientOperator::Central,
             memory: fvr_store::default_memory(),
             cache: Cache::Default,
+            combination: None,
         }
     }
+}
+
+/// A view is served by a store shaped by views when the combination reproduces its weights to
+/// this fraction of their norm (the combination itself keeps ~1e-7, [`RANK_TOLERANCE`]).
+pub const VIEW_TOLERANCE: f64 = 1e-5;
+
+/// The combined bands that serve exactly `views` in `mode`, when the views' weights span at
+/// most half as many dimensions as the mode has bands (so the store is at most half the size
+/// and each view reads at most half the bands; rendering and storage cost are proportional to
+/// the bands, BENCHMARKS.md "Turntable stores"). None for X-ray modes, a single view, or
+/// weights of full rank (random directions).
+///
+/// A turntable in contour mode at degree L has rank 2L + 1 (L + 1 at elevation 0) of the
+/// (L + 1)(L + 2)/2 bands; shading with a fixed light has rank 1.
+pub fn combination_for(mode: &crate::ResolvedMode, views: &[ViewBasis]) -> Option<Combination> {
+    let sources = mode.bands();
+    if views.len() < 2 || !sources.iter().all(|b| matches!(b, Band::Sh { .. })) {
+        return None;
+    }
+    let weights: Vec<Vec<f64>> = views
+        .iter()
+        .map(|b| mode.for_view(b).weights_f64(b, &sources))
+        .collect::<Option<_>>()?;
+    let c = Combination::spanning(&sources, &weights, RANK_TOLERANCE)?;
+    (2 * c.rank() <= sources.len()).then_some(c)
 }
 
 /// How the spectra were obtained (for logs).
@@ -117,7 +147,11 @@ impl Spectra {
         let popts = PrepareOptions {
             pad: opts.pad,
             kernel: opts.kernel,
-            bands: bands.to_vec(),
+            bands: match &opts.combination {
+                Some(c) => c.bands(),
+                None => bands.to_vec(),
+            },
+            combination: opts.combination.clone(),
             gradient: opts.gradient,
             memory: opts.memory,
             ..Default::default()
@@ -184,11 +218,42 @@ impl Spectra {
         }
     }
 
+    /// The combination of a store shaped by its views (None for every other spectrum).
+    pub fn combination(&self) -> Option<&Combination> {
+        match &self.body {
+            Body::Store(s) => s.manifest().combination.as_ref(),
+            Body::InCore(_) => None,
+        }
+    }
+
+    /// The per-band weights of `mode` for the view `basis`, aligned with the spectra's bands:
+    /// for a store shaped by views, the mode's weights over the combined sources projected
+    /// onto the combined bands. None when the spectra cannot serve the view (a band is
+    /// missing, or the view's weights lie outside the combination by more than
+    /// [`VIEW_TOLERANCE`]).
+    pub fn weights(&self, mode: &RenderMode, basis: &ViewBasis) -> Option<Vec<f32>> {
+        match self.combination() {
+            None => mode.weights(basis, &self.meta().bands),
+            Some(c) => {
+                let w = mode.weights_f64(basis, &c.sources)?;
+                let (u, residual) = c.project(&w);
+                (residual <= VIEW_TOLERANCE).then(|| u.into_iter().map(|u| u as f32).collect())
+            }
+        }
+    }
+
     /// Err naming what the spectra hold and what `mode` needs, when they cannot serve it.
-    pub fn check_serves(&self, mode: &RenderMode) -> Result<()> {
+    pub fn check_serves(&self, mode: &RenderMode, basis: &ViewBasis) -> Result<()> {
         let meta = self.meta();
-        let probe = fvr_geometry::ViewBasis::new([0.0, 0.0, -1.0], None)?;
-        if mode.weights(&probe, &meta.bands).is_none() {
+        if self.combination().is_some() && self.weights(mode, basis).is_none() {
+            return Err(invalid(format!(
+                "the store holds {} bands combined for a set of views; this view is not \
+                 among them (render it from a general store: another --turntable or --views \
+                 prepares one)",
+                meta.band_count()
+            )));
+        }
+        if self.weights(mode, basis).is_none() {
             let list = |b: &[Band]| {
                 b.iter()
                     .map(|b| b.to_string())

@@ -19,6 +19,7 @@ fn options(memory: u64) -> SpectraOptions {
     SpectraOptions {
         memory,
         cache: Cache::Off,
+        combination: None,
         ..Default::default()
     }
 }

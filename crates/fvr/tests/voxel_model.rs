@@ -46,6 +46,7 @@ fn render(vol: &Volume, mode: &ModeRequest, basis: &ViewBasis, grid: &ImageGrid)
     let input = Input::from_volume(vol.clone());
     let opts = SpectraOptions {
         cache: Cache::Off,
+        combination: None,
         gradient: mode.request.gradient,
         ..Default::default()
     };
