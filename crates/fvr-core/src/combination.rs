@@ -42,32 +42,14 @@ impl Combination {
         if n == 0 || weights.is_empty() || weights.iter().any(|w| w.len() != n) {
             return None;
         }
-        let mut gram = vec![0.0f64; n * n];
-        for w in weights {
-            for i in 0..n {
-                if w[i] == 0.0 {
-                    continue;
-                }
-                for j in 0..n {
-                    gram[i * n + j] += w[i] * w[j];
-                }
-            }
-        }
-        let (values, vectors) = symmetric_eigen(gram, n);
-        let top = values.first().copied().unwrap_or(0.0);
-        if top <= 0.0 || !top.is_finite() {
-            return None;
-        }
-        // Eigenvalues of the Gram matrix are the squared singular values.
-        let rows: Vec<Vec<f64>> = values
-            .iter()
-            .zip(vectors)
-            .take_while(|(v, _)| **v > tol * tol * top)
-            .map(|(_, vec)| vec)
-            .collect();
+        let top_rows = if weights.len() < n {
+            rows_from_view_gram(weights, tol)
+        } else {
+            rows_from_band_gram(weights, n, tol)
+        }?;
         Some(Combination {
             sources: sources.to_vec(),
-            rows,
+            rows: top_rows,
         })
     }
 
@@ -136,6 +118,82 @@ impl Combination {
         };
         (u, rel)
     }
+}
+
+/// The right singular vectors above `tol` from the bands' Gram matrix WᵀW (n × n), for at
+/// least as many views as bands. Its eigenvalues are the squared singular values.
+fn rows_from_band_gram(weights: &[Vec<f64>], n: usize, tol: f64) -> Option<Vec<Vec<f64>>> {
+    let mut gram = vec![0.0f64; n * n];
+    for w in weights {
+        for i in 0..n {
+            if w[i] == 0.0 {
+                continue;
+            }
+            for j in 0..n {
+                gram[i * n + j] += w[i] * w[j];
+            }
+        }
+    }
+    let (values, vectors) = symmetric_eigen(gram, n);
+    let top = values.first().copied().unwrap_or(0.0);
+    if top <= 0.0 || !top.is_finite() {
+        return None;
+    }
+    Some(
+        values
+            .iter()
+            .zip(vectors)
+            .take_while(|(v, _)| **v > tol * tol * top)
+            .map(|(_, vec)| vec)
+            .collect(),
+    )
+}
+
+/// The same from the views' Gram matrix WWᵀ (fewer views than bands: a single view of a
+/// degree-64 series has 2145 bands): v_i = Wᵀu_i/σ_i for its eigenvectors u_i, then
+/// re-orthonormalised (Gram–Schmidt, twice) against the rounding of the division.
+fn rows_from_view_gram(weights: &[Vec<f64>], tol: f64) -> Option<Vec<Vec<f64>>> {
+    let m = weights.len();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let mut gram = vec![0.0f64; m * m];
+    for i in 0..m {
+        for j in 0..=i {
+            let d = dot(&weights[i], &weights[j]);
+            gram[i * m + j] = d;
+            gram[j * m + i] = d;
+        }
+    }
+    let (values, vectors) = symmetric_eigen(gram, m);
+    let top = values.first().copied().unwrap_or(0.0);
+    if top <= 0.0 || !top.is_finite() {
+        return None;
+    }
+    let n = weights[0].len();
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    for (value, u) in values.iter().zip(vectors) {
+        if *value <= tol * tol * top {
+            break;
+        }
+        let mut v = vec![0.0f64; n];
+        for (uk, w) in u.iter().zip(weights) {
+            for (vs, ws) in v.iter_mut().zip(w) {
+                *vs += uk * ws;
+            }
+        }
+        for _ in 0..2 {
+            for r in &rows {
+                let c = dot(r, &v);
+                v.iter_mut().zip(r).for_each(|(x, y)| *x -= c * y);
+            }
+        }
+        let norm = dot(&v, &v).sqrt();
+        if norm == 0.0 || !norm.is_finite() {
+            return None;
+        }
+        v.iter_mut().for_each(|x| *x /= norm);
+        rows.push(v);
+    }
+    Some(rows)
 }
 
 /// Eigenvalues (descending) and eigenvectors of the symmetric n × n matrix `a` (row-major), by
@@ -228,6 +286,41 @@ mod tests {
         assert!(resid > 0.1, "{resid}");
         assert!(Combination::spanning(&bands(5), &[], RANK_TOLERANCE).is_none());
         assert!(Combination::spanning(&bands(5), &[vec![0.0; 5]], RANK_TOLERANCE).is_none());
+    }
+
+    /// Fewer views than bands takes the views' Gram matrix; it finds the same span.
+    #[test]
+    fn both_gram_matrices_find_the_same_span() {
+        let n = 12;
+        let basis: Vec<Vec<f64>> = (0..3)
+            .map(|j| {
+                (0..n)
+                    .map(|s| ((s * (j + 2)) as f64 * 0.37).sin())
+                    .collect()
+            })
+            .collect();
+        let view = |t: f64| -> Vec<f64> {
+            (0..n)
+                .map(|s| {
+                    t.cos() * basis[0][s] + t.sin() * basis[1][s] + (2.0 * t).cos() * basis[2][s]
+                })
+                .collect()
+        };
+        let few: Vec<Vec<f64>> = (0..5).map(|i| view(i as f64)).collect();
+        let many: Vec<Vec<f64>> = (0..40).map(|i| view(i as f64 * 0.2)).collect();
+        let a = Combination::spanning(&bands(n), &few, RANK_TOLERANCE).unwrap();
+        let b = Combination::spanning(&bands(n), &many, RANK_TOLERANCE).unwrap();
+        assert_eq!((a.rank(), b.rank()), (3, 3));
+        for w in few.iter().chain(&many) {
+            assert!(a.project(w).1 < 1e-10 && b.project(w).1 < 1e-10);
+        }
+        for r in &a.rows {
+            for q in &a.rows {
+                let d: f64 = r.iter().zip(q).map(|(x, y)| x * y).sum();
+                let want = if std::ptr::eq(r, q) { 1.0 } else { 0.0 };
+                assert!((d - want).abs() < 1e-12, "{d}");
+            }
+        }
     }
 
     /// Jacobi against a matrix with known eigenvalues: Q·diag·Qᵀ for a rotation Q.
