@@ -244,30 +244,29 @@ impl Spectra {
 
     /// Err naming what the spectra hold and what `mode` needs, when they cannot serve it.
     pub fn check_serves(&self, mode: &RenderMode, basis: &ViewBasis) -> Result<()> {
+        if self.weights(mode, basis).is_some() {
+            return Ok(());
+        }
         let meta = self.meta();
-        if self.combination().is_some() && self.weights(mode, basis).is_none() {
+        if self.combination().is_some() {
             return Err(invalid(format!(
-                "the store holds {} bands combined for a set of views; this view is not \
-                 among them (render it from a general store: another --turntable or --views \
-                 prepares one)",
+                "the store holds {} bands combined for a set of views and this view is not \
+                 among them: render it from the volume, not from this store",
                 meta.band_count()
             )));
         }
-        if self.weights(mode, basis).is_none() {
-            let list = |b: &[Band]| {
-                b.iter()
-                    .map(|b| b.to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            };
-            return Err(invalid(format!(
-                "the spectra hold {} but {} mode needs {}",
-                list(&meta.bands),
-                mode.name(),
-                list(&mode.bands())
-            )));
-        }
-        Ok(())
+        let list = |b: &[Band]| {
+            b.iter()
+                .map(|b| b.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        Err(invalid(format!(
+            "the spectra hold {} but {} mode needs {}",
+            list(&meta.bands),
+            mode.name(),
+            list(&mode.bands())
+        )))
     }
 
     /// The image grid for these spectra's volume: `size` (default: holds the whole volume
