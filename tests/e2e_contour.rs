@@ -257,3 +257,47 @@ fn bad_mode_parameters_fail_cleanly() {
         assert!(!out.exists());
     }
 }
+
+/// A contour turntable prepares a store of the views' combined bands and says so; the frames
+/// equal those of `--general-store`, which keeps every band. (24 frames: azimuthal orders up
+/// to L = 8 are then distinct; 12 frames alias orders m and 12 − m and need fewer bands still.)
+#[test]
+fn a_turntable_gets_a_store_of_combined_bands() {
+    let dir = scratch("e2e-turntable-store");
+    let vol = dir.join("sl.nrrd");
+    phantom(&vol, "shepp-logan", &["--size", "24"]);
+    let render = |out: &str, extra: &[&str]| {
+        let out = dir.join(out);
+        let args = [
+            &["render", s(&vol), "-o", s(&out), "--mode", "contour"][..],
+            &[
+                "--k",
+                "8",
+                "--lmax",
+                "8",
+                "--turntable",
+                "24",
+                "--elevation",
+                "0",
+            ],
+            extra,
+        ]
+        .concat();
+        (stderr_of(&args), dir.join(out.file_stem().unwrap()))
+    };
+    let (log, combined) = render("c.exr", &[]);
+    assert!(log.contains("span 9 of the mode's 45 bands"), "{log}");
+    assert!(log.contains("spectra of 9 band(s)"), "{log}");
+    let (log, general) = render("g.exr", &["--general-store"]);
+    assert!(!log.contains("combined bands serves"), "{log}");
+    assert!(log.contains("spectra of 45 band(s)"), "{log}");
+    for i in [0, 7, 23] {
+        let frame = |stem: &std::path::Path| {
+            let p = format!("{}.{i:04}.exr", stem.display());
+            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap().0.data
+        };
+        let (a, b) = (frame(&combined), frame(&general));
+        let err = fvr_testkit::rel_l2(&a, &b);
+        assert!(err < 1e-5, "frame {i}: {err:e}");
+    }
+}

@@ -57,6 +57,13 @@ pub enum Deapodization {
 }
 
 impl Deapodization {
+    pub const ALL: [Deapodization; 2] = [Deapodization::Continuous, Deapodization::Discrete];
+
+    /// The rule a manifest or header names, if any.
+    pub fn from_name(name: &str) -> Option<Deapodization> {
+        Self::ALL.into_iter().find(|d| d.name() == name)
+    }
+
     /// The name in manifests and headers.
     pub fn name(self) -> &'static str {
         match self {

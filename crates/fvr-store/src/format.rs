@@ -184,13 +184,6 @@ fn version1_tail() -> Vec<u8> {
         .expect("a string always serialises")
 }
 
-/// The deapodization a manifest names.
-fn parse_deapodization(name: &str) -> Option<Deapodization> {
-    [Deapodization::Continuous, Deapodization::Discrete]
-        .into_iter()
-        .find(|d| d.name() == name)
-}
-
 impl Manifest {
     /// The slicer's view of the store.
     pub fn meta(&self, file: &str) -> Result<SpectrumMeta> {
@@ -208,7 +201,7 @@ impl Manifest {
             padded: self.padded.map(|d| d as usize),
             pad: self.pad,
             kernel,
-            deapodization: parse_deapodization(&self.deapodization).ok_or_else(|| {
+            deapodization: Deapodization::from_name(&self.deapodization).ok_or_else(|| {
                 corrupt(format!("unknown deapodization {:?}", self.deapodization))
             })?,
             bands: self.bands.clone(),

@@ -395,6 +395,27 @@ fn combined_bands_are_combinations_of_their_sources() {
             .unwrap();
     assert_eq!(store.manifest().combination.as_ref(), Some(&combination));
     assert_eq!(store.meta().bands, combination.bands());
+    // A manifest whose combination disagrees with its bands is refused on reading.
+    let m = store.manifest();
+    let mut short = combination.clone();
+    short.rows[1].pop();
+    let mut one = combination.clone();
+    one.rows.pop();
+    for (what, c) in [
+        ("short row", Some(short)),
+        ("rank", Some(one)),
+        ("none", None),
+    ] {
+        let bad = fvr_store::Manifest {
+            combination: c,
+            ..m.clone()
+        };
+        let err = bad.meta("c.fvrs").expect_err(what).to_string();
+        assert!(
+            err.contains("c.fvrs") && err.contains("combin"),
+            "{what}: {err}"
+        );
+    }
     let general = in_core(&vol, &opts(sources.clone()));
     let g = grid(&vol);
     let basis = &views()[3];

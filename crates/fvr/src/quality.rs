@@ -196,14 +196,16 @@ pub fn min_error() -> f64 {
 
 /// The model's entry for an f16 store of a kernel and pad, if measured.
 pub fn f16_setting_of(kernel: KernelChoice, pad: f64) -> Option<&'static Setting> {
-    F16_SETTINGS
-        .iter()
-        .find(|s| s.kernel == kernel && (s.pad - pad).abs() < 1e-9)
+    entry(F16_SETTINGS, kernel, pad)
 }
 
 /// The model's entry for a kernel and pad, if measured.
 pub fn setting_of(kernel: KernelChoice, pad: f64) -> Option<&'static Setting> {
-    SETTINGS
+    entry(SETTINGS, kernel, pad)
+}
+
+fn entry(table: &'static [Setting], kernel: KernelChoice, pad: f64) -> Option<&'static Setting> {
+    table
         .iter()
         .find(|s| s.kernel == kernel && (s.pad - pad).abs() < 1e-9)
 }
