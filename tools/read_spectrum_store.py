@@ -315,10 +315,37 @@ def deapodization(m, d):
     return np.array([1.0 / g(k, (i - c) / n_pad) for i in range(n_vox)])
 
 
+def sh_degree_le_1(m, l, mm, vol):
+    """|∇ρ|²·Y_lm(∇ρ/|∇ρ|) for l ≤ 1 from formats/spectrum.md's definitions: the real SH
+    without the Condon–Shortley phase (Y00 = 1/(2√π); Y1,−1, Y10, Y11 = √(3/4π)·(y, z, x)),
+    central differences with one-sided ones at the faces (numpy's gradient, edge_order 1).
+    None for higher degrees or another gradient operator."""
+    if l > 1 or m["gradient"] != "central":
+        return None
+    g = [np.gradient(vol, m["spacing"][d], axis=d, edge_order=1) if vol.shape[d] > 1
+         else np.zeros_like(vol) for d in range(3)]
+    g2 = g[0] ** 2 + g[1] ** 2 + g[2] ** 2
+    if l == 0:
+        return g2 / (2.0 * np.sqrt(np.pi))
+    c = np.sqrt(3.0 / (4.0 * np.pi)) * np.sqrt(g2)
+    return c * {-1: g[1], 0: g[2], 1: g[0]}[mm]
+
+
 def band_volume(m, band, vol):
-    """The real volume of a Density or Moment band, as f32 (None for SH bands)."""
+    """The real volume of a band, as f32: Density, Moment, SH of degree ≤ 1 and Combined bands
+    of those (None otherwise)."""
     if band[0] == "density":
         return vol
+    if band[0] == "sh":
+        v = sh_degree_le_1(m, band[1], band[2], vol)
+        return None if v is None else v.astype(np.float32).astype(np.float64)
+    if band[0] == "combined":
+        c = m["combination"]
+        parts = [sh_degree_le_1(m, s[1], s[2], vol) if s[0] == "sh" else band_volume(m, s, vol)
+                 for s in c["sources"]]
+        if any(p is None for p in parts):
+            return None
+        return sum(w * p for w, p in zip(c["rows"][band[1]], parts)).astype(np.float32).astype(np.float64)
     if band[0] == "moment":
         d = band[1] % 3
         n, sp = m["dims"][d], m["spacing"][d]
@@ -330,7 +357,8 @@ def band_volume(m, band, vol):
 
 
 def check_fft(path, b, m, entries, vol, tolerance=None):
-    """Compares the Density and Moment bands with numpy's FFT of vol ([x][y][z], f32 values)."""
+    """Compares the bands band_volume knows (Density, Moment, SH of degree ≤ 1, Combined bands
+    of those) with numpy's FFT of vol ([x][y][z], f32 values)."""
     if tolerance is None:
         tolerance = 1e-5 if m["precision"] == "f32" else 1e-3
     n = m["padded"]
@@ -360,7 +388,7 @@ def check_fft(path, b, m, entries, vol, tolerance=None):
               f"max |difference| / max |F| = {rel:.2e}")
         assert rel <= tolerance, f"band {band}: {rel:.3e} > tolerance {tolerance:g}"
         checked += 1
-    assert checked > 0, "no Density or Moment band to check"
+    assert checked > 0, "no band this reader can rebuild to check"
 
 
 def compat_volume(m):

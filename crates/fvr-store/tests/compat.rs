@@ -73,6 +73,32 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// A store of combined bands (format 2 on: a turntable's few combinations of the SH bands,
+/// `formats/spectrum.md`, "Combined bands"), committed as `v2-combined.fvrs`: two combinations
+/// of the three SH bands of degree ≤ 1 that are not all zero on this volume.
+fn combined_case() -> (&'static str, fvr_core::Combination, PrepareOptions) {
+    let r = std::f64::consts::FRAC_1_SQRT_2;
+    let combination = fvr_core::Combination {
+        sources: vec![
+            Band::Sh { l: 0, m: 0 },
+            Band::Sh { l: 1, m: -1 },
+            Band::Sh { l: 1, m: 1 },
+        ],
+        rows: vec![vec![r, 0.0, r], vec![0.0, 1.0, 0.0]],
+    };
+    let opts = PrepareOptions {
+        pad: 1.5,
+        bands: combination.bands(),
+        combination: Some(combination.clone()),
+        brick: [4, 3],
+        memory: 1 << 30,
+        transform: Transform::InCore,
+        zstd_level: 3,
+        ..Default::default()
+    };
+    ("v2-combined.fvrs", combination, opts)
+}
+
 #[test]
 #[ignore = "writes the committed compatibility stores"]
 fn regenerate() {
@@ -82,6 +108,85 @@ fn regenerate() {
             fvr_store::prepare(&vol, &opts, &data(&name)).unwrap();
         }
     }
+    if FORMAT_VERSION == 2 {
+        let (name, _, opts) = combined_case();
+        fvr_store::prepare(&vol, &opts, &data(name)).unwrap();
+    }
+}
+
+/// The committed combined store keeps its combination, is served only to the same one, and
+/// renders as the general store of its sources with the weights it stands for.
+#[test]
+fn committed_combined_store_still_opens_and_renders() {
+    let vol = compat_volume();
+    let (name, combination, opts) = combined_case();
+    let store = SpectrumStore::open(&data(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    store.verify().unwrap();
+    let m = store.manifest();
+    assert_eq!(m.format_version, 2);
+    assert_eq!(m.combination.as_ref(), Some(&combination), "{name}");
+    assert_eq!(store.meta().bands, combination.bands());
+    assert!(fvr_store::CacheRequest::new(&vol, &opts).served_by(m));
+    let mut other = combination.clone();
+    other.rows[1] = vec![0.0, 0.0, 1.0];
+    let other = PrepareOptions {
+        combination: Some(other),
+        ..opts.clone()
+    };
+    assert!(
+        !fvr_store::CacheRequest::new(&vol, &other).served_by(m),
+        "another combination is not served by this store"
+    );
+    let general = fvr_store::SpectrumStore::from_bytes(
+        fvr_store::prepare_into(
+            &fvr_store::Input::Memory(&vol),
+            &PrepareOptions {
+                bands: combination.sources.clone(),
+                combination: None,
+                zstd_level: 0,
+                ..opts.clone()
+            },
+            content_hash(&vol),
+            &std::env::temp_dir(),
+            Vec::new(),
+        )
+        .unwrap()
+        .out,
+        "general",
+        1 << 24,
+    )
+    .unwrap();
+    let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
+    let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
+    // Weights u on the combined bands stand for w = Cᵀu on the sources.
+    let u = [0.8f32, -1.1];
+    let w: Vec<f32> = (0..combination.sources.len())
+        .map(|k| {
+            (0..2)
+                .map(|j| combination.rows[j][k] * u[j] as f64)
+                .sum::<f64>() as f32
+        })
+        .collect();
+    let a = Projector::new()
+        .render(&store, &u, &basis, &grid)
+        .unwrap()
+        .data;
+    let b = Projector::new()
+        .render(&general, &w, &basis, &grid)
+        .unwrap()
+        .data;
+    assert!(
+        b.iter().any(|v| *v != 0.0),
+        "the reference image is not empty"
+    );
+    let num: f64 = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| ((x - y) as f64).powi(2))
+        .sum();
+    let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
+    let err = (num / den).sqrt();
+    assert!(err < 1e-5, "{name}: image differs by {err:e}");
 }
 
 #[test]

@@ -337,11 +337,12 @@ fn python_reader_agrees_with_the_rust_reader() {
         assert!(out.status.success(), "{}: reader failed: {log}", case.name);
         let stdout = String::from_utf8_lossy(&out.stdout);
 
-        // Every Density and Moment band matched numpy's FFT of the deapodized volume.
+        // Every Density, Moment and degree ≤ 1 SH band matched numpy's FFT of the deapodized
+        // volume (the reader rebuilds SH bands of degree ≤ 1 only).
         let fft_bands = meta
             .bands
             .iter()
-            .filter(|b| !matches!(b, Band::Sh { .. }))
+            .filter(|b| !matches!(b, Band::Sh { l, .. } if *l > 1))
             .count();
         assert_eq!(
             stdout.matches("vs numpy FFT").count(),
@@ -420,4 +421,43 @@ fn python_reader_rejects_a_corrupt_brick() {
     let out = run_reader(&[path.as_os_str()]);
     assert!(!out.status.success(), "{}", text(&out));
     assert!(text(&out).contains("brick CRC"), "{}", text(&out));
+}
+
+/// Every committed compatibility store (tests/data), read by the independent reader: its
+/// checksums, and its bands rebuilt from the closed-form compatibility volume by numpy
+/// (Density; SH of degree ≤ 1; the combined store's combinations of those) against the
+/// stored samples.
+#[test]
+fn python_reader_checks_the_committed_stores() {
+    if !numpy_available("python_reader_checks_the_committed_stores") {
+        return;
+    }
+    let zstd = python_has("zstandard");
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "fvrs"))
+        .collect();
+    names.sort();
+    assert!(
+        names.iter().any(|p| p.ends_with("v2-combined.fvrs")),
+        "{names:?}"
+    );
+    for path in names {
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        if name.contains("zstd") || name.contains("combined") {
+            if let Err(reason) = &zstd {
+                skip(&format!("{name}: {reason} (pip install zstandard)"));
+                continue;
+            }
+        }
+        let out = run_reader(&["--check-compat".as_ref(), path.as_os_str()]);
+        let t = text(&out);
+        assert!(out.status.success(), "{name}: {t}");
+        let checked = t.matches("vs numpy FFT").count();
+        // Density and Sh(0, 0) of the plain stores (Sh(2, 1) is beyond the reader), both
+        // combinations of the combined one.
+        assert_eq!(checked, 2, "{name}: bands checked\n{t}");
+    }
 }
