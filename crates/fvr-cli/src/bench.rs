@@ -86,6 +86,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let tmp = std::env::temp_dir().join(format!("fvr-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let (mut slice, mut ifft, mut write, mut err_sum) = (0.0, 0.0, 0.0, 0.0);
+    // Nominal work of the views (fvr::view_flops): the slicer's direct sum and the FFT.
+    let (mut slice_flops, mut ifft_flops) = (0.0, 0.0);
+    let width = spec.meta().kernel.width();
+    let bands = spec.meta().band_count();
     // The mixture's closed form is the band-limited model's limit, not the linear model's.
     let closed_form_applies = resolved.request.voxel_model == fvr::VoxelModel::BandLimited;
     // One warm-up view: plans, page faults, caches.
@@ -93,6 +97,14 @@ pub fn run(a: BenchArgs) -> Result<()> {
     fvr::render_views(&spec, &resolved, &views, &grid, 0, true, |f| {
         slice += f.slice_seconds;
         ifft += f.ifft_seconds;
+        if let fvr::Method::Fourier {
+            period: [mx, my], ..
+        } = f.attributes.method
+        {
+            let (s, i) = fvr::view_flops((mx / 2 + 1) * my, width, bands, mx, my);
+            slice_flops += s;
+            ifft_flops += i;
+        }
         if let (Some(mix), RenderMode::Xray, true) = (&mixture, &mode, closed_form_applies) {
             let want = mix.project(&f.attributes.basis, &grid);
             err_sum += rel_l2(&f.image.data, &want);
@@ -107,7 +119,12 @@ pub fn run(a: BenchArgs) -> Result<()> {
         Ok(true)
     })?;
     let _ = std::fs::remove_dir_all(&tmp);
+    // This machine's limits, measured after the views so they do not warm anything for them.
+    let peak = fvr::measure_peak(3);
     let timing = Timing {
+        slice_flops,
+        ifft_flops,
+        peak,
         views: views.len(),
         slice,
         ifft,
@@ -122,6 +139,10 @@ pub fn run(a: BenchArgs) -> Result<()> {
 /// The measured seconds of a bench run.
 struct Timing {
     views: usize,
+    /// Nominal flops of all views (fvr::view_flops).
+    slice_flops: f64,
+    ifft_flops: f64,
+    peak: fvr::MachinePeak,
     slice: f64,
     ifft: f64,
     write: f64,
@@ -145,6 +166,10 @@ fn report(
     let n = t.views as f64;
     let ms_per_view = (slice + ifft) * 1e3 / n;
     let p = meta.padded;
+    let total = slice + ifft + write;
+    let share = |x: f64| if total > 0.0 { x / total } else { 0.0 };
+    let slice_gflops = t.slice_flops / slice.max(1e-12) / 1e9;
+    let ifft_gflops = t.ifft_flops / ifft.max(1e-12) / 1e9;
     if a.json {
         let out = serde_json::json!({
             "input": a.input.as_ref().map(|p| p.display().to_string()),
@@ -171,6 +196,12 @@ fn report(
             "exr_compression": a.exr_compression.to_string(),
             "fps": 1000.0 / ms_per_view,
             "rel_l2": rel_err,
+            "share": {"slice": share(slice), "ifft": share(ifft), "write": share(write)},
+            "slice_gflops_nominal": slice_gflops,
+            "ifft_gflops_nominal": ifft_gflops,
+            "peak_gflops": t.peak.gflops,
+            "peak_copy_gbs": t.peak.copy_gbs,
+            "peak_isa": t.peak.isa,
         });
         println!("{}", serde_json::to_string(&out)?);
     } else {
@@ -193,6 +224,20 @@ fn report(
             write * 1e3 / n,
             a.exr_compression,
             rel_err.map(|e| format!("; rel L2 vs closed form {e:.2e}")).unwrap_or_default()
+        );
+        println!(
+            "  share of view time: slice {:.0} %, inverse FFT {:.0} %, write {:.0} %; nominal rates: slice {:.1} GFLOP/s (direct sum of {} taps × {} bands), inverse FFT {:.1} GFLOP/s; this machine: {:.0} GFLOP/s f32 FMA ({}, {} threads), {:.1} GB/s copy (read + write)",
+            100.0 * share(slice),
+            100.0 * share(ifft),
+            100.0 * share(write),
+            slice_gflops,
+            meta.kernel.width().pow(3),
+            meta.band_count(),
+            ifft_gflops,
+            t.peak.gflops,
+            t.peak.isa,
+            t.peak.threads,
+            t.peak.copy_gbs,
         );
     }
     Ok(())

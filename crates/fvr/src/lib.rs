@@ -53,6 +53,7 @@ mod error;
 mod input;
 mod mode;
 mod ops;
+mod peak;
 mod quality;
 mod reference;
 mod render;
@@ -67,6 +68,7 @@ pub use error::{Error, Result};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
 pub use mode::{ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
 pub use ops::{Crop, VolumeOps};
+pub use peak::{measure_peak, view_flops, MachinePeak};
 pub use quality::{
     fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest, Quality, Setting,
     COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,
