@@ -8,11 +8,13 @@
 
 mod batch;
 mod sampler;
+mod slab;
 pub use batch::BATCH_BYTES_PER_SAMPLE;
 /// The modes live beside the band rules in `fvr-sh` ([`fvr_sh::mode`]).
 pub use fvr_sh::{mode, RenderMode, ShWindow};
 pub use sampler::KernelTable;
 use sampler::Sampler;
+use slab::{Slab, SlabScratch};
 
 pub use fvr_core::VoxelModel;
 use fvr_geometry::{ImageGrid, ViewBasis};
@@ -250,7 +252,9 @@ impl<'a> SliceParams<'a> {
     }
 }
 
-/// Samples the half slice (column-major, `mx/2 + 1` columns of `my`) with a kernel of width W.
+/// Samples the half slice (column-major, `mx/2 + 1` columns of `my`) with a kernel of width W:
+/// Σ_b `weights[b]`·G_b from the source tap by tap, or, given the view's combined `slab`, from
+/// the slab (then `weights` are not used: they are in the slab).
 ///
 /// Work goes in tiles of TILE_A columns × TILE_B rows: neighbouring samples of the plane share
 /// most of their kernel taps, so a tile's taps stay in cache while it is sampled, whatever the
@@ -259,6 +263,7 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
     table: &KernelTable,
     weights: &[f32],
+    slab: Option<Slab>,
     sp: &SliceParams,
     slice: &mut [Complex32],
 ) {
@@ -267,7 +272,10 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
         .par_chunks_mut(TILE_A * my)
         .enumerate()
         .for_each(|(group, cols)| {
-            let mut sampler = Sampler::<S, W>::new(src, table, weights, sp.model);
+            let mut sampler = match slab {
+                Some(slab) => Sampler::<S, W>::over_slab(src, table, slab, sp.model),
+                None => Sampler::<S, W>::new(src, table, weights, sp.model),
+            };
             let a0 = group * TILE_A;
             let ncols = cols.len() / my;
             let col_phases: Vec<Complex32> = (a0..a0 + ncols).map(|a| sp.col_phase(a)).collect();
@@ -281,6 +289,41 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
             }
             sampler.finish(cols);
         });
+}
+
+/// [`fill_slice`] by the bands combined over the slice's slab first ([`slab`]): for a
+/// multi-band source held in one slice (`data`, its [`SpectrumSource::contiguous`]).
+fn fill_slice_slab<S: SpectrumSource + ?Sized, const W: usize>(
+    src: &S,
+    data: &[Complex32],
+    table: &KernelTable,
+    weights: &[f32],
+    sp: &SliceParams,
+    slice: &mut [Complex32],
+    scratch: &mut SlabScratch,
+) {
+    let slab = scratch.build::<S, W>(src, data, table, weights, sp);
+    fill_slice::<S, W>(src, table, weights, Some(slab), sp, slice);
+}
+
+/// Kernels narrower than this read a multi-band spectrum tap by tap even in memory: with
+/// linear's 2³ taps the slab's planning and combining cost more than they save (measured at
+/// 128³, contour L = 4, pad 2: 11.4 against 9.1 ms/view, under load; es:5 2.3× and es:7 4.3×
+/// faster by the slab; BENCHMARKS.md, "Slab pre-combination").
+const SLAB_MIN_WIDTH: usize = 3;
+
+/// How the in-memory slicer reads a multi-band spectrum.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum BandPath {
+    /// The slab for kernels at least [`SLAB_MIN_WIDTH`] wide, tap by tap otherwise.
+    Auto,
+    /// Bands combined over the slab first where the source allows ([`slab`]).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Slab,
+    /// Every tap of every band summed, then weighted (the reference, and the path of sources
+    /// read through rows); the tests force it on contiguous sources.
+    #[cfg_attr(not(test), allow(dead_code))]
+    PerTap,
 }
 
 /// Calls `$f::<W>` for the kernel width `$w` (1..=16: the widths kernels can have), so the
@@ -308,6 +351,8 @@ pub(crate) use by_kernel_width;
 pub struct Projector {
     plans: Mutex<Plans>,
     model: VoxelModel,
+    /// The slab buffers, kept from view to view (a view finding them in use takes fresh ones).
+    slab: Mutex<SlabScratch>,
 }
 
 impl Default for Projector {
@@ -340,6 +385,7 @@ impl Projector {
         Projector {
             plans: Mutex::default(),
             model,
+            slab: Mutex::default(),
         }
     }
 
@@ -439,17 +485,51 @@ impl Projector {
         basis: &ViewBasis,
         grid: &ImageGrid,
     ) -> Rendered {
+        self.render_by(src, weights, basis, grid, BandPath::Auto).0
+    }
+
+    /// [`render_unchecked`](Self::render_unchecked) by `path`; also says whether the bands were
+    /// combined over the slab (only for several bands in one contiguous slice).
+    fn render_by<S: SpectrumSource + ?Sized>(
+        &self,
+        src: &S,
+        weights: &[f32],
+        basis: &ViewBasis,
+        grid: &ImageGrid,
+        path: BandPath,
+    ) -> (Rendered, bool) {
         let meta = src.meta();
         let started = std::time::Instant::now();
         let sp = SliceParams::new(src, basis, grid, self.model);
         let table = KernelTable::new(meta.kernel);
         // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
         let mut slice = vec![Complex32::new(0.0, 0.0); sp.half_columns() * sp.my];
-        by_kernel_width!(
-            meta.kernel.width(),
-            fill_slice::<S>(src, &table, weights, &sp, &mut slice)
-        );
-        self.finish(slice, &sp, grid, started.elapsed().as_secs_f64())
+        let slab = match path {
+            BandPath::Auto => meta.kernel.width() >= SLAB_MIN_WIDTH,
+            BandPath::Slab => true,
+            BandPath::PerTap => false,
+        };
+        let slab_data = src.contiguous().filter(|_| slab && weights.len() > 1);
+        match slab_data {
+            Some(data) => {
+                let mut own = None;
+                let mut kept = self.slab.try_lock();
+                let scratch = match kept.as_deref_mut() {
+                    Ok(kept) => kept,
+                    Err(_) => own.insert(SlabScratch::default()),
+                };
+                by_kernel_width!(
+                    meta.kernel.width(),
+                    fill_slice_slab::<S>(src, data, &table, weights, &sp, &mut slice, scratch)
+                );
+            }
+            None => by_kernel_width!(
+                meta.kernel.width(),
+                fill_slice::<S>(src, &table, weights, None, &sp, &mut slice)
+            ),
+        }
+        let image = self.finish(slice, &sp, grid, started.elapsed().as_secs_f64());
+        (image, slab_data.is_some())
     }
 
     /// The rendered view from its filled half slice (timing the inverse FFT and crop).

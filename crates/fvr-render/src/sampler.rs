@@ -10,6 +10,7 @@
 //! compile-time trip count (unrolled, no bounds checks, weights in registers); `render`
 //! dispatches once per view on the kernel's width.
 
+use crate::slab::Slab;
 use fvr_core::VoxelModel;
 use fvr_spectrum::{Kernel, SpectrumSource};
 use rustfft::num_complex::Complex32;
@@ -119,6 +120,10 @@ fn floor_fast(x: f64) -> i64 {
 /// other, 64 and 128 were 10–20 % slower.
 const LOOKAHEAD: usize = 16;
 
+/// Whether samples over a combined slab hint their tap rows too (the slab is small enough
+/// to stay mostly in the caches).
+const SLAB_PREFETCH: bool = true;
+
 /// A sample whose taps are located and weighted, waiting to be read: tap rows (z index t,
 /// y index u), columns `col..col + W` of each.
 #[derive(Clone, Copy)]
@@ -131,8 +136,9 @@ struct Planned<const W: usize> {
     conj: bool,
     /// First stored column of the x taps (halo included).
     col: usize,
-    /// Tap row (t, u): for a contiguous source the offset of its first tap (column `col`) in
-    /// the source's samples; otherwise the row's index z·n1 + y (both wrapped into the grid).
+    /// Tap row (t, u): for a contiguous source (or a combined slab) the offset of its first tap
+    /// (column `col`) in the source's samples (the slab's values); otherwise the row's index
+    /// z·n1 + y (both wrapped into the grid).
     row: [[usize; W]; W],
     wx: [f32; W],
     wy: [f32; W],
@@ -156,8 +162,11 @@ impl<const W: usize> Planned<W> {
 /// docs).
 pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
     src: &'a S,
-    /// The source's samples when it holds them in one slice.
+    /// The source's samples when it holds them in one slice, or a view's combined slab.
     data: Option<&'a [Complex32]>,
+    /// For a combined slab ([`Sampler::over_slab`]): where each stored row's column 0 is in
+    /// `data` ([`Slab::base`]).
+    row_base: Option<&'a [usize]>,
     /// Values per stored row and per z plane.
     row_stride: usize,
     plane_stride: usize,
@@ -192,6 +201,7 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
         Sampler {
             src,
             data: src.contiguous(),
+            row_base: None,
             row_stride,
             plane_stride: row_stride * m.padded[1],
             bands: m.band_count(),
@@ -207,6 +217,23 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
             planned: 0,
             acc: vec![0.0; 2 * m.band_count()],
         }
+    }
+
+    /// A sampler of `src`'s view whose bands are combined in `slab` ([`crate::slab`]): it reads
+    /// the slab's one complex value per grid point as a one-band spectrum of weight 1.
+    pub(crate) fn over_slab(
+        src: &'a S,
+        table: &'a KernelTable,
+        slab: Slab<'a>,
+        model: VoxelModel,
+    ) -> Self {
+        const ONE: &[f32] = &[1.0];
+        let mut sampler = Self::new(src, table, ONE, model);
+        sampler.data = Some(slab.values);
+        sampler.row_base = Some(slab.base);
+        sampler.bands = 1;
+        sampler.acc = vec![0.0; 2];
+        sampler
     }
 
     /// Plans the sample at world frequency `k` (cycles per world unit) for `slot`: the value
@@ -245,8 +272,20 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
         // Periodic wrap of the y and z taps, once per sample rather than once per tap row.
         let ys: [usize; W] = wrap_run(fy, self.n1);
         let zs: [usize; W] = wrap_run(fz, self.n2);
-        match self.data {
-            Some(data) => {
+        match (self.data, self.row_base) {
+            (Some(data), Some(base)) => {
+                // A combined slab: the plan of this view located the rows and columns.
+                for (rows, &z) in s.row.iter_mut().zip(&zs) {
+                    let zo = z * self.n1 as usize;
+                    for (row, &y) in rows.iter_mut().zip(&ys) {
+                        *row = base[zo + y].wrapping_add(s.col);
+                        if SLAB_PREFETCH {
+                            fvr_spectrum::prefetch_run(data, *row, W);
+                        }
+                    }
+                }
+            }
+            (Some(data), None) => {
                 let run = W * self.bands;
                 let col = s.col * self.bands;
                 let ys = ys.map(|y| y * self.row_stride + col);
@@ -258,7 +297,7 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
                     }
                 }
             }
-            None => {
+            (None, _) => {
                 for (rows, &z) in s.row.iter_mut().zip(&zs) {
                     let zo = z * self.n1 as usize;
                     for (row, &y) in rows.iter_mut().zip(&ys) {
@@ -444,6 +483,31 @@ pub(crate) fn grid_coordinates(
 ) -> Option<([f64; 3], bool, f32)> {
     let kappa: [f64; 3] = std::array::from_fn(|d| k[d] * spacing[d]);
     let weight = model.transform(kappa)?;
+    let (g, conj) = stored_position(kappa, padded, model);
+    Some((g, conj, weight as f32))
+}
+
+/// [`grid_coordinates`] without the model's transform (for the slab's plan, which needs
+/// only where the taps are): the same coordinates and conjugation, None in the same places.
+#[inline(always)]
+pub(crate) fn grid_position(
+    k: [f64; 3],
+    spacing: [f64; 3],
+    padded: [f64; 3],
+    model: VoxelModel,
+) -> Option<[f64; 3]> {
+    let kappa: [f64; 3] = std::array::from_fn(|d| k[d] * spacing[d]);
+    // The linear model has content everywhere (its transform, a product of sinc², is only
+    // needed as a weight); the band-limited one's transform is a cheap test of the box.
+    if model != VoxelModel::Linear {
+        model.transform(kappa)?;
+    }
+    Some(stored_position(kappa, padded, model).0)
+}
+
+/// The stored-half grid coordinates of κ and whether to conjugate (see [`grid_coordinates`]).
+#[inline(always)]
+fn stored_position(kappa: [f64; 3], padded: [f64; 3], model: VoxelModel) -> ([f64; 3], bool) {
     let mut g: [f64; 3] = std::array::from_fn(|d| {
         let wrapped = match model {
             VoxelModel::BandLimited => kappa[d],
@@ -456,7 +520,7 @@ pub(crate) fn grid_coordinates(
     if conj {
         g = [-g[0], -g[1], -g[2]];
     }
-    Some((g, conj, weight as f32))
+    (g, conj)
 }
 
 /// `i` modulo `n`. Taps leave the grid by at most a kernel width, so one add or subtract
