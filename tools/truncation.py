@@ -8,16 +8,22 @@ model as every truncated one, so the difference is the truncation alone. (Views 
 span few combinations of the bands, so fvr prepares stores of 3 combined bands here even at
 L = 64, whose series has 2145 bands.) For each volume, k and L the relative L2 distance of
 the L image from the L = 2k image, worst of three oblique views, and the series' own captured
-norm ‖f_L‖/‖f‖ (what --tolerance goes by, printed by `fvr coeffs`).
+norm ‖f_L‖/‖f‖ (what --tolerance goes by, printed by `fvr coeffs`), and the distance of the L
+image from an independent exact image of the untruncated transfer function: the projection of
+|∇ρ|²·sin^{2k}θ evaluated by tools/accuracy.py without fvr's gradient, SH or kernel code (its
+sample_volume and exact_image: a FINUFFT of that volume, times the voxel model's transform).
+At L = 2k that distance is fvr's own error on the exact series (kernel es:7, pad 2).
 
 Usage: tools/truncation.py [--fvr target/release/fvr] [--shared ../shared] [--csv OUT.csv]
        [--plot OUT.png]
 
-Needs numpy and OpenEXR (PyPI); matplotlib for --plot.
+Needs numpy, finufft and OpenEXR (PyPI); matplotlib for --plot.
 """
 import argparse, csv, os, re, subprocess, sys, tempfile
 import numpy as np
-import OpenEXR
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from accuracy import exact_image, read_exr, read_fvol, rel_l2, sample_volume  # noqa: E402
 
 VIEWS = ["0.3,-1,0.4", "-0.8,0.2,0.5", "0.5,0.6,-0.7"]
 KS = [2, 4, 8, 16, 32]
@@ -29,11 +35,6 @@ def run(args, env=None):
     if r.returncode != 0:
         sys.exit(f"{' '.join(args)} failed:\n{r.stderr}")
     return r
-
-
-def read_y(path):
-    with OpenEXR.File(path) as f:
-        return np.asarray(f.channels()["Y"].pixels, dtype=np.float64)
 
 
 def captured_norm(fvr, k, lmax):
@@ -65,22 +66,35 @@ def main():
             else:
                 print(f"truncation.py: {p} absent: skipped", file=sys.stderr)
         for name, path in volumes:
+            fv = os.path.join(tmp, "volume.fvol")
+            run([a.fvr, "ingest", path, "-o", fv, "-q"])
+            vol, spacing = read_fvol(fv)
+            grads = {}
             for k in KS:
                 images = {}
                 for lmax in [l for l in LS if l <= 2 * k]:
                     out = os.path.join(tmp, f"f{lmax}.exr")
-                    run([a.fvr, "render", path, "--mode", "contour", "--k", str(k),
+                    run([a.fvr, "render", fv, "--mode", "contour", "--k", str(k),
                          "--lmax", str(lmax), "--views", views, "-o", out, "-q"], env)
-                    images[lmax] = [read_y(out.replace(".exr", f".{i:04d}.exr"))
+                    images[lmax] = [read_exr(out.replace(".exr", f".{i:04d}.exr"))
                                     for i in range(len(VIEWS))]
-                exact = images[2 * k]
-                for lmax, imgs in images.items():
-                    err = max(np.linalg.norm(x - y) / np.linalg.norm(y) for x, y in zip(imgs, exact))
+                # The independent exact image of the untruncated transfer function, per view
+                # (on the grid of the L = 2k frame; every L renders the same grid).
+                independent = []
+                for img, h in images[2 * k]:
+                    w = sample_volume(vol, spacing, h, grads, untruncated=True)
+                    independent.append(exact_image(w, spacing, h, img.shape[1], img.shape[0]))
+                exact = [img for img, _ in images[2 * k]]
+                for lmax, frames in images.items():
+                    imgs = [img for img, _ in frames]
+                    err = max(rel_l2(x, y) for x, y in zip(imgs, exact))
+                    ind = max(rel_l2(x, y) for x, y in zip(imgs, independent))
                     norm = captured_norm(a.fvr, k, lmax)
                     rows.append(dict(volume=name, k=k, lmax=lmax, image_rel_l2=err,
-                                     series_norm_captured=norm))
-                    print(f"{name:15} k {k:2} L {lmax:2}: image rel L2 {err:.2e}, "
-                          f"series norm {norm:.4f}", flush=True)
+                                     vs_independent_untruncated=ind, series_norm_captured=norm))
+                    print(f"{name:15} k {k:2} L {lmax:2}: image rel L2 {err:.2e}, against the "
+                          f"independent untruncated image {ind:.2e}, series norm {norm:.4f}",
+                          flush=True)
     if a.csv:
         with open(a.csv, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -94,6 +108,16 @@ def main():
         for l in LS:
             es = [r["image_rel_l2"] for r in rows if r["k"] == k and r["lmax"] == l]
             cells.append(f"{max(es):.1e}" if es and l < 2 * k else ("exact" if es else ""))
+        print(f"| {k} | " + " | ".join(cells) + " |")
+    print()
+    print("Against the independent exact image of the untruncated transfer function:")
+    print("| k | " + " | ".join(f"L = {l}" for l in LS) + " |")
+    print("|---|" + "---|" * len(LS))
+    for k in KS:
+        cells = []
+        for l in LS:
+            es = [r["vs_independent_untruncated"] for r in rows if r["k"] == k and r["lmax"] == l]
+            cells.append(f"{max(es):.1e}" if es else "")
         print(f"| {k} | " + " | ".join(cells) + " |")
     if a.plot:
         import matplotlib
