@@ -552,7 +552,7 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
         &[&base[..], &["--quality", "draft", "--interp", "es:4"]].concat(),
         "cannot be used with",
     );
-    // A store made at pad 1.5 with es:4 (draft's own setting) gives draft but not 1e-3, nor
+    // A store made at pad 1.5 with es:5 (draft's own setting) gives draft but not 1e-3, nor
     // another pad than its own.
     let store = dir.join("g.fvrs");
     run_ok(&[
@@ -561,7 +561,7 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
         "-o",
         s(&store),
         "--interp",
-        "es:4",
+        "es:5",
         "--pad",
         "1.5",
         "-q",
@@ -576,12 +576,25 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
         "--pad 2 cannot be honoured",
     );
     run_ok(&[&from_store[..], &["--quality", "draft"]].concat());
-    // prepare with a bound writes f16 samples where the bound keeps them, and refuses f16
-    // where it cannot.
+    // prepare with a bound writes f16 samples only where the bound keeps them: draft's cell
+    // has no measured f16 store (quality.rs, F16_SETTINGS), so it writes f32 and refuses f16.
     let half = dir.join("h.fvrs");
     let o = run_ok(&["prepare", s(&vol), "-o", s(&half), "--quality", "draft"]);
     let log = String::from_utf8_lossy(&o.stderr);
-    assert!(log.contains("f16 precision"), "{log}");
+    assert!(log.contains("f32 precision"), "{log}");
+    refused(
+        &[
+            "prepare",
+            s(&vol),
+            "-o",
+            s(&half),
+            "--quality",
+            "draft",
+            "--precision",
+            "f16",
+        ],
+        "cannot then keep the bound",
+    );
     refused(
         &[
             "prepare",

@@ -4,26 +4,29 @@
 //!
 //! # The error model
 //! A setting's predicted error is **twice the largest relative L2 distance measured** between
-//! an X-ray image rendered with it and the exact image of the voxel model on the same grid,
-//! over every volume and view of `tools/accuracy.py`: the closed-form phantoms, white noise
-//! (the worst case for interpolation) and every real scan of `../shared/data`, three oblique
-//! views, both voxel models. The exact image is computed without fvr's kernels (FINUFFT of the
-//! voxel values at 1e-12, weighted by the model's transform; `formats/exr.md`,
-//! `fvrImagePeriod`). The predicted integral error is twice the largest relative error of the
-//! image's sum measured the same way on densities (the zero-mean noise, whose sum is ~0, is
-//! left out). The stores are deapodized `discrete` (format version 2), so the spectrum's
-//! sample at the origin is exact for every kernel; what an image's integral still misses is
-//! what a narrow kernel's aliasing spreads beyond the crop (linear: 2–5 %, es:4 at pad 1.5:
-//! 3.8e-4). Settings over [`MAX_INTEGRAL_ERROR`] are never chosen by a bound. The predictions
-//! are fitted by `tools/fit_error_model.py` from the harness CSV. The relative cost is the
-//! measured slice + inverse-FFT time per
-//! view against linear at pad 2, contour L = 4 at 128³ (`tools/bench_settings.py`).
-//! BENCHMARKS.md ("Named settings") lists both measurements and their commands.
-//!
-//! The errors are measured on X-ray images. Contour and shaded bands are transformed and
-//! sliced by the same kernels, but the harness does not yet measure their images against an
-//! exact reference; the series' own truncation (`--lmax`, `--tolerance`) is not part of the
-//! prediction: a named setting never changes L.
+//! an image rendered with it and the exact image of the voxel model on the same grid, over
+//! every mode, volume and view of `tools/accuracy.py`: X-ray; contours (k = 8 and k = 2 at
+//! L = 4; central, Sobel and Gaussian gradients); shading (L = 2); the closed-form phantoms,
+//! white noise (the worst case for interpolation) and every real scan of `../shared/data`,
+//! three oblique views, both voxel models. The exact image is computed without fvr's code:
+//! FINUFFT of the sample volume at 1e-12, weighted by the model's transform
+//! (`formats/exr.md`, `fvrImagePeriod`); for the contour and shading modes the sample volume
+//! is |g|²·f_L(n̂·d), built by the harness from the gradient operator's documented taps and the
+//! Legendre truncation of the transfer function (the addition theorem in place of fvr's
+//! spherical harmonics). So in contour and shaded modes the bound is on the image **of the
+//! series that `--lmax`/`--tolerance` chose**: a named setting never changes L, and the
+//! series' own truncation (BENCHMARKS.md, "Contour truncation") is not part of the
+//! prediction. The predicted integral error is twice the largest relative error of the
+//! image's sum measured the same way on densities (the zero-mean noise's X-ray image, whose
+//! sum is ~0, is left out). The stores are deapodized `discrete` (format version 2), so the
+//! spectrum's sample at the origin is exact for every kernel; what an image's integral still
+//! misses is what a narrow kernel's aliasing spreads beyond the crop (linear: 2–5 %, es:4 at
+//! pad 1.5: 3.8e-4). Settings over [`MAX_INTEGRAL_ERROR`] are never chosen by a bound. The
+//! predictions are fitted by `tools/fit_error_model.py` from the harness CSV
+//! (`docs/accuracy-harness.csv`), which also checks them on volumes left out of the fit. The
+//! relative cost is the measured slice + inverse-FFT time per view against linear at pad 2,
+//! contour L = 4 at 128³ (`tools/bench_settings.py`). BENCHMARKS.md ("Named settings") lists
+//! both measurements and their commands.
 
 use crate::error::{invalid, Result};
 use fvr_spectrum::{Deapodization, KernelChoice};
@@ -347,41 +350,41 @@ const fn es(width: usize) -> KernelChoice {
 /// pad 2, contour L = 4 at 128³ (`fvr bench`, BENCHMARKS.md "Named settings").
 #[rustfmt::skip]
 pub const SETTINGS: &[Setting] = &[
-    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-1, predicted_integral: 9.5e-2, relative_cost: 0.99 },
-    Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 4.3e-1, predicted_integral: 5.0e-2, relative_cost: 1.0 },
-    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 2.0e-1, predicted_integral: 3.0e-2, relative_cost: 1.72 },
-    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 9.4e-2, predicted_integral: 1.2e-2, relative_cost: 5.18 },
-    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 2.4e-2, predicted_integral: 2.0e-3, relative_cost: 6.85 },
-    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 3.4e-3, predicted_integral: 4.5e-4, relative_cost: 5.44 },
-    Setting { kernel: es(3), pad: 1.5, predicted_error: 7.6e-2, predicted_integral: 6.6e-3, relative_cost: 2.6 },
-    Setting { kernel: es(3), pad: 2.0, predicted_error: 3.9e-2, predicted_integral: 2.0e-3, relative_cost: 2.53 },
-    Setting { kernel: es(3), pad: 3.0, predicted_error: 2.2e-2, predicted_integral: 2.0e-3, relative_cost: 3.49 },
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 1.4e-2, predicted_integral: 7.6e-4, relative_cost: 4.15 },
-    Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-3, predicted_integral: 8.3e-5, relative_cost: 6.13 },
-    Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-3, predicted_integral: 6.1e-5, relative_cost: 6.95 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 2.0e-3, predicted_integral: 2.7e-5, relative_cost: 12.0 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 3.6e-4, predicted_integral: 5.2e-6, relative_cost: 9.72 },
-    Setting { kernel: es(5), pad: 3.0, predicted_error: 9.5e-5, predicted_integral: 8.1e-6, relative_cost: 12.95 },
-    Setting { kernel: es(6), pad: 1.5, predicted_error: 3.0e-4, predicted_integral: 6.5e-6, relative_cost: 15.26 },
-    Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-5, predicted_integral: 7.2e-7, relative_cost: 14.34 },
-    Setting { kernel: es(6), pad: 3.0, predicted_error: 6.7e-6, predicted_integral: 3.9e-7, relative_cost: 14.51 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.5e-5, predicted_integral: 9.8e-7, relative_cost: 20.45 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 4.0e-6, predicted_integral: 4.4e-7, relative_cost: 18.25 },
-    Setting { kernel: es(7), pad: 3.0, predicted_error: 1.2e-6, predicted_integral: 2.7e-7, relative_cost: 24.77 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 4.7e-6, predicted_integral: 1.0e-6, relative_cost: 26.41 },
-    Setting { kernel: es(8), pad: 2.0, predicted_error: 1.1e-6, predicted_integral: 5.8e-7, relative_cost: 26.93 },
-    Setting { kernel: es(8), pad: 3.0, predicted_error: 9.4e-7, predicted_integral: 5.1e-7, relative_cost: 30.77 },
+    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-01, predicted_integral: 1.1e-01, relative_cost: 0.8 },
+    Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 4.3e-01, predicted_integral: 5.4e-02, relative_cost: 1.0 },
+    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 2.0e-01, predicted_integral: 3.3e-02, relative_cost: 0.96 },
+    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 1.1e-01, predicted_integral: 1.6e-02, relative_cost: 1.52 },
+    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 2.4e-02, predicted_integral: 2.3e-03, relative_cost: 1.92 },
+    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 3.4e-03, predicted_integral: 5.3e-04, relative_cost: 2.87 },
+    Setting { kernel: es(3), pad: 1.5, predicted_error: 8.7e-02, predicted_integral: 1.1e-02, relative_cost: 1.34 },
+    Setting { kernel: es(3), pad: 2.0, predicted_error: 3.9e-02, predicted_integral: 2.6e-03, relative_cost: 1.81 },
+    Setting { kernel: es(3), pad: 3.0, predicted_error: 2.2e-02, predicted_integral: 2.0e-03, relative_cost: 2.53 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 2.5e-03, relative_cost: 1.52 },
+    Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-03, predicted_integral: 1.6e-04, relative_cost: 2.24 },
+    Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-03, predicted_integral: 6.1e-05, relative_cost: 3.21 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 2.1e-03, predicted_integral: 9.6e-05, relative_cost: 1.52 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 5.2e-04, predicted_integral: 3.4e-05, relative_cost: 2.07 },
+    Setting { kernel: es(5), pad: 3.0, predicted_error: 1.1e-04, predicted_integral: 8.8e-06, relative_cost: 3.32 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 3.0e-04, predicted_integral: 1.3e-05, relative_cost: 2.41 },
+    Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-05, predicted_integral: 2.3e-06, relative_cost: 3.04 },
+    Setting { kernel: es(6), pad: 3.0, predicted_error: 7.9e-06, predicted_integral: 1.3e-06, relative_cost: 4.35 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.5e-05, predicted_integral: 2.7e-06, relative_cost: 2.4 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 6.9e-06, predicted_integral: 1.9e-06, relative_cost: 3.57 },
+    Setting { kernel: es(7), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.7e-06, relative_cost: 4.78 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 6.1e-06, predicted_integral: 1.3e-06, relative_cost: 3.47 },
+    Setting { kernel: es(8), pad: 2.0, predicted_error: 5.4e-06, predicted_integral: 2.3e-06, relative_cost: 3.96 },
+    Setting { kernel: es(8), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.8e-06, relative_cost: 6.33 },
 ];
 
 /// The settings of the named qualities with f16 store samples, measured by
-/// `tools/accuracy.py --precisions` (f16 stores prepared and rendered, every harness volume
-/// and view against the exact image; BENCHMARKS.md "f16 stores"): predicted errors are twice
+/// `tools/accuracy.py` (f16 stores prepared and rendered, X-ray and contours, every harness
+/// volume and view against the exact image; BENCHMARKS.md "f16 stores"): predicted errors are twice
 /// the largest measured (the kernel's error included), costs as for f32.
 #[rustfmt::skip]
 pub const F16_SETTINGS: &[Setting] = &[
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 1.4e-2, predicted_integral: 9.6e-4, relative_cost: 4.15 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 4.2e-4, predicted_integral: 3.4e-4, relative_cost: 9.72 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 3.7e-4, predicted_integral: 3.8e-4, relative_cost: 18.25 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 3.0e-03, relative_cost: 1.52 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 6.2e-04, predicted_integral: 4.7e-04, relative_cost: 2.07 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 4.8e-04, predicted_integral: 5.6e-04, relative_cost: 3.57 },
 ];
 
 #[cfg(test)]
@@ -409,7 +412,7 @@ mod tests {
     /// setting in that tie has a smaller pad.
     #[test]
     fn a_bound_picks_the_cheapest_setting_within_it() {
-        for e in [1e-1, 2e-2, 5e-3, 1e-3, 1e-4, 1e-5, 3e-6] {
+        for e in [1e-1, 2e-2, 5e-3, 1e-3, 1e-4, 1e-5, min_error()] {
             let s = fastest_within(e).unwrap();
             assert!(s.predicted_error <= e && s.predicted_integral <= MAX_INTEGRAL_ERROR);
             let eligible: Vec<_> = SETTINGS.iter().filter(|t| t.admits(e)).collect();
@@ -429,24 +432,32 @@ mod tests {
     /// f16 samples only where the bound keeps them; an explicit setting takes what it is given.
     #[test]
     fn f16_only_where_the_bound_keeps_it() {
-        let draft = AccuracyRequest::Quality(Quality::Draft).resolve().unwrap();
-        assert!(draft.f16_keeps_bound());
-        assert_eq!(draft.precision(None).unwrap(), Precision::F16);
-        assert_eq!(
-            draft.precision(Some(Precision::F32)).unwrap(),
-            Precision::F32
-        );
-        let exact = AccuracyRequest::Quality(Quality::Exact).resolve().unwrap();
-        assert_eq!(exact.precision(None).unwrap(), Precision::F32);
-        let msg = exact
-            .precision(Some(Precision::F16))
-            .unwrap_err()
-            .to_string();
-        assert!(msg.contains("cannot then keep the bound"), "{msg}");
-        // A cell whose f16 store is not measured stays f32.
-        let tight = AccuracyRequest::MaxError(1e-4).resolve().unwrap();
-        assert!(f16_setting_of(tight.kernel, tight.pad).is_none());
-        assert_eq!(tight.precision(None).unwrap(), Precision::F32);
+        let requests = Quality::ALL
+            .map(AccuracyRequest::Quality)
+            .into_iter()
+            .chain([2e-2, 1e-3, 6e-4, 1e-4].map(AccuracyRequest::MaxError));
+        for r in requests {
+            let c = r.resolve().unwrap();
+            let bound = c.bound.unwrap();
+            let keeps = f16_setting_of(c.kernel, c.pad).is_some_and(|f| {
+                f.predicted_error <= bound && f.predicted_integral <= MAX_INTEGRAL_ERROR
+            });
+            assert_eq!(c.f16_keeps_bound(), keeps, "{r:?}");
+            let want = if keeps {
+                Precision::F16
+            } else {
+                Precision::F32
+            };
+            assert_eq!(c.precision(None).unwrap(), want, "{r:?}");
+            assert_eq!(c.precision(Some(Precision::F32)).unwrap(), Precision::F32);
+            if !keeps {
+                let msg = c.precision(Some(Precision::F16)).unwrap_err().to_string();
+                assert!(msg.contains("cannot then keep the bound"), "{msg}");
+            }
+        }
+        // A measured f16 cell within a bound keeps f16 (es:5 at pad 2: 6.2e-4 within 1e-3).
+        let f16 = f16_setting_of(KernelChoice::ExpSemicircle { width: 5 }, 2.0).unwrap();
+        assert!(f16.predicted_error <= 1e-3 && f16.predicted_integral <= MAX_INTEGRAL_ERROR);
         let explicit = AccuracyRequest::Default.resolve().unwrap();
         assert_eq!(explicit.precision(None).unwrap(), Precision::F32);
         assert_eq!(
