@@ -582,32 +582,21 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
     let o = run_ok(&["prepare", s(&vol), "-o", s(&half), "--quality", "draft"]);
     let log = String::from_utf8_lossy(&o.stderr);
     assert!(log.contains("f32 precision"), "{log}");
-    refused(
-        &[
-            "prepare",
-            s(&vol),
-            "-o",
-            s(&half),
-            "--quality",
-            "draft",
-            "--precision",
-            "f16",
-        ],
-        "cannot then keep the bound",
-    );
-    refused(
-        &[
-            "prepare",
-            s(&vol),
-            "-o",
-            s(&half),
-            "--quality",
-            "exact",
-            "--precision",
-            "f16",
-        ],
-        "cannot then keep the bound",
-    );
+    for quality in ["draft", "exact"] {
+        refused(
+            &[
+                "prepare",
+                s(&vol),
+                "-o",
+                s(&half),
+                "--quality",
+                quality,
+                "--precision",
+                "f16",
+            ],
+            "cannot then keep the bound",
+        );
+    }
     // The default store (es:7 at pad 2) gives every named setting.
     let exact = dir.join("e.fvrs");
     run_ok(&["prepare", s(&vol), "-o", s(&exact), "-q"]);

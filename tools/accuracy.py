@@ -443,6 +443,8 @@ def sweep(a, tmp):
             if big and mname != "xray" and mode != MODES[1]:
                 continue
             f32_images = {}
+            # The series' truncation is measured once per view and model, with the first cell.
+            first_cell = cells(mode, a.quick, True, False, big)[0][0]
             for label, sargs, precision in cells(mode, a.quick, a.sweep, a.qualities, big):
                 store = os.path.join(tmp, "store.fvrs")
                 prep = [a.fvr, "prepare", fv, "-o", store, "--force", *mode_args(*mode, True), *sargs]
@@ -494,8 +496,7 @@ def sweep(a, tmp):
                               f"integral {integral:+.1e}", flush=True)
                         # The series' truncation alone, between two exact images (no fvr code):
                         # once per contour mode, view and model, on the f32 cells' first.
-                        if (mname == "contour" and label == cells(mode, a.quick, True, False, big)[0][0]
-                                and precision == "f32"):
+                        if mname == "contour" and label == first_cell and precision == "f32":
                             series = ref
                             full = reference(h, vi, untruncated=True)
                             t = rel_l2(series, full)

@@ -67,6 +67,19 @@ fn cases() -> Vec<(String, u32, PrepareOptions)> {
     out
 }
 
+/// A store of `vol` prepared now, in memory.
+fn fresh_store(vol: &Volume, opts: &PrepareOptions, name: &str) -> SpectrumStore {
+    let prepared = fvr_store::prepare_into(
+        &fvr_store::Input::Memory(vol),
+        opts,
+        content_hash(vol),
+        &std::env::temp_dir(),
+        Vec::new(),
+    )
+    .unwrap();
+    SpectrumStore::from_bytes(prepared.out, name, 1 << 24).unwrap()
+}
+
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("tests/data")
@@ -137,25 +150,16 @@ fn committed_combined_store_still_opens_and_renders() {
         !fvr_store::CacheRequest::new(&vol, &other).served_by(m),
         "another combination is not served by this store"
     );
-    let general = fvr_store::SpectrumStore::from_bytes(
-        fvr_store::prepare_into(
-            &fvr_store::Input::Memory(&vol),
-            &PrepareOptions {
-                bands: combination.sources.clone(),
-                combination: None,
-                zstd_level: 0,
-                ..opts.clone()
-            },
-            content_hash(&vol),
-            &std::env::temp_dir(),
-            Vec::new(),
-        )
-        .unwrap()
-        .out,
+    let general = fresh_store(
+        &vol,
+        &PrepareOptions {
+            bands: combination.sources.clone(),
+            combination: None,
+            zstd_level: 0,
+            ..opts.clone()
+        },
         "general",
-        1 << 24,
-    )
-    .unwrap();
+    );
     let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
     let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
     // Weights u on the combined bands stand for w = Cᵀu on the sources.
@@ -233,25 +237,16 @@ fn committed_stores_still_open_and_render() {
             "{name}: bands in canonical order"
         );
         // Renders like a spectrum computed now (f32 to rounding, f16 to its precision).
-        let fresh = fvr_store::SpectrumStore::from_bytes(
-            fvr_store::prepare_into(
-                &fvr_store::Input::Memory(&vol),
-                &PrepareOptions {
-                    precision: Precision::F32,
-                    zstd_level: 0,
-                    transform: Transform::InCore,
-                    ..opts.clone()
-                },
-                content_hash(&vol),
-                &std::env::temp_dir(),
-                Vec::new(),
-            )
-            .unwrap()
-            .out,
+        let fresh = fresh_store(
+            &vol,
+            &PrepareOptions {
+                precision: Precision::F32,
+                zstd_level: 0,
+                transform: Transform::InCore,
+                ..opts.clone()
+            },
             "fresh",
-            1 << 24,
-        )
-        .unwrap();
+        );
         let weights = mode.weights(&basis, &store.meta().bands).unwrap();
         let a = Projector::new()
             .render(&store, &weights, &basis, &grid)
