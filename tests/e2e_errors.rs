@@ -145,3 +145,88 @@ fn a_closed_stdout_pipe_is_not_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
     assert!(!out.status.success());
 }
+
+/// ISSUE 14 findings 1, 5 and 6 through the binary: a NaN voxel is refused by `render`,
+/// `prepare` and `ingest` (exit 1, the file and the voxel named, no output), described by
+/// `info`, and replaced with `--nan-as`, giving a finite image; a header's data file outside
+/// its folder needs `--allow-external-data`; a standard's fallback is applied with a warning.
+#[test]
+fn nan_voxels_external_data_and_fallbacks_through_the_cli() {
+    let dir = scratch("e2e-nan");
+    let out = dir.join("out.exr");
+    let o = s(&out);
+    let mut payload = Vec::new();
+    for i in 0..16 * 16 * 16 {
+        let v: f32 = if i == 16 * 16 * 7 + 16 * 5 + 3 {
+            f32::NAN
+        } else {
+            1.0
+        };
+        payload.extend_from_slice(&v.to_le_bytes());
+    }
+    let nan = dir.join("nan.nrrd");
+    let head =
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 16 16 16\nencoding: raw\nendian: little\n";
+    write_nrrd(&nan, &format!("{head}\n"), &payload);
+    for args in [
+        vec!["render", s(&nan), "-o", o, "--no-cache"],
+        vec!["render", s(&nan), "-o", o],
+        vec!["prepare", s(&nan), "-o", o],
+        vec!["ingest", s(&nan), "-o", o],
+        vec!["reference", s(&nan), "-o", o],
+    ] {
+        assert_fails(&args, "1 non-finite sample", &out);
+        assert_fails(&args, "voxel (3, 5, 7)", &out);
+    }
+    let info = run_ok(&["info", s(&nan), "--json"]);
+    let j: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
+    assert_eq!(j["non_finite"]["count"], 1);
+    assert_eq!(j["non_finite"]["first_voxel"], serde_json::json!([3, 5, 7]));
+    let r = run_ok(&["render", s(&nan), "-o", o, "--no-cache", "--nan-as", "0"]);
+    assert!(String::from_utf8_lossy(&r.stderr).contains("replaced by 0"));
+    let (img, _) = fvr_exr::read_exr(&out).unwrap();
+    assert!(img.data.iter().all(|v| v.is_finite()));
+    assert!(img.data.iter().any(|&v| v > 1.0));
+    std::fs::remove_file(&out).unwrap();
+
+    // A detached header pointing out of its folder.
+    std::fs::create_dir(dir.join("scan")).unwrap();
+    std::fs::write(dir.join("data.raw"), &payload).unwrap();
+    let nhdr = dir.join("scan/h.nhdr");
+    std::fs::write(&nhdr, format!("{head}data file: ../data.raw\n\n")).unwrap();
+    assert_fails(
+        &["render", s(&nhdr), "-o", o, "--no-cache"],
+        "outside the header's folder",
+        &out,
+    );
+    assert_fails(&["info", s(&nhdr)], "outside the header's folder", &out);
+    let r = run_ok(&[
+        "render",
+        s(&nhdr),
+        "-o",
+        o,
+        "--no-cache",
+        "--allow-external-data",
+        "--nan-as",
+        "0",
+    ]);
+    assert!(r.status.success());
+    std::fs::remove_file(&out).unwrap();
+
+    // NRRD's own fallback for a NaN spacing: applied, and said by render and info.
+    let ones: Vec<u8> = (0..8 * 8 * 8).flat_map(|_| 1f32.to_le_bytes()).collect();
+    let nsp = dir.join("nanspacing.nrrd");
+    write_nrrd(
+        &nsp,
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 8 8 8\nspacings: nan 1 1\nencoding: raw\nendian: little\n\n",
+        &ones,
+    );
+    let r = run_ok(&["render", s(&nsp), "-o", o, "--no-cache"]);
+    assert!(
+        String::from_utf8_lossy(&r.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let info = run_ok(&["info", s(&nsp)]);
+    assert!(String::from_utf8_lossy(&info.stdout).contains("unknown spacing"));
+}

@@ -15,12 +15,59 @@ pub const INPUT_FORMATS: &str = "NRRD (.nrrd, .nhdr), NIfTI-1 (.nii, .nii.gz, .h
 MetaImage (.mha, .mhd), a DICOM series (a folder, or a .dcm file), a raw file via `fvr ingest`, \
 or an fvr volume store (.fvol)";
 
-/// Opens any supported volume file in the patient frame of `formats/geometry.md`.
-pub fn load_volume(path: &Path) -> Result<fvr::Volume> {
+/// How volume files are read: what to do with NaN and ±Inf voxels, and whether a header may
+/// name data files outside its folder. Every command that reads a volume takes these.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ReadArgs {
+    /// Replace NaN and ±Inf voxels (and finite values beyond f32's range) by VALUE. Without
+    /// it such a volume is refused, with the count and the first voxel: a projection through
+    /// one is NaN or Inf.
+    #[arg(long, value_name = "VALUE", allow_negative_numbers = true)]
+    pub nan_as: Option<f32>,
+    /// Read data files that a header (NRRD `data file`, MetaImage `ElementDataFile`) names
+    /// outside the header's own folder; refused otherwise.
+    #[arg(long)]
+    pub allow_external_data: bool,
+}
+
+impl ReadArgs {
+    /// The reader options these flags ask for.
+    pub fn options(&self) -> fvr_volume::OpenOptions {
+        fvr_volume::OpenOptions {
+            non_finite: match self.nan_as {
+                Some(v) => fvr_volume::NonFiniteVoxels::Replace(v),
+                None => fvr_volume::NonFiniteVoxels::Refuse,
+            },
+            allow_external_data: self.allow_external_data,
+            ..Default::default()
+        }
+    }
+
+    /// The options of the `fvr` library's [`fvr::open_with`].
+    pub fn input_options(&self) -> fvr::OpenOptions {
+        fvr::OpenOptions {
+            volume: self.options(),
+            ..Default::default()
+        }
+    }
+}
+
+/// Prints a reader's warnings as `fvr: warning: FILE: …`.
+pub fn print_read_warnings(path: &Path, warnings: &[String]) {
+    for w in warnings {
+        eprintln!("fvr: warning: {}: {w}", path.display());
+    }
+}
+
+/// Opens any supported volume file in the patient frame of `formats/geometry.md`, printing
+/// the reader's warnings.
+pub fn load_volume(path: &Path, read: &ReadArgs) -> Result<fvr::Volume> {
     if !path.exists() {
         bail!("{}: no such file or directory", path.display());
     }
-    fvr_volume::open_lps(path).map_err(anyhow::Error::from)
+    let (scan, volume, _) = fvr_volume::open_lps_with(path, &read.options())?;
+    print_read_warnings(path, &scan.warnings);
+    Ok(volume)
 }
 
 /// The view arguments every rendering command takes.

@@ -20,6 +20,9 @@ pub struct InfoArgs {
     /// DICOM: the SeriesInstanceUID to describe when the folder holds several series.
     #[arg(long)]
     pub series: Option<String>,
+    /// Read data files that a header names outside its own folder; refused otherwise.
+    #[arg(long)]
+    pub allow_external_data: bool,
 }
 
 /// What kind of file `fvr info` was given.
@@ -60,7 +63,7 @@ pub fn run(a: InfoArgs) -> Result<()> {
         bail!("{}: no such file or directory", a.file.display());
     }
     let fields: Fields = match kind(&a.file) {
-        Kind::Volume => volume_info(&a.file, a.series.as_deref())?,
+        Kind::Volume => volume_info(&a.file, a.series.as_deref(), a.allow_external_data)?,
         Kind::Store => store_info(&a.file)?,
         Kind::Exr => exr_info(&a.file)?,
         Kind::Spectrum => spectrum_info(&a.file)?,
@@ -110,10 +113,13 @@ fn print_entry(k: &str, x: &Value, indent: usize) {
     }
 }
 
-fn volume_info(path: &Path, series: Option<&str>) -> Result<Fields> {
+fn volume_info(path: &Path, series: Option<&str>, allow_external_data: bool) -> Result<Fields> {
+    // NaN and ±Inf samples are described, not refused: `non_finite` below.
     let opts = fvr_volume::OpenOptions {
         series: series.map(str::to_string),
-        progress: None,
+        non_finite: fvr_volume::NonFiniteVoxels::Keep,
+        allow_external_data,
+        ..Default::default()
     };
     let scan = fvr_volume::open_with(path, &opts)?;
     let (lo, hi) = scan.volume.value_range();
@@ -162,6 +168,13 @@ fn volume_info(path: &Path, series: Option<&str>) -> Result<Fields> {
         "origin" => scan.origin,
         "centre_lps" => scan.centre_lps(),
         "value_range" => [lo, hi],
+        "non_finite" => scan.non_finite.map(|c| json!({
+            "count": c.count(),
+            "nan": c.nan,
+            "inf": c.inf,
+            "first_voxel": c.first_voxel(scan.volume.dims()),
+            "first_value": c.first_value.to_string(),
+        })),
         "lps" => lps,
         "fields" => fields,
         "warnings" => scan.warnings,
@@ -259,6 +272,7 @@ fn exr_info(path: &Path) -> Result<Fields> {
         "height" => image.height,
         "channel" => fvr_exr::CHANNEL_NAME,
         "value_range" => [lo, hi],
+
         "attributes" => list,
     })
 }

@@ -21,6 +21,8 @@ pub struct IngestArgs {
     /// several DICOM files, or a raw file with the --raw-* flags.
     #[arg(required = true, num_args = 1..)]
     pub input: Vec<PathBuf>,
+    #[command(flatten)]
+    pub read: crate::common::ReadArgs,
     /// Output volume store (.fvol).
     #[arg(short, long)]
     pub output: PathBuf,
@@ -224,20 +226,23 @@ fn read_input(a: &IngestArgs, progress: Arc<Bars>) -> Result<Scan> {
             bail!("--raw-spacing: spacings must be positive");
         }
         let endian = a.raw_endian.unwrap_or(Endian::Little);
-        return fvr_volume::progress::with_progress(progress, || {
+        let mut scan = fvr_volume::progress::with_progress(progress, || {
             fvr_volume::read_raw(path, dims, ty, endian, spacing, a.raw_skip)
-        })
-        .map_err(anyhow::Error::from);
+        })?;
+        scan.apply_non_finite(a.read.options().non_finite)?;
+        return Ok(scan);
     }
     if a.input.len() > 1 {
-        return fvr_volume::progress::with_progress(progress, || {
+        let mut scan = fvr_volume::progress::with_progress(progress, || {
             fvr_volume::dicom::read_files(&a.input, a.series.as_deref())
-        })
-        .map_err(anyhow::Error::from);
+        })?;
+        scan.apply_non_finite(a.read.options().non_finite)?;
+        return Ok(scan);
     }
     let opts = OpenOptions {
         series: a.series.clone(),
         progress: Some(progress),
+        ..a.read.options()
     };
     fvr_volume::open_with(&a.input[0], &opts).map_err(anyhow::Error::from)
 }

@@ -29,6 +29,8 @@ pub struct PrepareArgs {
     /// Input volume (see below for the formats). A .fvol store is streamed slab by slab; any
     /// other format is read into memory first.
     pub input: PathBuf,
+    #[command(flatten)]
+    pub read: crate::common::ReadArgs,
     /// Modes the store must serve; the union of their bands is stored.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "xray")]
     pub modes: Vec<PrepareMode>,
@@ -210,7 +212,8 @@ pub fn run(a: PrepareArgs) -> Result<()> {
         check_output_path(o)?;
     }
     let start = Instant::now();
-    let source = fvr::open(&a.input)?;
+    let source = fvr::open_with(&a.input, &a.read.input_options())?;
+    crate::common::print_read_warnings(&a.input, source.warnings());
     let d = source.dims();
     let voxels = (d[0] * d[1] * d[2]) as u64;
     if !a.quiet {

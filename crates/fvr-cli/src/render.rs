@@ -65,6 +65,8 @@ pub struct RenderArgs {
     /// spectrum store.
     pub input: PathBuf,
     #[command(flatten)]
+    pub read: crate::common::ReadArgs,
+    #[command(flatten)]
     pub out: OutputArgs,
     #[command(flatten)]
     pub mode: ModeArgs,
@@ -131,7 +133,8 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             eprintln!("fvr: {m}");
         }
     };
-    let input = fvr::open(&a.input)?;
+    let input = fvr::open_with(&a.input, &a.read.input_options())?;
+    crate::common::print_read_warnings(&a.input, input.warnings());
     clock.lap(&match &input {
         fvr::Input::Fvol(_) => format!(
             "read the header of {} (samples not loaded)",
@@ -280,6 +283,8 @@ pub struct ReferenceArgs {
     /// Input volume (see below for the formats).
     pub input: PathBuf,
     #[command(flatten)]
+    pub read: crate::common::ReadArgs,
+    #[command(flatten)]
     pub out: OutputArgs,
     #[command(flatten)]
     pub mode: ModeArgs,
@@ -308,7 +313,7 @@ pub fn run_reference(a: ReferenceArgs) -> Result<()> {
     let mode = a.mode.resolve(a.quiet)?;
     check_output_path(&a.out.output)?;
     let mut clock = Stopwatch::new(a.quiet);
-    let vol = load_volume(&a.input)?;
+    let vol = load_volume(&a.input, &a.read)?;
     let grid = a.view.grid_for(vol.dims(), vol.spacing())?;
     clock.lap(&format!("read {}", a.input.display()));
     let frame = fvr::reference_view(&vol, &mode, &basis, &grid, a.step, a.exact)?;

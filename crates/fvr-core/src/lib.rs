@@ -28,7 +28,7 @@ pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 pub use combination::{Combination, RANK_TOLERANCE};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
 pub use vec::{cross, dot, norm, Vec3};
-pub use volume::{InvalidVolume, Volume};
+pub use volume::{InvalidVolume, NonFinite, Volume};
 pub use voxel_model::{sinc, VoxelModel};
 
 /// Lowercase hex of bytes (content hashes in names and logs).

@@ -5,6 +5,100 @@
 #[error("invalid volume: {0}")]
 pub struct InvalidVolume(pub String);
 
+/// The NaN and ±Inf samples of a run of f32 samples ([`NonFinite::census`]): how many, and
+/// the first of them. Censuses of consecutive runs merge ([`NonFinite::merge`]), so a reader
+/// that streams planes counts them as it goes.
+#[derive(Clone, Copy, Debug)]
+pub struct NonFinite {
+    /// NaN samples.
+    pub nan: u64,
+    /// +Inf and −Inf samples (a finite value beyond f32's range read from a wider type, or
+    /// scaled past it, is one of these).
+    pub inf: u64,
+    /// Index (x fastest, over the whole volume) of the first non-finite sample.
+    pub first: u64,
+    /// Its value (NaN, +Inf or −Inf).
+    pub first_value: f32,
+}
+
+/// Equal censuses: the same counts and the same first sample (its value compared by bits, so a
+/// census whose first sample is NaN equals itself).
+impl PartialEq for NonFinite {
+    fn eq(&self, o: &Self) -> bool {
+        (self.nan, self.inf, self.first, self.first_value.to_bits())
+            == (o.nan, o.inf, o.first, o.first_value.to_bits())
+    }
+}
+
+impl NonFinite {
+    /// The census of `data`, whose first sample has index `offset`; `None` when every sample
+    /// is finite.
+    pub fn census(data: &[f32], offset: u64) -> Option<NonFinite> {
+        // One pass of a branch-free test first: almost every volume is all finite.
+        if data.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let mut out: Option<NonFinite> = None;
+        for (i, &v) in data.iter().enumerate() {
+            if v.is_finite() {
+                continue;
+            }
+            let c = out.get_or_insert(NonFinite {
+                nan: 0,
+                inf: 0,
+                first: offset + i as u64,
+                first_value: v,
+            });
+            if v.is_nan() {
+                c.nan += 1;
+            } else {
+                c.inf += 1;
+            }
+        }
+        out
+    }
+
+    /// The census of `self`'s run followed by `later`'s.
+    pub fn merge(a: Option<NonFinite>, later: Option<NonFinite>) -> Option<NonFinite> {
+        match (a, later) {
+            (Some(a), Some(b)) => Some(NonFinite {
+                nan: a.nan + b.nan,
+                inf: a.inf + b.inf,
+                ..a
+            }),
+            (a, b) => a.or(b),
+        }
+    }
+
+    /// Non-finite samples in all.
+    pub fn count(&self) -> u64 {
+        self.nan + self.inf
+    }
+
+    /// The first one's voxel (i, j, k) in a volume of `dims`.
+    pub fn first_voxel(&self, dims: [usize; 3]) -> [u64; 3] {
+        let (nx, ny) = (dims[0].max(1) as u64, dims[1].max(1) as u64);
+        [
+            self.first % nx,
+            (self.first / nx) % ny,
+            self.first / (nx * ny),
+        ]
+    }
+
+    /// "3 non-finite samples (2 NaN, 1 ±Inf); the first at voxel (4, 0, 2) is NaN".
+    pub fn describe(&self, dims: [usize; 3]) -> String {
+        let [i, j, k] = self.first_voxel(dims);
+        format!(
+            "{} non-finite sample{} ({} NaN, {} ±Inf); the first, at voxel ({i}, {j}, {k}), is {}",
+            self.count(),
+            if self.count() == 1 { "" } else { "s" },
+            self.nan,
+            self.inf,
+            self.first_value
+        )
+    }
+}
+
 /// A dense scalar volume in the coordinate contract of `formats/geometry.md`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Volume {
@@ -124,6 +218,11 @@ impl Volume {
         self.data.iter().map(|&v| v as f64).sum::<f64>() * self.voxel_volume()
     }
 
+    /// Its NaN and ±Inf samples, if any ([`NonFinite::census`]).
+    pub fn non_finite(&self) -> Option<NonFinite> {
+        NonFinite::census(&self.data, 0)
+    }
+
     /// Smallest and largest sample (NaN samples are skipped).
     pub fn value_range(&self) -> (f32, f32) {
         self.data
@@ -137,5 +236,33 @@ impl Volume {
     /// Physical extent (Nd·sd) along each axis.
     pub fn extent(&self) -> [f64; 3] {
         std::array::from_fn(|d| self.dims[d] as f64 * self.spacing[d])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{NonFinite, Volume};
+
+    #[test]
+    fn census_counts_and_locates_non_finite_samples_across_runs() {
+        let mut data = vec![1.0f32; 24];
+        data[7] = f32::NAN;
+        data[9] = f32::NEG_INFINITY;
+        data[20] = f32::NAN;
+        let v = Volume::new([2, 3, 4], [1.0; 3], data.clone()).unwrap();
+        let c = v.non_finite().expect("three non-finite samples");
+        assert_eq!((c.nan, c.inf, c.first), (2, 1, 7));
+        assert!(c.first_value.is_nan());
+        assert_eq!(c.first_voxel([2, 3, 4]), [1, 0, 1]);
+        assert!(c
+            .describe([2, 3, 4])
+            .starts_with("3 non-finite samples (2 NaN, 1 ±Inf)"));
+        // Streamed in two runs, the census is the same.
+        let a = NonFinite::census(&data[..8], 0);
+        let b = NonFinite::census(&data[8..], 8);
+        assert_eq!(NonFinite::merge(a, b), Some(c));
+        assert_eq!(NonFinite::merge(None, b).unwrap().first, 9);
+        let finite = Volume::new([2, 3, 4], [1.0; 3], vec![f32::MAX; 24]).unwrap();
+        assert_eq!(finite.non_finite(), None);
     }
 }

@@ -5,6 +5,7 @@
 //! (`madvise(MADV_HUGEPAGE)`, honoured where transparent huge pages are in `madvise` or
 //! `always` mode) before the memory is first touched removes most of them.
 
+use crate::SpectrumError;
 use rustfft::num_complex::Complex32;
 
 /// Size of a transparent huge page on x86-64 and most aarch64 kernels.
@@ -15,11 +16,24 @@ const HUGE_PAGE: usize = 2 << 20;
 /// The memory comes from the allocator's zeroed path (calloc: fresh, untouched pages for large
 /// sizes), so the advice lands before the first write; `vec![zero; len]` would write every
 /// element first and the kernel would then keep the 4 KiB pages.
-pub fn zeroed_spectrum(len: usize) -> Vec<Complex32> {
+///
+/// Fallible: a size beyond the address space, beyond this machine's physical memory (where the
+/// allocation might succeed under overcommit and the process be killed on first touch), or one
+/// the allocator refuses is [`SpectrumError::OutOfMemory`], never an abort.
+pub fn zeroed_spectrum(len: usize, what: &str) -> Result<Vec<Complex32>, SpectrumError> {
     if len == 0 {
-        return Vec::new();
+        return Ok(Vec::new());
     }
-    let layout = std::alloc::Layout::array::<Complex32>(len).expect("spectrum size fits in memory");
+    let bytes = (len as u64).saturating_mul(std::mem::size_of::<Complex32>() as u64);
+    let refuse = || SpectrumError::OutOfMemory {
+        what: what.to_string(),
+        bytes,
+        physical: physical_memory(),
+    };
+    if physical_memory().is_some_and(|m| bytes > m) {
+        return Err(refuse());
+    }
+    let layout = std::alloc::Layout::array::<Complex32>(len).map_err(|_| refuse())?;
     // SAFETY: `layout` has a non-zero size. `alloc_zeroed` returns memory valid for `len`
     // values of Complex32, all bits zero, which is 0.0 + 0.0i; a null pointer is handled by
     // `handle_alloc_error`. The Vec takes ownership with the same layout (the global allocator,
@@ -27,12 +41,27 @@ pub fn zeroed_spectrum(len: usize) -> Vec<Complex32> {
     let v = unsafe {
         let ptr = std::alloc::alloc_zeroed(layout).cast::<Complex32>();
         if ptr.is_null() {
-            std::alloc::handle_alloc_error(layout);
+            return Err(refuse());
         }
         advise_huge_pages(std::slice::from_raw_parts(ptr, len));
         Vec::from_raw_parts(ptr, len, len)
     };
-    v
+    Ok(v)
+}
+
+/// This machine's physical memory in bytes (Linux: `MemTotal` of `/proc/meminfo`), if known.
+pub fn physical_memory() -> Option<u64> {
+    #[cfg(target_os = "linux")]
+    {
+        let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+        let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+        let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+        Some(kib.saturating_mul(1024))
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
 }
 
 #[cfg(target_os = "linux")]
@@ -66,7 +95,7 @@ fn advise_huge_pages(_: &[Complex32]) {}
 mod tests {
     #[test]
     fn zeroed_spectrum_is_zero() {
-        let v = super::zeroed_spectrum(3 << 20);
+        let v = super::zeroed_spectrum(3 << 20, "a test").unwrap();
         assert_eq!(v.len(), 3 << 20);
         assert!(v.iter().step_by(4099).all(|c| c.re == 0.0 && c.im == 0.0));
     }

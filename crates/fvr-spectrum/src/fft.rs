@@ -121,7 +121,8 @@ where
     };
     let [_, n1, n2] = layout.padded;
     let mut halves = transform_planes(&layout, kernel, deapodization, bands.len(), fill_plane)?;
-    let mut out = crate::alloc::zeroed_spectrum(meta.row_len() * bands.len() * n1 * n2);
+    let total = meta.row_len() * bands.len() * n1 * n2;
+    let mut out = crate::alloc::zeroed_spectrum(total, "the spectrum")?;
     for (band, half) in halves.iter_mut().enumerate() {
         fft_along_z(&layout, half);
         pack_band(&meta, half, band, &mut out);
@@ -239,7 +240,7 @@ pub fn halo_source(n0: usize, halo: usize, c: usize) -> (usize, bool) {
 
 /// Pass 1 for all bands: per padded z-plane, fill, deapodize, r2c along x and c2c along y.
 /// Returns one `[z][y][x]` array with ⌊n0/2⌋+1 columns per band.
-fn transform_planes<E: Send>(
+fn transform_planes<E: Send + From<SpectrumError>>(
     layout: &PaddedLayout,
     kernel: Kernel,
     rule: Deapodization,
@@ -250,9 +251,26 @@ fn transform_planes<E: Send>(
     let n2 = layout.padded[2];
     let plan = PlaneTransform::new(*layout, kernel, rule);
     let plane_len = plan.plane_len();
+    // The halves and the packed output are held together at the end: refuse at once a
+    // transform whose peak would not fit, before any work.
+    let peak = (plane_len * n2).saturating_mul(2 * bands);
+    if let Some(m) = crate::alloc::physical_memory() {
+        let bytes = (peak as u64).saturating_mul(std::mem::size_of::<Complex32>() as u64);
+        if bytes > m {
+            return Err(SpectrumError::OutOfMemory {
+                what: format!(
+                    "transforming {bands} band(s) of {:?} in memory",
+                    layout.padded
+                ),
+                bytes,
+                physical: Some(m),
+            }
+            .into());
+        }
+    }
     let mut halves: Vec<Vec<Complex32>> = (0..bands)
-        .map(|_| vec![Complex32::new(0.0, 0.0); plane_len * n2])
-        .collect();
+        .map(|_| crate::alloc::zeroed_spectrum(plane_len * n2, "a band's plane transforms"))
+        .collect::<Result<_, _>>()?;
     // One list of plane slices per z, holding that plane of every band.
     let mut per_plane: Vec<Vec<&mut [Complex32]>> =
         (0..n2).map(|_| Vec::with_capacity(bands)).collect();
@@ -275,7 +293,7 @@ fn transform_planes<E: Send>(
                 let vb = &voxels[band * nx * ny..(band + 1) * nx * ny];
                 plan.transform(k, vb, plane, &mut scratch);
             }
-            Ok(())
+            Ok::<(), E>(())
         })?;
     Ok(halves)
 }
@@ -384,6 +402,44 @@ fn pack_band(meta: &SpectrumMeta, half: &[Complex32], band: usize, out: &mut [Co
 mod tests {
     use super::*;
     use crate::SpectrumSource;
+
+    /// ISSUE 14: a 1024³ volume at pad 2 in memory needs ~69 GB at its peak: a clear error
+    /// naming the size and the out-of-core way round it, before any plane is filled — not an
+    /// abort in the allocator (the finding: "memory allocation of 34393292800 bytes failed").
+    #[test]
+    fn a_transform_larger_than_memory_is_refused_not_aborted() {
+        let Some(m) = crate::alloc::physical_memory() else {
+            eprintln!("skipped: physical memory unknown on this system");
+            return;
+        };
+        if m >= 80 << 30 {
+            eprintln!("skipped: this machine has {m} bytes, enough to try the transform");
+            return;
+        }
+        let filled = std::sync::atomic::AtomicUsize::new(0);
+        let r = forward_bands::<_, SpectrumError>(
+            [1024; 3],
+            [1.0; 3],
+            2.0,
+            Kernel::Linear,
+            Deapodization::Discrete,
+            &[Band::Density],
+            |_, _| {
+                filled.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                Ok(())
+            },
+        );
+        let Err(e) = r else {
+            panic!("a 1024³ pad-2 transform was not refused");
+        };
+        assert!(matches!(e, SpectrumError::OutOfMemory { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(msg.contains("GiB") && msg.contains("--memory"), "{msg}");
+        assert_eq!(filled.load(std::sync::atomic::Ordering::Relaxed), 0);
+        // The allocation itself is fallible too.
+        let e = crate::alloc::zeroed_spectrum(usize::MAX / 8, "a test").unwrap_err();
+        assert!(e.to_string().contains("a test needs"), "{e}");
+    }
 
     #[test]
     fn fast_sizes() {

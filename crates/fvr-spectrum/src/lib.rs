@@ -31,9 +31,23 @@ pub enum SpectrumError {
     BadPad(f64),
     #[error("padded size {0}x{1}x{2} is too large")]
     TooLarge(usize, usize, usize),
+    /// A spectrum too large for this machine's memory.
+    #[error("{what} needs {} GiB{}: too large to hold in memory; prepare it out of core instead (`fvr prepare --memory SIZE`, or `render` with its cache, which streams through a bounded budget)", fmt_gib(*.bytes), .physical.map(|p| format!(", this machine has {} GiB", fmt_gib(p))).unwrap_or_default())]
+    OutOfMemory {
+        /// What was being allocated.
+        what: String,
+        /// Bytes asked for.
+        bytes: u64,
+        /// Physical memory, if known.
+        physical: Option<u64>,
+    },
     /// Filling the bands (gradients, SH volumes) failed.
     #[error("cannot build the bands: {0}")]
     Bands(#[from] fvr_sh::ShError),
+}
+
+fn fmt_gib(bytes: u64) -> String {
+    format!("{:.1}", bytes as f64 / (1u64 << 30) as f64)
 }
 
 /// Why a [`SpectrumSource`] could not deliver its samples (for a store: the file and the

@@ -189,22 +189,34 @@ impl<R: Read + Seek> Walker<R> {
 
 const UNDEFINED: u32 = 0xFFFF_FFFF;
 
+/// Whether an explicit-VR element header has 2 reserved bytes and a 4-byte length: every VR
+/// but the standard's short ones (PS3.5 §7.1.2). A VR the standard does not define is read as
+/// long, as the DICOM library (and PS3.5's rule for unknown VRs, as for UN) reads it, so this
+/// walk checks the same length the library will allocate.
 fn long_vr(vr: &[u8; 2]) -> bool {
-    matches!(
+    !matches!(
         vr,
-        b"OB"
-            | b"OD"
-            | b"OF"
-            | b"OL"
-            | b"OV"
-            | b"OW"
-            | b"SQ"
-            | b"SV"
-            | b"UC"
-            | b"UN"
-            | b"UR"
-            | b"UT"
-            | b"UV"
+        b"AE"
+            | b"AS"
+            | b"AT"
+            | b"CS"
+            | b"DA"
+            | b"DS"
+            | b"DT"
+            | b"FL"
+            | b"FD"
+            | b"IS"
+            | b"LO"
+            | b"LT"
+            | b"PN"
+            | b"SH"
+            | b"SL"
+            | b"SS"
+            | b"ST"
+            | b"TM"
+            | b"UI"
+            | b"UL"
+            | b"US"
     )
 }
 
@@ -590,11 +602,18 @@ fn read_slice(path: &Path) -> Result<Option<Slice>, VolumeError> {
     }
     let slope = float(&obj, tags::RESCALE_SLOPE).unwrap_or(1.0);
     let intercept = float(&obj, tags::RESCALE_INTERCEPT).unwrap_or(0.0);
-    let (slope, intercept) = if slope.is_finite() && slope != 0.0 && intercept.is_finite() {
-        (slope, intercept)
-    } else {
-        (1.0, 0.0)
-    };
+    // No fallback is defined for these: a value that cannot be right is refused, not
+    // replaced by the identity (which would render raw stored values as if they were HU).
+    if !slope.is_finite() || slope == 0.0 {
+        return Err(bad(format!(
+            "RescaleSlope (0028,1053) = {slope} is not a finite non-zero number"
+        )));
+    }
+    if !intercept.is_finite() {
+        return Err(bad(format!(
+            "RescaleIntercept (0028,1052) = {intercept} is not a finite number"
+        )));
+    }
     Ok(Some(Slice {
         path: path.to_path_buf(),
         series: text(&obj, tags::SERIES_INSTANCE_UID)
@@ -1158,6 +1177,7 @@ fn build_scan(
         reader: "dicom",
         fields,
         warnings,
+        non_finite: None,
     })
 }
 

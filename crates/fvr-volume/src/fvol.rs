@@ -569,7 +569,12 @@ impl FvolReader {
             fvr_core::le::f32s_from_le(b, chunk);
             done += chunk.len();
         }
-        Ok(())
+        refuse_non_finite(
+            &self.path,
+            self.header.dims,
+            out,
+            (nx * ny * z.start) as u64,
+        )
     }
 
     /// All samples as a [`Volume`], header and body checksums verified while reading.
@@ -602,7 +607,26 @@ impl FvolReader {
         }
         drop(step);
         check_footer(path, &self.footer()?, self.body_len(), crc.finalize())?;
+        refuse_non_finite(path, h.dims, &data, 0)?;
         Volume::new(h.dims, h.spacing, data).map_err(|e| VolumeError::format(path, e.to_string()))
+    }
+}
+
+/// Refuses samples `data` (the first at index `offset`) of a store of `dims` if one is NaN or
+/// ±Inf: fvr writes none ([`crate::NonFiniteVoxels`] refuses or replaces them on reading), so
+/// a store holding one was written by something else or damaged in a way its checksum missed.
+fn refuse_non_finite(
+    path: &Path,
+    dims: [usize; 3],
+    data: &[f32],
+    offset: u64,
+) -> Result<(), VolumeError> {
+    match fvr_core::NonFinite::census(data, offset) {
+        None => Ok(()),
+        Some(c) => Err(VolumeError::format(
+            path,
+            format!("{} in the volume store (fvr writes none)", c.describe(dims)),
+        )),
     }
 }
 
@@ -610,6 +634,7 @@ impl FvolReader {
 pub struct MappedFvol {
     header: FvolHeader,
     map: memmap2::Mmap,
+    path: std::path::PathBuf,
 }
 
 impl std::fmt::Debug for MappedFvol {
@@ -641,8 +666,9 @@ impl MappedFvol {
         mid
     }
 
-    /// A copy of the samples as a [`Volume`].
+    /// A copy of the samples as a [`Volume`] (refused if one is NaN or ±Inf).
     pub fn to_volume(&self) -> Result<Volume, VolumeError> {
+        refuse_non_finite(&self.path, self.header.dims, self.samples(), 0)?;
         Ok(Volume::new(
             self.header.dims,
             self.header.spacing,
@@ -692,7 +718,11 @@ pub fn open_mapped(path: &Path, verify: bool) -> Result<MappedFvol, VolumeError>
     } else {
         check_footer_structure(path, &map[body..body + FOOTER_LEN], body as u64)?;
     }
-    Ok(MappedFvol { header, map })
+    Ok(MappedFvol {
+        header,
+        map,
+        path: path.to_path_buf(),
+    })
 }
 
 /// Reads a store as a [`Scan`] (for [`crate::open`]): reader `"fvol"`, LPS frame, identity
@@ -729,5 +759,6 @@ pub fn read_scan(path: &Path) -> Result<Scan, VolumeError> {
         reader: "fvol",
         fields,
         warnings,
+        non_finite: None,
     })
 }

@@ -223,6 +223,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 pub use error::VolumeError;
+pub use fvr_core::NonFinite;
 /// The volume type of every stage; it lives in `fvr-core` so math crates need no readers.
 pub use fvr_core::Volume;
 pub use progress::{NoProgress, Progress};
@@ -243,6 +244,27 @@ pub struct OpenOptions {
     pub series: Option<String>,
     /// Receives the progress of the read (and of the resampling of [`open_lps_with`]).
     pub progress: Option<Arc<dyn Progress + Send + Sync>>,
+    /// What to do with NaN and ±Inf samples (refused by default).
+    pub non_finite: NonFiniteVoxels,
+    /// Read data files that a header (NRRD `data file`, MetaImage `ElementDataFile`) names
+    /// outside its own folder. Off by default: such a name is refused.
+    pub allow_external_data: bool,
+}
+
+/// What a read does with NaN and ±Inf samples (a finite value beyond f32's range read from a
+/// wider type, or scaled past it by the header's slope, counts as ±Inf). Either way
+/// [`Scan::non_finite`] holds their census as read.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum NonFiniteVoxels {
+    /// Refuse the file, naming how many there are and where the first is: a projection
+    /// through one NaN voxel is NaN along the whole ray, and a spectrum holding one is NaN
+    /// everywhere.
+    #[default]
+    Refuse,
+    /// Replace each by this value, with a warning in [`Scan::warnings`].
+    Replace(f32),
+    /// Keep them (for describing a file, as `fvr info` does; never for rendering).
+    Keep,
 }
 
 impl std::fmt::Debug for OpenOptions {
@@ -250,6 +272,8 @@ impl std::fmt::Debug for OpenOptions {
         f.debug_struct("OpenOptions")
             .field("series", &self.series)
             .field("progress", &self.progress.is_some())
+            .field("non_finite", &self.non_finite)
+            .field("allow_external_data", &self.allow_external_data)
             .finish()
     }
 }
@@ -269,6 +293,62 @@ pub fn open_with(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
 }
 
 fn open_impl(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
+    let mut scan = payload::with_external_data(opts.allow_external_data, || read_any(path, opts))?;
+    scan.apply_non_finite(opts.non_finite)?;
+    Ok(scan)
+}
+
+impl Scan {
+    /// Counts the scan's NaN and ±Inf samples into [`Scan::non_finite`] and applies `policy`
+    /// ([`open_with`] does; readers called directly, such as [`read_raw`] and
+    /// [`dicom::read_files`], leave it to the caller). The error names the scan's first file.
+    pub fn apply_non_finite(&mut self, policy: NonFiniteVoxels) -> Result<(), VolumeError> {
+        let path = self.files.first().cloned().unwrap_or_default();
+        apply_non_finite(self, &path, policy)
+    }
+}
+
+fn apply_non_finite(
+    scan: &mut Scan,
+    path: &Path,
+    policy: NonFiniteVoxels,
+) -> Result<(), VolumeError> {
+    let Some(census) = scan.volume.non_finite() else {
+        return Ok(());
+    };
+    scan.non_finite = Some(census);
+    let what = census.describe(scan.volume.dims());
+    match policy {
+        NonFiniteVoxels::Refuse => Err(VolumeError::format(
+            path,
+            format!(
+                "{what} (NaN or ±Inf in the file, or a finite value beyond f32's range \
+                 ±3.4e38); a projection through one is NaN or Inf: refused (`--nan-as VALUE` \
+                 replaces them)"
+            ),
+        )),
+        NonFiniteVoxels::Replace(value) => {
+            if !value.is_finite() {
+                return Err(VolumeError::Invalid(format!(
+                    "the replacement for non-finite samples must be finite, got {value}"
+                )));
+            }
+            for v in scan.volume.data_mut() {
+                if !v.is_finite() {
+                    *v = value;
+                }
+            }
+            scan.warnings.push(format!("{what}: replaced by {value}"));
+            Ok(())
+        }
+        NonFiniteVoxels::Keep => {
+            scan.warnings.push(format!("{what}: kept as read"));
+            Ok(())
+        }
+    }
+}
+
+fn read_any(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
     if path.is_dir() {
         return dicom::read_dir(path, opts.series.as_deref());
     }

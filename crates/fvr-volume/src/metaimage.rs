@@ -152,6 +152,12 @@ fn parse_numbers(path: &Path, key: &str, v: &str, n: usize) -> Result<Vec<f64>, 
                 .map_err(|_| VolumeError::format(path, format!("{key}: '{w}' is not a number")))
         })
         .collect::<Result<_, _>>()?;
+    if let Some(w) = vals.iter().find(|w| !w.is_finite()) {
+        return Err(VolumeError::format(
+            path,
+            format!("{key}: {w} is not a finite number"),
+        ));
+    }
     if vals.len() != n {
         return Err(VolumeError::format(
             path,
@@ -332,17 +338,17 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         names
             .iter()
             .map(|name| {
-                let p = payload::relative_to(path, name);
+                let p = payload::relative_to(path, name).map_err(err)?;
                 files.push(p.clone());
-                Piece {
+                Ok(Piece {
                     path: p,
                     offset: 0,
                     line_skip: 0,
                     byte_skip: header_size,
                     elements: per,
-                }
+                })
             })
-            .collect()
+            .collect::<Result<Vec<_>, VolumeError>>()?
     };
     let data = payload::read_pieces(path, &pieces, encoding, ty, endian, None)?;
     scan::build(

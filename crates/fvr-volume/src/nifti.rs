@@ -273,8 +273,27 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         )));
     }
     let vox_offset = vox_offset as u64;
+    // NIfTI-1: scl_slope = 0 means the data are unscaled. A NaN or infinite slope or
+    // intercept has no meaning in the standard; nifti1_io, the reference library, treats
+    // them as 0, which is applied here with a warning.
+    let mut warnings = Vec::new();
+    if !slope.is_finite() {
+        warnings.push(format!(
+            "scl_slope = {slope} is not finite: the data are read unscaled (as nifti1_io does)"
+        ));
+    }
+    let inter = if inter.is_finite() {
+        inter
+    } else {
+        if slope.is_finite() && slope != 0.0 {
+            warnings.push(format!(
+                "scl_inter = {inter} is not finite: 0 used (as nifti1_io does)"
+            ));
+        }
+        0.0
+    };
     let scale = if slope.is_finite() && slope != 0.0 && !(slope == 1.0 && inter == 0.0) {
-        Some((slope, if inter.is_finite() { inter } else { 0.0 }))
+        Some((slope, inter))
     } else {
         None
     };
@@ -302,6 +321,18 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         && srow.iter().flatten().all(|v| v.is_finite())
         && (0..3).all(|c| (0..3).any(|r| srow[r][c] != 0.0));
     let qform_ok = qform_code > 0 && quat.iter().chain(&qoffset).all(|v| v.is_finite());
+    if sform_code > 0 && !sform_ok {
+        warnings.push(format!(
+            "sform_code {sform_code} but srow_x/y/z are not a finite matrix of full rank: \
+             the sform is ignored"
+        ));
+    }
+    if qform_code > 0 && !qform_ok && !sform_ok {
+        warnings.push(format!(
+            "qform_code {qform_code} but the quaternion or offset is not finite: the \
+             geometry falls back to pixdim (NIfTI-1 method 1)"
+        ));
+    }
     let (columns, origin, space, method) = if sform_ok {
         let cols: [[f64; 3]; 3] = std::array::from_fn(|c| std::array::from_fn(|r| srow[r][c]));
         (
@@ -403,7 +434,7 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         ("orientation from".into(), method.to_string()),
         ("descrip".into(), descrip),
     ];
-    scan::build(
+    let mut scan = scan::build(
         hdr_path,
         resolved,
         data,
@@ -414,7 +445,9 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         files,
         "nifti",
         fields,
-    )
+    )?;
+    scan.warnings = warnings;
+    Ok(scan)
 }
 
 /// Builds the 352-byte NIfTI-1 header (348 + 4 empty extension bytes) for a little-endian

@@ -469,6 +469,7 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         }
     }
     let kind_of = |k: usize| kinds.as_ref().map(|v| v[k].as_str()).unwrap_or("");
+    let mut warnings: Vec<String> = Vec::new();
     let mut geoms: Vec<Geom> = Vec::with_capacity(dim);
     if let Some(s) = get("spacedirections") {
         let sd = space_dim.ok_or_else(|| {
@@ -516,6 +517,12 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
                 continue;
             }
             let s = spacings.as_ref().map(|v| v[k]).unwrap_or(f64::NAN);
+            // NRRD's own fallback: NaN (or no spacings field) means the spacing is unknown.
+            if s.is_nan() && spacings.is_some() {
+                warnings.push(format!(
+                    "spacings: axis {k} is NaN (unknown spacing): 1 assumed"
+                ));
+            }
             geoms.push(Geom::Spacing(if s.is_nan() { 1.0 } else { s }));
         }
     }
@@ -526,7 +533,12 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         })?;
         let vs = parse_vectors(s).map_err(|m| err(format!("space origin: {m}")))?;
         match vs.as_slice() {
-            [Some(v)] if v.len() == sd => origin = first3(v),
+            [Some(v)] if v.len() == sd && v.iter().all(|c| c.is_finite()) => origin = first3(v),
+            [Some(v)] if v.len() == sd => {
+                return Err(err(format!(
+                    "space origin '{s}' is not finite (no fallback is defined for it)"
+                )))
+            }
             _ => {
                 return Err(err(format!(
                     "space origin '{s}' is not one vector of {sd} components"
@@ -603,7 +615,7 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
             }]
         }
         DataFiles::Single(name) => {
-            let p = payload::relative_to(path, &name);
+            let p = payload::relative_to(path, &name).map_err(err)?;
             files.push(p.clone());
             vec![Piece {
                 path: p,
@@ -619,21 +631,21 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
             names
                 .iter()
                 .map(|name| {
-                    let p = payload::relative_to(path, name);
+                    let p = payload::relative_to(path, name).map_err(err)?;
                     files.push(p.clone());
-                    Piece {
+                    Ok(Piece {
                         path: p,
                         offset: 0,
                         line_skip,
                         byte_skip,
                         elements: per,
-                    }
+                    })
                 })
-                .collect()
+                .collect::<Result<Vec<_>, VolumeError>>()?
         }
     };
     let data = payload::read_pieces(path, &pieces, encoding, ty, endian, None)?;
-    scan::build(
+    let mut scan = scan::build(
         path,
         resolved,
         data,
@@ -644,5 +656,7 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
         files,
         "nrrd",
         f.order,
-    )
+    )?;
+    scan.warnings = warnings;
+    Ok(scan)
 }

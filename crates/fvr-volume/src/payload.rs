@@ -619,16 +619,55 @@ pub(crate) fn write_file(
     fvr_core::write_atomically(path, |w| body(w).map_err(|e| VolumeError::io(path, e)))
 }
 
-/// Resolves a data file name given in a header relative to the header's folder.
-pub(crate) fn relative_to(header: &Path, name: &str) -> PathBuf {
+thread_local! {
+    /// Whether data files named by a header may lie outside the header's folder (see
+    /// [`crate::OpenOptions::allow_external_data`]); off unless a read opts in.
+    static EXTERNAL_DATA: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f` with data files outside the header's folder allowed or not (restored after).
+pub(crate) fn with_external_data<T>(allow: bool, f: impl FnOnce() -> T) -> T {
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            EXTERNAL_DATA.with(|c| c.set(self.0));
+        }
+    }
+    let _restore = Restore(EXTERNAL_DATA.with(|c| c.replace(allow)));
+    f()
+}
+
+/// Resolves a data file name given in a header relative to the header's folder, and refuses
+/// one that resolves (symbolic links followed) outside that folder or its subfolders, unless
+/// the read allows external data: a header must not make fvr read `/etc/passwd` or
+/// `../../secret` on the strength of its text alone. A name that does not exist is returned
+/// as joined, for the read to report.
+pub(crate) fn relative_to(header: &Path, name: &str) -> Result<PathBuf, String> {
     let p = Path::new(name);
-    if p.is_absolute() {
+    let dir = header
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let joined = if p.is_absolute() {
         p.to_path_buf()
     } else {
-        header
-            .parent()
-            .map(|d| d.join(p))
-            .unwrap_or_else(|| p.to_path_buf())
+        dir.join(p)
+    };
+    if EXTERNAL_DATA.with(|c| c.get()) {
+        return Ok(joined);
+    }
+    let (Ok(home), Ok(target)) = (dir.canonicalize(), joined.canonicalize()) else {
+        return Ok(joined);
+    };
+    if target.starts_with(&home) {
+        Ok(joined)
+    } else {
+        Err(format!(
+            "data file {name:?} resolves to {} outside the header's folder {}: refused \
+             (`--allow-external-data` reads data files anywhere)",
+            target.display(),
+            home.display()
+        ))
     }
 }
 

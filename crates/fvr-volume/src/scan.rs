@@ -186,6 +186,9 @@ pub struct Scan {
     /// skipped files, ...), one sentence each. Empty for most files; `fvr ingest` and
     /// `fvr info` print them.
     pub warnings: Vec<String>,
+    /// The NaN and ±Inf samples as read, before any replacement ([`crate::NonFiniteVoxels`]); `None`
+    /// when every sample was finite.
+    pub non_finite: Option<fvr_core::NonFinite>,
 }
 
 /// How [`Scan::to_lps`] rearranges the index axes.
@@ -379,7 +382,12 @@ pub(crate) fn build(
     let volume =
         Volume::new(dims, spacing, data).map_err(|e| VolumeError::format(path, e.to_string()))?;
     let index_to_world = std::array::from_fn(|r| std::array::from_fn(|c| cols[c][r]));
-    let origin = origin.map(|v| if v.is_finite() { v } else { 0.0 });
+    if origin.iter().any(|v| !v.is_finite()) {
+        return Err(VolumeError::format(
+            path,
+            format!("the header's origin {origin:?} is not finite"),
+        ));
+    }
     Ok(Scan {
         volume,
         scalar_type,
@@ -391,5 +399,6 @@ pub(crate) fn build(
         reader,
         fields,
         warnings: Vec::new(),
+        non_finite: None,
     })
 }

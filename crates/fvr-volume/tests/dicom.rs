@@ -433,3 +433,35 @@ fn hostile_dicom_input() {
     let r = open(t2.path());
     assert!(r.unwrap_err().to_string().contains("same position"));
 }
+
+/// ISSUE 14: an element whose VR the standard does not define is read with a 4-byte length
+/// (as the DICOM library reads it), and that length is checked against the file before the
+/// library can allocate it; rescale fields with no meaning are refused with the field named.
+#[test]
+fn unknown_vrs_and_meaningless_rescale_fields_are_refused() {
+    let t = TempDir::new("dcm-vr");
+    let img = Img::new("1.2", 4, 4, 0.0, pixels(4, 4, 0));
+    let good = dicom_file(&img);
+    // ImagePositionPatient (0020,0032) DS → "XX", and the byte 11 into the element (the top
+    // byte of a long length) set to 0xF0: a claim of ≥ 4 GB in a small file.
+    let mut b = good.clone();
+    let at = b
+        .windows(6)
+        .position(|w| w == [0x20, 0x00, 0x32, 0x00, b'D', b'S'])
+        .expect("the IPP element");
+    b[at + 4..at + 6].copy_from_slice(b"XX");
+    b[at + 11] = 0xF0;
+    let p = t.write("vr.dcm", &b);
+    let r = quick(std::time::Duration::from_secs(2), || open(&p));
+    expect_err(r, &p, "claims");
+    for (m, c, field) in [
+        (f64::NAN, 0.0, "RescaleSlope"),
+        (0.0, 0.0, "RescaleSlope"),
+        (1.0, f64::INFINITY, "RescaleIntercept"),
+    ] {
+        let mut i = img.clone();
+        i.slope = Some((m, c));
+        let p = t.write("rescale.dcm", &dicom_file(&i));
+        expect_err(open(&p), &p, field);
+    }
+}

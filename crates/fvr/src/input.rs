@@ -13,6 +13,9 @@ pub enum Input {
         volume: Volume,
         /// The file it came from, if any.
         path: Option<PathBuf>,
+        /// What the reader noticed and read through (a fallback a standard defines, NaN
+        /// samples replaced, ...), one sentence each: a caller shows them to the user.
+        warnings: Vec<String>,
     },
     /// A `.fvol` volume store: only its header is read until spectra are prepared from it.
     Fvol(FvolReader),
@@ -68,17 +71,22 @@ pub fn open_with(path: &Path, opts: &OpenOptions) -> Result<Input> {
     if !opts.load_fvol && fvr_volume::fvol::is_fvol(path) {
         return Ok(Input::Fvol(FvolReader::open(path)?));
     }
-    let (_, volume, _) = fvr_volume::open_lps_with(path, &opts.volume)?;
+    let (scan, volume, _) = fvr_volume::open_lps_with(path, &opts.volume)?;
     Ok(Input::Volume {
         volume,
         path: Some(path.to_path_buf()),
+        warnings: scan.warnings,
     })
 }
 
 impl Input {
     /// A volume built in memory.
     pub fn from_volume(volume: Volume) -> Self {
-        Input::Volume { volume, path: None }
+        Input::Volume {
+            volume,
+            path: None,
+            warnings: Vec::new(),
+        }
     }
 
     /// Voxels per axis of the volume (of a store: of the volume it was prepared from).
@@ -104,6 +112,14 @@ impl Input {
         match self {
             Input::Volume { volume, .. } => Some(volume),
             _ => None,
+        }
+    }
+
+    /// What the reader noticed and read through (empty but for a volume read from a file).
+    pub fn warnings(&self) -> &[String] {
+        match self {
+            Input::Volume { warnings, .. } => warnings,
+            _ => &[],
         }
     }
 
