@@ -55,6 +55,64 @@ pub fn temp_name(path: &Path) -> PathBuf {
     dir.join(name)
 }
 
+/// The process id in a temporary name of [`temp_name`]'s form (`.NAME.tmp-PID-NANOS-N`).
+pub fn temp_pid(name: &str) -> Option<u32> {
+    if !name.starts_with('.') {
+        return None;
+    }
+    let at = name.rfind(TEMP_MARKER)?;
+    let mut parts = name[at + TEMP_MARKER.len()..].split('-');
+    let pid = parts.next()?.parse().ok()?;
+    // NANOS and N follow, both digits.
+    let rest: Vec<&str> = parts.collect();
+    (rest.len() == 2
+        && rest
+            .iter()
+            .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit())))
+    .then_some(pid)
+}
+
+/// Whether process `pid` is alive on this machine: `Some(true)` or `Some(false)` where that
+/// can be told (Linux: `/proc/PID`), `None` elsewhere. A pid reused by another process counts
+/// as alive, which only ever keeps a stale file, never removes a live one.
+pub fn process_alive(pid: u32) -> Option<bool> {
+    if cfg!(target_os = "linux") {
+        Some(pid == std::process::id() || Path::new("/proc").join(pid.to_string()).exists())
+    } else {
+        None
+    }
+}
+
+/// Removes the temporary files of `path` ([`temp_name`]s beside it) left by processes that are
+/// no longer alive — a writer killed before its rename — and returns how many it removed.
+/// Temporary files of live processes (another fvr writing the same output now) are kept,
+/// and nothing is removed where liveness cannot be told.
+pub fn remove_dead_temps(path: &Path) -> usize {
+    let Some(file) = path.file_name().map(|f| f.to_string_lossy().into_owned()) else {
+        return 0;
+    };
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let prefix = format!(".{file}{TEMP_MARKER}");
+    let Ok(entries) = fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !name.starts_with(&prefix) {
+            continue;
+        }
+        let dead = temp_pid(&name).and_then(process_alive) == Some(false);
+        if dead && fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Removes the temporary file when dropped unless disarmed (so also on panic).
 struct TempGuard(Option<PathBuf>);
 
@@ -90,6 +148,8 @@ where
         )
         .into());
     }
+    // What an earlier, killed writer of the same output left behind.
+    remove_dead_temps(path);
     let tmp = temp_name(path);
     let file = OpenOptions::new()
         .write(true)
@@ -121,6 +181,37 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_killed_writers_temporary_file_is_removed_by_the_next_write_a_live_ones_kept() {
+        let d = scratch("dead-temps");
+        let out = d.join("out.exr");
+        // pid_max is at most 2^22 on Linux: this pid cannot be alive.
+        let dead = d.join(".out.exr.tmp-4194999-1765000000000000000-0");
+        let live = d.join(format!(".out.exr.tmp-{}-1-7", std::process::id()));
+        let other = d.join(".other.exr.tmp-4194999-1-0");
+        let not_ours = d.join(".out.exr.tmp-notapid");
+        for p in [&dead, &live, &other, &not_ours] {
+            fs::write(p, b"partial").unwrap();
+        }
+        assert_eq!(temp_pid(".out.exr.tmp-4194999-17-0"), Some(4194999));
+        assert_eq!(temp_pid("out.exr.tmp-12-17-0"), None);
+        assert_eq!(temp_pid(".out.exr.tmp-12-x-0"), None);
+        let r: Result<(), AtomicWriteError> = write_atomically(&out, |w| {
+            w.write_all(b"done").unwrap();
+            Ok(())
+        });
+        r.unwrap();
+        let names = listing(&d);
+        if cfg!(target_os = "linux") {
+            assert!(!dead.exists(), "{names:?}");
+        }
+        assert!(
+            live.exists() && other.exists() && not_ours.exists(),
+            "{names:?}"
+        );
+        assert_eq!(fs::read(&out).unwrap(), b"done");
+    }
 
     fn scratch(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("fvr-core-atomic-{name}-{}", std::process::id()));

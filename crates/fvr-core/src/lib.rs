@@ -23,7 +23,9 @@ pub mod vec;
 mod volume;
 mod voxel_model;
 
-pub use atomic::{write_atomically, AtomicWriteError, TEMP_MARKER};
+pub use atomic::{
+    process_alive, remove_dead_temps, temp_pid, write_atomically, AtomicWriteError, TEMP_MARKER,
+};
 pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 pub use combination::{Combination, RANK_TOLERANCE};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
