@@ -230,3 +230,26 @@ fn nan_voxels_external_data_and_fallbacks_through_the_cli() {
     let info = run_ok(&["info", s(&nsp)]);
     assert!(String::from_utf8_lossy(&info.stdout).contains("unknown spacing"));
 }
+
+/// ISSUE 14 finding 1's overflow case: finite voxels of 3e38 overflow f32 in the transform.
+/// The image would be NaN: refused with exit 1 and nothing written, never a NaN EXR.
+#[test]
+fn values_that_overflow_f32_give_an_error_not_a_nan_image() {
+    let dir = scratch("e2e-overflow");
+    let out = dir.join("out.exr");
+    let payload: Vec<u8> = (0..16 * 16 * 16)
+        .flat_map(|_| 3e38f32.to_le_bytes())
+        .collect();
+    let big = dir.join("big.nrrd");
+    write_nrrd(
+        &big,
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 16 16 16\nencoding: raw\nendian: little\n\n",
+        &payload,
+    );
+    for args in [
+        vec!["render", s(&big), "-o", s(&out), "--no-cache"],
+        vec!["reference", s(&big), "-o", s(&out)],
+    ] {
+        assert_fails(&args, "NaN or ±Inf", &out);
+    }
+}

@@ -284,3 +284,231 @@ fn info_describes_a_spectrum_store() {
     assert!(!o.status.success() && err.contains("g.fvrs"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// Flips one byte in the middle of brick 0 (it holds the DC row every view reads).
+fn corrupt_brick0(path: &std::path::Path) {
+    let at = fvr_store::SpectrumStore::open(path)
+        .unwrap()
+        .brick_bytes(0)
+        .unwrap();
+    let mut b = std::fs::read(path).unwrap();
+    b[((at.start + at.end) / 2) as usize] ^= 0x5a;
+    std::fs::write(path, b).unwrap();
+}
+
+/// The visible stores and the quarantined files in a cache directory.
+fn cache_files(cache: &std::path::Path) -> (Vec<std::path::PathBuf>, usize) {
+    let mut stores = Vec::new();
+    let mut quarantined = 0;
+    for e in std::fs::read_dir(cache).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        if name.starts_with(fvr_store::QUARANTINE_PREFIX) {
+            quarantined += 1;
+        } else if name.ends_with(".fvrs") && !name.starts_with('.') {
+            stores.push(p);
+        }
+    }
+    (stores, quarantined)
+}
+
+/// ISSUE 14 finding 4 through the binary: a cached store with a corrupt brick no longer blocks
+/// rendering. Read through the brick cache (the render meets the damage) or decoded whole
+/// (opening meets it), `render` warns naming the file and the brick, quarantines the store,
+/// prepares it again and writes the intact image; `prepare` without --force verifies the
+/// bricks instead of reporting the damaged store as serving; `cache list` shows the
+/// quarantined file and `gc` removes it. A store given as the input still fails, untouched.
+#[test]
+fn a_corrupt_cached_store_is_quarantined_and_prepared_again() {
+    let dir = scratch("e2e-store-quarantine");
+    let cache = dir.join("cache");
+    let vol = dir.join("g.nrrd");
+    gaussians_nrrd(&vol, "18x16x16", 9);
+    let out = dir.join("a.exr");
+    let cached = |args: &[&str]| {
+        let o = fvr().env("FVR_CACHE", &cache).args(args).output().unwrap();
+        (o.status.code(), stderr(&o))
+    };
+    let render = |extra: &[&str]| {
+        let mut args = vec!["render", s(&vol), "-o", s(&out), "--turntable", "2"];
+        args.extend_from_slice(extra);
+        let (code, log) = cached(&args);
+        assert_eq!(code, Some(0), "{log}");
+        let frames: Vec<Vec<f32>> = (0..2)
+            .map(|i| fvr_exr::read_exr(&fvr::frame_path(&out, i)).unwrap().0.data)
+            .collect();
+        (log, frames)
+    };
+    let (log, want) = render(&[]);
+    assert!(log.contains("prepared"), "{log}");
+    let (stores, _) = cache_files(&cache);
+    assert_eq!(stores.len(), 1);
+    let store = stores[0].clone();
+    let name = store.file_name().unwrap().to_string_lossy().into_owned();
+    for (n, memory) in ["64KiB", "1GiB"].into_iter().enumerate() {
+        corrupt_brick0(&store);
+        let (log, frames) = render(&["--memory", memory]);
+        assert!(
+            log.contains("warning")
+                && log.contains(&name)
+                && log.contains("brick 0")
+                && log.contains("quarantined"),
+            "{memory}: {log}"
+        );
+        assert!(!log.contains("panicked"), "{log}");
+        for (got, want) in frames.iter().zip(&want) {
+            let err = rel_l2(got, want);
+            assert!(err < 1e-6, "{memory}: {err:e}");
+        }
+        fvr_store::SpectrumStore::open(&store)
+            .unwrap()
+            .verify()
+            .unwrap();
+        // One hidden file per quarantine (each process names it by its pid).
+        assert_eq!(
+            cache_files(&cache),
+            (vec![store.clone()], n + 1),
+            "{memory}"
+        );
+    }
+    // `prepare` without --force checks every brick of the store it would report as serving.
+    corrupt_brick0(&store);
+    let (code, log) = cached(&["prepare", s(&vol)]);
+    assert_eq!(code, Some(0), "{log}");
+    assert!(
+        log.contains(&name) && log.contains("brick 0") && log.contains("quarantined"),
+        "{log}"
+    );
+    assert!(!log.contains("already holds"), "{log}");
+    assert_eq!(cache_files(&cache).1, 3);
+    let (code, log) = cached(&["prepare", s(&vol)]);
+    assert_eq!(code, Some(0), "{log}");
+    assert!(
+        log.contains("already holds") && !log.contains("warning"),
+        "{log}"
+    );
+    let (code, list) = {
+        let o = fvr()
+            .env("FVR_CACHE", &cache)
+            .args(["cache", "list"])
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+        )
+    };
+    assert_eq!(code, Some(0));
+    assert!(list.contains("quarantined"), "{list}");
+    let (code, log) = cached(&["cache", "gc", "--max-size", "100GiB"]);
+    assert_eq!(code, Some(0), "{log}");
+    assert_eq!(cache_files(&cache), (vec![store.clone()], 0));
+    // A store given as the input is the user's: an error naming it, and left as it is.
+    let mine = dir.join("mine.fvrs");
+    run_ok(&["prepare", s(&vol), "-o", s(&mine), "-q"]);
+    corrupt_brick0(&mine);
+    let bytes = std::fs::read(&mine).unwrap();
+    let c = dir.join("c.exr");
+    for memory in ["64KiB", "1GiB"] {
+        let (code, log) = cached(&["render", s(&mine), "-o", s(&c), "--memory", memory]);
+        assert_eq!(code, Some(1), "{log}");
+        assert!(
+            log.contains("mine.fvrs") && log.contains("brick 0"),
+            "{log}"
+        );
+        assert!(!log.contains("quarantined"), "{log}");
+        assert_eq!(std::fs::read(&mine).unwrap(), bytes);
+        assert!(!c.exists());
+    }
+    let mut left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("mine"))
+        .collect();
+    left.sort();
+    assert_eq!(left, vec!["mine.fvrs".to_string()]);
+}
+
+/// The `fvrGradient` an EXR states.
+fn gradient_of(path: &std::path::Path) -> String {
+    let (_, attrs) = fvr_exr::read_exr(path).unwrap();
+    match attrs.iter().find(|(k, _)| k == "fvrGradient") {
+        Some((_, fvr_exr::AttrValue::Text(t))) => t.clone(),
+        other => panic!("fvrGradient: {other:?}"),
+    }
+}
+
+/// ISSUE 14 finding 7 through the binary: a contour store of central differences asked for
+/// `--gradient sobel` is refused, naming the file, what it holds and what was asked (it gave
+/// central's pixels under `fvrGradient: sobel`); without the flag it renders with its own
+/// operator and says so, also for a Sobel store (the flag's default is not what was used);
+/// `--pad`, `--interp` and a bound f16 samples cannot keep are refused too. From a volume the
+/// cache honours the request with a store of Sobel's bands.
+#[test]
+fn a_store_input_refuses_what_it_cannot_honour_and_states_what_it_used() {
+    let dir = scratch("e2e-store-request");
+    let cache = dir.join("cache");
+    let vol = dir.join("g.nrrd");
+    gaussians_nrrd(&vol, "16", 5);
+    let prep = |name: &str, extra: &[&str]| {
+        let p = dir.join(name);
+        let mut args = vec!["prepare", s(&vol), "--modes", "contour", "--lmax", "2"];
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", s(&p), "-q"]);
+        run_ok(&args);
+        p
+    };
+    let central = prep("central.fvrs", &[]);
+    let sobel = prep("sobel.fvrs", &["--gradient", "sobel"]);
+    let half = prep("half.fvrs", &["--precision", "f16"]);
+    let out = dir.join("c.exr");
+    let render = |input: &std::path::Path, extra: &[&str]| {
+        let _ = std::fs::remove_file(&out);
+        let mut args = vec!["render", s(input), "-o", s(&out), "--mode", "contour"];
+        args.extend_from_slice(&["--lmax", "2", "--dir", "1,2,-1"]);
+        args.extend_from_slice(extra);
+        let o = fvr().env("FVR_CACHE", &cache).args(&args).output().unwrap();
+        (o.status.code(), stderr(&o))
+    };
+    let refused = |input: &std::path::Path, extra: &[&str], says: &[&str]| {
+        let (code, log) = render(input, extra);
+        assert_eq!(code, Some(1), "{extra:?}: {log}");
+        let file = input.file_name().unwrap().to_str().unwrap();
+        assert!(log.contains(file), "{extra:?}: {log}");
+        for w in says {
+            assert!(log.contains(w), "{extra:?}: {w:?} not in {log}");
+        }
+        assert!(!out.exists() && !log.contains("panicked"), "{log}");
+    };
+    refused(
+        &central,
+        &["--gradient", "sobel"],
+        &["central gradient", "--gradient sobel cannot be honoured"],
+    );
+    refused(&central, &["--pad", "3"], &["pad 2", "--pad 3"]);
+    refused(&central, &["--interp", "linear"], &["--interp linear"]);
+    refused(&half, &["--quality", "exact"], &["f16", "1e-5"]);
+    // Nothing asked: the store's own operator, stated.
+    for (store, g) in [(&central, "central"), (&sobel, "sobel")] {
+        let (code, log) = render(store, &[]);
+        assert_eq!(code, Some(0), "{log}");
+        assert_eq!(gradient_of(&out), g);
+    }
+    let (code, log) = render(&sobel, &["--gradient", "sobel"]);
+    assert_eq!(code, Some(0), "{log}");
+    assert_eq!(gradient_of(&out), "sobel");
+    let (code, log) = render(&half, &["--quality", "balanced"]);
+    assert_eq!(code, Some(0), "{log}");
+    // From the volume: the cache prepares a store for each operator.
+    let (code, log) = render(&vol, &[]);
+    assert!(code == Some(0) && log.contains("prepared"), "{log}");
+    assert_eq!(gradient_of(&out), "central");
+    let (code, log) = render(&vol, &["--gradient", "sobel"]);
+    assert!(code == Some(0) && log.contains("prepared"), "{log}");
+    assert_eq!(gradient_of(&out), "sobel");
+    let from_cache = fvr_exr::read_exr(&out).unwrap().0.data;
+    let (code, log) = render(&sobel, &[]);
+    assert_eq!(code, Some(0), "{log}");
+    let from_store = fvr_exr::read_exr(&out).unwrap().0.data;
+    assert!(rel_l2(&from_cache, &from_store) < 1e-6);
+}

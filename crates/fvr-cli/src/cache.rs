@@ -15,12 +15,12 @@ pub struct CacheArgs {
 pub enum CacheAction {
     /// Print the cache directory.
     Dir,
-    /// List the stores (oldest use first) and any temporary files.
+    /// List the stores (oldest use first), any temporary files and quarantined stores.
     List,
-    /// Remove every store, and temporary files older than an hour.
+    /// Remove every store and quarantined store, and temporary files older than an hour.
     Clear,
-    /// Remove temporary files older than an hour, then least recently used stores until the
-    /// stores total at most --max-size.
+    /// Remove quarantined stores and temporary files older than an hour, then least recently
+    /// used stores until the stores total at most --max-size.
     Gc {
         /// e.g. 20GiB, 500MiB.
         #[arg(long, value_parser = parse_size)]
@@ -87,6 +87,9 @@ pub fn run(a: CacheArgs) -> Result<()> {
                     .map(|n| n.to_string_lossy().into_owned())
                     .unwrap_or_default();
                 let what = match (&e.manifest, e.temporary) {
+                    _ if e.quarantined => {
+                        "quarantined (failed its checks; gc and clear remove it)".to_string()
+                    }
                     (_, true) => "temporary (unfinished or running prepare)".to_string(),
                     (None, false) => "unreadable".to_string(),
                     (Some(m), false) => {

@@ -172,9 +172,11 @@ pub struct ModeArgs {
     /// along the view from the plane through the origin (world units).
     #[arg(long, allow_hyphen_values = true)]
     pub depth_cue: Option<String>,
-    /// Gradient operator: central, sobel or gaussian:σ (σ in voxels).
-    #[arg(long, default_value = "central")]
-    pub gradient: GradientOperator,
+    /// Gradient operator: central (the default), sobel or gaussian:σ (σ in voxels). A .fvrs
+    /// input is rendered with the operator it was prepared with, and refused if another is
+    /// asked.
+    #[arg(long)]
+    pub gradient: Option<GradientOperator>,
     /// The continuous model of the voxels whose projection the image is: band-limited (sinc;
     /// exact for smooth, finely sampled volumes, rings at sharp edges and cut faces) or linear
     /// (trilinear tents, as a spatial ray march; no ringing).
@@ -206,7 +208,7 @@ impl ModeArgs {
             degree: self.degree.request(),
             light,
             depth_cue,
-            gradient: self.gradient,
+            gradient: self.gradient.unwrap_or(GradientOperator::Central),
             voxel_model: self.voxel_model,
             sh_window: self.sh_window,
         })

@@ -41,7 +41,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ..Default::default()
     });
     let opts = SpectraOptions {
-        gradient,
+        gradient: Some(gradient),
         cache: Cache::Off,
         combination: None,
         ..Default::default()

@@ -74,7 +74,9 @@ pub struct PrepareArgs {
     /// Output store (default: the cache, see `fvr cache`).
     #[arg(short, long)]
     pub output: Option<PathBuf>,
-    /// Build even if the cache already holds a store that serves the request.
+    /// Build even if the cache already holds a store that serves the request. Without it a
+    /// cached store is reused only once every brick passes its checksum; one that fails is
+    /// quarantined and prepared again.
     #[arg(long)]
     pub force: bool,
     /// No progress messages (the store's path is still printed).
@@ -236,10 +238,16 @@ pub fn run(a: PrepareArgs) -> Result<()> {
         },
     };
     let done = fvr::prepare(&source, &opts, &target)?;
+    done.quarantined
+        .iter()
+        .for_each(crate::render::warn_quarantined);
     match &done.report {
         Some(r) if !a.quiet => log_report(r, voxels),
         None if !a.quiet => {
-            eprintln!("fvr: the cache already holds a store that serves this request")
+            eprintln!(
+                "fvr: the cache already holds a store that serves this request (every brick \
+                 checked)"
+            )
         }
         _ => {}
     }

@@ -93,6 +93,11 @@ pub struct RenderArgs {
     pub quiet: bool,
 }
 
+/// Prints a quarantined cached store (never silenced: the cache healed itself).
+pub fn warn_quarantined(q: &fvr::Quarantined) {
+    eprintln!("fvr: warning: {q}");
+}
+
 /// Logs where the spectra came from.
 fn log_origin(s: &Spectra, say: &dyn Fn(String)) {
     match s.origin() {
@@ -161,6 +166,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let opts = SpectraOptions {
         pad: choice.pad,
         kernel: choice.kernel,
+        accuracy: a.accuracy.request(),
         gradient: a.mode.gradient,
         memory,
         cache: if a.no_cache {
@@ -170,11 +176,9 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         },
         combination,
     };
-    let spectra = Spectra::obtain(&input, &mode.bands(), &opts)?;
+    let mut spectra = Spectra::obtain(&input, &mode.bands(), &opts)?;
+    spectra.quarantined().iter().for_each(warn_quarantined);
     log_origin(&spectra, &say);
-    spectra
-        .check_accuracy(&a.accuracy.request())
-        .with_context(|| a.input.display().to_string())?;
     if let Err(e) = spectra.check_serves(&mode.for_view(&views[0]), &views[0]) {
         bail!("{}: {e}", a.input.display());
     }
@@ -198,17 +202,17 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         ));
     }
     let (tx, writer) = spawn_writer(a.out.clone());
-    let stats = fvr::render_views(
-        &spectra,
-        &mode,
-        &views,
-        &grid,
-        batch_memory,
-        sequence,
-        |f| {
+    // A cached store found damaged while rendering is quarantined, prepared again and the
+    // views rendered again (their frames written again).
+    let healed = |q: &fvr::Quarantined| {
+        warn_quarantined(q);
+        say("rendering the views again".into());
+    };
+    let stats = spectra.render_healing(&input, healed, |s| {
+        fvr::render_views(s, &mode, &views, &grid, batch_memory, sequence, |f| {
             Ok(tx.send(f).is_ok()) // the writer stopped on an error, reported below
-        },
-    );
+        })
+    });
     drop(tx);
     let write_s = writer
         .join()

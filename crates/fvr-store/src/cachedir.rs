@@ -1,10 +1,11 @@
 //! The store cache: where stores live when no output is named, how a render finds one that
-//! serves it (exact or superset), and its housekeeping (list, clear, gc).
+//! serves it (exact or superset), what happens to one that fails its checks (it is
+//! [quarantined](quarantine) and prepared again), and its housekeeping (list, clear, gc).
 
 use crate::error::{Result, StoreError};
 use crate::format::{KernelSpec, Manifest, Precision};
 use crate::prepare::{hex, manifest_for, prepare_with_hash, Input, PrepareOptions, PrepareReport};
-use crate::reader::read_manifest;
+use crate::reader::{read_manifest, SpectrumStore};
 use crate::writer::TEMP_MARKER;
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{Band, Deapodization, Kernel};
@@ -151,21 +152,131 @@ fn is_temp_name(name: &str) -> bool {
     name.starts_with('.') && name.contains(TEMP_MARKER)
 }
 
-/// A store in `dir` that serves `req`, preferring the one with the fewest bands (then the most
-/// recently used). Its modification time is set to now (the recency `gc` goes by). Files
-/// that are not complete stores (temporary names, truncated or corrupt files, newer formats)
-/// are skipped.
-pub fn find_in_dir(dir: &Path, req: &CacheRequest) -> Option<PathBuf> {
+/// How far a cached store is checked before it is reused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reuse {
+    /// Never: a new store is prepared even when one serves the request (`prepare --force`).
+    Never,
+    /// A store that serves the request and passes the checks of opening it (magic, versions,
+    /// footer, index and manifest checksums, every brick inside the file). Its bricks are
+    /// checksummed as they are read: a render that meets a corrupt one quarantines the store
+    /// then and prepares it again (`fvr::Spectra::render_healing`).
+    Opened,
+    /// As [`Opened`](Self::Opened), and every brick matches its checksum and decodes (the
+    /// whole store is read once): what `fvr prepare` checks before it reports a store as
+    /// serving.
+    Verified,
+}
+
+/// Prefix of the hidden name a damaged cached store is moved to ([`quarantine`]).
+pub const QUARANTINE_PREFIX: &str = ".quarantine-";
+
+fn is_quarantine_name(name: &str) -> bool {
+    name.starts_with(QUARANTINE_PREFIX)
+}
+
+/// A cached store that failed its checks and was moved aside.
+#[derive(Debug)]
+pub struct Quarantined {
+    /// Where the store was.
+    pub path: PathBuf,
+    /// Its hidden name now, in the same directory (None: it had gone already, moved aside or
+    /// removed by another process).
+    pub moved_to: Option<PathBuf>,
+    /// What its checks found (naming the file, and the brick if one failed).
+    pub error: StoreError,
+}
+
+impl std::fmt::Display for Quarantined {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.moved_to {
+            Some(to) => write!(
+                f,
+                "{}; the cached store is quarantined as {} (never used again; \
+                 `fvr cache gc` removes it)",
+                self.error,
+                to.display()
+            ),
+            None => write!(
+                f,
+                "{}; the cached store was moved aside already by another process",
+                self.error
+            ),
+        }
+    }
+}
+
+/// Moves the damaged cached store `path` aside, to the hidden name
+/// `.quarantine-<name>-<pid>` in its directory, which no lookup takes for a store and which
+/// `gc_cache` and `clear_cache` remove; `error` is what its checks found. The file is kept
+/// rather than deleted so that the damage can be looked at, and renaming never disturbs a
+/// process still reading it. A file already gone is no error (`moved_to` is then None).
+pub fn quarantine(path: &Path, error: StoreError) -> Result<Quarantined> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let to = path.with_file_name(format!("{QUARANTINE_PREFIX}{name}-{}", std::process::id()));
+    let moved_to = match std::fs::rename(path, &to) {
+        Ok(()) => Some(to),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(StoreError::io(path, e)),
+    };
+    Ok(Quarantined {
+        path: path.to_path_buf(),
+        moved_to,
+        error,
+    })
+}
+
+/// What [`lookup_in_dir`] found.
+#[derive(Debug, Default)]
+pub struct Lookup {
+    /// The store that serves the request, if any.
+    pub path: Option<PathBuf>,
+    /// Stores of the same input that failed their checks, moved aside.
+    pub quarantined: Vec<Quarantined>,
+}
+
+/// Opens the store at `path` with the checks `reuse` asks for.
+fn check_reusable(path: &Path, reuse: Reuse) -> Result<()> {
+    let store = SpectrumStore::open_with_cache(path, 0)?;
+    if reuse == Reuse::Verified {
+        store.verify()?;
+    }
+    Ok(())
+}
+
+/// A store in `dir` that serves `req` and passes the checks of `reuse`, preferring the one
+/// with the fewest bands (then the most recently used). Its modification time is set to now
+/// (the recency `gc` goes by). Temporary names, stores of newer formats and files that
+/// cannot be read are skipped; a store of the same input (by its name) that is damaged — its
+/// manifest, its structure or, with [`Reuse::Verified`], a brick fails its checks
+/// ([`StoreError::is_damage`]) — is [quarantined](quarantine) and reported. With
+/// [`Reuse::Never`] nothing is looked at.
+pub fn lookup_in_dir(dir: &Path, req: &CacheRequest, reuse: Reuse) -> Result<Lookup> {
+    let mut out = Lookup::default();
+    if reuse == Reuse::Never {
+        return Ok(out);
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(out);
+    };
     let prefix = format!("{}-", &hex(&req.content_hash)[..16]);
-    let mut best: Option<(usize, std::cmp::Reverse<SystemTime>, PathBuf)> = None;
-    for entry in std::fs::read_dir(dir).ok()?.flatten() {
+    let mut candidates = Vec::new();
+    for entry in entries.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
         if !is_store_name(&name) || !name.starts_with(&prefix) {
             continue;
         }
         let path = entry.path();
-        let Ok(m) = read_manifest(&path) else {
-            continue;
+        let m = match read_manifest(&path) {
+            Ok(m) => m,
+            Err(e) if e.is_damage() => {
+                out.quarantined.push(quarantine(&path, e)?);
+                continue;
+            }
+            Err(_) => continue,
         };
         if !req.served_by(&m) {
             continue;
@@ -174,14 +285,27 @@ pub fn find_in_dir(dir: &Path, req: &CacheRequest) -> Option<PathBuf> {
             .metadata()
             .and_then(|md| md.modified())
             .unwrap_or(SystemTime::UNIX_EPOCH);
-        let key = (m.bands.len(), std::cmp::Reverse(mtime), path);
-        if best.as_ref().is_none_or(|b| key < *b) {
-            best = Some(key);
+        candidates.push((m.bands.len(), std::cmp::Reverse(mtime), path));
+    }
+    candidates.sort();
+    for (_, _, path) in candidates {
+        match check_reusable(&path, reuse) {
+            Ok(()) => {
+                touch(&path);
+                out.path = Some(path);
+                break;
+            }
+            Err(e) if e.is_damage() => out.quarantined.push(quarantine(&path, e)?),
+            Err(_) => {}
         }
     }
-    let (_, _, path) = best?;
-    touch(&path);
-    Some(path)
+    Ok(out)
+}
+
+/// The store [`lookup_in_dir`] finds with the checks of opening ([`Reuse::Opened`]),
+/// quarantining damaged ones without a report (None also when the lookup fails).
+pub fn find_in_dir(dir: &Path, req: &CacheRequest) -> Option<PathBuf> {
+    lookup_in_dir(dir, req, Reuse::Opened).ok()?.path
 }
 
 /// [`find_in_dir`] in [`cache_dir`].
@@ -202,28 +326,35 @@ pub struct CachedStore {
     pub path: PathBuf,
     /// None when an existing store served the request.
     pub built: Option<PrepareReport>,
+    /// Stores of the input that failed their checks on the way, moved aside
+    /// ([`lookup_in_dir`]).
+    pub quarantined: Vec<Quarantined>,
 }
 
-/// Finds a store in `dir` that serves `input` with `opts`, or prepares one there (under its
-/// [`store_file_name`]).
+/// Finds a store in `dir` that serves `input` with `opts` and passes the checks of opening it,
+/// or prepares one there (under its [`store_file_name`]).
 pub fn prepare_cached_in(dir: &Path, input: &Input, opts: &PrepareOptions) -> Result<CachedStore> {
-    prepare_in_cache(dir, input, opts, false)
+    prepare_in_cache(dir, input, opts, Reuse::Opened)
 }
 
-/// [`prepare_cached_in`], or with `force` a new store even when one in `dir` serves the
-/// request (it replaces a store of the same name atomically).
+/// A store in `dir` that serves `input` with `opts` and passes the checks of `reuse`
+/// ([`lookup_in_dir`]: damaged stores of the input are quarantined on the way), else a new
+/// store prepared there (replacing a store of the same name atomically).
 pub fn prepare_in_cache(
     dir: &Path,
     input: &Input,
     opts: &PrepareOptions,
-    force: bool,
+    reuse: Reuse,
 ) -> Result<CachedStore> {
     let hash = input.content_hash();
     let req = CacheRequest::with_hash(hash, input.dims(), input.spacing(), opts);
-    if !force {
-        if let Some(path) = find_in_dir(dir, &req) {
-            return Ok(CachedStore { path, built: None });
-        }
+    let found = lookup_in_dir(dir, &req, reuse)?;
+    if let Some(path) = found.path {
+        return Ok(CachedStore {
+            path,
+            built: None,
+            quarantined: found.quarantined,
+        });
     }
     std::fs::create_dir_all(dir).map_err(|e| StoreError::io(dir, e))?;
     let m = manifest_for(input, opts, hash, opts.brick, opts.transform)?;
@@ -232,6 +363,7 @@ pub fn prepare_in_cache(
     Ok(CachedStore {
         path,
         built: Some(report),
+        quarantined: found.quarantined,
     })
 }
 
@@ -246,13 +378,17 @@ pub struct CacheEntry {
     pub path: PathBuf,
     pub bytes: u64,
     pub modified: SystemTime,
-    /// The manifest of a store (None for temporary files, or if it does not open).
+    /// The manifest of a store (None for temporary and quarantined files, or if it does not
+    /// open).
     pub manifest: Option<Manifest>,
     /// A temporary file of an unfinished (or running) prepare.
     pub temporary: bool,
+    /// A store that failed its checks, moved aside ([`quarantine`]).
+    pub quarantined: bool,
 }
 
-/// The stores and temporary files in `dir`, oldest first. A missing directory is empty.
+/// The stores, temporary files and quarantined stores in `dir`, oldest first. A missing
+/// directory is empty.
 pub fn list_cache(dir: &Path) -> Result<Vec<CacheEntry>> {
     let mut out = Vec::new();
     let rd = match std::fs::read_dir(dir) {
@@ -262,8 +398,9 @@ pub fn list_cache(dir: &Path) -> Result<Vec<CacheEntry>> {
     };
     for entry in rd.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
-        let temporary = is_temp_name(&name);
-        if !temporary && !is_store_name(&name) {
+        let quarantined = is_quarantine_name(&name);
+        let temporary = !quarantined && is_temp_name(&name);
+        if !temporary && !quarantined && !is_store_name(&name) {
             continue;
         }
         let Ok(md) = entry.metadata() else { continue };
@@ -272,7 +409,7 @@ pub fn list_cache(dir: &Path) -> Result<Vec<CacheEntry>> {
         }
         let path = entry.path();
         out.push(CacheEntry {
-            manifest: if temporary {
+            manifest: if temporary || quarantined {
                 None
             } else {
                 read_manifest(&path).ok()
@@ -280,6 +417,7 @@ pub fn list_cache(dir: &Path) -> Result<Vec<CacheEntry>> {
             bytes: md.len(),
             modified: md.modified().unwrap_or(SystemTime::UNIX_EPOCH),
             temporary,
+            quarantined,
             path,
         });
     }
@@ -308,7 +446,8 @@ fn remove(e: &CacheEntry, r: &mut Removed) -> Result<()> {
     }
 }
 
-/// Removes every store and temporary file in `dir` (other files are left alone). Temporary
+/// Removes every store, quarantined store and temporary file in `dir` (other files are left
+/// alone). Temporary
 /// files younger than [`STALE_TEMP_AGE`] may belong to a running prepare and are kept unless
 /// `all_temporary`.
 pub fn clear_cache(dir: &Path, all_temporary: bool) -> Result<Removed> {
@@ -323,15 +462,17 @@ pub fn clear_cache(dir: &Path, all_temporary: bool) -> Result<Removed> {
     Ok(r)
 }
 
-/// Removes temporary files older than `stale` and then the least recently used stores until
-/// the stores in `dir` total at most `max_bytes`.
+/// Removes quarantined stores, temporary files older than `stale`, and then the least
+/// recently used stores until the stores in `dir` total at most `max_bytes`.
 pub fn gc_cache(dir: &Path, max_bytes: u64, stale: Duration) -> Result<Removed> {
     let mut r = Removed::default();
     let now = SystemTime::now();
     let entries = list_cache(dir)?;
     let mut stores = Vec::new();
     for e in entries {
-        if e.temporary {
+        if e.quarantined {
+            remove(&e, &mut r)?;
+        } else if e.temporary {
             if now.duration_since(e.modified).unwrap_or_default() > stale {
                 remove(&e, &mut r)?;
             }

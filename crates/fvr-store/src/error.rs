@@ -63,6 +63,20 @@ pub enum StoreError {
 }
 
 impl StoreError {
+    /// Whether the error is damage to a store file — bad magic, truncation, a structural
+    /// field or checksum that fails, a corrupt brick — rather than a file fvr cannot read
+    /// for another reason (an I/O error, a newer format) or a bad argument. A cached store
+    /// with such damage is quarantined and prepared again ([`crate::quarantine`]).
+    pub fn is_damage(&self) -> bool {
+        matches!(
+            self,
+            StoreError::BadMagic { .. }
+                | StoreError::Truncated { .. }
+                | StoreError::Corrupt { .. }
+                | StoreError::CorruptBrick { .. }
+        )
+    }
+
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         StoreError::Io {
             path: path.into(),

@@ -15,7 +15,9 @@
 //!   [`fvr_spectrum::HalfSpectrum`], and [`Spectrum::open`] picks one of the two by a memory
 //!   budget.
 //! * The cache directory: [`cache_dir`], [`find_in_cache`] (exact or superset match),
-//!   [`prepare_cached`], [`list_cache`], [`clear_cache`], [`gc_cache`].
+//!   [`prepare_cached`], [`list_cache`], [`clear_cache`], [`gc_cache`]. A cached store that
+//!   fails its checks is [quarantined](quarantine) (moved to a hidden name) by the lookup
+//!   ([`lookup_in_dir`], [`Reuse`]) and prepared again.
 //!
 //! # The input and the memory budget
 //!
@@ -62,9 +64,10 @@ pub use brick::{
 };
 pub use cache::{BrickCache, BrickData, CacheStats};
 pub use cachedir::{
-    cache_dir, clear_cache, find_in_cache, find_in_dir, gc_cache, list_cache, prepare_cached,
-    prepare_cached_in, prepare_in_cache, store_file_name, CacheEntry, CacheRequest, CachedStore,
-    Removed, STALE_TEMP_AGE, STORE_EXT,
+    cache_dir, clear_cache, find_in_cache, find_in_dir, gc_cache, list_cache, lookup_in_dir,
+    prepare_cached, prepare_cached_in, prepare_in_cache, quarantine, store_file_name, CacheEntry,
+    CacheRequest, CachedStore, Lookup, Quarantined, Removed, Reuse, QUARANTINE_PREFIX,
+    STALE_TEMP_AGE, STORE_EXT,
 };
 pub use error::{Result, StoreError};
 pub use format::{

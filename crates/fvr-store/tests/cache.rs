@@ -1,4 +1,5 @@
-//! The cache directory: lookup (exact and superset), crash safety, concurrent prepares, gc.
+//! The cache directory: lookup (exact and superset), crash safety, concurrent prepares, gc,
+//! quarantine of damaged stores.
 
 mod common;
 
@@ -7,8 +8,8 @@ use fvr_render::RenderMode;
 use fvr_sh::GradientOperator;
 use fvr_spectrum::Band;
 use fvr_store::{
-    find_in_dir, gc_cache, list_cache, prepare_cached_in, CacheRequest, Input, Precision,
-    PrepareOptions, SpectrumStore, Transform,
+    find_in_dir, gc_cache, list_cache, prepare_cached_in, prepare_in_cache, CacheRequest, Input,
+    Precision, PrepareOptions, Reuse, SpectrumStore, Transform, QUARANTINE_PREFIX,
 };
 use std::path::Path;
 use std::process::Command;
@@ -109,19 +110,115 @@ fn partial_and_temporary_files_are_never_trusted() {
     let tmp = fvr_store::temp_name(&dir.path().join(&name));
     std::fs::write(&tmp, &bytes).unwrap();
     assert_eq!(find_in_dir(dir.path(), &req), None);
-    // A truncated file under the final name (cannot come from fvr, but never trusted).
+    // A truncated file under the final name (cannot come from fvr, but never trusted): the
+    // lookup quarantines it.
     std::fs::write(dir.path().join(&name), &bytes[..bytes.len() / 2]).unwrap();
     assert_eq!(find_in_dir(dir.path(), &req), None);
-    // gc removes stale temporary files only.
+    assert!(!dir.path().join(&name).exists());
+    let quarantined = format!("{QUARANTINE_PREFIX}{name}-{}", std::process::id());
+    assert!(dir.path().join(&quarantined).exists());
+    // gc removes quarantined stores at once and temporary files when stale.
     assert_eq!(
         gc_cache(dir.path(), u64::MAX, Duration::from_secs(3600))
             .unwrap()
             .files,
-        0
+        1
     );
+    assert!(!dir.path().join(&quarantined).exists() && tmp.exists());
     let r = gc_cache(dir.path(), u64::MAX, Duration::ZERO).unwrap();
     assert_eq!(r.files, 1);
     assert!(!tmp.exists());
+}
+
+/// Flips one byte at `at` of the file `path`.
+fn flip(path: &Path, at: u64) {
+    let mut b = std::fs::read(path).unwrap();
+    b[at as usize] ^= 0x5a;
+    std::fs::write(path, b).unwrap();
+}
+
+/// ISSUE 14 finding 4, in the store crate: a cached store that fails its checks is moved aside
+/// to a hidden name (reported with the file and the problem) and prepared again, whatever
+/// failed — a brick (found when every brick is verified), the index or the manifest (found on
+/// opening). gc and clear remove the quarantined files, and `list_cache` marks them.
+#[test]
+fn a_damaged_cached_store_is_quarantined_and_prepared_again() {
+    let dir = TempDir::new("quarantine");
+    let vol = volume([16, 16, 16], [1.0; 3], 7);
+    let o = PrepareOptions {
+        brick: [4, 4],
+        ..opts(vec![Band::Density])
+    };
+    let input = Input::Memory(&vol);
+    let first = prepare_in_cache(dir.path(), &input, &o, Reuse::Opened).unwrap();
+    assert!(first.built.is_some() && first.quarantined.is_empty());
+    let path = first.path.clone();
+    let name = path.file_name().unwrap().to_str().unwrap().to_string();
+    let pristine = std::fs::read(&path).unwrap();
+    let moved = dir.join(format!("{QUARANTINE_PREFIX}{name}-{}", std::process::id()));
+    let brick = SpectrumStore::open(&path).unwrap().brick_bytes(3).unwrap();
+    let footer = |b: &[u8], field: usize| {
+        let at = b.len() - fvr_store::FOOTER_LEN + 8 * field;
+        u64::from_le_bytes(b[at..at + 8].try_into().unwrap())
+    };
+    let (index, manifest) = (footer(&pristine, 0), footer(&pristine, 2));
+    // (where the damage is, whether opening finds it, what the error says)
+    let cases = [
+        ((brick.start + brick.end) / 2, false, "brick 3"),
+        (index + 3, true, "index checksum mismatch"),
+        (manifest + 5, true, "manifest checksum mismatch"),
+    ];
+    for (at, on_open, what) in cases {
+        std::fs::write(&path, &pristine).unwrap();
+        flip(&path, at);
+        if !on_open {
+            // Opening does not read the bricks: the store is reused by an `Opened` lookup
+            // (a render meets the damage later and heals then).
+            let r = prepare_in_cache(dir.path(), &input, &o, Reuse::Opened).unwrap();
+            assert!(r.built.is_none() && r.quarantined.is_empty(), "{what}");
+        }
+        let reuse = if on_open {
+            Reuse::Opened
+        } else {
+            Reuse::Verified
+        };
+        let r = prepare_in_cache(dir.path(), &input, &o, reuse).unwrap();
+        assert!(r.built.is_some(), "{what}: prepared again");
+        assert_eq!(r.path, path);
+        assert_eq!(r.quarantined.len(), 1, "{what}");
+        let q = &r.quarantined[0];
+        assert!(q.error.is_damage(), "{what}: {:?}", q.error);
+        assert_eq!(q.path, path);
+        assert_eq!(q.moved_to.as_deref(), Some(moved.as_path()));
+        let msg = q.to_string();
+        assert!(
+            msg.contains(&name) && msg.contains(what) && msg.contains("quarantined"),
+            "{msg}"
+        );
+        // The damaged bytes were moved aside; the new store is whole.
+        let mut damaged = pristine.clone();
+        damaged[at as usize] ^= 0x5a;
+        assert_eq!(std::fs::read(&moved).unwrap(), damaged, "{what}");
+        SpectrumStore::open(&path).unwrap().verify().unwrap();
+        let entries = list_cache(dir.path()).unwrap();
+        let marked: Vec<_> = entries.iter().filter(|e| e.quarantined).collect();
+        assert_eq!(marked.len(), 1, "{entries:?}");
+        assert!(!marked[0].temporary && marked[0].manifest.is_none());
+        // Another lookup reuses the new store and finds nothing to quarantine.
+        let again = prepare_in_cache(dir.path(), &input, &o, Reuse::Verified).unwrap();
+        assert!(again.built.is_none() && again.quarantined.is_empty());
+    }
+    let r = gc_cache(dir.path(), u64::MAX, fvr_store::STALE_TEMP_AGE).unwrap();
+    assert_eq!(r.files, 1, "the quarantined store");
+    assert!(!moved.exists() && path.exists());
+    // `Never` prepares even over a good store; clear removes a quarantined store too.
+    let forced = prepare_in_cache(dir.path(), &input, &o, Reuse::Never).unwrap();
+    assert!(forced.built.is_some());
+    flip(&path, index + 3);
+    assert_eq!(find_in_dir(dir.path(), &CacheRequest::new(&vol, &o)), None);
+    assert!(moved.exists());
+    assert_eq!(fvr_store::clear_cache(dir.path(), false).unwrap().files, 1);
+    assert!(list_cache(dir.path()).unwrap().is_empty());
 }
 
 /// Test-binary re-entry: when FVR_STORE_CHILD names a directory, this "test" prepares a store

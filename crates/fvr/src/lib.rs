@@ -9,8 +9,10 @@
 //!    series by `lmax` or `tolerance`; light; depth cue; gradient), [resolved](ModeRequest::resolve)
 //!    once into a [`ResolvedMode`] that gives the [`RenderMode`] of each view.
 //! 3. [`Spectra::obtain`] the bands that mode reads: reuse a cached store that serves them,
-//!    prepare one (within a memory budget, out of core when needed), open the store given,
-//!    or transform in memory for one use ([`Cache::Off`]).
+//!    prepare one (within a memory budget, out of core when needed), open the store given
+//!    (refused when it cannot honour the request), or transform in memory for one use
+//!    ([`Cache::Off`]). A cached store that fails its checks is quarantined and prepared
+//!    again, also when a render meets the damage ([`Spectra::render_healing`]).
 //! 4. [`render_views`]: single views, turntables ([`turntable`]), view lists; batches of one
 //!    pass over a store read through its brick cache. Each [`Frame`] carries its header
 //!    ([`FrameAttributes`], the one EXR attribute set of `formats/exr.md`) and
@@ -86,3 +88,4 @@ pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
 pub use fvr_render::RenderMode;
 pub use fvr_sh::{GradientOperator, ShWindow};
 pub use fvr_spectrum::{Deapodization, KernelChoice, DEFAULT_KERNEL};
+pub use fvr_store::Quarantined;

@@ -294,15 +294,17 @@ impl AccuracyRequest {
         })
     }
 
-    /// Err when spectra made with `kernel` and `pad` (a store given as the input) cannot
-    /// honour the request: a bound they are not predicted to meet (the model is measured on
-    /// discrete deapodization: a version-1 store promises no bound), or an explicit kernel or
+    /// Err when spectra made with `kernel` and `pad` and held at `precision` (a store given as
+    /// the input) cannot honour the request: a bound they are not predicted to meet (the
+    /// model is measured on discrete deapodization: a version-1 store promises no bound; f16
+    /// samples are judged by the f16 measurements, [`F16_SETTINGS`]), or an explicit kernel or
     /// pad other than theirs.
     pub fn check_store(
         &self,
         kernel: KernelChoice,
         pad: f64,
         deapodization: Deapodization,
+        precision: Precision,
     ) -> Result<()> {
         let made = format!("the store was made with kernel {kernel} pad {pad}");
         if let AccuracyRequest::Explicit { kernel: k, pad: p } = *self {
@@ -323,10 +325,18 @@ impl AccuracyRequest {
         };
         if deapodization != Deapodization::Discrete {
             return Err(invalid(format!(
-                "{made} and {deapodization} deapodization (a version-1 store), whose error the                  model does not cover: it cannot promise {bound:.0e}; prepare the store again"
+                "{made} and {deapodization} deapodization (a version-1 store), whose error the \
+                 model does not cover: it cannot promise {bound:.0e}; prepare the store again"
             )));
         }
-        match setting_of(kernel, pad) {
+        let (setting, made) = match precision {
+            Precision::F32 => (setting_of(kernel, pad), made),
+            Precision::F16 => (
+                f16_setting_of(kernel, pad),
+                format!("{made} and holds f16 samples"),
+            ),
+        };
+        match setting {
             Some(s) if s.admits(bound) => Ok(()),
             Some(s) => Err(invalid(format!(
                 "{made}, predicted at {:.1e} (integral {:.1e}): it cannot give {bound:.0e}; \
@@ -482,23 +492,53 @@ mod tests {
         let exact = AccuracyRequest::Quality(Quality::Exact);
         let c = exact.resolve().unwrap();
         let d = Deapodization::Discrete;
-        assert!(exact.check_store(c.kernel, c.pad, d).is_ok());
+        let f32 = Precision::F32;
+        assert!(exact.check_store(c.kernel, c.pad, d, f32).is_ok());
         // A version-1 store of the same kernel and pad: the model does not cover it.
-        let old = exact.check_store(c.kernel, c.pad, Deapodization::Continuous);
+        let old = exact.check_store(c.kernel, c.pad, Deapodization::Continuous, f32);
         assert!(old.unwrap_err().to_string().contains("version-1"));
         let linear = KernelChoice::Linear;
-        assert!(exact.check_store(linear, 2.0, d).is_err());
+        assert!(exact.check_store(linear, 2.0, d, f32).is_err());
         let by_hand = AccuracyRequest::Explicit {
             kernel: None,
             pad: Some(3.0),
         };
         let msg = by_hand
-            .check_store(c.kernel, 2.0, d)
+            .check_store(c.kernel, 2.0, d, f32)
             .unwrap_err()
             .to_string();
         assert!(msg.contains("--pad 3 cannot be honoured"), "{msg}");
         assert!(AccuracyRequest::Default
-            .check_store(linear, 1.5, Deapodization::Continuous)
+            .check_store(linear, 1.5, Deapodization::Continuous, f32)
+            .is_ok());
+    }
+
+    /// An f16 store is judged by what f16 samples were measured to keep, not by the f32 table:
+    /// es:7 at pad 2 meets `exact` with f32 samples (6.9e-6) but not with f16 (4.8e-4), which
+    /// still meets `balanced`; an explicit request asks nothing of the precision.
+    #[test]
+    fn an_f16_store_is_checked_by_its_f16_measurements() {
+        let (es7, d) = (es(7), Deapodization::Discrete);
+        let exact = AccuracyRequest::Quality(Quality::Exact);
+        assert!(exact.check_store(es7, 2.0, d, Precision::F32).is_ok());
+        let msg = exact
+            .check_store(es7, 2.0, d, Precision::F16)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("holds f16 samples") && msg.contains("cannot give 1e-5"),
+            "{msg}"
+        );
+        let balanced = AccuracyRequest::Quality(Quality::Balanced);
+        assert!(balanced.check_store(es7, 2.0, d, Precision::F16).is_ok());
+        // No f16 measurement of es:6 at pad 2: no bound is promised.
+        let msg = AccuracyRequest::MaxError(1e-2)
+            .check_store(es(6), 2.0, d, Precision::F16)
+            .unwrap_err()
+            .to_string();
+        assert!(msg.contains("not modelled"), "{msg}");
+        assert!(AccuracyRequest::Default
+            .check_store(es7, 2.0, d, Precision::F16)
             .is_ok());
     }
 

@@ -61,13 +61,15 @@ pub fn reference_view(
     }
     let field = mode_field(vol, mode, basis, exact)?;
     let img = fvr_reference::project(&field, basis, grid, step);
+    let image = Image {
+        width: grid.width,
+        height: grid.height,
+        data: img.iter().map(|&v| v as f32).collect(),
+    };
+    crate::render::check_finite("the reference view", &image)?;
     Ok(Frame {
         index: 0,
-        image: Image {
-            width: grid.width,
-            height: grid.height,
-            data: img.iter().map(|&v| v as f32).collect(),
-        },
+        image,
         attributes: FrameAttributes {
             basis: *basis,
             pixel: grid.pixel,

@@ -37,6 +37,25 @@ impl Frame {
     }
 }
 
+/// Refuses an image holding a NaN or ±Inf pixel (never a silent NaN): readers refuse non-finite
+/// voxels, so one here means values that overflow f32 in the transform or the ray march
+/// (finite voxels near f32's limit), or damage a checksum missed.
+pub fn check_finite(what: &str, image: &Image) -> Result<()> {
+    let Some(first) = image.data.iter().position(|v| !v.is_finite()) else {
+        return Ok(());
+    };
+    let count = image.data.iter().filter(|v| !v.is_finite()).count();
+    Err(crate::error::invalid(format!(
+        "{what}: {count} of the image's {} pixels are NaN or ±Inf (the first, at column {}, \
+         row {}, is {}); nothing written. The volume's values are likely too large for f32 \
+         arithmetic: scale them down",
+        image.data.len(),
+        first % image.width.max(1),
+        first / image.width.max(1),
+        image.data[first]
+    )))
+}
+
 /// What a render did.
 #[derive(Clone, Debug, Default)]
 pub struct RenderStats {
@@ -141,7 +160,8 @@ pub fn render_views(
                     basis: *basis,
                     pixel: grid.pixel,
                     mode: m,
-                    gradient: mode.request.gradient,
+                    // What the SH bands were made with (a store's own), not what was asked.
+                    gradient: spectra.gradient().unwrap_or(mode.request.gradient),
                     method: method(img.period),
                     frame: sequence.then_some((index, count)),
                 },
@@ -153,6 +173,7 @@ pub fn render_views(
                 slice_seconds: img.slice_seconds,
                 ifft_seconds: img.ifft_seconds,
             };
+            check_finite(&format!("view {index}"), &frame.image)?;
             if !sink(frame)? {
                 return Ok(stats);
             }

@@ -1,16 +1,29 @@
 //! Finding or preparing the spectra an input needs: a cached store (reused, or prepared in
 //! the cache within the memory budget, in or out of core), a store given directly, or an
 //! in-memory transform for one use.
+//!
+//! # Damaged and mismatched stores
+//!
+//! A cached store is chosen by key, so fvr answers for it: one that fails its checks — its
+//! header, manifest, index or a brick checksum, when it is looked up, when it is loaded, or
+//! while a render reads it ([`Spectra::render_healing`]) — is quarantined (moved to the
+//! hidden name `.quarantine-<name>-<pid>` in the cache, which `fvr cache gc` removes;
+//! [`fvr_store::quarantine`]), reported in [`Spectra::quarantined`], and prepared again. A
+//! store given as the input is the user's: damage to it is an error naming the file and
+//! what failed, and it is left as it is. So is a request it cannot honour (another gradient
+//! operator, kernel or pad asked for explicitly, or a bound its kernel, pad and precision
+//! are not predicted to meet), while the cache prepares a store for any such request.
 
-use crate::error::{invalid, Result};
+use crate::error::{invalid, Error, Result};
 use crate::input::Input;
+use crate::quality::AccuracyRequest;
 use fvr_core::{Band, Combination, RANK_TOLERANCE};
 use fvr_geometry::{ImageGrid, ImageSize, ViewBasis};
 use fvr_render::RenderMode;
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{HalfSpectrum, KernelChoice, SpectrumMeta, SpectrumSource, DEFAULT_KERNEL};
-use fvr_store::{PrepareOptions, PrepareReport, Spectrum};
-use std::path::PathBuf;
+use fvr_store::{Manifest, PrepareOptions, PrepareReport, Quarantined, Reuse, Spectrum};
+use std::path::{Path, PathBuf};
 
 /// Where spectra are kept.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -24,15 +37,25 @@ pub enum Cache {
     Off,
 }
 
-/// How spectra are made when they must be made.
+/// How spectra are made when they must be made, and what a store given as the input must
+/// hold.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SpectraOptions {
-    /// Zero-padding factor of the 3D FFT (≥ 1).
+    /// Zero-padding factor of the 3D FFT (≥ 1) of spectra made now (resolved from
+    /// `accuracy`, [`AccuracyRequest::resolve`]).
     pub pad: f64,
-    /// The interpolation kernel the spectra are deapodized for.
+    /// The interpolation kernel spectra made now are deapodized for (resolved from
+    /// `accuracy`).
     pub kernel: KernelChoice,
-    /// Gradient operator of the SH bands.
-    pub gradient: GradientOperator,
+    /// The accuracy as the user stated it: a store given as the input is checked against it
+    /// ([`AccuracyRequest::check_store`]: an explicit kernel or pad other than the store's,
+    /// or a bound the store's kernel, pad and precision are not predicted to meet, is
+    /// refused). The default asks nothing of a store.
+    pub accuracy: AccuracyRequest,
+    /// Gradient operator of the SH bands: None for the default (central) when spectra are
+    /// made, and a store input's own; Some(g) asked for explicitly, which a store input whose
+    /// SH bands were made with another operator refuses.
+    pub gradient: Option<GradientOperator>,
     /// Memory for spectra in bytes: a store that fits is decoded into memory, a larger one
     /// is read through a brick cache of this size; preparing stays within it.
     pub memory: u64,
@@ -48,7 +71,8 @@ impl Default for SpectraOptions {
         SpectraOptions {
             pad: crate::DEFAULT_PAD,
             kernel: DEFAULT_KERNEL,
-            gradient: GradientOperator::Central,
+            accuracy: AccuracyRequest::Default,
+            gradient: None,
             memory: fvr_store::default_memory(),
             cache: Cache::Default,
             combination: None,
@@ -99,25 +123,115 @@ enum Body {
     Store(Box<Spectrum>),
 }
 
+/// What a cached store is prepared again from.
+struct Recipe {
+    dir: PathBuf,
+    options: PrepareOptions,
+    memory: u64,
+}
+
 /// Spectra ready to render from.
 pub struct Spectra {
     body: Body,
     origin: Origin,
+    /// The gradient operator of the SH bands (None when no band depends on gradients).
+    gradient: Option<GradientOperator>,
+    /// For spectra from the cache: how to prepare them again.
+    recipe: Option<Recipe>,
+    quarantined: Vec<Quarantined>,
+}
+
+/// The gradient operator a store's SH bands were made with, if any band depends on one.
+fn store_gradient(m: &Manifest) -> Option<GradientOperator> {
+    m.gradient.as_deref().and_then(|g| g.parse().ok())
+}
+
+/// Err when the store `path` (given as the input, `m` its manifest) cannot honour `opts` for
+/// `bands`: a gradient operator asked for explicitly that its SH bands were not made with,
+/// or an accuracy it does not have ([`AccuracyRequest::check_store`]). The message names the
+/// file, what the store holds and what was asked.
+fn check_store_input(
+    path: &Path,
+    m: &Manifest,
+    bands: &[Band],
+    opts: &SpectraOptions,
+) -> Result<()> {
+    let file = path.display();
+    let needs_gradient = bands.iter().any(|b| matches!(b, Band::Sh { .. }));
+    if let (Some(asked), true) = (opts.gradient, needs_gradient) {
+        let held = store_gradient(m);
+        if held != Some(asked) {
+            let held = m.gradient.as_deref().unwrap_or("no");
+            return Err(invalid(format!(
+                "{file}: the store's SH bands were made with the {held} gradient: --gradient \
+                 {asked} cannot be honoured (prepare a store with it, or leave --gradient out \
+                 to render with the store's)"
+            )));
+        }
+    }
+    let meta = m.meta(&file.to_string())?;
+    opts.accuracy
+        .check_store(
+            meta.kernel.family(),
+            meta.pad,
+            meta.deapodization,
+            m.precision,
+        )
+        .map_err(|e| invalid(format!("{file}: {e}")))
+}
+
+/// The cached store of `recipe` for `input`, checked as `reuse` asks (damaged stores met are
+/// quarantined by the lookup), and opened; when loading it whole meets a corrupt brick, the
+/// lookup is repeated with every brick verified, which quarantines it and prepares a new
+/// store. Quarantined stores are appended to `quarantined`.
+fn open_cached(
+    input: &Input,
+    recipe: &Recipe,
+    mut reuse: Reuse,
+    quarantined: &mut Vec<Quarantined>,
+) -> Result<(Spectrum, Origin)> {
+    let prep = input.prepare_input().expect("not a store");
+    loop {
+        let cached = fvr_store::prepare_in_cache(&recipe.dir, &prep, &recipe.options, reuse)?;
+        quarantined.extend(cached.quarantined);
+        match Spectrum::open(&cached.path, recipe.memory) {
+            Ok(s) => {
+                let origin = match cached.built {
+                    None => Origin::Reused(cached.path),
+                    Some(r) => Origin::Prepared(Box::new(r)),
+                };
+                return Ok((s, origin));
+            }
+            // Loading it whole checksums every brick: a damaged one is found (and the store
+            // quarantined) by the verifying lookup.
+            Err(e) if e.is_damage() && reuse != Reuse::Verified => reuse = Reuse::Verified,
+            Err(e) => return Err(e.into()),
+        }
+    }
 }
 
 impl Spectra {
-    /// The spectra of `bands` for `input`: the input itself when it is a store; else a
-    /// cached store that serves the request (the same kernel family and pad, a superset of
-    /// the bands), or one prepared into the cache (a `.fvol` input is streamed from its file,
-    /// out of core when it exceeds the budget); or, with [`Cache::Off`], an in-memory
-    /// transform of exactly these bands.
+    /// The spectra of `bands` for `input`: the input itself when it is a store (refused when
+    /// it cannot honour `opts`: see [`SpectraOptions::accuracy`] and
+    /// [`SpectraOptions::gradient`]); else a cached store that serves the request (the same
+    /// kernel and pad, gradient operator and precision, a superset of the bands) and passes
+    /// the checks of opening it, or one prepared into the cache (a `.fvol` input is streamed
+    /// from its file, out of core when it exceeds the budget); or, with [`Cache::Off`], an
+    /// in-memory transform of exactly these bands. A cached store that fails its checks is
+    /// quarantined ([`Spectra::quarantined`]) and prepared again.
     pub fn obtain(input: &Input, bands: &[Band], opts: &SpectraOptions) -> Result<Spectra> {
         crate::check_pad(opts.pad)?;
-        if let Input::Store { path, .. } = input {
+        let has_sh = bands.iter().any(|b| matches!(b, Band::Sh { .. }));
+        let gradient = opts.gradient.unwrap_or(GradientOperator::Central);
+        if let Input::Store { path, manifest } = input {
+            check_store_input(path, manifest, bands, opts)?;
             let s = Spectrum::open(path, opts.memory)?;
             return Ok(Spectra {
+                gradient: store_gradient(s.manifest()),
                 body: Body::Store(Box::new(s)),
                 origin: Origin::Opened(path.clone()),
+                recipe: None,
+                quarantined: Vec::new(),
             });
         }
         let dir = match &opts.cache {
@@ -130,7 +244,7 @@ impl Spectra {
                 };
                 let h = fvr_spectrum::forward_spectrum(
                     volume,
-                    &opts.gradient,
+                    &gradient,
                     bands,
                     opts.pad,
                     opts.kernel,
@@ -138,47 +252,106 @@ impl Spectra {
                 return Ok(Spectra {
                     body: Body::InCore(h),
                     origin: Origin::Built,
+                    gradient: has_sh.then_some(gradient),
+                    recipe: None,
+                    quarantined: Vec::new(),
                 });
             }
             Cache::Default => fvr_store::cache_dir(),
             Cache::Dir(d) => d.clone(),
         };
-        let prep = input.prepare_input().expect("not a store");
-        let popts = PrepareOptions {
-            pad: opts.pad,
-            kernel: opts.kernel,
-            bands: match &opts.combination {
-                Some(c) => c.bands(),
-                None => bands.to_vec(),
+        let recipe = Recipe {
+            dir,
+            options: PrepareOptions {
+                pad: opts.pad,
+                kernel: opts.kernel,
+                bands: match &opts.combination {
+                    Some(c) => c.bands(),
+                    None => bands.to_vec(),
+                },
+                combination: opts.combination.clone(),
+                gradient,
+                memory: opts.memory,
+                ..Default::default()
             },
-            combination: opts.combination.clone(),
-            gradient: opts.gradient,
             memory: opts.memory,
-            ..Default::default()
         };
-        let cached = fvr_store::prepare_cached_in(&dir, &prep, &popts)?;
-        let s = Spectrum::open(&cached.path, opts.memory)?;
-        let origin = match cached.built {
-            None => Origin::Reused(cached.path),
-            Some(r) => Origin::Prepared(Box::new(r)),
-        };
+        let mut quarantined = Vec::new();
+        let (s, origin) = open_cached(input, &recipe, Reuse::Opened, &mut quarantined)?;
         Ok(Spectra {
+            gradient: store_gradient(s.manifest()),
             body: Body::Store(Box::new(s)),
             origin,
+            recipe: Some(recipe),
+            quarantined,
         })
     }
 
-    /// Wraps an in-memory spectrum.
+    /// Wraps an in-memory spectrum (its gradient operator unknown: images state the mode's).
     pub fn in_memory(h: HalfSpectrum) -> Spectra {
         Spectra {
             body: Body::InCore(h),
             origin: Origin::Built,
+            gradient: None,
+            recipe: None,
+            quarantined: Vec::new(),
         }
     }
 
     /// How they were obtained.
     pub fn origin(&self) -> &Origin {
         &self.origin
+    }
+
+    /// The gradient operator the SH bands were made with (None when no band depends on
+    /// gradients): what an image's `fvrGradient` states.
+    pub fn gradient(&self) -> Option<GradientOperator> {
+        self.gradient
+    }
+
+    /// The cached stores that failed their checks while these spectra were obtained or
+    /// [healed](Self::heal), in the order found, each moved aside (a warning for the user).
+    pub fn quarantined(&self) -> &[Quarantined] {
+        &self.quarantined
+    }
+
+    /// After `err` from rendering these spectra: when they are a cached store and `err` is
+    /// damage found in it (a brick that fails its checksum), the store is looked up again
+    /// with every brick verified — quarantined when it fails ([`Spectra::quarantined`]), and
+    /// prepared again from `input` — and these spectra are replaced by the store found or
+    /// prepared: Ok, render again. Any other error (a store given as the input among them)
+    /// is returned as it is.
+    pub fn heal(&mut self, input: &Input, err: Error) -> Result<()> {
+        let damaged = matches!(&err, Error::Store(e) if e.is_damage());
+        let (Some(recipe), true) = (&self.recipe, damaged) else {
+            return Err(err);
+        };
+        let (s, origin) = open_cached(input, recipe, Reuse::Verified, &mut self.quarantined)?;
+        self.gradient = store_gradient(s.manifest());
+        self.body = Body::Store(Box::new(s));
+        self.origin = origin;
+        Ok(())
+    }
+
+    /// Runs `render` on these spectra; when it fails with damage to the cached store they
+    /// read, [heals](Self::heal) them (`warn` is handed each store quarantined) and runs
+    /// `render` once more, from the start, on the store found or prepared anew. `render` must
+    /// be repeatable: frames it handed on before the failure are handed on again.
+    pub fn render_healing<T>(
+        &mut self,
+        input: &Input,
+        mut warn: impl FnMut(&Quarantined),
+        mut render: impl FnMut(&Spectra) -> Result<T>,
+    ) -> Result<T> {
+        match render(self) {
+            Err(e) => {
+                let before = self.quarantined.len();
+                self.heal(input, e)?;
+                self.quarantined[before..].iter().for_each(&mut warn);
+                render(self)
+            }
+            done => done,
+        }
     }
 
     /// Layout and provenance.
@@ -194,19 +367,6 @@ impl Spectra {
         match &self.body {
             Body::Store(s) => Some(s),
             Body::InCore(_) => None,
-        }
-    }
-
-    /// Err when spectra from a store given as the input cannot honour `req` (an explicit
-    /// kernel or pad other than the store's, or a bound the store is not predicted to meet).
-    /// Spectra prepared or found for the request were made with its kernel and pad.
-    pub fn check_accuracy(&self, req: &crate::AccuracyRequest) -> Result<()> {
-        match self.origin {
-            Origin::Opened(_) => {
-                let m = self.meta();
-                req.check_store(m.kernel.family(), m.pad, m.deapodization)
-            }
-            _ => Ok(()),
         }
     }
 
@@ -331,7 +491,8 @@ pub enum StoreTarget {
     /// This file (replaced atomically).
     File(PathBuf),
     /// The cache in `dir` (see [`fvr_store::cache_dir`]): an existing store that serves the
-    /// request is reused unless `force`.
+    /// request and whose every brick passes its checksum is reused unless `force`; one that
+    /// fails its checks is quarantined and prepared again.
     Cache { dir: PathBuf, force: bool },
 }
 
@@ -341,6 +502,8 @@ pub struct Prepared {
     pub path: PathBuf,
     /// None when the cache already held a store that serves the request.
     pub report: Option<Box<PrepareReport>>,
+    /// Cached stores of the input that failed their checks, moved aside.
+    pub quarantined: Vec<Quarantined>,
 }
 
 /// Prepares the store of `input` with `opts` at `target` (`fvr prepare`).
@@ -360,12 +523,19 @@ pub fn prepare(input: &Input, opts: &PrepareOptions, target: &StoreTarget) -> Re
             Prepared {
                 path: r.path.clone(),
                 report: Some(Box::new(r)),
+                quarantined: Vec::new(),
             }
         }
         StoreTarget::Cache { dir, force } => {
-            let c = fvr_store::prepare_in_cache(dir, &source, opts, *force)?;
+            let reuse = if *force {
+                Reuse::Never
+            } else {
+                Reuse::Verified
+            };
+            let c = fvr_store::prepare_in_cache(dir, &source, opts, reuse)?;
             Prepared {
                 path: c.path,
+                quarantined: c.quarantined,
                 report: c.built.map(Box::new),
             }
         }

@@ -47,7 +47,7 @@ fn render(vol: &Volume, mode: &ModeRequest, basis: &ViewBasis, grid: &ImageGrid)
     let opts = SpectraOptions {
         cache: Cache::Off,
         combination: None,
-        gradient: mode.request.gradient,
+        gradient: Some(mode.request.gradient),
         ..Default::default()
     };
     let spectra = Spectra::obtain(&input, &mode.bands(), &opts).unwrap();
