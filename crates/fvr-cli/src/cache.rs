@@ -17,10 +17,12 @@ pub enum CacheAction {
     Dir,
     /// List the stores (oldest use first), any temporary files and quarantined stores.
     List,
-    /// Remove every store and quarantined store, and temporary files older than an hour.
+    /// Remove every store and quarantined store, and the temporary files of prepares that are
+    /// no longer running (a running prepare's are kept; where that cannot be told, those older
+    /// than an hour).
     Clear,
-    /// Remove quarantined stores and temporary files older than an hour, then least recently
-    /// used stores until the stores total at most --max-size.
+    /// Remove quarantined stores and the temporary files of prepares no longer running (as
+    /// clear), then least recently used stores until the stores total at most --max-size.
     Gc {
         /// e.g. 20GiB, 500MiB.
         #[arg(long, value_parser = parse_size)]

@@ -55,7 +55,8 @@ pub fn temp_name(path: &Path) -> PathBuf {
     dir.join(name)
 }
 
-/// The process id in a temporary name of [`temp_name`]'s form (`.NAME.tmp-PID-NANOS-N`).
+/// The process id in a temporary name of [`temp_name`]'s form (`.NAME.tmp-PID-NANOS-N`; also
+/// `.NAME.tmp-PID-NANOS`, the out-of-core scratch files' form).
 pub fn temp_pid(name: &str) -> Option<u32> {
     if !name.starts_with('.') {
         return None;
@@ -63,9 +64,9 @@ pub fn temp_pid(name: &str) -> Option<u32> {
     let at = name.rfind(TEMP_MARKER)?;
     let mut parts = name[at + TEMP_MARKER.len()..].split('-');
     let pid = parts.next()?.parse().ok()?;
-    // NANOS and N follow, both digits.
+    // NANOS (and N) follow, digits.
     let rest: Vec<&str> = parts.collect();
-    (rest.len() == 2
+    ((1..=2).contains(&rest.len())
         && rest
             .iter()
             .all(|p| !p.is_empty() && p.bytes().all(|b| b.is_ascii_digit())))

@@ -152,6 +152,23 @@ fn is_temp_name(name: &str) -> bool {
     name.starts_with('.') && name.contains(TEMP_MARKER)
 }
 
+/// Whether the process that writes a temporary file is alive: `Some(false)` — killed, the file
+/// can go at once; `Some(true)` — a prepare running now, the file is never removed; `None` —
+/// no pid in the name or liveness unknown here, the age rule decides.
+fn temp_writer_alive(path: &Path) -> Option<bool> {
+    let name = path.file_name()?.to_string_lossy();
+    fvr_core::temp_pid(&name).and_then(fvr_core::process_alive)
+}
+
+/// Whether clean-up may remove the temporary file `e`: its writer is dead, or (where that
+/// cannot be told) it is older than `stale` or `force`d.
+fn temp_removable(e: &CacheEntry, now: SystemTime, stale: Duration, force: bool) -> bool {
+    match temp_writer_alive(&e.path) {
+        Some(alive) => !alive,
+        None => force || now.duration_since(e.modified).unwrap_or_default() > stale,
+    }
+}
+
 /// How far a cached store is checked before it is reused.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Reuse {
@@ -447,23 +464,24 @@ fn remove(e: &CacheEntry, r: &mut Removed) -> Result<()> {
 }
 
 /// Removes every store, quarantined store and temporary file in `dir` (other files are left
-/// alone). Temporary
-/// files younger than [`STALE_TEMP_AGE`] may belong to a running prepare and are kept unless
-/// `all_temporary`.
+/// alone) — but never a temporary file whose writer is alive (a prepare running now). Where
+/// liveness cannot be told (no pid in the name, or not Linux), temporary files younger than
+/// [`STALE_TEMP_AGE`] are kept unless `all_temporary`.
 pub fn clear_cache(dir: &Path, all_temporary: bool) -> Result<Removed> {
     let mut r = Removed::default();
     let now = SystemTime::now();
     for e in list_cache(dir)? {
-        let age = now.duration_since(e.modified).unwrap_or_default();
-        if !e.temporary || all_temporary || age > STALE_TEMP_AGE {
+        if !e.temporary || temp_removable(&e, now, STALE_TEMP_AGE, all_temporary) {
             remove(&e, &mut r)?;
         }
     }
     Ok(r)
 }
 
-/// Removes quarantined stores, temporary files older than `stale`, and then the least
-/// recently used stores until the stores in `dir` total at most `max_bytes`.
+/// Removes quarantined stores, temporary files of writers that are no longer alive (at once;
+/// a live writer's are never removed, whatever their age; where liveness cannot be told, those
+/// older than `stale`), and then the least recently used stores until the stores in `dir`
+/// total at most `max_bytes`.
 pub fn gc_cache(dir: &Path, max_bytes: u64, stale: Duration) -> Result<Removed> {
     let mut r = Removed::default();
     let now = SystemTime::now();
@@ -473,7 +491,7 @@ pub fn gc_cache(dir: &Path, max_bytes: u64, stale: Duration) -> Result<Removed> 
         if e.quarantined {
             remove(&e, &mut r)?;
         } else if e.temporary {
-            if now.duration_since(e.modified).unwrap_or_default() > stale {
+            if temp_removable(&e, now, stale, false) {
                 remove(&e, &mut r)?;
             }
         } else {

@@ -106,9 +106,21 @@ fn partial_and_temporary_files_are_never_trusted() {
         .manifest()
         .clone();
     let name = fvr_store::store_file_name(&m);
-    // A complete store under a temporary name (a prepare killed just before its rename).
-    let tmp = fvr_store::temp_name(&dir.path().join(&name));
+    // A complete store under a temporary name (a prepare killed just before its rename: its
+    // pid is no longer alive; 2^22 + 903 is above Linux's largest pid).
+    let tmp = dir
+        .path()
+        .join(format!(".{name}.tmp-4195207-1765000000000000000-0"));
     std::fs::write(&tmp, &bytes).unwrap();
+    // The temporary file of a prepare running now (this process), two hours old.
+    let live = fvr_store::temp_name(&dir.path().join(&name));
+    std::fs::write(&live, &bytes).unwrap();
+    std::fs::File::options()
+        .write(true)
+        .open(&live)
+        .unwrap()
+        .set_modified(std::time::SystemTime::now() - Duration::from_secs(7200))
+        .unwrap();
     assert_eq!(find_in_dir(dir.path(), &req), None);
     // A truncated file under the final name (cannot come from fvr, but never trusted): the
     // lookup quarantines it.
@@ -117,17 +129,21 @@ fn partial_and_temporary_files_are_never_trusted() {
     assert!(!dir.path().join(&name).exists());
     let quarantined = format!("{QUARANTINE_PREFIX}{name}-{}", std::process::id());
     assert!(dir.path().join(&quarantined).exists());
-    // gc removes quarantined stores at once and temporary files when stale.
-    assert_eq!(
-        gc_cache(dir.path(), u64::MAX, Duration::from_secs(3600))
-            .unwrap()
-            .files,
-        1
-    );
-    assert!(!dir.path().join(&quarantined).exists() && tmp.exists());
-    let r = gc_cache(dir.path(), u64::MAX, Duration::ZERO).unwrap();
-    assert_eq!(r.files, 1);
-    assert!(!tmp.exists());
+    // gc removes quarantined stores and a dead writer's temporary file at once, however fresh,
+    // and never a live writer's, however old (ISSUE 14 finding 3: gc deleted a running
+    // prepare's temporary file by its mtime).
+    let linux = cfg!(target_os = "linux");
+    let r = gc_cache(dir.path(), u64::MAX, Duration::from_secs(3600)).unwrap();
+    assert_eq!(r.files, if linux { 2 } else { 1 });
+    assert!(!dir.path().join(&quarantined).exists());
+    if linux {
+        assert!(!tmp.exists());
+        let r = gc_cache(dir.path(), u64::MAX, Duration::ZERO).unwrap();
+        assert_eq!(r.files, 0);
+        assert!(live.exists());
+        assert_eq!(fvr_store::clear_cache(dir.path(), true).unwrap().files, 0);
+        assert!(live.exists());
+    }
 }
 
 /// Flips one byte at `at` of the file `path`.
@@ -332,8 +348,9 @@ fn gc_removes_least_recently_used_stores_first() {
         let f = std::fs::OpenOptions::new().append(true).open(p).unwrap();
         f.set_modified(now - Duration::from_secs(age)).unwrap();
     }
-    // A stale and a fresh temporary file.
-    let stale = dir.path().join(".x.fvrs.tmp-1-2-3");
+    // A stale and a fresh temporary file whose names hold no pid (the age rule decides; a
+    // pid's liveness decides where there is one, `partial_and_temporary_files_are_never_trusted`).
+    let stale = dir.path().join(".x.fvrs.tmp-old");
     std::fs::write(&stale, b"partial").unwrap();
     std::fs::OpenOptions::new()
         .append(true)
@@ -341,7 +358,7 @@ fn gc_removes_least_recently_used_stores_first() {
         .unwrap()
         .set_modified(now - Duration::from_secs(7200))
         .unwrap();
-    let fresh = dir.path().join(".y.fvrs.tmp-1-2-4");
+    let fresh = dir.path().join(".y.fvrs.tmp-new");
     std::fs::write(&fresh, b"partial").unwrap();
     let size = |p: &Path| std::fs::metadata(p).unwrap().len();
     let keep = size(&paths[2]) + size(&paths[0]);
