@@ -375,13 +375,63 @@ pub fn prepare_in_cache(
     }
     std::fs::create_dir_all(dir).map_err(|e| StoreError::io(dir, e))?;
     let m = manifest_for(input, opts, hash, opts.brick, opts.transform)?;
-    let path = dir.join(store_file_name(&m));
+    let name = store_file_name(&m);
+    let path = dir.join(&name);
+    // One process prepares a key; the others wait here and then reuse its store.
+    let _lock = KeyLock::acquire(&dir.join(format!("{LOCK_PREFIX}{name}")))?;
+    if reuse != Reuse::Never {
+        let found = lookup_in_dir(dir, &req, reuse)?;
+        if let Some(path) = found.path {
+            return Ok(CachedStore {
+                path,
+                built: None,
+                quarantined: found.quarantined,
+            });
+        }
+    }
     let report = prepare_with_hash(input, opts, hash, &path)?;
     Ok(CachedStore {
         path,
         built: Some(report),
         quarantined: found.quarantined,
     })
+}
+
+/// Names of the per-key lock files in a cache directory (`.lock-<store name>`: hidden, never
+/// taken for a store or a temporary file; empty, and left in place).
+pub const LOCK_PREFIX: &str = ".lock-";
+
+/// An exclusive advisory lock (`flock`) on a cache key's lock file, held while one process
+/// prepares that key; released when dropped, and by the system when the process dies, so a
+/// killed prepare never blocks the next one. Without `flock` (not Unix) nothing is locked and
+/// concurrent prepares of one key each transform (their atomic renames still never collide).
+struct KeyLock(#[allow(dead_code)] std::fs::File);
+
+impl KeyLock {
+    fn acquire(path: &Path) -> Result<KeyLock> {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)
+            .map_err(|e| StoreError::io(path, e))?;
+        #[cfg(unix)]
+        {
+            use std::os::unix::io::AsRawFd;
+            loop {
+                // SAFETY: flock on a descriptor this File owns; it only changes the lock state.
+                let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
+                if r == 0 {
+                    break;
+                }
+                let e = std::io::Error::last_os_error();
+                if e.kind() != std::io::ErrorKind::Interrupted {
+                    return Err(StoreError::io(path, e));
+                }
+            }
+        }
+        Ok(KeyLock(file))
+    }
 }
 
 /// [`prepare_cached_in`] the [`cache_dir`], for a volume in memory.

@@ -256,7 +256,15 @@ fn child_prepare() {
         transform: Transform::OutOfCore,
         ..opts(vec![Band::Density])
     };
-    prepare_cached_in(Path::new(&dir), &Input::Memory(&vol), &o).unwrap();
+    let c = prepare_cached_in(Path::new(&dir), &Input::Memory(&vol), &o).unwrap();
+    if c.built.is_some() {
+        // Not a store name: the cache ignores it.
+        std::fs::write(
+            Path::new(&dir).join(format!("built-{}", std::process::id())),
+            b"",
+        )
+        .unwrap();
+    }
 }
 
 fn spawn_child(dir: &Path, n: usize, level: i32) -> std::process::Child {
@@ -280,6 +288,18 @@ fn two_processes_preparing_the_same_key_do_not_collide() {
     let entries = list_cache(dir.path()).unwrap();
     assert_eq!(entries.len(), 1, "one store, no leftovers: {entries:?}");
     assert!(!entries[0].temporary);
+    // ISSUE 14 finding 3: one of them transformed, the other waited for its lock and reused
+    // the store (before the lock each ran the whole FFT).
+    let built = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.file_name().to_string_lossy().starts_with("built-"))
+        })
+        .count();
+    if cfg!(unix) {
+        assert_eq!(built, 1, "exactly one process prepared the store");
+    }
     let store = SpectrumStore::open(&entries[0].path).unwrap();
     store.verify().unwrap();
     let vol = volume([40, 40, 40], [1.0; 3], 42);
