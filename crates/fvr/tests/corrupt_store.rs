@@ -97,12 +97,15 @@ fn frames(
     Ok(out)
 }
 
-/// The files in `dir` whose names start with `prefix`.
+/// The files in `dir` whose names start with `prefix` (the per-key lock files aside).
 fn named(dir: &std::path::Path, prefix: &str) -> Vec<std::path::PathBuf> {
     std::fs::read_dir(dir)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
+        .filter(|p| {
+            let name = p.file_name().unwrap().to_string_lossy();
+            name.starts_with(prefix) && !name.starts_with(fvr_store::LOCK_PREFIX)
+        })
         .collect()
 }
 
