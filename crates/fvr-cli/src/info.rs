@@ -4,7 +4,7 @@
 
 use crate::common::INPUT_FORMATS;
 use anyhow::{bail, Result};
-use fvr_volume::fvol;
+use fvr_volume::{fvol, Samples};
 use serde_json::{json, Value};
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -114,14 +114,14 @@ fn print_entry(k: &str, x: &Value, indent: usize) {
 }
 
 fn volume_info(path: &Path, series: Option<&str>, allow_external_data: bool) -> Result<Fields> {
-    // NaN and ±Inf samples are described, not refused: `non_finite` below.
+    // Streams the samples (memory bounded at any size); NaN and ±Inf samples are described,
+    // not refused: `non_finite` below.
     let opts = fvr_volume::OpenOptions {
         series: series.map(str::to_string),
-        non_finite: fvr_volume::NonFiniteVoxels::Keep,
         allow_external_data,
         ..Default::default()
     };
-    let scan = fvr_volume::open_with(path, &opts)?;
+    let scan = fvr_volume::describe(path, &opts)?;
     let (lo, hi) = scan.volume.value_range();
     let files: Vec<String> = scan.files.iter().map(|p| p.display().to_string()).collect();
     let lps = if scan.is_oblique() {

@@ -14,6 +14,7 @@
 //! - [`VoxelModel`]: the continuous function the voxel samples stand for (band-limited or
 //!   trilinear), whose projection every image is.
 
+pub mod alloc;
 pub mod atomic;
 mod band;
 mod combination;
@@ -23,6 +24,7 @@ pub mod vec;
 mod volume;
 mod voxel_model;
 
+pub use alloc::{physical_memory, try_buffer, try_filled, try_grow, OutOfMemory};
 pub use atomic::{
     process_alive, remove_dead_temps, temp_pid, write_atomically, AtomicWriteError, TEMP_MARKER,
 };
@@ -30,7 +32,7 @@ pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 pub use combination::{Combination, RANK_TOLERANCE};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
 pub use vec::{cross, dot, norm, Vec3};
-pub use volume::{InvalidVolume, NonFinite, Volume};
+pub use volume::{InvalidVolume, NonFinite, SampleStats, Volume};
 pub use voxel_model::{sinc, VoxelModel};
 
 /// Lowercase hex of bytes (content hashes in names and logs).

@@ -99,6 +99,52 @@ impl NonFinite {
     }
 }
 
+/// Statistics of a run of samples, gathered one chunk at a time (so a volume can be described
+/// without holding it): how many, their range and their [`NonFinite`] census.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleStats {
+    /// Samples seen.
+    pub count: u64,
+    /// Smallest sample, NaN skipped (+Inf when there is none).
+    pub min: f32,
+    /// Largest sample, NaN skipped (−Inf when there is none).
+    pub max: f32,
+    /// The NaN and ±Inf samples; `None` when all were finite.
+    pub non_finite: Option<NonFinite>,
+}
+
+impl Default for SampleStats {
+    fn default() -> Self {
+        SampleStats {
+            count: 0,
+            min: f32::INFINITY,
+            max: f32::NEG_INFINITY,
+            non_finite: None,
+        }
+    }
+}
+
+impl SampleStats {
+    /// The statistics of `data`.
+    pub fn of(data: &[f32]) -> SampleStats {
+        let mut s = SampleStats::default();
+        s.add(data);
+        s
+    }
+
+    /// Adds the samples that follow those seen so far.
+    pub fn add(&mut self, run: &[f32]) {
+        self.non_finite = NonFinite::merge(self.non_finite, NonFinite::census(run, self.count));
+        for &v in run {
+            if !v.is_nan() {
+                self.min = self.min.min(v);
+                self.max = self.max.max(v);
+            }
+        }
+        self.count += run.len() as u64;
+    }
+}
+
 /// A dense scalar volume in the coordinate contract of `formats/geometry.md`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Volume {
@@ -223,14 +269,10 @@ impl Volume {
         NonFinite::census(&self.data, 0)
     }
 
-    /// Smallest and largest sample (NaN samples are skipped).
+    /// Smallest and largest sample (NaN samples are skipped; see [`SampleStats`]).
     pub fn value_range(&self) -> (f32, f32) {
-        self.data
-            .iter()
-            .filter(|v| !v.is_nan())
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-                (lo.min(v), hi.max(v))
-            })
+        let s = SampleStats::of(&self.data);
+        (s.min, s.max)
     }
 
     /// Physical extent (Nd·sd) along each axis.
@@ -242,6 +284,29 @@ impl Volume {
 #[cfg(test)]
 mod tests {
     use super::{NonFinite, Volume};
+
+    #[test]
+    fn stats_gathered_in_chunks_equal_stats_of_the_whole() {
+        let mut data: Vec<f32> = (0..1000).map(|i| (i as f32 * 0.37).sin() * 50.0).collect();
+        data[3] = f32::NAN;
+        data[517] = f32::INFINITY;
+        data[998] = f32::NAN;
+        let whole = super::SampleStats::of(&data);
+        let mut chunked = super::SampleStats::default();
+        for c in data.chunks(97) {
+            chunked.add(c);
+        }
+        assert_eq!(whole, chunked);
+        assert_eq!(whole.count, 1000);
+        assert_eq!(whole.max, f32::INFINITY);
+        let nf = whole.non_finite.unwrap();
+        assert_eq!((nf.nan, nf.inf, nf.first), (2, 1, 3));
+        let finite_min = data
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold(f32::MAX, |a, &b| a.min(b));
+        assert_eq!(whole.min, finite_min);
+    }
 
     #[test]
     fn census_counts_and_locates_non_finite_samples_across_runs() {

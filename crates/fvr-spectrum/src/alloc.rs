@@ -49,20 +49,7 @@ pub fn zeroed_spectrum(len: usize, what: &str) -> Result<Vec<Complex32>, Spectru
     Ok(v)
 }
 
-/// This machine's physical memory in bytes (Linux: `MemTotal` of `/proc/meminfo`), if known.
-pub fn physical_memory() -> Option<u64> {
-    #[cfg(target_os = "linux")]
-    {
-        let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-        let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
-        let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-        Some(kib.saturating_mul(1024))
-    }
-    #[cfg(not(target_os = "linux"))]
-    {
-        None
-    }
-}
+pub use fvr_core::physical_memory;
 
 #[cfg(target_os = "linux")]
 fn advise_huge_pages(v: &[Complex32]) {

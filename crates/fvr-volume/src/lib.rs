@@ -230,7 +230,8 @@ pub use progress::{NoProgress, Progress};
 pub use raw::{read_raw, write_raw};
 pub use resample::{LpsPlacement, Resampling};
 pub use sample::{Endian, ScalarType};
-pub use scan::{LpsMapping, Scan, Space, Toward, OBLIQUE_TOLERANCE};
+use scan::Load;
+pub use scan::{LpsMapping, SampleSummary, Samples, Scan, Space, Toward, OBLIQUE_TOLERANCE};
 
 /// Upper bound on the number of voxels any reader will accept (2^34 ≈ 1.7e10, i.e. 64 GiB of
 /// f32). Anything larger is refused before allocation, whatever the header claims.
@@ -298,6 +299,26 @@ fn open_impl(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
     Ok(scan)
 }
 
+/// Describes a scan without holding its samples: the header's facts as [`open_with`] gives
+/// them, and a [`SampleSummary`] (range, non-finite census) gathered while streaming the data
+/// one chunk at a time, so memory stays bounded whatever the volume's size (NRRD, NIfTI,
+/// MetaImage; DICOM series and `.fvol` files are decoded whole and then summarized).
+///
+/// Non-finite samples are never refused here: their census is in [`Scan::non_finite`] and a
+/// warning says they were found. `opts.non_finite` is ignored.
+pub fn describe(path: &Path, opts: &OpenOptions) -> Result<Scan<SampleSummary>, VolumeError> {
+    progress::scoped(opts.progress.clone(), || {
+        let mut scan: Scan<SampleSummary> =
+            payload::with_external_data(opts.allow_external_data, || read_any(path, opts))?;
+        if let Some(census) = scan.volume.stats.non_finite {
+            scan.non_finite = Some(census);
+            let what = census.describe(scan.volume.dims());
+            scan.warnings.push(format!("{what}: kept as read"));
+        }
+        Ok(scan)
+    })
+}
+
 impl Scan {
     /// Counts the scan's NaN and ±Inf samples into [`Scan::non_finite`] and applies `policy`
     /// ([`open_with`] does; readers called directly, such as [`read_raw`] and
@@ -348,9 +369,11 @@ fn apply_non_finite(
     }
 }
 
-fn read_any(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
+fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeError> {
+    // Readers that decode their samples whole (DICOM, `.fvol`) summarize them afterwards.
+    let whole = |scan: Scan| scan.map_samples(S::from_volume);
     if path.is_dir() {
-        return dicom::read_dir(path, opts.series.as_deref());
+        return dicom::read_dir(path, opts.series.as_deref()).map(whole);
     }
     let n = path
         .file_name()
@@ -358,42 +381,42 @@ fn read_any(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
         .unwrap_or_default();
     let ends = |exts: &[&str]| exts.iter().any(|e| n.ends_with(e));
     if ends(&[".nrrd", ".nhdr"]) {
-        return nrrd::read(path);
+        return nrrd::read_as(path);
     }
     if ends(&[".nii", ".nii.gz", ".hdr", ".hdr.gz", ".img", ".img.gz"]) {
-        return nifti::read(path);
+        return nifti::read_as(path);
     }
     if ends(&[".mha", ".mhd"]) {
-        return metaimage::read(path);
+        return metaimage::read_as(path);
     }
     if ends(&[".fvol"]) {
-        return fvol::read_scan(path);
+        return fvol::read_scan(path).map(whole);
     }
     if ends(&[".dcm"]) {
-        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref());
+        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref()).map(whole);
     }
     let (head, _) = payload::read_prefix(path, 4096)?;
     if head.starts_with(b"NRRD") {
-        return nrrd::read(path);
+        return nrrd::read_as(path);
     }
     if head.starts_with(&fvol::MAGIC) {
-        return fvol::read_scan(path);
+        return fvol::read_scan(path).map(whole);
     }
     if head.len() >= 132 && &head[128..132] == b"DICM" {
-        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref());
+        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref()).map(whole);
     }
     if head.len() >= 348 && (&head[344..348] == b"n+1\0" || &head[344..348] == b"ni1\0") {
-        return nifti::read(path);
+        return nifti::read_as(path);
     }
     if head.starts_with(&[0x1f, 0x8b]) {
-        return nifti::read(path);
+        return nifti::read_as(path);
     }
     let text = String::from_utf8_lossy(&head);
     if text
         .lines()
         .any(|l| l.trim_start().to_ascii_lowercase().starts_with("ndims"))
     {
-        return metaimage::read(path);
+        return metaimage::read_as(path);
     }
     Err(VolumeError::format(
         path,

@@ -19,7 +19,7 @@ use std::path::Path;
 use crate::axes::{self, AxisSpec, Geom};
 use crate::payload::{self, Encoding, Piece, MAX_HEADER};
 use crate::sample::{Endian, ScalarType};
-use crate::scan::{self, Scan, Space};
+use crate::scan::{self, Load, Scan, Space};
 use crate::{Volume, VolumeError};
 
 fn element_type(s: &str) -> Option<ScalarType> {
@@ -181,6 +181,11 @@ fn parse_subdim(path: &Path, s: Option<&str>, ndims: usize) -> Result<Option<usi
 
 /// Reads a MetaImage file (`.mha` or `.mhd`).
 pub fn read(path: &Path) -> Result<Scan, VolumeError> {
+    read_as(path)
+}
+
+/// [`read`] into either kind of [`crate::Samples`].
+pub(crate) fn read_as<S: Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
     let (prefix, file_len) = payload::read_prefix(path, MAX_HEADER + 1)?;
     let header = parse_header(path, &prefix, file_len)?;
     drop(prefix);
@@ -350,7 +355,7 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
             })
             .collect::<Result<Vec<_>, VolumeError>>()?
     };
-    let data = payload::read_pieces(path, &pieces, encoding, ty, endian, None)?;
+    let data = S::load(path, &pieces, encoding, ty, endian, None)?;
     scan::build(
         path,
         resolved,

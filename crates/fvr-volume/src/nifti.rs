@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use crate::axes::{self, AxisSpec, Geom};
 use crate::payload::{self, Encoding, Piece};
 use crate::sample::{Endian, ScalarType};
-use crate::scan::{self, Scan, Space};
+use crate::scan::{self, Load, Scan, Space};
 use crate::{Volume, VolumeError};
 
 const HDR: usize = 348;
@@ -186,6 +186,11 @@ fn quaternion_matrix(b: f64, c: f64, d: f64) -> [[f64; 3]; 3] {
 
 /// Reads a NIfTI-1 volume: `.nii`, `.nii.gz`, or an `.hdr`/`.img` pair (given either name).
 pub fn read(path: &Path) -> Result<Scan, VolumeError> {
+    read_as(path)
+}
+
+/// [`read`] into either kind of [`crate::Samples`].
+pub(crate) fn read_as<S: Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
     let (hdr_path, img_path) = pair_paths(path);
     let hdr_path = hdr_path.as_path();
     let err = |m: String| VolumeError::format(hdr_path, m);
@@ -410,7 +415,7 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
     } else {
         Encoding::Raw
     };
-    let data = payload::read_pieces(hdr_path, &[piece], encoding, ty, endian, scale)?;
+    let data = S::load(hdr_path, &[piece], encoding, ty, endian, scale)?;
     let mut files = vec![hdr_path.to_path_buf()];
     if !single {
         files.push(data_path);

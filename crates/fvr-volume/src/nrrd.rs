@@ -12,7 +12,7 @@ use std::path::Path;
 use crate::axes::{self, AxisSpec, Geom};
 use crate::payload::{self, Encoding, Piece, MAX_HEADER};
 use crate::sample::{Endian, ScalarType};
-use crate::scan::{self, Scan, Space};
+use crate::scan::{self, Load, Scan, Space};
 use crate::{Volume, VolumeError};
 
 /// Writes `vol` as an attached-header NRRD (`NRRD0004`, little-endian raw `float`, `spacings`),
@@ -341,6 +341,11 @@ fn parse_subdim(path: &Path, s: Option<&str>, dim: usize) -> Result<Option<usize
 
 /// Reads a NRRD file (`.nrrd` attached, or `.nhdr` detached header).
 pub fn read(path: &Path) -> Result<Scan, VolumeError> {
+    read_as(path)
+}
+
+/// [`read`] into either kind of [`crate::Samples`].
+pub(crate) fn read_as<S: Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
     let (prefix, file_len) = payload::read_prefix(path, MAX_HEADER + 1)?;
     let header = split_header(path, &prefix, file_len)?;
     drop(prefix);
@@ -644,7 +649,7 @@ pub fn read(path: &Path) -> Result<Scan, VolumeError> {
                 .collect::<Result<Vec<_>, VolumeError>>()?
         }
     };
-    let data = payload::read_pieces(path, &pieces, encoding, ty, endian, None)?;
+    let data = S::load(path, &pieces, encoding, ty, endian, None)?;
     let mut scan = scan::build(
         path,
         resolved,

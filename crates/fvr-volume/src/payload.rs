@@ -9,6 +9,8 @@ use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+use fvr_core::SampleStats;
+
 use crate::sample::{decode_into, Endian, ScalarType, Scale};
 use crate::{VolumeError, MAX_VOXELS};
 
@@ -93,57 +95,124 @@ pub(crate) fn read_prefix(path: &Path, limit: usize) -> Result<(Vec<u8>, u64), V
     Ok((buf, len))
 }
 
+/// Where decoded samples go: kept in a buffer, or folded into [`SampleStats`] and dropped.
+enum Dest {
+    Keep(Vec<f32>),
+    Summarize {
+        summary: SampleStats,
+        /// Reused scratch of at most one chunk of decoded samples.
+        scratch: Vec<f32>,
+    },
+}
+
 /// Collects decoded samples, growing its buffer only as data actually arrives (never beyond the
-/// expected total), so a lying header cannot trigger a huge allocation.
+/// expected total), so a lying header cannot trigger a huge allocation; in summary mode it
+/// holds no more than one chunk.
 struct Sink {
-    out: Vec<f32>,
+    /// The header file, named in an allocation error.
+    owner: PathBuf,
+    into: Dest,
     total: u64,
     step: crate::progress::Step,
 }
 
 impl Sink {
-    fn new(total: u64, reserve_all: bool) -> Sink {
+    fn new(owner: &Path, total: u64, reserve_all: bool) -> Result<Sink, VolumeError> {
         let cap = if reserve_all {
             total
         } else {
             total.min(1 << 20)
         };
+        Ok(Sink {
+            owner: owner.to_path_buf(),
+            into: Dest::Keep(try_samples(owner, cap)?),
+            total,
+            step: crate::progress::Step::begin("reading samples", total),
+        })
+    }
+
+    fn summarizing(owner: &Path, total: u64) -> Sink {
         Sink {
-            out: Vec::with_capacity(cap as usize),
+            owner: owner.to_path_buf(),
+            into: Dest::Summarize {
+                summary: SampleStats::default(),
+                scratch: Vec::new(),
+            },
             total,
             step: crate::progress::Step::begin("reading samples", total),
         }
     }
 
-    fn grow(&mut self, m: usize) {
-        let free = self.out.capacity() - self.out.len();
-        if free < m {
-            let len = self.out.len() as u64;
-            let extra = len
-                .max(1 << 20)
-                .min(self.total.saturating_sub(len))
-                .max(m as u64);
-            self.out.reserve_exact(extra as usize);
+    fn len(&self) -> u64 {
+        match &self.into {
+            Dest::Keep(out) => out.len() as u64,
+            Dest::Summarize { summary, .. } => summary.count,
         }
     }
 
-    fn push_bytes(&mut self, bytes: &[u8], ty: ScalarType, endian: Endian, scale: Scale) {
-        self.grow(bytes.len() / ty.size());
-        decode_into(bytes, ty, endian, scale, &mut self.out);
-        self.step.advance((bytes.len() / ty.size()) as u64);
+    /// Room for `m` more samples in the kept buffer (grown by at most what the header claims,
+    /// fallibly).
+    fn grow(owner: &Path, out: &mut Vec<f32>, total: u64, m: usize) -> Result<(), VolumeError> {
+        let free = out.capacity() - out.len();
+        if free < m {
+            let len = out.len() as u64;
+            let extra = len
+                .max(1 << 20)
+                .min(total.saturating_sub(len))
+                .max(m as u64);
+            fvr_core::try_grow(out, extra, "the samples")
+                .map_err(|e| VolumeError::format(owner, e.to_string()))?;
+        }
+        Ok(())
     }
 
-    fn push_value(&mut self, v: f64, scale: Scale) {
-        self.grow(1);
+    fn push_bytes(
+        &mut self,
+        bytes: &[u8],
+        ty: ScalarType,
+        endian: Endian,
+        scale: Scale,
+    ) -> Result<(), VolumeError> {
+        let n = bytes.len() / ty.size();
+        match &mut self.into {
+            Dest::Keep(out) => {
+                Self::grow(&self.owner, out, self.total, n)?;
+                decode_into(bytes, ty, endian, scale, out);
+            }
+            Dest::Summarize { summary, scratch } => {
+                scratch.clear();
+                decode_into(bytes, ty, endian, scale, scratch);
+                summary.add(scratch);
+            }
+        }
+        self.step.advance(n as u64);
+        Ok(())
+    }
+
+    fn push_value(&mut self, v: f64, scale: Scale) -> Result<(), VolumeError> {
         let v = match scale {
             None => v,
             Some((m, b)) => v * m + b,
-        };
-        self.out.push(v as f32);
-        if self.out.len() % 4096 == 0 {
+        } as f32;
+        match &mut self.into {
+            Dest::Keep(out) => {
+                Self::grow(&self.owner, out, self.total, 1)?;
+                out.push(v);
+            }
+            Dest::Summarize { summary, .. } => summary.add(&[v]),
+        }
+        if self.len() % 4096 == 0 {
             self.step.advance(4096);
         }
+        Ok(())
     }
+}
+
+/// An empty sample buffer with room for `n` samples, or an error naming the file and the size
+/// (never an abort): see [`fvr_core::try_buffer`].
+fn try_samples(owner: &Path, n: u64) -> Result<Vec<f32>, VolumeError> {
+    fvr_core::try_buffer::<f32>(n, "the samples")
+        .map_err(|e| VolumeError::format(owner, e.to_string()))
 }
 
 /// Reads all pieces in order and returns the samples as `f32`.
@@ -157,39 +226,86 @@ pub(crate) fn read_pieces(
     endian: Endian,
     scale: Scale,
 ) -> Result<Vec<f32>, VolumeError> {
-    let total = pieces
-        .iter()
-        .try_fold(0u64, |acc, p| acc.checked_add(p.elements))
-        .filter(|&t| t <= MAX_VOXELS)
-        .ok_or_else(|| VolumeError::format(owner, "too many samples"))?;
+    let total = total_samples(owner, pieces)?;
     // Raw data: check every file's size first, so the full buffer is only reserved when the
     // files can really fill it.
     if encoding == Encoding::Raw {
-        for p in pieces {
-            let need = p.elements.saturating_mul(ty.size() as u64);
-            let len = file_len(owner, p)?;
-            let avail = if p.byte_skip < 0 {
-                len.saturating_sub(p.offset)
-            } else {
-                len.saturating_sub(p.offset)
-                    .saturating_sub(p.byte_skip as u64)
-            };
-            if avail < need {
-                return Err(short_raw(p, need, avail));
-            }
+        check_raw_sizes(owner, pieces, ty)?;
+    }
+    let mut sink = Sink::new(owner, total, encoding == Encoding::Raw)?;
+    read_all(owner, pieces, encoding, ty, endian, scale, &mut sink)?;
+    match sink.into {
+        Dest::Keep(out) => Ok(out),
+        Dest::Summarize { .. } => unreachable!("a keeping sink"),
+    }
+}
+
+/// Like [`read_pieces`], but streams the samples through [`SampleStats`], holding no more
+/// than one chunk of them at a time (what `fvr info` needs, at any volume size).
+pub(crate) fn summarize_pieces(
+    owner: &Path,
+    pieces: &[Piece],
+    encoding: Encoding,
+    ty: ScalarType,
+    endian: Endian,
+    scale: Scale,
+) -> Result<SampleStats, VolumeError> {
+    let total = total_samples(owner, pieces)?;
+    if encoding == Encoding::Raw {
+        check_raw_sizes(owner, pieces, ty)?;
+    }
+    let mut sink = Sink::summarizing(owner, total);
+    read_all(owner, pieces, encoding, ty, endian, scale, &mut sink)?;
+    match sink.into {
+        Dest::Summarize { summary, .. } => Ok(summary),
+        Dest::Keep(_) => unreachable!("a summarizing sink"),
+    }
+}
+
+fn total_samples(owner: &Path, pieces: &[Piece]) -> Result<u64, VolumeError> {
+    pieces
+        .iter()
+        .try_fold(0u64, |acc, p| acc.checked_add(p.elements))
+        .filter(|&t| t <= MAX_VOXELS)
+        .ok_or_else(|| VolumeError::format(owner, "too many samples"))
+}
+
+fn check_raw_sizes(owner: &Path, pieces: &[Piece], ty: ScalarType) -> Result<(), VolumeError> {
+    for p in pieces {
+        let need = p.elements.saturating_mul(ty.size() as u64);
+        let len = file_len(owner, p)?;
+        let avail = if p.byte_skip < 0 {
+            len.saturating_sub(p.offset)
+        } else {
+            len.saturating_sub(p.offset)
+                .saturating_sub(p.byte_skip as u64)
+        };
+        if avail < need {
+            return Err(short_raw(p, need, avail));
         }
     }
-    let mut sink = Sink::new(total, encoding == Encoding::Raw);
+    Ok(())
+}
+
+fn read_all(
+    owner: &Path,
+    pieces: &[Piece],
+    encoding: Encoding,
+    ty: ScalarType,
+    endian: Endian,
+    scale: Scale,
+    sink: &mut Sink,
+) -> Result<(), VolumeError> {
     for p in pieces {
-        read_piece(owner, p, encoding, ty, endian, scale, &mut sink)?;
+        read_piece(owner, p, encoding, ty, endian, scale, sink)?;
     }
-    if sink.out.len() as u64 != total {
+    if sink.len() != sink.total {
         return Err(VolumeError::format(
             owner,
-            format!("read {} samples, expected {total}", sink.out.len()),
+            format!("read {} samples, expected {}", sink.len(), sink.total),
         ));
     }
-    Ok(sink.out)
+    Ok(())
 }
 
 fn open_data(owner: &Path, p: &Piece) -> Result<File, VolumeError> {
@@ -299,7 +415,7 @@ fn pump(
                 ),
             ));
         }
-        sink.push_bytes(&buf[..want], ty, endian, scale);
+        sink.push_bytes(&buf[..want], ty, endian, scale)?;
         done += want as u64;
     }
     Ok(())
@@ -506,7 +622,7 @@ fn read_ascii(
                     ),
                 )
             })?;
-            sink.push_value(v, scale);
+            sink.push_value(v, scale)?;
             *done += 1;
             token.clear();
             Ok(())
@@ -594,7 +710,7 @@ fn read_hex(
                 Some(h) => {
                     bytes.push(h << 4 | v);
                     if bytes.len() == CHUNK || done + bytes.len() as u64 == need {
-                        sink.push_bytes(&bytes, ty, endian, scale);
+                        sink.push_bytes(&bytes, ty, endian, scale)?;
                         done += bytes.len() as u64;
                         bytes.clear();
                         if done == need {

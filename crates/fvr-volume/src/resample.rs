@@ -1,7 +1,7 @@
 //! Oblique scans onto an LPS-aligned grid (trilinear), for [`Scan::to_lps_resampled`].
 
 use crate::progress::{NoProgress, Progress};
-use crate::scan::{LpsMapping, Scan};
+use crate::scan::{LpsMapping, Samples, Scan};
 use crate::{Volume, VolumeError, MAX_VOXELS};
 
 /// How [`Scan::lps_volume`] placed a scan in LPS.
@@ -61,6 +61,23 @@ fn inverse(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     Some(adj.map(|row| row.map(|v| v / det)))
 }
 
+impl<S: Samples> Scan<S> {
+    /// Whether [`Scan::to_lps`] refuses this scan as oblique (a degenerate direction matrix is
+    /// not "oblique": it stays an error everywhere).
+    pub fn is_oblique(&self) -> bool {
+        max_sine(&self.index_to_lps()) > crate::OBLIQUE_TOLERANCE && self.lps_inverse().is_some()
+    }
+
+    /// Largest angle, in degrees, between an index axis and its nearest patient axis (in LPS).
+    pub fn obliquity_degrees(&self) -> f64 {
+        max_sine(&self.index_to_lps()).min(1.0).asin().to_degrees()
+    }
+
+    fn lps_inverse(&self) -> Option<[[f64; 3]; 3]> {
+        inverse(&self.index_to_lps())
+    }
+}
+
 impl Scan {
     /// The volume in LPS like [`Scan::to_lps`], but an oblique scan (beyond
     /// [`OBLIQUE_TOLERANCE`](crate::OBLIQUE_TOLERANCE)) is resampled instead of refused: see
@@ -77,21 +94,6 @@ impl Scan {
         } else {
             self.into_lps()
         }
-    }
-
-    /// Whether [`Scan::to_lps`] refuses this scan as oblique (a degenerate direction matrix is
-    /// not "oblique": it stays an error everywhere).
-    pub fn is_oblique(&self) -> bool {
-        max_sine(&self.index_to_lps()) > crate::OBLIQUE_TOLERANCE && self.lps_inverse().is_some()
-    }
-
-    /// Largest angle, in degrees, between an index axis and its nearest patient axis (in LPS).
-    pub fn obliquity_degrees(&self) -> f64 {
-        max_sine(&self.index_to_lps()).min(1.0).asin().to_degrees()
-    }
-
-    fn lps_inverse(&self) -> Option<[[f64; 3]; 3]> {
-        inverse(&self.index_to_lps())
     }
 
     /// The volume in LPS and how it was obtained; resampling reports to `progress` (one unit

@@ -4,7 +4,10 @@
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use crate::sample::ScalarType;
+use fvr_core::SampleStats;
+
+use crate::payload::{Encoding, Piece};
+use crate::sample::{Endian, ScalarType, Scale};
 use crate::{Volume, VolumeError};
 
 /// Largest sine of the angle between an index axis and its nearest patient axis that
@@ -156,10 +159,15 @@ impl fmt::Display for Space {
 /// `volume` keeps the file's index order (x fastest) and its spacing is the length of each
 /// index axis's world step (the columns of `index_to_world`). Use [`Scan::to_lps`] to get the
 /// volume in the documented patient frame.
+///
+/// `S` is what the scan holds of its samples: all of them as a [`Volume`] (the default, from
+/// [`crate::open`]) or only their [`SampleSummary`] (from [`crate::describe`], which streams
+/// them and holds one chunk at a time).
 #[derive(Clone, Debug)]
-pub struct Scan {
-    /// The samples in the file's index order; spacing = norm of each direction column.
-    pub volume: Volume,
+pub struct Scan<S = Volume> {
+    /// The samples in the file's index order (or their summary); spacing = norm of each
+    /// direction column.
+    pub volume: S,
     /// The scalar type the file stored.
     pub scalar_type: ScalarType,
     /// The type as the file spelled it (`int`, `MET_UCHAR`, `int16`, ...).
@@ -191,6 +199,147 @@ pub struct Scan {
     pub non_finite: Option<fvr_core::NonFinite>,
 }
 
+/// The grid a scan's samples lie on: what every [`Scan`] knows, whether it holds the samples
+/// or only their summary.
+pub trait Samples {
+    /// Samples along each index axis.
+    fn dims(&self) -> [usize; 3];
+    /// Length of each index axis's world step.
+    fn spacing(&self) -> [f64; 3];
+}
+
+impl Samples for Volume {
+    fn dims(&self) -> [usize; 3] {
+        Volume::dims(self)
+    }
+    fn spacing(&self) -> [f64; 3] {
+        Volume::spacing(self)
+    }
+}
+
+/// A scan's samples described, not held: the grid and the [`SampleStats`] gathered while
+/// streaming them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleSummary {
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    /// Count, range and non-finite census of the samples as read.
+    pub stats: SampleStats,
+}
+
+impl SampleSummary {
+    /// Smallest and largest sample (NaN skipped), as [`Volume::value_range`].
+    pub fn value_range(&self) -> (f32, f32) {
+        (self.stats.min, self.stats.max)
+    }
+}
+
+impl Samples for SampleSummary {
+    fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+    fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+}
+
+/// How the readers obtain `S` from their data files (crate-private: the two kinds of
+/// [`Samples`] are the only ones).
+pub(crate) trait Load: Samples + Sized {
+    /// What reading the pieces yields before the grid is attached.
+    type Payload;
+    /// Reads (or streams) the pieces.
+    fn load(
+        owner: &Path,
+        pieces: &[Piece],
+        encoding: Encoding,
+        ty: ScalarType,
+        endian: Endian,
+        scale: Scale,
+    ) -> Result<Self::Payload, VolumeError>;
+    /// Attaches the grid.
+    fn assemble(
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        p: Self::Payload,
+    ) -> Result<Self, fvr_core::InvalidVolume>;
+    /// From samples a reader decoded whole (DICOM, `.fvol`).
+    fn from_volume(v: Volume) -> Self;
+}
+
+impl Load for Volume {
+    type Payload = Vec<f32>;
+    fn load(
+        owner: &Path,
+        pieces: &[Piece],
+        encoding: Encoding,
+        ty: ScalarType,
+        endian: Endian,
+        scale: Scale,
+    ) -> Result<Vec<f32>, VolumeError> {
+        crate::payload::read_pieces(owner, pieces, encoding, ty, endian, scale)
+    }
+    fn assemble(
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        p: Vec<f32>,
+    ) -> Result<Self, fvr_core::InvalidVolume> {
+        Volume::new(dims, spacing, p)
+    }
+    fn from_volume(v: Volume) -> Self {
+        v
+    }
+}
+
+impl Load for SampleSummary {
+    type Payload = SampleStats;
+    fn load(
+        owner: &Path,
+        pieces: &[Piece],
+        encoding: Encoding,
+        ty: ScalarType,
+        endian: Endian,
+        scale: Scale,
+    ) -> Result<SampleStats, VolumeError> {
+        crate::payload::summarize_pieces(owner, pieces, encoding, ty, endian, scale)
+    }
+    fn assemble(
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        stats: SampleStats,
+    ) -> Result<Self, fvr_core::InvalidVolume> {
+        // The same checks as `Volume::new`, on the count instead of a buffer.
+        let n = dims
+            .iter()
+            .try_fold(1u64, |acc, &d| acc.checked_mul(d as u64))
+            .filter(|&n| n > 0)
+            .ok_or_else(|| fvr_core::InvalidVolume(format!("bad dimensions {dims:?}")))?;
+        if n != stats.count {
+            return Err(fvr_core::InvalidVolume(format!(
+                "volume of {}x{}x{} needs {n} samples, got {}",
+                dims[0], dims[1], dims[2], stats.count
+            )));
+        }
+        if spacing.iter().any(|s| !s.is_finite() || *s <= 0.0) {
+            return Err(fvr_core::InvalidVolume(format!(
+                "voxel spacing must be finite and positive, got {spacing:?}"
+            )));
+        }
+        Ok(SampleSummary {
+            dims,
+            spacing,
+            stats,
+        })
+    }
+    fn from_volume(v: Volume) -> Self {
+        SampleSummary {
+            dims: v.dims(),
+            spacing: v.spacing(),
+            stats: SampleStats::of(v.data()),
+        }
+    }
+}
+
 /// How [`Scan::to_lps`] rearranges the index axes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LpsMapping {
@@ -210,7 +359,7 @@ fn mat_vec(m: &[[f64; 3]; 3], v: [f64; 3]) -> [f64; 3] {
     std::array::from_fn(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2])
 }
 
-impl Scan {
+impl<S: Samples> Scan<S> {
     /// The header file (first of `files`).
     pub fn path(&self) -> &Path {
         self.files
@@ -310,6 +459,25 @@ impl Scan {
         })
     }
 
+    /// The same scan holding `f(samples)`.
+    pub(crate) fn map_samples<T>(self, f: impl FnOnce(S) -> T) -> Scan<T> {
+        Scan {
+            volume: f(self.volume),
+            scalar_type: self.scalar_type,
+            type_name: self.type_name,
+            index_to_world: self.index_to_world,
+            origin: self.origin,
+            space: self.space,
+            files: self.files,
+            reader: self.reader,
+            fields: self.fields,
+            warnings: self.warnings,
+            non_finite: self.non_finite,
+        }
+    }
+}
+
+impl Scan {
     /// The volume in the LPS patient frame: index x increases toward the patient's Left, y
     /// toward Posterior, z toward Superior, with the spacing of each axis. See the crate docs
     /// for the exact rule.
@@ -362,10 +530,10 @@ fn reorder(path: &Path, vol: &Volume, map: &LpsMapping) -> Result<Volume, Volume
 
 /// Builds a scan from resolved axes; spacing is the norm of each column.
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn build(
+pub(crate) fn build<S: Load>(
     path: &Path,
     resolved: crate::axes::Resolved,
-    data: Vec<f32>,
+    data: S::Payload,
     scalar_type: ScalarType,
     type_name: String,
     origin: [f64; 3],
@@ -373,14 +541,14 @@ pub(crate) fn build(
     files: Vec<PathBuf>,
     reader: &'static str,
     fields: Vec<(String, String)>,
-) -> Result<Scan, VolumeError> {
+) -> Result<Scan<S>, VolumeError> {
     let cols = resolved.columns;
     let spacing: [f64; 3] = std::array::from_fn(|a| {
         (cols[a][0] * cols[a][0] + cols[a][1] * cols[a][1] + cols[a][2] * cols[a][2]).sqrt()
     });
     let dims: [usize; 3] = std::array::from_fn(|a| resolved.dims[a] as usize);
     let volume =
-        Volume::new(dims, spacing, data).map_err(|e| VolumeError::format(path, e.to_string()))?;
+        S::assemble(dims, spacing, data).map_err(|e| VolumeError::format(path, e.to_string()))?;
     let index_to_world = std::array::from_fn(|r| std::array::from_fn(|c| cols[c][r]));
     if origin.iter().any(|v| !v.is_finite()) {
         return Err(VolumeError::format(

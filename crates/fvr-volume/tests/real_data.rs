@@ -308,3 +308,32 @@ fn every_real_volume_round_trips_through_a_store() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `describe` (which streams the samples) reports exactly what `open` reads, on every reader
+/// the shared scans exercise.
+#[test]
+fn describe_agrees_with_open_on_the_shared_scans() {
+    use fvr_volume::{describe, OpenOptions, Samples};
+    for rel in [
+        "ctchest/CTChest4.nrrd",
+        "nifti-small/anatomical.nii",
+        "metaimage/BrainProtonDensity3Slices.mha",
+        "ct-tiny-series",
+    ] {
+        let Some(p) = data(rel) else {
+            continue;
+        };
+        let full = open(&p).unwrap();
+        let d = describe(&p, &OpenOptions::default()).unwrap();
+        let stats = fvr_core::SampleStats::of(full.volume.data());
+        assert_eq!(d.volume.stats, stats, "{rel}");
+        assert_eq!(d.volume.value_range(), full.volume.value_range(), "{rel}");
+        assert_eq!(d.volume.dims(), full.volume.dims(), "{rel}");
+        assert_eq!(Samples::spacing(&d.volume), full.volume.spacing(), "{rel}");
+        assert_eq!(d.index_to_world, full.index_to_world, "{rel}");
+        assert_eq!(d.origin, full.origin, "{rel}");
+        assert_eq!(d.fields, full.fields, "{rel}");
+        assert_eq!(d.warnings, full.warnings, "{rel}");
+        assert_eq!(d.files, full.files, "{rel}");
+    }
+}

@@ -9,7 +9,8 @@ use std::fs;
 
 use common::*;
 use fvr_volume::{
-    fvol, metaimage, nifti, nrrd, open_with, NonFiniteVoxels, OpenOptions, Volume, VolumeError,
+    describe, fvol, metaimage, nifti, nrrd, open_with, NonFiniteVoxels, OpenOptions, Samples,
+    Volume, VolumeError,
 };
 
 const N: usize = 16;
@@ -254,4 +255,86 @@ fn bad_geometry_and_scaling_fields_are_refused_or_warned() {
     assert_eq!(scan.volume.data()[0], 3.0, "unscaled");
     let w = scan.warnings.join(" | ");
     assert!(w.contains("scl_slope") && w.contains("qform_code"), "{w}");
+}
+
+/// `describe` streams the samples (for `fvr info`) and reports what a full read finds: the
+/// same range and non-finite census, for every writer and every NRRD encoding.
+#[test]
+fn describe_reports_what_a_full_read_finds() {
+    let t = TempDir::new("rel-describe");
+    let vals: Vec<f32> = (0..N * N * N)
+        .map(|i| (i % 23) as f32 * 0.5 - 4.0)
+        .collect();
+    let mut with_nan = vals.clone();
+    with_nan[N * N * 5 + 7] = f32::NAN;
+    with_nan[N * N * 9] = f32::NEG_INFINITY;
+    let mut files = Vec::new();
+    for (i, data) in [&vals, &with_nan].into_iter().enumerate() {
+        let v = Volume::new([N; 3], [0.5, 1.0, 2.0], data.clone()).unwrap();
+        for (name, write) in [
+            ("v.nrrd", nrrd::write as fn(&std::path::Path, &Volume) -> _),
+            ("v.nii", nifti::write),
+            ("v.mha", metaimage::write),
+        ] {
+            let p = t.join(format!("{i}-{name}"));
+            write(&p, &v).unwrap();
+            files.push(p);
+        }
+        let head = |enc: &str| {
+            format!(
+                "NRRD0004\ntype: float\ndimension: 3\nsizes: {N} {N} {N}\nendian: little\n\
+                 encoding: {enc}\n\n"
+            )
+        };
+        let text: String = data.iter().map(|v| format!("{v} ")).collect();
+        for (enc, body) in [
+            ("gzip", gzip(&f32_le(data))),
+            ("ascii", text.into_bytes()),
+            (
+                "hex",
+                f32_le(data)
+                    .iter()
+                    .map(|b| format!("{b:02x}"))
+                    .collect::<String>()
+                    .into_bytes(),
+            ),
+        ] {
+            let p = t.join(format!("{i}-{enc}.nrrd"));
+            fs::write(&p, cat(&[head(enc).as_bytes(), &body])).unwrap();
+            files.push(p);
+        }
+    }
+    for p in &files {
+        let full = open_with(p, &opts(NonFiniteVoxels::Keep)).unwrap();
+        let d = describe(p, &OpenOptions::default()).unwrap();
+        let name = p.display();
+        assert_eq!(
+            d.volume.stats,
+            fvr_core::SampleStats::of(full.volume.data()),
+            "{name}"
+        );
+        assert_eq!(d.volume.stats.count, (N * N * N) as u64, "{name}");
+        assert_eq!(d.non_finite, full.non_finite, "{name}");
+        assert_eq!(d.warnings, full.warnings, "{name}");
+        assert_eq!(d.volume.dims(), [N; 3], "{name}");
+        assert_eq!(Samples::spacing(&d.volume), full.volume.spacing(), "{name}");
+        assert_eq!(d.index_to_world, full.index_to_world, "{name}");
+    }
+    // The census: found in the files holding the NaN, absent from the others.
+    let found = files.iter().filter(|p| {
+        describe(p, &OpenOptions::default())
+            .unwrap()
+            .non_finite
+            .is_some_and(|c| (c.nan, c.inf, c.first) == (1, 1, (N * N * 5 + 7) as u64))
+    });
+    assert_eq!(found.count(), files.len() / 2);
+    // A header claiming more samples than the data holds is still refused, naming the file.
+    let p = t.join("short.nrrd");
+    let body = gzip(&f32_le(&vals[..100]));
+    let head = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: {N} {N} {N}\nendian: little\n\
+         encoding: gzip\n\n"
+    );
+    fs::write(&p, cat(&[head.as_bytes(), &body])).unwrap();
+    expect_format(describe(&p, &OpenOptions::default()), &p, "ends after");
 }
