@@ -60,6 +60,20 @@ pub fn physical_memory() -> Option<u64> {
     }
 }
 
+/// Refuses, before any work, a computation whose buffers will together need `bytes`: more
+/// than this machine's physical memory is [`OutOfMemory`] (nothing is allocated here; the
+/// buffers themselves are then allocated with [`try_buffer`] or [`try_filled`]).
+pub fn ensure_fits(bytes: u64, what: &str) -> Result<(), OutOfMemory> {
+    match physical_memory() {
+        Some(m) if bytes > m => Err(OutOfMemory {
+            what: what.to_string(),
+            bytes,
+            physical: Some(m),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// An empty vector with room for `n` values of `T`, or [`OutOfMemory`] when `n` values are
 /// more than the address space, more than this machine's physical memory (where an
 /// overcommitting kernel would grant the allocation and kill the process on first touch), or
@@ -121,6 +135,17 @@ mod tests {
         w.extend([1, 2, 3]);
         try_grow(&mut w, 100, "a test").unwrap();
         assert!(w.capacity() >= 103);
+    }
+
+    #[test]
+    fn ensure_fits_refuses_more_than_the_machine_and_passes_less() {
+        let Some(m) = physical_memory() else {
+            eprintln!("skipping: physical memory unknown here");
+            return;
+        };
+        assert!(ensure_fits(m / 2, "half").is_ok());
+        let e = ensure_fits(m + 1, "the planes").unwrap_err();
+        assert_eq!((e.bytes, e.physical), (m + 1, Some(m)));
     }
 
     #[test]

@@ -24,7 +24,7 @@ pub mod vec;
 mod volume;
 mod voxel_model;
 
-pub use alloc::{physical_memory, try_buffer, try_filled, try_grow, OutOfMemory};
+pub use alloc::{ensure_fits, physical_memory, try_buffer, try_filled, try_grow, OutOfMemory};
 pub use atomic::{
     process_alive, remove_dead_temps, temp_pid, write_atomically, AtomicWriteError, TEMP_MARKER,
 };

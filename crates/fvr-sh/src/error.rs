@@ -70,4 +70,8 @@ pub enum ShError {
     /// A combined band, which is filled from its sources by the store's writer.
     #[error("a combined band is filled from the SH bands it combines, not directly")]
     CombinedBand,
+    /// A gradient field larger than this machine's memory (`fvr prepare --memory SIZE` builds
+    /// the bands slab by slab within a budget).
+    #[error("{0}; prepare out of core instead (`fvr prepare --memory SIZE`)")]
+    OutOfMemory(#[from] fvr_core::OutOfMemory),
 }

@@ -354,7 +354,7 @@ fn check_range(vol: &Volume, z: &Range<usize>) -> Result<(), ShError> {
 ///
 /// # Errors
 /// [`ShError::InvalidSlab`] for an empty or out-of-range `z_range`; [`ShError::InvalidSigma`]
-/// for an invalid Gaussian σ.
+/// for an invalid Gaussian σ; [`ShError::OutOfMemory`] for a slab beyond this machine's memory.
 pub fn gradient_slab_f64(
     vol: &Volume,
     op: &GradientOperator,
@@ -387,6 +387,9 @@ pub fn gradient_slab_f64(
         }
     }
     let real: Vec<usize> = (0..nz).filter(|&q| needed[q]).collect();
+    // Peak: three f64 planes per real slice, and the three f64 components of the output.
+    let peak = 24 * nxy as u64 * (real.len() + z_range.len()) as u64;
+    fvr_core::ensure_fits(peak, "the gradient field and its filtered planes")?;
 
     // Per real slice: a = Sy Dx ρ (→ gx), b = Dy Sx ρ (→ gy), c = Sy Sx ρ (→ gz), each
     // still to be filtered along z.
@@ -437,7 +440,7 @@ pub fn gradient_slab_f64(
     };
 
     let nzs = z_range.len();
-    let mut out = vec![[0.0f64; 3]; nxy * nzs];
+    let mut out = fvr_core::try_filled((nxy * nzs) as u64, [0.0f64; 3], "the gradient field")?;
     out.par_chunks_mut(nxy).enumerate().for_each(|(zi, dst)| {
         let c = zi + rz; // window index of this slice
         let a0 = plane_at(c, 0);

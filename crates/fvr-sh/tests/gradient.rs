@@ -399,3 +399,22 @@ fn errors_are_reported() {
     sh_volume_slab(&vol, &op, &[(1, 0)], 0..1, &mut out).unwrap();
     sh_volume_slab(&vol, &op, &[], 0..1, &mut []).unwrap();
 }
+
+/// A gradient field beyond this machine's memory is an error naming the size, returned before
+/// any work (the volume's samples are zero pages never touched), not an abort.
+#[test]
+fn a_gradient_field_beyond_memory_is_an_error_not_an_abort() {
+    let Some(phys) = fvr_core::physical_memory() else {
+        eprintln!("skipping: physical memory unknown on this system");
+        return;
+    };
+    // 48 bytes of f64 planes per voxel: n voxels need 2·phys; their f32 samples phys/6.
+    let side = ((phys / 24) as f64).cbrt().ceil() as usize;
+    let vol = fvr_core::Volume::new([side; 3], [1.0; 3], vec![0.0f32; side * side * side]).unwrap();
+    let err = gradient_slab_f64(&vol, &GradientOperator::Central, 0..side).unwrap_err();
+    match &err {
+        fvr_sh::ShError::OutOfMemory(e) => assert!(e.bytes > phys, "{err}"),
+        other => panic!("expected OutOfMemory, got {other:?}"),
+    }
+    assert!(err.to_string().contains("gradient field"), "{err}");
+}

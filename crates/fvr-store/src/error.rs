@@ -60,6 +60,10 @@ pub enum StoreError {
     /// From the in-core transform.
     #[error(transparent)]
     Spectrum(#[from] fvr_spectrum::SpectrumError),
+    /// A working buffer of the out-of-core transform that this machine cannot give (the
+    /// buffers are sized by the memory budget).
+    #[error("{0}; give a smaller `--memory` budget")]
+    OutOfMemory(#[from] fvr_core::OutOfMemory),
 }
 
 impl StoreError {

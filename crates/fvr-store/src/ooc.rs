@@ -23,6 +23,7 @@
 //! creation, so a killed process leaves no temporary data behind.
 
 use crate::error::{Result, StoreError};
+use fvr_core::try_filled;
 use fvr_spectrum::{halo_source, Deapodization, Kernel, PaddedLayout, PlaneTransform};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
@@ -278,9 +279,17 @@ where
     // (One dummy value per plane when no column is mirrored, so the zip below still visits
     // every plane.)
     let side_len = (n1 * m).max(1);
-    let mut vox = vec![0.0f32; nb * nxy * plan.slab];
-    let mut out = vec![ZERO; plan.slab * nb * plane_len];
-    let mut side = vec![ZERO; plan.slab * nb * side_len];
+    let mut vox = try_filled((nb * nxy * plan.slab) as u64, 0.0f32, "the voxel slab")?;
+    let mut out = try_filled(
+        (plan.slab * nb * plane_len) as u64,
+        ZERO,
+        "the plane transforms",
+    )?;
+    let mut side = try_filled(
+        (plan.slab * nb * side_len) as u64,
+        ZERO,
+        "the mirrored columns",
+    )?;
     for z0 in (0..nz).step_by(plan.slab) {
         let z1 = (z0 + plan.slab).min(nz);
         let zs = z1 - z0;
@@ -336,8 +345,12 @@ where
     let mut mrows = vec![ZERO; br * m];
     // The block's planes, row-major like the stored rows: [band][yl][gz][kx], and the
     // mirrored rows' columns [band][yl][gz][mi].
-    let mut a_buf = vec![ZERO; nb * br * n2 * hx];
-    let mut mb_buf = vec![ZERO; nb * br * n2 * m];
+    let mut a_buf = try_filled((nb * br * n2 * hx) as u64, ZERO, "the z-transform block")?;
+    let mut mb_buf = try_filled(
+        (nb * br * n2 * m) as u64,
+        ZERO,
+        "the mirrored z-transform block",
+    )?;
     for y0 in (0..n1).step_by(br) {
         let y1 = (y0 + br).min(n1);
         let yn = y1 - y0;
