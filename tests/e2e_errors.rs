@@ -253,3 +253,39 @@ fn values_that_overflow_f32_give_an_error_not_a_nan_image() {
         assert_fails(&args, "NaN or ±Inf", &out);
     }
 }
+
+/// A write that fails midway (here a file-size limit, as a full disk would) is an error naming
+/// the output file, and leaves neither it nor a temporary file behind.
+#[cfg(unix)]
+#[test]
+fn a_write_that_fails_midway_names_the_output_and_leaves_nothing() {
+    let dir = scratch("e2e-write-fails");
+    let vol = dir.join("g.nrrd");
+    phantom(&vol, "gaussians", &["--size", "24", "--seed", "5"]);
+    let store = dir.join("g.fvrs");
+    // `ulimit -f 64`: writes past 32 KiB fail with EFBIG; SIGXFSZ ignored so the write
+    // returns the error instead of killing the process.
+    let o = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("trap '' XFSZ; ulimit -f 64; exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_fvr"))
+        .args(["prepare", s(&vol), "--modes", "xray", "-o", s(&store), "-q"])
+        .env("FVR_CACHE", dir.join("cache"))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(s(&store)),
+        "the error does not name the output: {err}"
+    );
+    assert!(!err.contains("(store"), "{err}");
+    assert_eq!(err.matches("File too large").count(), 1, "said once: {err}");
+    assert!(!store.exists());
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "g.nrrd")
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

@@ -7,11 +7,6 @@ mod common;
 use common::*;
 use fvr_volume::fvol;
 use std::path::{Path, PathBuf};
-use std::process::Output;
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn info_json(path: &Path) -> serde_json::Value {
     let o = run_ok(&["info", s(path), "--json"]);

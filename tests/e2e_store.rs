@@ -4,10 +4,6 @@
 mod common;
 use common::*;
 
-fn stderr(o: &std::process::Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
 #[test]
 fn second_render_reuses_the_cached_store() {
     let dir = scratch("e2e-store-reuse");

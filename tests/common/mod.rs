@@ -21,6 +21,11 @@ pub fn run(args: &[&str]) -> Output {
     fvr().args(args).output().expect("the fvr binary runs")
 }
 
+/// A finished command's stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
 /// Runs `fvr` and panics with its stderr unless it succeeds.
 pub fn run_ok(args: &[&str]) -> Output {
     let out = run(args);

@@ -83,8 +83,42 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("fvr: error: {e:#}");
+            eprintln!("fvr: error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes joined by ": ", each cause left out when the text so far already
+/// says it (errors such as `VolumeError::Io` print their source themselves and also return it
+/// as the source, which `{:#}` would print twice).
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_cause_the_message_already_says_is_not_repeated() {
+        let io = std::io::Error::other("No space left on device");
+        let e = fvr_volume::VolumeError::io("/x/out.fvol", io);
+        let e = anyhow::Error::new(e);
+        assert_eq!(
+            super::error_chain(&e),
+            "/x/out.fvol: No space left on device"
+        );
+        let e = e.context("writing the store");
+        assert_eq!(
+            super::error_chain(&e),
+            "writing the store: /x/out.fvol: No space left on device"
+        );
     }
 }

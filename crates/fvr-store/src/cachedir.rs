@@ -365,13 +365,19 @@ pub fn prepare_in_cache(
 ) -> Result<CachedStore> {
     let hash = input.content_hash();
     let req = CacheRequest::with_hash(hash, input.dims(), input.spacing(), opts);
-    let found = lookup_in_dir(dir, &req, reuse)?;
-    if let Some(path) = found.path {
-        return Ok(CachedStore {
-            path,
-            built: None,
-            quarantined: found.quarantined,
-        });
+    let mut quarantined = Vec::new();
+    let reusable = |quarantined: &mut Vec<Quarantined>| -> Result<Option<PathBuf>> {
+        let found = lookup_in_dir(dir, &req, reuse)?;
+        quarantined.extend(found.quarantined);
+        Ok(found.path)
+    };
+    let reused = |path, quarantined| CachedStore {
+        path,
+        built: None,
+        quarantined,
+    };
+    if let Some(path) = reusable(&mut quarantined)? {
+        return Ok(reused(path, quarantined));
     }
     std::fs::create_dir_all(dir).map_err(|e| StoreError::io(dir, e))?;
     let m = manifest_for(input, opts, hash, opts.brick, opts.transform)?;
@@ -379,21 +385,14 @@ pub fn prepare_in_cache(
     let path = dir.join(&name);
     // One process prepares a key; the others wait here and then reuse its store.
     let _lock = KeyLock::acquire(&dir.join(format!("{LOCK_PREFIX}{name}")))?;
-    if reuse != Reuse::Never {
-        let found = lookup_in_dir(dir, &req, reuse)?;
-        if let Some(path) = found.path {
-            return Ok(CachedStore {
-                path,
-                built: None,
-                quarantined: found.quarantined,
-            });
-        }
+    if let Some(path) = reusable(&mut quarantined)? {
+        return Ok(reused(path, quarantined));
     }
     let report = prepare_with_hash(input, opts, hash, &path)?;
     Ok(CachedStore {
         path,
         built: Some(report),
-        quarantined: found.quarantined,
+        quarantined,
     })
 }
 

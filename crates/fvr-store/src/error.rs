@@ -66,6 +66,9 @@ pub enum StoreError {
     OutOfMemory(#[from] fvr_core::OutOfMemory),
 }
 
+/// Placeholder path of a writer's I/O error until [`StoreError::naming`] names the file.
+const UNNAMED: &str = "(store being written)";
+
 impl StoreError {
     /// Whether the error is damage to a store file — bad magic, truncation, a structural
     /// field or checksum that fails, a corrupt brick — rather than a file fvr cannot read
@@ -79,6 +82,24 @@ impl StoreError {
                 | StoreError::Corrupt { .. }
                 | StoreError::CorruptBrick { .. }
         )
+    }
+
+    /// An I/O error of the [`crate::StoreWriter`], which writes to any `Write` and does not
+    /// know the file: named with `path` by whoever opened it ([`StoreError::naming`]).
+    pub(crate) fn unnamed_io(source: std::io::Error) -> Self {
+        StoreError::io(UNNAMED, source)
+    }
+
+    /// Names the file of an I/O error raised by the writer ([`StoreError::unnamed_io`]);
+    /// other errors are returned as they are.
+    pub(crate) fn naming(self, file: &std::path::Path) -> Self {
+        match self {
+            StoreError::Io { path, source } if path.as_os_str() == UNNAMED => StoreError::Io {
+                path: file.to_path_buf(),
+                source,
+            },
+            e => e,
+        }
     }
 
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {

@@ -475,7 +475,8 @@ pub fn prepare_with_hash(
     let temp_dir = opts.temp_dir.clone().unwrap_or(dir);
     let mut written = start;
     let b = write_atomically(output, |w| -> Result<Built<()>> {
-        let b = prepare_into(input, opts, content_hash, &temp_dir, w)?;
+        let b =
+            prepare_into(input, opts, content_hash, &temp_dir, w).map_err(|e| e.naming(output))?;
         written = Instant::now();
         Ok(Built {
             out: (),

@@ -38,7 +38,7 @@ impl<W: Write> StoreWriter<W> {
             )));
         }
         out.write_all(&encode_header())
-            .map_err(|e| StoreError::io("(store)", e))?;
+            .map_err(StoreError::unnamed_io)?;
         Ok(StoreWriter {
             out,
             pos: HEADER_LEN as u64,
@@ -59,9 +59,7 @@ impl<W: Write> StoreWriter<W> {
     }
 
     fn write(&mut self, b: &[u8]) -> Result<()> {
-        self.out
-            .write_all(b)
-            .map_err(|e| StoreError::io("(store)", e))?;
+        self.out.write_all(b).map_err(StoreError::unnamed_io)?;
         self.pos += b.len() as u64;
         Ok(())
     }
@@ -110,7 +108,7 @@ impl<W: Write> StoreWriter<W> {
             version: FORMAT_VERSION,
         };
         self.write(&footer.encode())?;
-        self.out.flush().map_err(|e| StoreError::io("(store)", e))?;
+        self.out.flush().map_err(StoreError::unnamed_io)?;
         Ok(self.out)
     }
 }
