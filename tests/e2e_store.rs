@@ -49,6 +49,20 @@ fn a_store_renders_directly_and_damage_is_an_error() {
     let store = dir.join("g.fvrs");
     run_ok(&["prepare", s(&vol), "--modes", "xray", "-o", s(&store)]);
     let out = dir.join("s.exr");
+    // Flags about building a store cannot apply to a store given as input: refused.
+    for (flag, says) in [
+        ("--no-cache", "--no-cache"),
+        ("--general-store", "--general-store"),
+    ] {
+        let o = run(&["render", s(&store), "-o", s(&out), flag]);
+        assert_eq!(o.status.code(), Some(1), "{flag}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(says) && stderr(&o).contains("g.fvrs"),
+            "{}",
+            stderr(&o)
+        );
+        assert!(!out.exists());
+    }
     let o = run_ok(&["render", s(&store), "-o", s(&out), "--dir", "0,0,-1"]);
     assert!(stderr(&o).contains("rendering the store"), "{}", stderr(&o));
     let direct = fvr_exr::read_exr(&out).unwrap().0;

@@ -147,6 +147,29 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         ),
         _ => format!("read {}", a.input.display()),
     });
+    // Flags about building a store cannot apply to a store given as the input.
+    if matches!(input, fvr::Input::Store { .. }) {
+        for (given, flag, what) in [
+            (
+                a.no_cache,
+                "--no-cache",
+                "builds the spectrum in memory instead of a store",
+            ),
+            (
+                a.general_store,
+                "--general-store",
+                "chooses the bands of a store to prepare",
+            ),
+        ] {
+            if given {
+                bail!(
+                    "{}: {flag} {what}; this input is already a store, read as it is (give \
+                     the volume instead)",
+                    a.input.display()
+                );
+            }
+        }
+    }
     let sequence = batch.is_some();
     let views = batch.unwrap_or_else(|| vec![single]);
     let combination = match (&input, a.no_cache || a.general_store) {
