@@ -17,8 +17,8 @@ use dicom_object::{DefaultDicomObject, OpenFileOptions};
 
 use crate::progress::Step;
 use crate::sample::ScalarType;
-use crate::scan::{Scan, Space};
-use crate::{Volume, VolumeError, MAX_VOXELS};
+use crate::scan::{Load, Scan, Space};
+use crate::{VolumeError, MAX_VOXELS};
 
 /// A slice farther than this fraction of the slice spacing from where uniform stacking puts it
 /// makes the spacing reported as uneven (2 %). Scanners round positions (often to 0.1 mm), so
@@ -259,6 +259,7 @@ fn walk(path: &Path) -> Result<Layout, VolumeError> {
     }
     // File meta group: explicit VR little endian, group 0002.
     let mut ts: Option<String> = None;
+    let mut group_end: Option<u64> = None;
     loop {
         if w.len - w.pos < 8 {
             break;
@@ -284,7 +285,12 @@ fn walk(path: &Path) -> Result<Layout, VolumeError> {
                 fmt_tag(g, e)
             )));
         }
-        if e == 0x0010 {
+        if e == 0x0000 && l == 4 {
+            // The group length: the DICOM library reads the meta group by it, so it must
+            // agree with where the group's elements end (checked below).
+            let v = w.u32(true, "the file meta group length")?;
+            group_end = Some(w.pos + v as u64);
+        } else if e == 0x0010 {
             if l > 1024 {
                 return Err(w.err("transfer syntax UID is longer than 1 KiB"));
             }
@@ -304,6 +310,13 @@ fn walk(path: &Path) -> Result<Layout, VolumeError> {
         } else {
             w.skip(l as u64, (g, e))?;
         }
+    }
+    if let Some(end) = group_end.filter(|&end| end != w.pos) {
+        return Err(w.err(format!(
+            "the file meta group length (0002,0000) puts the group's end at byte {end}, but \
+             its elements end at byte {}: corrupt file meta group",
+            w.pos
+        )));
     }
     let ts = ts.ok_or_else(|| w.err("the file meta group has no transfer syntax (0002,0010)"))?;
     let (explicit, le) =
@@ -757,6 +770,14 @@ pub fn list_series(input: &Path) -> Result<Vec<SeriesInfo>, VolumeError> {
 /// not DICOM are skipped). With several series in the folder, `series` (a SeriesInstanceUID)
 /// chooses one; without it the read is refused with a message listing them.
 pub fn read_dir(dir: &Path, series: Option<&str>) -> Result<Scan, VolumeError> {
+    read_dir_as(dir, series)
+}
+
+/// [`read_dir`] into either kind of [`crate::Samples`].
+pub(crate) fn read_dir_as<S: Load>(
+    dir: &Path,
+    series: Option<&str>,
+) -> Result<Scan<S>, VolumeError> {
     let (files, explicit) = files_of(dir)?;
     read_impl(dir, &files, explicit, series)
 }
@@ -764,6 +785,14 @@ pub fn read_dir(dir: &Path, series: Option<&str>) -> Result<Scan, VolumeError> {
 /// Reads a DICOM series from the given files (each must be a DICOM file); `series` as in
 /// [`read_dir`].
 pub fn read_files(files: &[PathBuf], series: Option<&str>) -> Result<Scan, VolumeError> {
+    read_files_as(files, series)
+}
+
+/// [`read_files`] into either kind of [`crate::Samples`].
+pub(crate) fn read_files_as<S: Load>(
+    files: &[PathBuf],
+    series: Option<&str>,
+) -> Result<Scan<S>, VolumeError> {
     let owner = files.first().cloned().unwrap_or_default();
     if files.is_empty() {
         return Err(VolumeError::Invalid("no DICOM file given".into()));
@@ -803,12 +832,12 @@ fn name(p: &Path) -> String {
         .unwrap_or_else(|| p.display().to_string())
 }
 
-fn read_impl(
+fn read_impl<S: Load>(
     owner: &Path,
     files: &[PathBuf],
     explicit: bool,
     want: Option<&str>,
-) -> Result<Scan, VolumeError> {
+) -> Result<Scan<S>, VolumeError> {
     let found = survey(owner, files, explicit)?;
     let series = group(&found.slices);
     let chosen = match want {
@@ -863,11 +892,11 @@ fn read_impl(
     build_scan(owner, &mut slices, warnings)
 }
 
-fn build_scan(
+fn build_scan<S: Load>(
     owner: &Path,
     slices: &mut [Slice],
     mut warnings: Vec<String>,
-) -> Result<Scan, VolumeError> {
+) -> Result<Scan<S>, VolumeError> {
     let first = slices[0].clone();
     // Every slice must share the image geometry and sample format.
     for s in slices.iter() {
@@ -1107,10 +1136,13 @@ fn build_scan(
     // Pass 2: pixel data.
     let per = first.rows as usize * first.cols as usize;
     let step = Step::begin("reading DICOM pixel data", n as u64);
-    let mut data: Vec<f32> = Vec::with_capacity(per * n);
+    let mut data = S::collector(owner, (per as u64).saturating_mul(n as u64))?;
+    let mut slice = Vec::with_capacity(per);
     let mut slopes = Vec::new();
     for s in slices.iter() {
-        read_pixels(s, per, &mut data)?;
+        slice.clear();
+        read_pixels(s, per, &mut slice)?;
+        S::collect(&mut data, &slice);
         if (s.slope, s.intercept) != (1.0, 0.0) && !slopes.contains(&(s.slope, s.intercept)) {
             slopes.push((s.slope, s.intercept));
         }
@@ -1134,7 +1166,7 @@ fn build_scan(
     let index_to_world: [[f64; 3]; 3] =
         std::array::from_fn(|r| [row_dir[r] * sx, col_dir[r] * sy, slice_step[r]]);
     let spacing = [sx, sy, norm(slice_step)];
-    let volume = Volume::new([first.cols as usize, first.rows as usize, n], spacing, data)
+    let volume = S::assemble([first.cols as usize, first.rows as usize, n], spacing, data)
         .map_err(|e| VolumeError::format(owner, e.to_string()))?;
     let mut fields = vec![
         ("SeriesInstanceUID".to_string(), first.series.clone()),

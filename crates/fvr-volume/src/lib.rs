@@ -302,7 +302,8 @@ fn open_impl(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
 /// Describes a scan without holding its samples: the header's facts as [`open_with`] gives
 /// them, and a [`SampleSummary`] (range, non-finite census) gathered while streaming the data
 /// one chunk at a time, so memory stays bounded whatever the volume's size (NRRD, NIfTI,
-/// MetaImage; DICOM series and `.fvol` files are decoded whole and then summarized).
+/// MetaImage, DICOM: one slice at a time; `.fvol` files are decoded whole and then
+/// summarized).
 ///
 /// Non-finite samples are never refused here: their census is in [`Scan::non_finite`] and a
 /// warning says they were found. `opts.non_finite` is ignored.
@@ -370,10 +371,10 @@ fn apply_non_finite(
 }
 
 fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeError> {
-    // Readers that decode their samples whole (DICOM, `.fvol`) summarize them afterwards.
+    // `.fvol` files are decoded whole and summarized afterwards.
     let whole = |scan: Scan| scan.map_samples(S::from_volume);
     if path.is_dir() {
-        return dicom::read_dir(path, opts.series.as_deref()).map(whole);
+        return dicom::read_dir_as(path, opts.series.as_deref());
     }
     let n = path
         .file_name()
@@ -393,7 +394,7 @@ fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeE
         return fvol::read_scan(path).map(whole);
     }
     if ends(&[".dcm"]) {
-        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref()).map(whole);
+        return dicom::read_files_as(&[path.to_path_buf()], opts.series.as_deref());
     }
     let (head, _) = payload::read_prefix(path, 4096)?;
     if head.starts_with(b"NRRD") {
@@ -403,7 +404,7 @@ fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeE
         return fvol::read_scan(path).map(whole);
     }
     if head.len() >= 132 && &head[128..132] == b"DICM" {
-        return dicom::read_files(&[path.to_path_buf()], opts.series.as_deref()).map(whole);
+        return dicom::read_files_as(&[path.to_path_buf()], opts.series.as_deref());
     }
     if head.len() >= 348 && (&head[344..348] == b"n+1\0" || &head[344..348] == b"ni1\0") {
         return nifti::read_as(path);

@@ -263,8 +263,12 @@ pub(crate) trait Load: Samples + Sized {
         spacing: [f64; 3],
         p: Self::Payload,
     ) -> Result<Self, fvr_core::InvalidVolume>;
-    /// From samples a reader decoded whole (DICOM, `.fvol`).
+    /// From samples a reader decoded whole (`.fvol`).
     fn from_volume(v: Volume) -> Self;
+    /// An empty payload for `total` samples that a reader pushes in runs (DICOM slices).
+    fn collector(owner: &Path, total: u64) -> Result<Self::Payload, VolumeError>;
+    /// Adds the next run of samples.
+    fn collect(p: &mut Self::Payload, run: &[f32]);
 }
 
 impl Load for Volume {
@@ -288,6 +292,13 @@ impl Load for Volume {
     }
     fn from_volume(v: Volume) -> Self {
         v
+    }
+    fn collector(owner: &Path, total: u64) -> Result<Vec<f32>, VolumeError> {
+        fvr_core::try_buffer(total, "the samples")
+            .map_err(|e| VolumeError::format(owner, e.to_string()))
+    }
+    fn collect(p: &mut Vec<f32>, run: &[f32]) {
+        p.extend_from_slice(run);
     }
 }
 
@@ -337,6 +348,12 @@ impl Load for SampleSummary {
             spacing: v.spacing(),
             stats: SampleStats::of(v.data()),
         }
+    }
+    fn collector(_: &Path, _: u64) -> Result<SampleStats, VolumeError> {
+        Ok(SampleStats::default())
+    }
+    fn collect(p: &mut SampleStats, run: &[f32]) {
+        p.add(run);
     }
 }
 

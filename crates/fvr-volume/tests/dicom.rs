@@ -188,6 +188,17 @@ fn sorts_by_position_and_applies_rescale() {
     t.write("notes.txt", b"hello");
     write_series(&t, &imgs);
     let scan = open(t.path()).unwrap();
+    // Described slice by slice (`fvr info`): the same facts as the full read.
+    let d = fvr_volume::describe(t.path(), &Default::default()).unwrap();
+    assert_eq!(
+        d.volume.stats,
+        fvr_core::SampleStats::of(scan.volume.data())
+    );
+    assert_eq!(d.warnings, scan.warnings);
+    assert_eq!(
+        (d.index_to_world, d.origin),
+        (scan.index_to_world, scan.origin)
+    );
     assert_eq!(scan.reader, "dicom");
     assert_eq!(scan.scalar_type, ScalarType::I16);
     assert_eq!(scan.space, Space::LPS);
@@ -464,4 +475,33 @@ fn unknown_vrs_and_meaningless_rescale_fields_are_refused() {
         let p = t.write("rescale.dcm", &dicom_file(&i));
         expect_err(open(&p), &p, field);
     }
+}
+
+/// Fuzz finding (dicom_series, ISSUE 14 item 8): a file meta group length (0002,0000) longer
+/// than the group made the DICOM library read the meta group into the data set and then
+/// allocate a 3.8 GB element from the bytes after the pixel data. The walk now refuses a group
+/// length that disagrees with the group's elements.
+#[test]
+fn a_meta_group_length_that_disagrees_with_the_group_is_refused() {
+    let t = TempDir::new("dcm-group-length");
+    let img = Img::new("1.2", 4, 4, 0.0, pixels(4, 4, 0));
+    let good = dicom_file(&img);
+    assert!(open(&t.write("good.dcm", &good)).is_ok());
+    // (0002,0000) UL is the first element after "DICM": its value at bytes 140..144.
+    let declared = u32::from_le_bytes(good[140..144].try_into().unwrap());
+    for wrong in [declared + 200, declared - 6] {
+        let mut b = good.clone();
+        b[140..144].copy_from_slice(&wrong.to_le_bytes());
+        let p = t.write(&format!("len-{wrong}.dcm"), &b);
+        expect_err(open(&p), &p, "file meta group length");
+    }
+    // The fuzzer's own file.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/dicom-meta-group-length-too-long.dcm");
+    expect_err(open(&p), &p, "file meta group length");
+    expect_format(
+        fvr_volume::describe(&p, &Default::default()),
+        &p,
+        "file meta group length",
+    );
 }
