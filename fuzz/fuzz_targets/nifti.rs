@@ -4,5 +4,7 @@ use libfuzzer_sys::fuzz_target;
 fuzz_target!(|data: &[u8]| {
     if let Some(path) = fvr_fuzz::input_file(data, "nii") {
         let _ = fvr_volume::nifti::read(&path);
+        // The streaming path of `fvr info`.
+        let _ = fvr_volume::describe(&path, &fvr_volume::OpenOptions::default());
     }
 });

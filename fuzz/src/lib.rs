@@ -18,3 +18,28 @@ pub fn input_file(data: &[u8], ext: &str) -> Option<PathBuf> {
     std::fs::write(&path, data).ok()?;
     Some(path)
 }
+
+/// Splits `data` into files (each a little-endian u16 length, then that many bytes; a short
+/// last piece takes what is left; at most 8 files) written as `<temp>/fvr-fuzz-<pid>/series/
+/// NN` after emptying the folder, and returns the folder, or `None` if the input is too large
+/// or a write failed. A DICOM series fuzz input is its slices this way.
+pub fn input_dir(data: &[u8]) -> Option<PathBuf> {
+    if data.len() > MAX_INPUT {
+        return None;
+    }
+    let dir = std::env::temp_dir()
+        .join(format!("fvr-fuzz-{}", std::process::id()))
+        .join("series");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).ok()?;
+    let mut rest = data;
+    for i in 0..8 {
+        if rest.len() < 2 {
+            break;
+        }
+        let n = (u16::from_le_bytes([rest[0], rest[1]]) as usize).min(rest.len() - 2);
+        std::fs::write(dir.join(format!("{i:02}")), &rest[2..2 + n]).ok()?;
+        rest = &rest[2 + n..];
+    }
+    Some(dir)
+}
