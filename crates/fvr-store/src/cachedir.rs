@@ -397,7 +397,8 @@ pub fn prepare_in_cache(
 }
 
 /// Names of the per-key lock files in a cache directory (`.lock-<store name>`: hidden, never
-/// taken for a store or a temporary file; empty, and left in place).
+/// taken for a store or a temporary file; empty; removed by `gc` and `clear` when no process
+/// holds them, [`remove_idle_locks`]).
 pub const LOCK_PREFIX: &str = ".lock-";
 
 /// An exclusive advisory lock (`flock`) on a cache key's lock file, held while one process
@@ -407,30 +408,84 @@ pub const LOCK_PREFIX: &str = ".lock-";
 struct KeyLock(#[allow(dead_code)] std::fs::File);
 
 impl KeyLock {
+    /// Waits for the lock. The lock file may be removed by a clean-up ([`remove_idle_locks`])
+    /// between opening and locking it: a lock taken on a file no longer at `path` is dropped
+    /// and taken again on the new one, so two processes never both hold "the" key's lock.
     fn acquire(path: &Path) -> Result<KeyLock> {
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(path)
-            .map_err(|e| StoreError::io(path, e))?;
-        #[cfg(unix)]
-        {
-            use std::os::unix::io::AsRawFd;
-            loop {
-                // SAFETY: flock on a descriptor this File owns; it only changes the lock state.
-                let r = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX) };
-                if r == 0 {
-                    break;
-                }
-                let e = std::io::Error::last_os_error();
-                if e.kind() != std::io::ErrorKind::Interrupted {
-                    return Err(StoreError::io(path, e));
+        loop {
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .truncate(false)
+                .write(true)
+                .open(path)
+                .map_err(|e| StoreError::io(path, e))?;
+            #[cfg(unix)]
+            {
+                lock_file(&file, libc::LOCK_EX).map_err(|e| StoreError::io(path, e))?;
+                if !still_at(&file, path) {
+                    continue;
                 }
             }
+            return Ok(KeyLock(file));
         }
-        Ok(KeyLock(file))
     }
+}
+
+/// `flock(file, op)`, retried when interrupted.
+#[cfg(unix)]
+fn lock_file(file: &std::fs::File, op: libc::c_int) -> std::io::Result<()> {
+    use std::os::unix::io::AsRawFd;
+    loop {
+        // SAFETY: flock on a descriptor this File owns; it only changes the lock state.
+        let r = unsafe { libc::flock(file.as_raw_fd(), op) };
+        if r == 0 {
+            return Ok(());
+        }
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            return Err(e);
+        }
+    }
+}
+
+/// Whether `path` still names the open `file` (same device and inode).
+#[cfg(unix)]
+fn still_at(file: &std::fs::File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => (a.dev(), a.ino()) == (b.dev(), b.ino()),
+        _ => false,
+    }
+}
+
+/// Removes the per-key lock files in `dir` that no process holds (each is taken without
+/// waiting, then unlinked while held; a held one is left alone). Returns how many were
+/// removed. Not Unix: none (nothing locks them there).
+pub fn remove_idle_locks(dir: &Path) -> usize {
+    let mut removed = 0;
+    #[cfg(unix)]
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for entry in entries.flatten() {
+            let path = entry.path();
+            let is_lock = entry
+                .file_name()
+                .to_str()
+                .is_some_and(|n| n.starts_with(LOCK_PREFIX));
+            if !is_lock {
+                continue;
+            }
+            let Ok(file) = std::fs::OpenOptions::new().write(true).open(&path) else {
+                continue;
+            };
+            if lock_file(&file, libc::LOCK_EX | libc::LOCK_NB).is_ok()
+                && still_at(&file, &path)
+                && std::fs::remove_file(&path).is_ok()
+            {
+                removed += 1;
+            }
+        }
+    }
+    removed
 }
 
 /// [`prepare_cached_in`] the [`cache_dir`], for a volume in memory.
@@ -494,7 +549,10 @@ pub fn list_cache(dir: &Path) -> Result<Vec<CacheEntry>> {
 /// What a clean-up removed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Removed {
+    /// Stores, quarantined stores and temporary files removed.
     pub files: usize,
+    /// Idle per-key lock files removed (empty files, not counted in `files` or `bytes`).
+    pub locks: usize,
     pub bytes: u64,
     /// Bytes of stores left.
     pub kept_bytes: u64,
@@ -524,6 +582,7 @@ pub fn clear_cache(dir: &Path, all_temporary: bool) -> Result<Removed> {
             remove(&e, &mut r)?;
         }
     }
+    r.locks += remove_idle_locks(dir);
     Ok(r)
 }
 
@@ -556,5 +615,6 @@ pub fn gc_cache(dir: &Path, max_bytes: u64, stale: Duration) -> Result<Removed> 
         total -= e.bytes;
     }
     r.kept_bytes = total;
+    r.locks += remove_idle_locks(dir);
     Ok(r)
 }

@@ -425,3 +425,49 @@ fn cache_dir_follows_the_environment() {
         }
     }
 }
+
+/// The per-key lock files a prepare leaves are removed by `gc` once no process holds them,
+/// and a held one is kept (ISSUE 14: lock files were never removed).
+#[cfg(unix)]
+#[test]
+fn gc_removes_idle_lock_files_and_keeps_held_ones() {
+    use std::os::unix::io::AsRawFd;
+    let dir = TempDir::new("locks");
+    let vol = volume([8, 8, 8], [1.0; 3], 3);
+    let built = prepare_in_cache(
+        dir.path(),
+        &Input::Memory(&vol),
+        &opts(vec![Band::Density]),
+        Reuse::Opened,
+    )
+    .unwrap();
+    let name = built
+        .path
+        .file_name()
+        .unwrap()
+        .to_str()
+        .unwrap()
+        .to_string();
+    let lock = dir.join(format!("{}{name}", fvr_store::LOCK_PREFIX));
+    assert!(lock.exists(), "a prepare leaves its key's lock file");
+    // Held by "another process" (another open file description): kept.
+    let held = std::fs::OpenOptions::new().write(true).open(&lock).unwrap();
+    // SAFETY: flock on a descriptor this test owns.
+    assert_eq!(unsafe { libc::flock(held.as_raw_fd(), libc::LOCK_EX) }, 0);
+    gc_cache(dir.path(), u64::MAX, Duration::from_secs(3600)).unwrap();
+    assert!(lock.exists(), "a held lock file is kept");
+    drop(held);
+    let r = gc_cache(dir.path(), u64::MAX, Duration::from_secs(3600)).unwrap();
+    assert!(!lock.exists(), "an idle lock file is removed");
+    assert_eq!((r.files, r.locks), (0, 1));
+    assert!(built.path.exists(), "the store itself stays");
+    // And the key can be locked (prepared) again afterwards.
+    let again = prepare_in_cache(
+        dir.path(),
+        &Input::Memory(&vol),
+        &opts(vec![Band::Density]),
+        Reuse::Opened,
+    )
+    .unwrap();
+    assert!(again.built.is_none(), "reused");
+}
