@@ -344,6 +344,7 @@ fn walk(path: &Path) -> Result<Layout, VolumeError> {
         if w.pos == w.len {
             break;
         }
+        let at = w.pos;
         let g = w.u16(le, "an element header")?;
         let e = w.u16(le, "an element header")?;
         if g == 0xFFFE {
@@ -390,6 +391,31 @@ fn walk(path: &Path) -> Result<Layout, VolumeError> {
         } else {
             (None, w.u32(le, "an element header")?)
         };
+        // PS3.5 §7.1.1: value lengths are even, and binary values come whole. The DICOM
+        // library reads a binary element value by value: one whose length is not a multiple
+        // of its value size leaves it out of step with this walk, which would then no longer
+        // check the lengths it allocates (a fuzz finding).
+        // (A length beyond the file is reported by the checks below.)
+        if l != UNDEFINED && u64::from(l) <= w.len - w.pos {
+            let unit = match vr.as_ref().map(|v| &v[..]) {
+                Some(b"FD") => 8,
+                Some(b"SL" | b"UL" | b"FL" | b"AT") => 4,
+                _ => 2,
+            };
+            if l % unit != 0 {
+                let why = match &vr {
+                    Some(v) if unit > 2 => format!(
+                        "not a multiple of {unit} (its VR {} holds {unit}-byte values)",
+                        String::from_utf8_lossy(v)
+                    ),
+                    _ => "odd (DICOM value lengths are even)".to_string(),
+                };
+                return Err(w.err(format!(
+                    "element {} at byte {at} has length {l}, {why}: corrupt DICOM file",
+                    fmt_tag(g, e)
+                )));
+            }
+        }
         let is_pixel = (g, e) == (0x7FE0, 0x0010);
         if is_pixel && stack.is_empty() {
             if l == UNDEFINED {

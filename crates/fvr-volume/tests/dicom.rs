@@ -505,3 +505,28 @@ fn a_meta_group_length_that_disagrees_with_the_group_is_refused() {
         "file meta group length",
     );
 }
+
+/// Fuzz finding (dicom_series): an SL element of length 67 put the DICOM library, which reads
+/// binary values whole, out of step with fvr's length walk, and it then allocated 842 MB for
+/// an element the walk never saw. Lengths that are odd, or not a multiple of a binary VR's
+/// value size, are refused.
+#[test]
+fn element_lengths_that_do_not_fit_their_vr_are_refused() {
+    let t = TempDir::new("dcm-odd-length");
+    let img = Img::new("1.2", 4, 4, 0.0, pixels(4, 4, 0));
+    let good = dicom_file(&img);
+    // (0028,0103) US 2: make its length 3, with one more value byte.
+    let at = good
+        .windows(6)
+        .position(|w| w == [0x28, 0x00, 0x03, 0x01, b'U', b'S'])
+        .unwrap();
+    let mut b = good.clone();
+    b[at + 6..at + 8].copy_from_slice(&3u16.to_le_bytes());
+    b.insert(at + 10, 0);
+    let p = t.write("odd.dcm", &b);
+    expect_err(open(&p), &p, "has length 3, odd");
+    // The fuzzer's file.
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/fuzz/dicom-sl-length-not-multiple-of-4.dcm");
+    expect_err(open(&p), &p, "not a multiple of 4 (its VR SL");
+}
