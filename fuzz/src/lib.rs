@@ -43,3 +43,43 @@ pub fn input_dir(data: &[u8]) -> Option<PathBuf> {
     }
     Some(dir)
 }
+
+/// Largest single allocation a fuzz target may make: 512 MiB. Inputs are at most 64 KiB (see
+/// `tools/fuzz.sh`), and the largest legitimate buffer they can describe is a gzip stream's
+/// ≤ 1032:1 expansion decoded to f32 (≈ 270 MB); anything above is an allocation a header
+/// forced, and aborts so that libFuzzer saves the input (its own `-malloc_limit_mb` needs a
+/// sanitizer runtime, which `--sanitizer none` leaves out).
+pub const MAX_ALLOCATION: usize = 512 << 20;
+
+struct Bounded;
+
+fn check(size: usize) {
+    if size > MAX_ALLOCATION {
+        use std::io::Write;
+        // Stderr is unbuffered: this writes without allocating.
+        let _ = std::io::stderr().write_all(b"fvr-fuzz: an allocation above 512 MiB\n");
+        std::process::abort();
+    }
+}
+
+// SAFETY: every call is forwarded unchanged to the system allocator after the size check.
+unsafe impl std::alloc::GlobalAlloc for Bounded {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        check(layout.size());
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
+        check(layout.size());
+        unsafe { std::alloc::System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new: usize) -> *mut u8 {
+        check(new);
+        unsafe { std::alloc::System.realloc(ptr, layout, new) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: Bounded = Bounded;
