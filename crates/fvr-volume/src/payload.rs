@@ -210,7 +210,7 @@ impl Sink {
 
 /// An empty sample buffer with room for `n` samples, or an error naming the file and the size
 /// (never an abort): see [`fvr_core::try_buffer`].
-fn try_samples(owner: &Path, n: u64) -> Result<Vec<f32>, VolumeError> {
+pub(crate) fn try_samples(owner: &Path, n: u64) -> Result<Vec<f32>, VolumeError> {
     fvr_core::try_buffer::<f32>(n, "the samples")
         .map_err(|e| VolumeError::format(owner, e.to_string()))
 }
@@ -226,15 +226,10 @@ pub(crate) fn read_pieces(
     endian: Endian,
     scale: Scale,
 ) -> Result<Vec<f32>, VolumeError> {
-    let total = total_samples(owner, pieces)?;
-    // Raw data: check every file's size first, so the full buffer is only reserved when the
-    // files can really fill it.
-    if encoding == Encoding::Raw {
-        check_raw_sizes(owner, pieces, ty)?;
-    }
-    let mut sink = Sink::new(owner, total, encoding == Encoding::Raw)?;
-    read_all(owner, pieces, encoding, ty, endian, scale, &mut sink)?;
-    match sink.into {
+    // Raw data: the file sizes are checked first, so the full buffer is only reserved when
+    // the files can really fill it.
+    let sink = |total| Sink::new(owner, total, encoding == Encoding::Raw);
+    match read_all(owner, pieces, encoding, ty, endian, scale, sink)?.into {
         Dest::Keep(out) => Ok(out),
         Dest::Summarize { .. } => unreachable!("a keeping sink"),
     }
@@ -250,13 +245,8 @@ pub(crate) fn summarize_pieces(
     endian: Endian,
     scale: Scale,
 ) -> Result<SampleStats, VolumeError> {
-    let total = total_samples(owner, pieces)?;
-    if encoding == Encoding::Raw {
-        check_raw_sizes(owner, pieces, ty)?;
-    }
-    let mut sink = Sink::summarizing(owner, total);
-    read_all(owner, pieces, encoding, ty, endian, scale, &mut sink)?;
-    match sink.into {
+    let sink = |total| Ok(Sink::summarizing(owner, total));
+    match read_all(owner, pieces, encoding, ty, endian, scale, sink)?.into {
         Dest::Summarize { summary, .. } => Ok(summary),
         Dest::Keep(_) => unreachable!("a summarizing sink"),
     }
@@ -287,6 +277,8 @@ fn check_raw_sizes(owner: &Path, pieces: &[Piece], ty: ScalarType) -> Result<(),
     Ok(())
 }
 
+/// Checks the pieces (their count, and for raw data each file's size), then reads them in
+/// order into the sink `make(total)` gives.
 fn read_all(
     owner: &Path,
     pieces: &[Piece],
@@ -294,10 +286,15 @@ fn read_all(
     ty: ScalarType,
     endian: Endian,
     scale: Scale,
-    sink: &mut Sink,
-) -> Result<(), VolumeError> {
+    make: impl FnOnce(u64) -> Result<Sink, VolumeError>,
+) -> Result<Sink, VolumeError> {
+    let total = total_samples(owner, pieces)?;
+    if encoding == Encoding::Raw {
+        check_raw_sizes(owner, pieces, ty)?;
+    }
+    let mut sink = make(total)?;
     for p in pieces {
-        read_piece(owner, p, encoding, ty, endian, scale, sink)?;
+        read_piece(owner, p, encoding, ty, endian, scale, &mut sink)?;
     }
     if sink.len() != sink.total {
         return Err(VolumeError::format(
@@ -305,7 +302,7 @@ fn read_all(
             format!("read {} samples, expected {}", sink.len(), sink.total),
         ));
     }
-    Ok(())
+    Ok(sink)
 }
 
 fn open_data(owner: &Path, p: &Piece) -> Result<File, VolumeError> {

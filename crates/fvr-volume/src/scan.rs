@@ -294,8 +294,7 @@ impl Load for Volume {
         v
     }
     fn collector(owner: &Path, total: u64) -> Result<Vec<f32>, VolumeError> {
-        fvr_core::try_buffer(total, "the samples")
-            .map_err(|e| VolumeError::format(owner, e.to_string()))
+        crate::payload::try_samples(owner, total)
     }
     fn collect(p: &mut Vec<f32>, run: &[f32]) {
         p.extend_from_slice(run);
