@@ -355,7 +355,16 @@ pub(crate) fn read_as<S: Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
             })
             .collect::<Result<Vec<_>, VolumeError>>()?
     };
-    let data = S::load(path, &pieces, encoding, ty, endian, None)?;
+    let data = S::load(
+        path,
+        &payload::Layout {
+            pieces: &pieces,
+            encoding,
+            ty,
+            endian,
+            scale: None,
+        },
+    )?;
     scan::build(
         path,
         resolved,

@@ -415,7 +415,16 @@ pub(crate) fn read_as<S: Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
     } else {
         Encoding::Raw
     };
-    let data = S::load(hdr_path, &[piece], encoding, ty, endian, scale)?;
+    let data = S::load(
+        hdr_path,
+        &payload::Layout {
+            pieces: &[piece],
+            encoding,
+            ty,
+            endian,
+            scale,
+        },
+    )?;
     let mut files = vec![hdr_path.to_path_buf()];
     if !single {
         files.push(data_path);

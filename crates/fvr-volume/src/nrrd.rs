@@ -649,7 +649,16 @@ pub(crate) fn read_as<S: Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
                 .collect::<Result<Vec<_>, VolumeError>>()?
         }
     };
-    let data = S::load(path, &pieces, encoding, ty, endian, None)?;
+    let data = S::load(
+        path,
+        &payload::Layout {
+            pieces: &pieces,
+            encoding,
+            ty,
+            endian,
+            scale: None,
+        },
+    )?;
     let mut scan = scan::build(
         path,
         resolved,

@@ -215,21 +215,24 @@ pub(crate) fn try_samples(owner: &Path, n: u64) -> Result<Vec<f32>, VolumeError>
         .map_err(|e| VolumeError::format(owner, e.to_string()))
 }
 
+/// Where and how a file's samples are stored: its pieces and their encoding, type, byte
+/// order and scaling.
+pub(crate) struct Layout<'a> {
+    pub pieces: &'a [Piece],
+    pub encoding: Encoding,
+    pub ty: ScalarType,
+    pub endian: Endian,
+    pub scale: Scale,
+}
+
 /// Reads all pieces in order and returns the samples as `f32`.
 ///
 /// `owner` is the header file named in messages about the layout as a whole.
-pub(crate) fn read_pieces(
-    owner: &Path,
-    pieces: &[Piece],
-    encoding: Encoding,
-    ty: ScalarType,
-    endian: Endian,
-    scale: Scale,
-) -> Result<Vec<f32>, VolumeError> {
+pub(crate) fn read_pieces(owner: &Path, layout: &Layout) -> Result<Vec<f32>, VolumeError> {
     // Raw data: the file sizes are checked first, so the full buffer is only reserved when
     // the files can really fill it.
-    let sink = |total| Sink::new(owner, total, encoding == Encoding::Raw);
-    match read_all(owner, pieces, encoding, ty, endian, scale, sink)?.into {
+    let sink = |total| Sink::new(owner, total, layout.encoding == Encoding::Raw);
+    match read_all(owner, layout, sink)?.into {
         Dest::Keep(out) => Ok(out),
         Dest::Summarize { .. } => unreachable!("a keeping sink"),
     }
@@ -237,16 +240,9 @@ pub(crate) fn read_pieces(
 
 /// Like [`read_pieces`], but streams the samples through [`SampleStats`], holding no more
 /// than one chunk of them at a time (what `fvr info` needs, at any volume size).
-pub(crate) fn summarize_pieces(
-    owner: &Path,
-    pieces: &[Piece],
-    encoding: Encoding,
-    ty: ScalarType,
-    endian: Endian,
-    scale: Scale,
-) -> Result<SampleStats, VolumeError> {
+pub(crate) fn summarize_pieces(owner: &Path, layout: &Layout) -> Result<SampleStats, VolumeError> {
     let sink = |total| Ok(Sink::summarizing(owner, total));
-    match read_all(owner, pieces, encoding, ty, endian, scale, sink)?.into {
+    match read_all(owner, layout, sink)?.into {
         Dest::Summarize { summary, .. } => Ok(summary),
         Dest::Keep(_) => unreachable!("a summarizing sink"),
     }
@@ -281,13 +277,16 @@ fn check_raw_sizes(owner: &Path, pieces: &[Piece], ty: ScalarType) -> Result<(),
 /// order into the sink `make(total)` gives.
 fn read_all(
     owner: &Path,
-    pieces: &[Piece],
-    encoding: Encoding,
-    ty: ScalarType,
-    endian: Endian,
-    scale: Scale,
+    layout: &Layout,
     make: impl FnOnce(u64) -> Result<Sink, VolumeError>,
 ) -> Result<Sink, VolumeError> {
+    let &Layout {
+        pieces,
+        encoding,
+        ty,
+        endian,
+        scale,
+    } = layout;
     let total = total_samples(owner, pieces)?;
     if encoding == Encoding::Raw {
         check_raw_sizes(owner, pieces, ty)?;

@@ -50,7 +50,16 @@ pub fn read_raw(
         byte_skip: header_skip,
         elements: total,
     };
-    let data = payload::read_pieces(path, &[piece], Encoding::Raw, scalar_type, endian, None)?;
+    let data = payload::read_pieces(
+        path,
+        &payload::Layout {
+            pieces: &[piece],
+            encoding: Encoding::Raw,
+            ty: scalar_type,
+            endian,
+            scale: None,
+        },
+    )?;
     let resolved = Resolved {
         dims: sizes,
         columns: std::array::from_fn(|a| {

@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use fvr_core::SampleStats;
 
-use crate::payload::{Encoding, Piece};
-use crate::sample::{Endian, ScalarType, Scale};
+use crate::payload::Layout;
+use crate::sample::ScalarType;
 use crate::{Volume, VolumeError};
 
 /// Largest sine of the angle between an index axis and its nearest patient axis that
@@ -249,14 +249,7 @@ pub(crate) trait Load: Samples + Sized {
     /// What reading the pieces yields before the grid is attached.
     type Payload;
     /// Reads (or streams) the pieces.
-    fn load(
-        owner: &Path,
-        pieces: &[Piece],
-        encoding: Encoding,
-        ty: ScalarType,
-        endian: Endian,
-        scale: Scale,
-    ) -> Result<Self::Payload, VolumeError>;
+    fn load(owner: &Path, layout: &Layout) -> Result<Self::Payload, VolumeError>;
     /// Attaches the grid.
     fn assemble(
         dims: [usize; 3],
@@ -273,15 +266,8 @@ pub(crate) trait Load: Samples + Sized {
 
 impl Load for Volume {
     type Payload = Vec<f32>;
-    fn load(
-        owner: &Path,
-        pieces: &[Piece],
-        encoding: Encoding,
-        ty: ScalarType,
-        endian: Endian,
-        scale: Scale,
-    ) -> Result<Vec<f32>, VolumeError> {
-        crate::payload::read_pieces(owner, pieces, encoding, ty, endian, scale)
+    fn load(owner: &Path, layout: &Layout) -> Result<Vec<f32>, VolumeError> {
+        crate::payload::read_pieces(owner, layout)
     }
     fn assemble(
         dims: [usize; 3],
@@ -303,15 +289,8 @@ impl Load for Volume {
 
 impl Load for SampleSummary {
     type Payload = SampleStats;
-    fn load(
-        owner: &Path,
-        pieces: &[Piece],
-        encoding: Encoding,
-        ty: ScalarType,
-        endian: Endian,
-        scale: Scale,
-    ) -> Result<SampleStats, VolumeError> {
-        crate::payload::summarize_pieces(owner, pieces, encoding, ty, endian, scale)
+    fn load(owner: &Path, layout: &Layout) -> Result<SampleStats, VolumeError> {
+        crate::payload::summarize_pieces(owner, layout)
     }
     fn assemble(
         dims: [usize; 3],
