@@ -231,8 +231,55 @@ fn nan_voxels_external_data_and_fallbacks_through_the_cli() {
     assert!(String::from_utf8_lossy(&info.stdout).contains("unknown spacing"));
 }
 
-/// ISSUE 14 finding 1's overflow case: finite voxels of 3e38 overflow f32 in the transform.
-/// The image would be NaN: refused with exit 1 and nothing written, never a NaN EXR.
+/// ISSUE 14 item 1: finite voxels of 1e36, whose transform overflows f32 (the spectrum's
+/// origin is their sum, 4e39), render the image of those values — through a cached store
+/// and without one — equal to 1e36 times the image of ones; `info` on the store states the
+/// scale. (Before, the image was NaN and refused.)
+#[test]
+fn values_whose_transform_overflows_f32_render_scaled_and_exact() {
+    let dir = scratch("e2e-scaled-values");
+    let header =
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: 16 16 16\nencoding: raw\nendian: little\n\n";
+    let volume = |name: &str, v: f32| {
+        let path = dir.join(name);
+        let payload: Vec<u8> = (0..16 * 16 * 16).flat_map(|_| v.to_le_bytes()).collect();
+        write_nrrd(&path, header, &payload);
+        path
+    };
+    let ones = volume("ones.nrrd", 1.0);
+    let big = volume("big.nrrd", 1e36);
+    let cache = dir.join("cache");
+    let image = |input: &Path, name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec!["render", s(input), "-o", s(&out), "--dir", "0.3,-0.5,0.8"];
+        args.extend_from_slice(extra);
+        let r = fvr().env("FVR_CACHE", &cache).args(&args).output().unwrap();
+        assert!(r.status.success(), "{args:?}: {}", stderr(&r));
+        fvr_exr::read_exr(&out).unwrap().0.data
+    };
+    let want: Vec<f32> = image(&ones, "ones.exr", &["--no-cache"])
+        .iter()
+        .map(|&v| (v as f64 * 1e36f32 as f64) as f32)
+        .collect();
+    assert!(want.iter().any(|v| *v > 1e36));
+    for (name, extra) in [("mem.exr", vec!["--no-cache"]), ("cached.exr", vec![])] {
+        let got = image(&big, name, &extra);
+        let err = fvr_testkit::rel_l2(&got, &want);
+        assert!(err < 1e-6, "{name}: {err:e}");
+    }
+    let store = std::fs::read_dir(&cache)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "fvrs"))
+        .expect("a cached store");
+    let info = String::from_utf8_lossy(&run_ok(&["info", s(&store)]).stdout).to_string();
+    assert!(info.contains("format_version: 3"), "{info}");
+    assert!(!info.contains("value_exponent: 0"), "{info}");
+}
+
+/// ISSUE 14 finding 1's overflow case: finite voxels of 3e38, whose line integrals (the
+/// image's own values) exceed f32, scaled or not. The image would hold ±Inf: refused with
+/// exit 1 and nothing written, never a NaN EXR.
 #[test]
 fn values_that_overflow_f32_give_an_error_not_a_nan_image() {
     let dir = scratch("e2e-overflow");

@@ -123,6 +123,10 @@ def parse_manifest(b):
         assert all(len(row) == len(sources) for row in rows), "combination rows"
         assert m["bands"] == [("combined", i) for i in range(len(rows))], "combined bands"
         m["combination"] = {"sources": sources, "rows": rows}
+    # Version 3 appended the value exponent e (the bands are transforms of rho * 2^-e);
+    # earlier versions imply 0, and version 3 is written only for e > 0.
+    m["value_exponent"] = r.varint() if m["format_version"] >= 3 else 0
+    assert (m["value_exponent"] > 0) == (m["format_version"] >= 3), "value exponent vs version"
     assert r.pos == len(b), f"manifest has {len(b) - r.pos} trailing bytes"
     return m
 
@@ -135,7 +139,7 @@ def open_store(path):
     b = open(path, "rb").read()
     assert b[:8] == MAGIC, "bad header magic"
     version, flags = struct.unpack_from("<II", b, 8)
-    assert version in (1, 2), f"version {version}"
+    assert version in (1, 2, 3), f"version {version}"
     f = b[-64:]
     assert f[56:64] == MAGIC, "footer magic missing (truncated?)"
     index_off, count, man_off, man_len, index_crc, man_crc, fversion = struct.unpack_from(
@@ -369,7 +373,7 @@ def check_fft(path, b, m, entries, vol, tolerance=None):
     h = m["halo"]
     checked = 0
     for bi, band in enumerate(m["bands"]):
-        rho = band_volume(m, band, vol)
+        rho = band_volume(m, band, vol * 2.0 ** -m["value_exponent"])
         if rho is None:
             continue
         # voxel * D0[i] * (D1[j] * D2[k]) in binary64, rounded to f32 once.
@@ -406,9 +410,9 @@ def raw_volume(path, m):
     return v.reshape(nz, ny, nx).transpose(2, 1, 0).astype(np.float64)  # -> [x][y][z]
 
 
-def check_compat(path):
+def check_compat(path, pow2=0):
     b, m, entries = open_store(path)
-    check_fft(path, b, m, entries, compat_volume(m))
+    check_fft(path, b, m, entries, compat_volume(m) * 2.0 ** pow2)
 
 
 def parse_row(s):
@@ -420,13 +424,15 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("store")
     p.add_argument("--check-compat", action="store_true")
+    p.add_argument("--volume-pow2", type=int, default=0, metavar="K",
+                   help="with --check-compat: the store's volume is the compatibility volume times 2^K")
     p.add_argument("--rows", nargs="+", type=parse_row, metavar="KY,KZ")
     p.add_argument("--check-fft", metavar="VOLUME.f32")
     p.add_argument("--tolerance", type=float)
     p.add_argument("--deapodization", action="store_true")
     a = p.parse_args()
     if a.check_compat:
-        check_compat(a.store)
+        check_compat(a.store, a.volume_pow2)
         return
     b, m, entries = open_store(a.store)
     for key, value in m.items():

@@ -237,6 +237,7 @@ fn spectrum_info(path: &Path) -> Result<Fields> {
         "padded" => m.padded,
         "kernel" => kernel,
         "deapodization" => m.deapodization,
+        "value_exponent" => m.value_exponent,
         "bands" => m.bands.len(),
         "bands_summary" => crate::cache::bands_summary(&bands),
         "gradient" => m.gradient,

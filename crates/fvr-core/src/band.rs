@@ -30,6 +30,15 @@ impl Band {
         matches!(self, Band::Sh { .. } | Band::Combined { .. })
     }
 
+    /// The band's degree in ρ: 1 for the density and the moments (linear in ρ), 2 for the SH
+    /// and combined bands (|∇ρ|² times a direction's function).
+    pub fn degree(&self) -> u32 {
+        match self {
+            Band::Density | Band::Moment { .. } => 1,
+            Band::Sh { .. } | Band::Combined { .. } => 2,
+        }
+    }
+
     /// Whether the band's indices are valid (|m| ≤ l, moment axis 0..=2).
     pub fn is_valid(&self) -> bool {
         match *self {

@@ -11,6 +11,8 @@
 //! - [`atomic`]: the one atomic file writer (hidden unique temporary name, fsync of file and
 //!   directory, removal on every error path and on panic).
 //! - [`content_hash`]: the one content hash of a volume (the identity of a prepared store).
+//! - [`ValueScale`]: the power-of-two scale of voxel values whose transform would overflow
+//!   f32.
 //! - [`VoxelModel`]: the continuous function the voxel samples stand for (band-limited or
 //!   trilinear), whose projection every image is.
 
@@ -20,6 +22,7 @@ mod band;
 mod combination;
 mod hash;
 pub mod le;
+pub mod value_scale;
 pub mod vec;
 mod volume;
 mod voxel_model;
@@ -31,6 +34,7 @@ pub use atomic::{
 pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 pub use combination::{Combination, RANK_TOLERANCE};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
+pub use value_scale::ValueScale;
 pub use vec::{cross, dot, norm, Vec3};
 pub use volume::{InvalidVolume, NonFinite, SampleStats, Volume};
 pub use voxel_model::{sinc, VoxelModel};

@@ -120,7 +120,7 @@ impl Projector {
             .iter()
             .map(|(w, basis)| {
                 assert_eq!(w.len(), meta.band_count(), "one weight per band");
-                SliceParams::new(src, basis, grid, self.model)
+                SliceParams::new(src, basis, grid, self.model, w)
             })
             .collect();
         let weights: Vec<&[f32]> = views.iter().map(|(w, _)| w.as_slice()).collect();

@@ -36,6 +36,13 @@ pub enum RenderError {
     /// The spectrum's source failed (a store brick that fails its checksum): no image.
     #[error(transparent)]
     Source(fvr_spectrum::SourceError),
+    /// Weights on bands of different degrees in ρ of a spectrum whose values are scaled
+    /// ([`fvr_spectrum::ValueScale`]): no one factor undoes the scale of their sum.
+    #[error(
+        "the spectrum's values are scaled by 2^-{exponent}, and the weights mix bands of \
+         degree 1 and 2 in the density: no one factor undoes it"
+    )]
+    MixedDegrees { exponent: u32 },
 }
 
 fn check_weights<S: SpectrumSource + ?Sized>(src: &S, weights: &[f32]) -> Result<(), RenderError> {
@@ -46,7 +53,32 @@ fn check_weights<S: SpectrumSource + ?Sized>(src: &S, weights: &[f32]) -> Result
             bands,
         });
     }
-    Ok(())
+    image_factor(src.meta(), weights).map(|_| ())
+}
+
+/// What an image of `weights` on `meta`'s bands is multiplied by to undo the spectrum's value
+/// scale: 2^d·e for bands of degree d ([`fvr_spectrum::ValueScale::image_factor`]); 1 for
+/// unscaled spectra.
+fn image_factor(meta: &fvr_spectrum::SpectrumMeta, weights: &[f32]) -> Result<f64, RenderError> {
+    let scale = meta.value_scale;
+    if scale.is_one() {
+        return Ok(1.0);
+    }
+    let mut degrees = meta
+        .bands
+        .iter()
+        .zip(weights)
+        .filter(|(_, &w)| w != 0.0)
+        .map(|(b, _)| b.degree());
+    let Some(first) = degrees.next() else {
+        return Ok(1.0);
+    };
+    if degrees.any(|d| d != first) {
+        return Err(RenderError::MixedDegrees {
+            exponent: scale.exponent(),
+        });
+    }
+    Ok(scale.image_factor(first))
 }
 
 /// A rendered image, row-major, row 0 at the top.
@@ -159,14 +191,19 @@ struct SliceParams<'a> {
     centre: (usize, usize),
     /// The continuous model of the voxels whose projection the image is.
     model: VoxelModel,
+    /// What the image is multiplied by (in f64) to undo the spectrum's value scale.
+    value_factor: f64,
 }
 
 impl<'a> SliceParams<'a> {
+    /// The view `basis` on `grid` of Σ_b `weights[b]`·band_b (weights already checked,
+    /// [`check_weights`]).
     fn new<S: SpectrumSource + ?Sized>(
         src: &S,
         basis: &'a ViewBasis,
         grid: &ImageGrid,
         model: VoxelModel,
+        weights: &[f32],
     ) -> Self {
         let meta = src.meta();
         let (mx, my) = image_fft_sizes(src, basis, grid);
@@ -201,6 +238,7 @@ impl<'a> SliceParams<'a> {
             row_phases,
             centre,
             model,
+            value_factor: image_factor(meta, weights).unwrap_or(f64::NAN),
         }
     }
 
@@ -444,9 +482,14 @@ impl Projector {
                 // The DC and Nyquist imaginary parts are zeroed above, so the only error realfft
                 // can report is impossible here.
                 let _ = c2r.process_with_scratch(input, output, scratch);
+                let f = sp.value_factor;
                 for (o, idx) in out.iter_mut().zip(&columns) {
                     if let Some(i) = idx {
-                        *o = output[*i];
+                        *o = if f == 1.0 {
+                            output[*i]
+                        } else {
+                            (output[*i] as f64 * f) as f32
+                        };
                     }
                 }
             },
@@ -500,7 +543,7 @@ impl Projector {
     ) -> (Rendered, bool) {
         let meta = src.meta();
         let started = std::time::Instant::now();
-        let sp = SliceParams::new(src, basis, grid, self.model);
+        let sp = SliceParams::new(src, basis, grid, self.model, weights);
         let table = KernelTable::new(meta.kernel);
         // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
         let mut slice = vec![Complex32::new(0.0, 0.0); sp.half_columns() * sp.my];

@@ -323,6 +323,7 @@ mod tests {
             bands: (0..bands as u16)
                 .map(|index| Band::Combined { index })
                 .collect(),
+            value_scale: fvr_core::ValueScale::ONE,
         };
         let len = meta.row_len() * bands * padded[1] * padded[2];
         let data = (0..len)

@@ -70,6 +70,15 @@ pub enum ShError {
     /// A combined band, which is filled from its sources by the store's writer.
     #[error("a combined band is filled from the SH bands it combines, not directly")]
     CombinedBand,
+    /// Voxel values whose bands no power-of-two scale keeps finite in f32.
+    #[error(
+        "voxel values up to {max_abs:e} are beyond any scale of the f32 transform (a non-finite \
+         gradient gain: a zero or subnormal voxel spacing?)"
+    )]
+    ValueRange {
+        /// The volume's largest |ρ|.
+        max_abs: f64,
+    },
     /// A gradient field larger than this machine's memory (`fvr prepare --memory SIZE` builds
     /// the bands slab by slab within a budget).
     #[error("{0}; prepare out of core instead (`fvr prepare --memory SIZE`)")]

@@ -154,6 +154,20 @@ impl GradientOperator {
         }
     }
 
+    /// A bound of |∇ρ| where |ρ| ≤ 1 everywhere, for voxel spacing `spacing`: per axis the
+    /// derivative taps' absolute sum over the spacing (the smoothing taps sum to 1).
+    pub fn gain(&self, spacing: [f64; 3]) -> Result<f64, ShError> {
+        let k = self.kernels()?;
+        let deriv = 2.0 * k.deriv.iter().map(|h| h.abs()).sum::<f64>();
+        let smooth = k.smooth[0].abs() + 2.0 * k.smooth[1..].iter().map(|w| w.abs()).sum::<f64>();
+        let per_axis = deriv * smooth * smooth;
+        Ok(spacing
+            .iter()
+            .map(|s| (per_axis / s).powi(2))
+            .sum::<f64>()
+            .sqrt())
+    }
+
     fn kernels(&self) -> Result<Kernels, ShError> {
         self.validate()?;
         Ok(match *self {
@@ -582,6 +596,20 @@ pub fn sh_volume_slab(
     z_range: Range<usize>,
     out: &mut [f32],
 ) -> Result<(), ShError> {
+    sh_volume_slab_scaled(vol, op, bands, z_range, out, 1.0)
+}
+
+/// [`sh_volume_slab`] with every value multiplied by `factor` in f64 before its rounding to
+/// f32 (the 2^−2e of [`fvr_core::ValueScale`], which keeps |∇ρ|² of values near f32's limit
+/// finite).
+pub fn sh_volume_slab_scaled(
+    vol: &Volume,
+    op: &GradientOperator,
+    bands: &[(usize, isize)],
+    z_range: Range<usize>,
+    out: &mut [f32],
+    factor: f64,
+) -> Result<(), ShError> {
     check_range(vol, &z_range)?;
     op.validate()?;
     for &(l, m) in bands {
@@ -634,7 +662,7 @@ pub fn sh_volume_slab(
                 let gn = g2.sqrt();
                 basis.eval([g[0] / gn, g[1] / gn, g[2] / gn], &mut y);
                 for (p, &ix) in planes.iter_mut().zip(&idx) {
-                    p[v] = (g2 * y[ix]) as f32;
+                    p[v] = (g2 * y[ix] * factor) as f32;
                 }
             }
         });

@@ -61,8 +61,8 @@ mod transfer;
 
 pub use error::ShError;
 pub use gradient::{
-    gradient_at, gradient_slab, gradient_slab_f64, sh_volume_slab, GradientOperator,
-    MAX_GAUSSIAN_SIGMA,
+    gradient_at, gradient_slab, gradient_slab_f64, sh_volume_slab, sh_volume_slab_scaled,
+    GradientOperator, MAX_GAUSSIAN_SIGMA,
 };
 pub use mode::RenderMode;
 pub use quadrature::{gauss_legendre, project_zonal};

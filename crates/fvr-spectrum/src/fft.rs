@@ -118,6 +118,7 @@ where
         kernel,
         deapodization,
         bands: bands.to_vec(),
+        value_scale: fvr_core::ValueScale::ONE,
     };
     let [_, n1, n2] = layout.padded;
     let mut halves = transform_planes(&layout, kernel, deapodization, bands.len(), fill_plane)?;

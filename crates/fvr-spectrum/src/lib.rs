@@ -71,9 +71,12 @@ pub struct SpectrumMeta {
     pub deapodization: Deapodization,
     /// What each interleaved band holds, in storage order.
     pub bands: Vec<Band>,
+    /// The bands were filled from ρ·2^−e ([`ValueScale`]): an image of bands of degree d is
+    /// multiplied by 2^d·e. [`ValueScale::ONE`] unless ρ's transform would overflow f32.
+    pub value_scale: ValueScale,
 }
 
-pub use fvr_core::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
+pub use fvr_core::{canonical_bands, sh_band, Band, ValueScale, DEPTH_CUE_BANDS};
 
 impl SpectrumMeta {
     /// Number of interleaved bands.
@@ -231,6 +234,12 @@ impl HalfSpectrum {
         HalfSpectrum { meta, data }
     }
 
+    /// The same samples, recorded as the transform of ρ·2^−e ([`SpectrumMeta::value_scale`]).
+    pub fn with_value_scale(mut self, scale: ValueScale) -> Self {
+        self.meta.value_scale = scale;
+        self
+    }
+
     /// All samples.
     pub fn data(&self) -> &[Complex32] {
         &self.data
@@ -279,7 +288,18 @@ pub fn forward_spectrum(
     kernel: KernelChoice,
 ) -> Result<HalfSpectrum, SpectrumError> {
     let bands = canonical_bands(bands);
-    forward_bands(
+    let layout = fft::PaddedLayout::new(volume.dims(), pad)?;
+    let (lo, hi) = volume.value_range();
+    let scale = fvr_sh::bands::value_scale_for(
+        &bands,
+        op,
+        volume.dims(),
+        volume.spacing(),
+        (lo as f64).abs().max((hi as f64).abs()),
+        layout.padded.iter().map(|&n| n as f64).product(),
+        1.0,
+    )?;
+    let spec = forward_bands(
         volume.dims(),
         volume.spacing(),
         pad,
@@ -290,12 +310,14 @@ pub fn forward_spectrum(
             Ok(fvr_sh::bands::fill_bands(
                 volume,
                 op,
+                scale,
                 &bands,
                 k..k + 1,
                 out,
             )?)
         },
-    )
+    )?;
+    Ok(spec.with_value_scale(scale))
 }
 
 /// The single-band (X-ray) half spectrum of a volume: [`forward_spectrum`] of the density.

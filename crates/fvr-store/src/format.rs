@@ -7,8 +7,20 @@ use serde::{Deserialize, Serialize};
 
 /// The first and last eight bytes of every store.
 pub const MAGIC: [u8; 8] = *b"FVRSPEC\0";
-/// The format version this code writes, and the newest it reads.
-pub const FORMAT_VERSION: u32 = 2;
+/// The newest format version this code reads and writes. A store is written in the lowest
+/// version that holds what it records: version 2 unless its values are scaled
+/// ([`Manifest::value_exponent`], new in version 3), so the stores (and cache names) of every
+/// ordinary volume are those of version 2.
+pub const FORMAT_VERSION: u32 = 3;
+
+/// The version a store of values scaled by 2^−`exponent` is written in (see [`FORMAT_VERSION`]).
+pub fn version_for(exponent: u32) -> u32 {
+    if exponent == 0 {
+        2
+    } else {
+        3
+    }
+}
 /// Bytes of the header: magic, version, flags.
 pub const HEADER_LEN: usize = 16;
 /// Bytes of the footer.
@@ -174,6 +186,9 @@ pub struct Manifest {
     pub deapodization: String,
     /// For a store shaped by its views: what its `Combined` bands combine. New in version 2.
     pub combination: Option<fvr_core::Combination>,
+    /// The bands hold the transforms of ρ·2^−e ([`fvr_core::ValueScale`]): e > 0 only for
+    /// values whose transform would overflow f32. New in version 3; earlier manifests imply 0.
+    pub value_exponent: u32,
 }
 
 /// The manifest fields that version 2 appended, as a version-1 manifest implies them:
@@ -182,6 +197,13 @@ fn version1_tail() -> Vec<u8> {
     let tail: (&str, Option<fvr_core::Combination>) = (Deapodization::Continuous.name(), None);
     bincode::serde::encode_to_vec(tail, bincode::config::standard())
         .expect("a string always serialises")
+}
+
+/// The manifest field that version 3 appended, as earlier manifests imply it: bincode's
+/// encoding of the exponent 0.
+fn version2_tail() -> Vec<u8> {
+    bincode::serde::encode_to_vec(0u32, bincode::config::standard())
+        .expect("an integer always serialises")
 }
 
 impl Manifest {
@@ -205,7 +227,22 @@ impl Manifest {
                 corrupt(format!("unknown deapodization {:?}", self.deapodization))
             })?,
             bands: self.bands.clone(),
+            value_scale: fvr_core::ValueScale::from_exponent(self.value_exponent).ok_or_else(
+                || {
+                    corrupt(format!(
+                        "value exponent {} beyond {}",
+                        self.value_exponent,
+                        fvr_core::value_scale::MAX_EXPONENT
+                    ))
+                },
+            )?,
         };
+        if (self.value_exponent > 0) != (self.format_version >= 3) {
+            return Err(corrupt(format!(
+                "value exponent {} in a version {} manifest",
+                self.value_exponent, self.format_version
+            )));
+        }
         if meta.halo() != self.halo as usize || meta.row_len() as u64 != self.row_len {
             return Err(corrupt(format!(
                 "row length {} / halo {} disagree with the kernel",
@@ -244,21 +281,34 @@ impl Manifest {
         Ok(meta)
     }
 
-    /// Bytes of the manifest as stored.
+    /// Bytes of the manifest as stored: a version-2 manifest (no value scale) ends before
+    /// [`Manifest::value_exponent`], which version 3 appended.
     pub fn encode(&self) -> Vec<u8> {
-        bincode::serde::encode_to_vec(self, bincode::config::standard())
-            .expect("a manifest always serialises")
+        let mut b = bincode::serde::encode_to_vec(self, bincode::config::standard())
+            .expect("a manifest always serialises");
+        if self.format_version < 3 && self.value_exponent == 0 {
+            let tail = version2_tail();
+            debug_assert!(b.ends_with(&tail));
+            b.truncate(b.len() - tail.len());
+        }
+        b
     }
 
-    /// Decodes stored manifest bytes, of either version (a version-1 manifest is a version-2
-    /// one without the last field, which it implies: see [`Manifest::deapodization`]).
+    /// Decodes stored manifest bytes, of any version (a version-1 manifest is a version-2
+    /// one without the fields version 2 appended, which it implies — see
+    /// [`Manifest::deapodization`] — and a version-2 one lacks [`Manifest::value_exponent`]).
     pub fn decode(bytes: &[u8], file: &str) -> Result<Self> {
         let upgraded;
-        let bytes = if bytes.first() == Some(&1) {
-            upgraded = [bytes, &version1_tail()].concat();
-            &upgraded[..]
-        } else {
-            bytes
+        let bytes = match bytes.first() {
+            Some(&1) => {
+                upgraded = [bytes, &version1_tail(), &version2_tail()].concat();
+                &upgraded[..]
+            }
+            Some(&2) => {
+                upgraded = [bytes, &version2_tail()].concat();
+                &upgraded[..]
+            }
+            _ => bytes,
         };
         let (m, used): (Manifest, usize) =
             bincode::serde::decode_from_slice(bytes, bincode::config::standard()).map_err(|e| {
@@ -371,10 +421,10 @@ impl Footer {
 }
 
 /// The header: magic, version, flags (zero).
-pub(crate) fn encode_header() -> [u8; HEADER_LEN] {
+pub(crate) fn encode_header(version: u32) -> [u8; HEADER_LEN] {
     let mut b = [0u8; HEADER_LEN];
     b[0..8].copy_from_slice(&MAGIC);
-    b[8..12].copy_from_slice(&FORMAT_VERSION.to_le_bytes());
+    b[8..12].copy_from_slice(&version.to_le_bytes());
     b
 }
 

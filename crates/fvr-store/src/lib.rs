@@ -77,8 +77,8 @@ pub use format::{
 pub use ooc::{forward_out_of_core, OocPlan, OocStats};
 pub use prepare::{
     canonical_bands, choose_transform, default_memory, format_size, hex, in_core_bytes,
-    manifest_for, parse_size, prepare, prepare_input, prepare_into, prepare_with_hash, Built,
-    Input, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK, DEFAULT_ZSTD_LEVEL,
+    manifest_for, parse_size, prepare, prepare_input, prepare_into, prepare_with_hash, value_scale,
+    Built, Input, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK, DEFAULT_ZSTD_LEVEL,
 };
 pub use reader::{read_manifest, RowRef, SpectrumStore, DEFAULT_CACHE_BYTES};
 pub use source::{ByteSource, MemSource, MmapSource};

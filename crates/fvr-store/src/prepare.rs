@@ -3,10 +3,10 @@
 
 use crate::brick::encode_brick;
 use crate::error::{Result, StoreError};
-use crate::format::{Codec, KernelSpec, Manifest, Precision, FORMAT_VERSION};
+use crate::format::{version_for, Codec, KernelSpec, Manifest, Precision};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
 use crate::writer::{write_atomically, write_spectrum, StoreWriter};
-use fvr_core::Combination;
+use fvr_core::{Combination, ValueScale};
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{
     forward_bands, Band, Deapodization, KernelChoice, PaddedLayout, DEFAULT_KERNEL,
@@ -255,6 +255,18 @@ impl Input<'_> {
         }
     }
 
+    /// The largest |ρ| (a `.fvol` header records the stored samples' range).
+    pub fn max_abs(&self) -> f64 {
+        let (lo, hi) = match self {
+            Input::Memory(v) => {
+                let (lo, hi) = v.value_range();
+                (lo as f64, hi as f64)
+            }
+            Input::Fvol(f) => (f.header().sample_range[0], f.header().sample_range[1]),
+        };
+        lo.abs().max(hi.abs())
+    }
+
     /// Bytes the input itself adds per voxel plane of a slab (the planes read from a file).
     fn plane_bytes(&self) -> u64 {
         match self {
@@ -269,12 +281,13 @@ impl Input<'_> {
     pub fn fill(
         &self,
         op: &GradientOperator,
+        scale: ValueScale,
         bands: &[Band],
         z: Range<usize>,
         out: &mut [f32],
     ) -> Result<()> {
         match self {
-            Input::Memory(v) => Ok(fvr_sh::bands::fill_bands(v, op, bands, z, out)?),
+            Input::Memory(v) => Ok(fvr_sh::bands::fill_bands(v, op, scale, bands, z, out)?),
             Input::Fvol(f) => {
                 let r = fvr_sh::bands::halo_planes(bands, op);
                 let [nx, ny, nz] = f.header().dims;
@@ -289,6 +302,7 @@ impl Input<'_> {
                     a,
                     nz,
                     op,
+                    scale,
                     bands,
                     z.start - a..z.end - a,
                     out,
@@ -358,13 +372,14 @@ fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
 fn fill_combined(
     input: &Input,
     op: &GradientOperator,
+    scale: ValueScale,
     c: &Combination,
     z: Range<usize>,
     out: &mut [f32],
 ) -> Result<()> {
     let block = out.len() / c.rank();
     let mut sources = vec![0f32; block * c.sources.len()];
-    input.fill(op, &c.sources, z, &mut sources)?;
+    input.fill(op, scale, &c.sources, z, &mut sources)?;
     let mut acc = vec![0f64; block];
     for (row, o) in c.rows.iter().zip(out.chunks_mut(block)) {
         acc.iter_mut().for_each(|a| *a = 0.0);
@@ -382,6 +397,33 @@ fn fill_combined(
     Ok(())
 }
 
+/// The scale the bands of `input` are filled with ([`fvr_sh::bands::value_scale_for`]): the
+/// combination's sources and its largest absolute row sum for a store shaped by its views.
+pub fn value_scale(input: &Input, opts: &PrepareOptions) -> Result<ValueScale> {
+    let bands = validate(opts)?;
+    let layout = PaddedLayout::new(input.dims(), opts.pad)?;
+    let points = layout.padded.iter().map(|&n| n as f64).product();
+    let (sources, amplify) = match &opts.combination {
+        None => (bands, 1.0),
+        Some(c) => (
+            c.sources.clone(),
+            c.rows
+                .iter()
+                .map(|r| r.iter().map(|a| a.abs()).sum::<f64>())
+                .fold(1.0, f64::max),
+        ),
+    };
+    Ok(fvr_sh::bands::value_scale_for(
+        &sources,
+        &opts.gradient,
+        input.dims(),
+        input.spacing(),
+        input.max_abs(),
+        points,
+        amplify,
+    )?)
+}
+
 /// The manifest of a store of `input` with `opts` (brick extent as given).
 pub fn manifest_for(
     input: &Input,
@@ -395,8 +437,10 @@ pub fn manifest_for(
     let layout = PaddedLayout::new(dims, opts.pad)?;
     let kernel = opts.kernel.kernel(opts.pad);
     let halo = kernel.halo();
+    let scale = value_scale(input, opts)?;
     Ok(Manifest {
-        format_version: FORMAT_VERSION,
+        format_version: version_for(scale.exponent()),
+        value_exponent: scale.exponent(),
         fvr_version: env!("CARGO_PKG_VERSION").to_string(),
         content_hash,
         dims: dims.map(|d| d as u64),
@@ -539,9 +583,10 @@ pub fn prepare_into<W: Write>(
     let layout = PaddedLayout::new(dims, opts.pad)?;
     let kernel = opts.kernel.kernel(opts.pad);
     let op = opts.gradient;
+    let scale = value_scale(input, opts)?;
     let fill = |z: Range<usize>, o: &mut [f32]| match &opts.combination {
-        None => input.fill(&op, &bands, z, o),
-        Some(c) => fill_combined(input, &op, c, z, o),
+        None => input.fill(&op, scale, &bands, z, o),
+        Some(c) => fill_combined(input, &op, scale, c, z, o),
     };
     match transform {
         Transform::InCore | Transform::Auto => {
@@ -553,7 +598,8 @@ pub fn prepare_into<W: Write>(
                 opts.deapodization,
                 &bands,
                 |k, o| fill(k..k + 1, o),
-            )?;
+            )?
+            .with_value_scale(scale);
             let manifest = manifest_for(input, opts, content_hash, opts.brick, Transform::InCore)?;
             let transform_seconds = start.elapsed().as_secs_f64();
             let mut w = StoreWriter::new(out, manifest.clone())?;

@@ -4,7 +4,7 @@
 use crate::brick::{encode_brick, BrickGrid, EncodedBrick, Encoding};
 use crate::error::{Result, StoreError};
 use crate::format::{
-    encode_header, Footer, IndexEntry, Manifest, BRICK_ALIGN, FORMAT_VERSION, HEADER_LEN,
+    encode_header, version_for, Footer, IndexEntry, Manifest, BRICK_ALIGN, HEADER_LEN,
 };
 use fvr_spectrum::{HalfSpectrum, SpectrumSource};
 use rayon::prelude::*;
@@ -24,6 +24,14 @@ impl<W: Write> StoreWriter<W> {
     /// Writes the header. `manifest` must describe the bricks that follow.
     pub fn new(mut out: W, manifest: Manifest) -> Result<Self> {
         let meta = manifest.meta("(new store)")?;
+        if manifest.format_version != version_for(manifest.value_exponent) {
+            return Err(StoreError::Invalid(format!(
+                "a store of value exponent {} is written in version {}, not {}",
+                manifest.value_exponent,
+                version_for(manifest.value_exponent),
+                manifest.format_version
+            )));
+        }
         let grid = BrickGrid::new(
             meta.padded[1],
             meta.padded[2],
@@ -37,7 +45,7 @@ impl<W: Write> StoreWriter<W> {
                 manifest.brick, meta.padded[1], meta.padded[2]
             )));
         }
-        out.write_all(&encode_header())
+        out.write_all(&encode_header(manifest.format_version))
             .map_err(StoreError::unnamed_io)?;
         Ok(StoreWriter {
             out,
@@ -105,7 +113,7 @@ impl<W: Write> StoreWriter<W> {
             manifest_len: manifest.len() as u64,
             index_crc32: crc32fast::hash(&index),
             manifest_crc32: crc32fast::hash(&manifest),
-            version: FORMAT_VERSION,
+            version: self.manifest.format_version,
         };
         self.write(&footer.encode())?;
         self.out.flush().map_err(StoreError::unnamed_io)?;

@@ -112,6 +112,30 @@ fn combined_case() -> (&'static str, fvr_core::Combination, PrepareOptions) {
     ("v2-combined.fvrs", combination, opts)
 }
 
+/// The compatibility volume times 2^`k` (exact in binary).
+fn scaled_volume(k: i32) -> Volume {
+    let vol = compat_volume();
+    let f = 2f64.powi(k);
+    let data = vol.data().iter().map(|&v| (v as f64 * f) as f32).collect();
+    Volume::new(vol.dims(), vol.spacing(), data).unwrap()
+}
+
+/// A store of values scaled down before the transform (format 3 on: the compatibility volume
+/// times 2^60, whose SH bands' |∇ρ|² ~ 2^120 summed over the grid are beyond f32), committed as
+/// `v3-scaled-f32.fvrs`, uncompressed for tools/read_spectrum_store.py.
+fn scaled_case() -> (&'static str, i32, PrepareOptions) {
+    let opts = PrepareOptions {
+        pad: 1.25,
+        bands: bands(),
+        brick: [4, 3],
+        memory: 1 << 30,
+        transform: Transform::InCore,
+        zstd_level: 0,
+        ..Default::default()
+    };
+    ("v3-scaled-f32.fvrs", 60, opts)
+}
+
 #[test]
 #[ignore = "writes the committed compatibility stores"]
 fn regenerate() {
@@ -125,6 +149,69 @@ fn regenerate() {
         let (name, _, opts) = combined_case();
         fvr_store::prepare(&vol, &opts, &data(name)).unwrap();
     }
+    if FORMAT_VERSION == 3 {
+        let (name, k, opts) = scaled_case();
+        fvr_store::prepare(&scaled_volume(k), &opts, &data(name)).unwrap();
+    }
+}
+
+/// The committed scaled store records its exponent (the one prepared now), is version 3, and
+/// renders, in X-ray and in an SH band, 2^k and 2^2k times the images of the unscaled volume.
+#[test]
+fn committed_scaled_store_still_opens_and_renders() {
+    let (name, k, opts) = scaled_case();
+    let vol = scaled_volume(k);
+    let store = SpectrumStore::open(&data(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    store.verify().unwrap();
+    let m = store.manifest();
+    assert_eq!(m.format_version, 3, "{name}");
+    let now = fvr_store::value_scale(&fvr_store::Input::Memory(&vol), &opts).unwrap();
+    assert!(now.exponent() > 0);
+    assert_eq!(
+        m.value_exponent,
+        now.exponent(),
+        "{name}: the exponent rule changed"
+    );
+    assert_eq!(store.meta().value_scale, now);
+    assert_eq!(
+        m.content_hash,
+        content_hash(&vol),
+        "{name}: hash scheme changed"
+    );
+    assert!(fvr_store::CacheRequest::new(&vol, &opts).served_by(m));
+    let unit = fresh_store(&compat_volume(), &opts, "unit");
+    assert_eq!(
+        unit.manifest().format_version,
+        2,
+        "unscaled stores stay version 2"
+    );
+    assert_eq!(unit.manifest().value_exponent, 0);
+    let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
+    let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
+    // Density alone (degree 1), then Sh(0, 0) and Sh(2, 1) (degree 2).
+    for (weights, degree) in [([1.0f32, 0.0, 0.0], 1), ([0.0, 1.0, -0.7], 2)] {
+        let a = Projector::new()
+            .render(&store, &weights, &basis, &grid)
+            .unwrap()
+            .data;
+        let f = 2f64.powi(degree * k);
+        let b: Vec<f32> = Projector::new()
+            .render(&unit, &weights, &basis, &grid)
+            .unwrap()
+            .data
+            .iter()
+            .map(|&v| (v as f64 * f) as f32)
+            .collect();
+        assert!(b.iter().all(|v| v.is_finite()) && b.iter().any(|v| *v != 0.0));
+        let err = fvr_testkit::rel_l2(&a, &b);
+        assert!(err < 1e-6, "{name} degree {degree}: {err:e}");
+    }
+    // Weights across degrees have no one factor: refused, not rendered wrong.
+    let mixed = Projector::new().render(&store, &[1.0, 1.0, 0.0], &basis, &grid);
+    assert!(matches!(
+        mixed,
+        Err(fvr_render::RenderError::MixedDegrees { .. })
+    ));
 }
 
 /// The committed combined store keeps its combination, is served only to the same one, and

@@ -441,7 +441,8 @@ fn python_reader_checks_the_committed_stores() {
         .collect();
     names.sort();
     assert!(
-        names.iter().any(|p| p.ends_with("v2-combined.fvrs")),
+        names.iter().any(|p| p.ends_with("v2-combined.fvrs"))
+            && names.iter().any(|p| p.ends_with("v3-scaled-f32.fvrs")),
         "{names:?}"
     );
     for path in names {
@@ -452,7 +453,18 @@ fn python_reader_checks_the_committed_stores() {
                 continue;
             }
         }
-        let out = run_reader(&["--check-compat".as_ref(), path.as_os_str()]);
+        // The scaled store's volume is the compatibility volume times 2^60 (compat.rs).
+        let pow2 = if name.starts_with("v3-scaled") {
+            "60"
+        } else {
+            "0"
+        };
+        let out = run_reader(&[
+            "--check-compat".as_ref(),
+            path.as_os_str(),
+            "--volume-pow2".as_ref(),
+            pow2.as_ref(),
+        ]);
         let t = text(&out);
         assert!(out.status.success(), "{name}: {t}");
         let checked = t.matches("vs numpy FFT").count();

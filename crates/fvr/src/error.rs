@@ -39,7 +39,8 @@ impl From<fvr_render::RenderError> for Error {
                 Ok(store) => Error::Store(*store),
                 Err(other) => Error::Invalid(other.to_string()),
             },
-            e @ fvr_render::RenderError::Weights { .. } => Error::Invalid(e.to_string()),
+            e @ (fvr_render::RenderError::Weights { .. }
+            | fvr_render::RenderError::MixedDegrees { .. }) => Error::Invalid(e.to_string()),
         }
     }
 }

@@ -38,8 +38,9 @@ impl Frame {
 }
 
 /// Refuses an image holding a NaN or ±Inf pixel (never a silent NaN): readers refuse non-finite
-/// voxels, so one here means values that overflow f32 in the transform or the ray march
-/// (finite voxels near f32's limit), or damage a checksum missed.
+/// voxels and a transform that would overflow f32 is scaled ([`fvr_core::ValueScale`]), so
+/// one here means an image whose own values exceed f32 (line integrals of values near f32's
+/// limit), or damage a checksum missed.
 pub fn check_finite(what: &str, image: &Image) -> Result<()> {
     let Some(first) = image.data.iter().position(|v| !v.is_finite()) else {
         return Ok(());
@@ -47,8 +48,8 @@ pub fn check_finite(what: &str, image: &Image) -> Result<()> {
     let count = image.data.iter().filter(|v| !v.is_finite()).count();
     Err(crate::error::invalid(format!(
         "{what}: {count} of the image's {} pixels are NaN or ±Inf (the first, at column {}, \
-         row {}, is {}); nothing written. The volume's values are likely too large for f32 \
-         arithmetic: scale them down",
+         row {}, is {}); nothing written. The image's values exceed f32's range (±3.4e38, \
+         that of EXR float pixels): scale the volume's values down",
         image.data.len(),
         first % image.width.max(1),
         first / image.width.max(1),
