@@ -67,6 +67,8 @@ fn default_sigpipe() {}
 
 fn main() -> ExitCode {
     default_sigpipe();
+    // A render or prepare waiting for another process's prepare of the same cache key says so.
+    fvr_store::set_lock_wait_hook(Some(|w| eprintln!("fvr: {w}")));
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(a) => render::run_render(a),

@@ -383,8 +383,13 @@ pub fn prepare_in_cache(
     let m = manifest_for(input, opts, hash, opts.brick, opts.transform)?;
     let name = store_file_name(&m);
     let path = dir.join(&name);
-    // One process prepares a key; the others wait here and then reuse its store.
-    let _lock = KeyLock::acquire(&dir.join(format!("{LOCK_PREFIX}{name}")))?;
+    // One process prepares a key; the others wait here (saying so, [`set_lock_wait_hook`])
+    // and then reuse its store.
+    let _lock = KeyLock::acquire(&dir.join(format!("{LOCK_PREFIX}{name}")), &|w| {
+        if let Some(hook) = lock_wait_hook() {
+            hook(w)
+        }
+    })?;
     if let Some(path) = reusable(&mut quarantined)? {
         return Ok(reused(path, quarantined));
     }
@@ -397,9 +402,50 @@ pub fn prepare_in_cache(
 }
 
 /// Names of the per-key lock files in a cache directory (`.lock-<store name>`: hidden, never
-/// taken for a store or a temporary file; empty; removed by `gc` and `clear` when no process
-/// holds them, [`remove_idle_locks`]).
+/// taken for a store or a temporary file; holding the decimal pid of the process that last
+/// took the lock; removed by `gc` and `clear` when no process holds them,
+/// [`remove_idle_locks`]).
 pub const LOCK_PREFIX: &str = ".lock-";
+
+/// A process about to wait for another's lock on a cache key.
+#[derive(Debug)]
+pub struct LockWait<'a> {
+    /// The key's lock file.
+    pub lock: &'a Path,
+    /// The process holding it, as its lock file records (None if it records none yet).
+    pub holder: Option<u32>,
+}
+
+impl std::fmt::Display for LockWait<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let who = match self.holder {
+            Some(pid) => format!("process {pid}"),
+            None => "another process".to_string(),
+        };
+        write!(
+            f,
+            "waiting for {who}, which is preparing this store in the cache ({}); it will be \
+             reused when ready",
+            self.lock.display()
+        )
+    }
+}
+
+/// What is told of a wait for a cache key's lock ([`set_lock_wait_hook`]).
+pub type LockWaitHook = fn(&LockWait);
+
+static LOCK_WAIT_HOOK: std::sync::RwLock<Option<LockWaitHook>> = std::sync::RwLock::new(None);
+
+/// Sets the function called, once, before a process waits for another's lock on a cache key
+/// (None: wait silently, the default). A program with a user to tell (the `fvr` CLI, a
+/// binding) sets it once at startup.
+pub fn set_lock_wait_hook(hook: Option<LockWaitHook>) {
+    *LOCK_WAIT_HOOK.write().unwrap_or_else(|e| e.into_inner()) = hook;
+}
+
+fn lock_wait_hook() -> Option<LockWaitHook> {
+    *LOCK_WAIT_HOOK.read().unwrap_or_else(|e| e.into_inner())
+}
 
 /// An exclusive advisory lock (`flock`) on a cache key's lock file, held while one process
 /// prepares that key; released when dropped, and by the system when the process dies, so a
@@ -408,23 +454,43 @@ pub const LOCK_PREFIX: &str = ".lock-";
 struct KeyLock(#[allow(dead_code)] std::fs::File);
 
 impl KeyLock {
-    /// Waits for the lock. The lock file may be removed by a clean-up ([`remove_idle_locks`])
-    /// between opening and locking it: a lock taken on a file no longer at `path` is dropped
-    /// and taken again on the new one, so two processes never both hold "the" key's lock.
-    fn acquire(path: &Path) -> Result<KeyLock> {
+    /// Waits for the lock, calling `waiting` once first if another process holds it, and
+    /// records this process's pid in the file. The lock file may be removed by a clean-up
+    /// ([`remove_idle_locks`]) between opening and locking it: a lock taken on a file no
+    /// longer at `path` is dropped and taken again on the new one, so two processes never
+    /// both hold "the" key's lock.
+    fn acquire(path: &Path, waiting: &dyn Fn(&LockWait)) -> Result<KeyLock> {
+        #[cfg(unix)]
+        let mut told = false;
         loop {
             let file = std::fs::OpenOptions::new()
                 .create(true)
                 .truncate(false)
+                .read(true)
                 .write(true)
                 .open(path)
                 .map_err(|e| StoreError::io(path, e))?;
             #[cfg(unix)]
             {
-                lock_file(&file, libc::LOCK_EX).map_err(|e| StoreError::io(path, e))?;
+                let io = |e| StoreError::io(path, e);
+                match lock_file(&file, libc::LOCK_EX | libc::LOCK_NB) {
+                    Ok(()) => {}
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                        if !told {
+                            told = true;
+                            waiting(&LockWait {
+                                lock: path,
+                                holder: holder_of(&file),
+                            });
+                        }
+                        lock_file(&file, libc::LOCK_EX).map_err(io)?;
+                    }
+                    Err(e) => return Err(io(e)),
+                }
                 if !still_at(&file, path) {
                     continue;
                 }
+                record_pid(&file).map_err(io)?;
             }
             return Ok(KeyLock(file));
         }
@@ -446,6 +512,25 @@ fn lock_file(file: &std::fs::File, op: libc::c_int) -> std::io::Result<()> {
             return Err(e);
         }
     }
+}
+
+/// The pid a lock file records (written by its holder on taking it).
+#[cfg(unix)]
+fn holder_of(mut file: &std::fs::File) -> Option<u32> {
+    use std::io::{Read, Seek};
+    let mut text = String::new();
+    file.seek(std::io::SeekFrom::Start(0)).ok()?;
+    file.take(32).read_to_string(&mut text).ok()?;
+    text.trim().parse().ok()
+}
+
+/// Replaces a held lock file's content with this process's pid.
+#[cfg(unix)]
+fn record_pid(mut file: &std::fs::File) -> std::io::Result<()> {
+    use std::io::{Seek, Write};
+    file.set_len(0)?;
+    file.seek(std::io::SeekFrom::Start(0))?;
+    writeln!(file, "{}", std::process::id())
 }
 
 /// Whether `path` still names the open `file` (same device and inode).
@@ -617,4 +702,53 @@ pub fn gc_cache(dir: &Path, max_bytes: u64, stale: Duration) -> Result<Removed> 
     r.kept_bytes = total;
     r.locks += remove_idle_locks(dir);
     Ok(r)
+}
+
+#[cfg(all(test, unix))]
+mod tests {
+    use super::{KeyLock, LockWait};
+    use std::sync::mpsc;
+    use std::time::Duration;
+
+    /// A second taker of a held key lock is told once, with the holder's pid, before it
+    /// waits; it gets the lock when the holder drops it, and records its own pid. Uncontended,
+    /// nothing is told. (flock locks belong to open file descriptions, so two opens in one
+    /// process exclude each other as two processes do.)
+    #[test]
+    fn a_waiter_is_told_who_holds_the_lock_then_gets_it() {
+        let dir = fvr_testkit::TempDir::new("key-lock-wait");
+        let path = dir.join(".lock-key");
+        let held = KeyLock::acquire(&path, &|_| panic!("uncontended: nothing to tell")).unwrap();
+        let recorded = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(recorded.trim(), std::process::id().to_string());
+        let (told_tx, told) = mpsc::channel();
+        let (got_tx, got) = mpsc::channel();
+        let waiter = {
+            let path = path.clone();
+            std::thread::spawn(move || {
+                let lock = KeyLock::acquire(&path, &|w: &LockWait| {
+                    told_tx.send((w.holder, w.to_string())).unwrap();
+                })
+                .unwrap();
+                got_tx.send(()).unwrap();
+                drop(lock);
+            })
+        };
+        let (holder, message) = told.recv_timeout(Duration::from_secs(30)).expect("told");
+        assert_eq!(holder, Some(std::process::id()));
+        assert!(
+            message.contains(&format!("process {}", std::process::id())),
+            "{message}"
+        );
+        assert!(message.contains(".lock-key"), "{message}");
+        assert!(
+            got.recv_timeout(Duration::from_millis(200)).is_err(),
+            "the waiter got the lock while it was held"
+        );
+        drop(held);
+        got.recv_timeout(Duration::from_secs(30))
+            .expect("the waiter gets the lock");
+        waiter.join().unwrap();
+        assert!(told.try_recv().is_err(), "told once");
+    }
 }

@@ -66,8 +66,9 @@ pub use cache::{BrickCache, BrickData, CacheStats};
 pub use cachedir::{
     cache_dir, clear_cache, find_in_cache, find_in_dir, gc_cache, list_cache, lookup_in_dir,
     prepare_cached, prepare_cached_in, prepare_in_cache, quarantine, remove_idle_locks,
-    store_file_name, CacheEntry, CacheRequest, CachedStore, Lookup, Quarantined, Removed, Reuse,
-    LOCK_PREFIX, QUARANTINE_PREFIX, STALE_TEMP_AGE, STORE_EXT,
+    set_lock_wait_hook, store_file_name, CacheEntry, CacheRequest, CachedStore, LockWait,
+    LockWaitHook, Lookup, Quarantined, Removed, Reuse, LOCK_PREFIX, QUARANTINE_PREFIX,
+    STALE_TEMP_AGE, STORE_EXT,
 };
 pub use error::{Result, StoreError};
 pub use format::{
