@@ -39,6 +39,25 @@ fn second_render_reuses_the_cached_store() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+    // The two prepares left their (idle) key lock files: gc removes them and says so.
+    let locks = || {
+        std::fs::read_dir(&cache)
+            .unwrap()
+            .filter(|e| {
+                let name = e.as_ref().unwrap().file_name();
+                name.to_string_lossy().starts_with(fvr_store::LOCK_PREFIX)
+            })
+            .count()
+    };
+    assert_eq!(locks(), 2);
+    let o = fvr()
+        .env("FVR_CACHE", &cache)
+        .args(["cache", "gc", "--max-size", "1GiB"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("and 2 idle lock file(s)"), "{said}");
+    assert_eq!(locks(), 0);
 }
 
 #[test]

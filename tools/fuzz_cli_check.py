@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""Runs `fvr info` on every input of the fuzz corpora (fuzz/corpus/<target>/) and reports any
-that ends by a signal, with exit code 101 (a panic) or by the timeout: ISSUE 14's "no command
-exits by a signal or with 101 on any input the fuzz corpus holds".
+"""Runs `fvr info` on every input of the fuzz corpora (fuzz/corpus/<target>/) and, for each
+input `info` accepts, the commands that read it further: `fvr ingest` (scans), and X-ray and
+contour renders without a cache (scans, .fvol and .fvrs); reports any command that ends by a
+signal, with exit code 101 (a panic) or by the timeout: ISSUE 14's "no command exits by a
+signal or with 101 on any input the fuzz corpus holds".
 
 usage: tools/fuzz_cli_check.py [FVR_BINARY] (default target/release/fvr)
 """
@@ -37,7 +39,10 @@ def series_dir(data, into):
 def main():
     tmp = tempfile.mkdtemp(prefix="fvr-corpus-")
     bad = []
+    odd = []
     total = 0
+    accepted = 0
+    runs = 0
     for target, ext in EXT.items():
         folder = os.path.join(ROOT, "fuzz", "corpus", target)
         if not os.path.isdir(folder):
@@ -55,21 +60,49 @@ def main():
                 path = os.path.join(tmp, "input." + ext)
                 with open(path, "wb") as f:
                     f.write(data)
-            try:
-                rc = subprocess.run([FVR, "info", path], stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL, timeout=TIMEOUT).returncode
-            except subprocess.TimeoutExpired:
-                rc = "timeout"
-            if rc == "timeout" or rc == 101 or rc < 0:
-                bad.append((target, name, rc))
+            rc = run(["info", path])
+            commands = 1
+            if rc == 0:
+                out = os.path.join(tmp, "out.exr")
+                further = [["render", path, "-o", out, "--no-cache", "--size", "32x32"],
+                           ["render", path, "-o", out, "--no-cache", "--size", "32x32",
+                            "--mode", "contour", "--lmax", "2"]]
+                if target not in ("fvol", "fvrs"):
+                    further.append(["ingest", path, "-o", os.path.join(tmp, "out.fvol")])
+                accepted += 1
+                for args in further:
+                    r = run(args)
+                    commands += 1
+                    if r not in (0, 1) and not failed(r):
+                        odd.append((target, name, args[0], r))
+                    if failed(r):
+                        bad.append((target, name, " ".join(args[:1] + args[3:]), r))
+            if failed(rc):
+                bad.append((target, name, "info", rc))
             count += 1
+            runs += commands
         total += count
         print(f"{target}: {count} inputs")
     shutil.rmtree(tmp, ignore_errors=True)
-    print(f"{total} inputs, {len(bad)} ended by a signal, a panic or the {TIMEOUT} s timeout")
+    print(f"{total} inputs ({accepted} accepted by info and read further), {runs} commands: "
+          f"{len(bad)} ended by a signal, a panic or the {TIMEOUT} s timeout")
     for b in bad:
-        print("  %s/%s: %s" % b)
+        print("  %s/%s: %s: %s" % b)
+    for o in odd:
+        print("  (exit code other than 0 or 1) %s/%s: %s: %s" % o)
     return 1 if bad else 0
+
+
+def run(args):
+    try:
+        return subprocess.run([FVR] + args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              timeout=TIMEOUT).returncode
+    except subprocess.TimeoutExpired:
+        return "timeout"
+
+
+def failed(rc):
+    return rc == "timeout" or rc == 101 or rc < 0
 
 
 if __name__ == "__main__":

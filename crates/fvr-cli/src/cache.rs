@@ -128,22 +128,32 @@ pub fn run(a: CacheArgs) -> Result<()> {
         CacheAction::Clear => {
             let r = fvr_store::clear_cache(&dir, false)?;
             println!(
-                "removed {} file(s), {} from {}",
+                "removed {} file(s), {}{} from {}",
                 r.files,
                 format_size(r.bytes),
+                idle_locks(&r),
                 dir.display()
             );
         }
         CacheAction::Gc { max_size } => {
             let r = fvr_store::gc_cache(&dir, max_size, fvr_store::STALE_TEMP_AGE)?;
             println!(
-                "removed {} file(s), {}; {} of stores left in {}",
+                "removed {} file(s), {}{}; {} of stores left in {}",
                 r.files,
                 format_size(r.bytes),
+                idle_locks(&r),
                 format_size(r.kept_bytes),
                 dir.display()
             );
         }
     }
     Ok(())
+}
+
+/// ", and N idle lock file(s)" when a clean-up removed any.
+fn idle_locks(r: &fvr_store::Removed) -> String {
+    match r.locks {
+        0 => String::new(),
+        n => format!(" and {n} idle lock file(s)"),
+    }
 }
