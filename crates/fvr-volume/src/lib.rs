@@ -313,8 +313,8 @@ pub fn describe(path: &Path, opts: &OpenOptions) -> Result<Scan<SampleSummary>, 
             payload::with_external_data(opts.allow_external_data, || read_any(path, opts))?;
         if let Some(census) = scan.volume.stats.non_finite {
             scan.non_finite = Some(census);
-            let what = census.describe(scan.volume.dims());
-            scan.warnings.push(format!("{what}: kept as read"));
+            scan.warnings
+                .push(kept_as_read(&census.describe(scan.volume.dims())));
         }
         Ok(scan)
     })
@@ -364,10 +364,15 @@ fn apply_non_finite(
             Ok(())
         }
         NonFiniteVoxels::Keep => {
-            scan.warnings.push(format!("{what}: kept as read"));
+            scan.warnings.push(kept_as_read(&what));
             Ok(())
         }
     }
+}
+
+/// The warning for non-finite samples left as they are (`what` their census).
+fn kept_as_read(what: &str) -> String {
+    format!("{what}: kept as read")
 }
 
 fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeError> {
