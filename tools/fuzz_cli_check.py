@@ -3,7 +3,10 @@
 input `info` accepts, the commands that read it further: `fvr ingest` (scans), and X-ray and
 contour renders without a cache (scans, .fvol and .fvrs); reports any command that ends by a
 signal, with exit code 101 (a panic) or by the timeout: ISSUE 14's "no command exits by a
-signal or with 101 on any input the fuzz corpus holds".
+signal or with 101 on any input the fuzz corpus holds". Also reports the largest peak RSS of
+`fvr info` over all inputs, and fails if it exceeds 256 MiB (ISSUE 14: "peak RSS for info on
+any file stays under 256 MiB"; the corpus files are at most 64 KiB, so their decoded headers
+are too).
 
 usage: tools/fuzz_cli_check.py [FVR_BINARY] (default target/release/fvr)
 """
@@ -13,12 +16,14 @@ import struct
 import subprocess
 import sys
 import tempfile
+import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FVR = sys.argv[1] if len(sys.argv) > 1 else os.path.join(ROOT, "target", "release", "fvr")
 EXT = {"nrrd": "nrrd", "nifti": "nii", "metaimage": "mha", "dicom": "dcm", "fvol": "fvol",
        "fvrs": "fvrs", "dicom_series": None}
 TIMEOUT = 30
+RSS_LIMIT_KIB = 256 * 1024
 
 
 def series_dir(data, into):
@@ -43,6 +48,7 @@ def main():
     total = 0
     accepted = 0
     runs = 0
+    info_peak = [0, None]
     for target, ext in EXT.items():
         folder = os.path.join(ROOT, "fuzz", "corpus", target)
         if not os.path.isdir(folder):
@@ -60,7 +66,9 @@ def main():
                 path = os.path.join(tmp, "input." + ext)
                 with open(path, "wb") as f:
                     f.write(data)
-            rc = run(["info", path])
+            rc, rss = run_measured(["info", path])
+            if rss > info_peak[0]:
+                info_peak[:] = [rss, f"{target}/{name}"]
             commands = 1
             if rc == 0:
                 out = os.path.join(tmp, "out.exr")
@@ -90,7 +98,26 @@ def main():
         print("  %s/%s: %s: %s" % b)
     for o in odd:
         print("  (exit code other than 0 or 1) %s/%s: %s: %s" % o)
-    return 1 if bad else 0
+    print(f"largest peak RSS of fvr info: {info_peak[0] / 1024:.1f} MiB ({info_peak[1]}); "
+          f"limit {RSS_LIMIT_KIB // 1024} MiB")
+    return 1 if bad or info_peak[0] > RSS_LIMIT_KIB else 0
+
+
+def run_measured(args):
+    """(exit code or "timeout", peak RSS in KiB) of one fvr command (wait4's rusage)."""
+    p = subprocess.Popen([FVR] + args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + TIMEOUT
+    while True:
+        pid, status, usage = os.wait4(p.pid, os.WNOHANG)
+        if pid == p.pid:
+            p.returncode = os.waitstatus_to_exitcode(status)
+            return p.returncode, usage.ru_maxrss
+        if time.monotonic() > deadline:
+            p.kill()
+            _, _, usage = os.wait4(p.pid, 0)
+            p.returncode = -9
+            return "timeout", usage.ru_maxrss
+        time.sleep(0.002)
 
 
 def run(args):
