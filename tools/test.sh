@@ -6,11 +6,24 @@ cd "$(dirname "$0")/.."
 
 # The independent EXR reader (PyPI OpenEXR) that the end-to-end tests compare against, zstd
 # for the independent spectrum-store reader (PyPI zstandard), and the NUFFT (PyPI finufft)
-# behind the accuracy harness's exact images.
-if ! python3 -c "import OpenEXR, numpy, finufft, zstandard" 2>/dev/null; then
-    python3 -m pip install --quiet --disable-pip-version-check "OpenEXR>=3.3" numpy finufft \
-        zstandard
+# behind the accuracy harness's exact images — in a virtual environment of the tests' own
+# (a stock Debian refuses pip into the system Python), first on PATH so that every `python3`
+# the tests and tools run is it. As root without the venv module, apt installs it.
+VENV=${FVR_TEST_VENV:-target/test-venv}
+PY_PACKAGES=("OpenEXR>=3.3" numpy finufft zstandard)
+if ! "$VENV/bin/python3" -c "import OpenEXR, numpy, finufft, zstandard" 2>/dev/null; then
+    rm -rf "$VENV"
+    if ! python3 -m venv "$VENV" 2>/dev/null; then
+        rm -rf "$VENV"
+        if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+            echo "installing python3-venv (apt)" >&2
+            apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq python3-venv
+        fi
+        python3 -m venv "$VENV"
+    fi
+    "$VENV/bin/python3" -m pip install --quiet --disable-pip-version-check "${PY_PACKAGES[@]}"
 fi
+export PATH="$PWD/$VENV/bin:$PATH"
 export FVR_REQUIRE_OPENEXR=1
 
 cargo fmt --all --check
