@@ -74,13 +74,40 @@ pub fn temp_pid(name: &str) -> Option<u32> {
 }
 
 /// Whether process `pid` is alive on this machine: `Some(true)` or `Some(false)` where that
-/// can be told (Linux: `/proc/PID`), `None` elsewhere. A pid reused by another process counts
-/// as alive, which only ever keeps a stale file, never removes a live one.
+/// can be told (Linux: `/proc/PID`; other Unix systems: `kill(pid, 0)`, [`signal_probe`]),
+/// `None` elsewhere. A pid reused by another process counts as alive, which only ever keeps a
+/// stale file, never removes a live one.
 pub fn process_alive(pid: u32) -> Option<bool> {
+    if pid == std::process::id() {
+        return Some(true);
+    }
     if cfg!(target_os = "linux") {
-        Some(pid == std::process::id() || Path::new("/proc").join(pid.to_string()).exists())
-    } else {
+        return Some(Path::new("/proc").join(pid.to_string()).exists());
+    }
+    #[cfg(unix)]
+    {
+        signal_probe(pid)
+    }
+    #[cfg(not(unix))]
+    {
         None
+    }
+}
+
+/// Liveness by `kill(pid, 0)`, which sends nothing: success or EPERM (alive, another user's)
+/// is `Some(true)`, ESRCH (no such process) `Some(false)`; a pid beyond `pid_t` or another
+/// error `None`.
+#[cfg(unix)]
+pub fn signal_probe(pid: u32) -> Option<bool> {
+    let pid = libc::pid_t::try_from(pid).ok().filter(|&p| p > 0)?;
+    // SAFETY: signal 0 performs only the existence and permission checks; nothing is sent.
+    if unsafe { libc::kill(pid, 0) } == 0 {
+        return Some(true);
+    }
+    match std::io::Error::last_os_error().raw_os_error() {
+        Some(libc::EPERM) => Some(true),
+        Some(libc::ESRCH) => Some(false),
+        _ => None,
     }
 }
 
@@ -212,6 +239,25 @@ mod tests {
             "{names:?}"
         );
         assert_eq!(fs::read(&out).unwrap(), b"done");
+    }
+
+    /// The kill(pid, 0) probe other Unix systems use: this process and a live child alive, a
+    /// reaped child gone, pid 0 and pids beyond pid_t not told.
+    #[cfg(unix)]
+    #[test]
+    fn the_signal_probe_tells_live_from_dead_processes() {
+        use super::signal_probe;
+        assert_eq!(signal_probe(std::process::id()), Some(true));
+        let mut child = std::process::Command::new("sleep")
+            .arg("30")
+            .spawn()
+            .unwrap();
+        assert_eq!(signal_probe(child.id()), Some(true));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert_eq!(signal_probe(child.id()), Some(false));
+        assert_eq!(signal_probe(0), None);
+        assert_eq!(signal_probe(u32::MAX), None);
     }
 
     fn scratch(name: &str) -> PathBuf {

@@ -657,7 +657,7 @@ fn remove(e: &CacheEntry, r: &mut Removed) -> Result<()> {
 
 /// Removes every store, quarantined store and temporary file in `dir` (other files are left
 /// alone) — but never a temporary file whose writer is alive (a prepare running now). Where
-/// liveness cannot be told (no pid in the name, or not Linux), temporary files younger than
+/// liveness cannot be told (no pid in the name, or not Unix), temporary files younger than
 /// [`STALE_TEMP_AGE`] are kept unless `all_temporary`.
 pub fn clear_cache(dir: &Path, all_temporary: bool) -> Result<Removed> {
     let mut r = Removed::default();
