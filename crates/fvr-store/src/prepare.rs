@@ -432,12 +432,24 @@ pub fn manifest_for(
     brick: [usize; 2],
     transform: Transform,
 ) -> Result<Manifest> {
+    let scale = value_scale(input, opts)?;
+    manifest_scaled(input, opts, content_hash, brick, transform, scale)
+}
+
+/// [`manifest_for`] with the value scale already known (one pass over the volume for it).
+fn manifest_scaled(
+    input: &Input,
+    opts: &PrepareOptions,
+    content_hash: [u8; 32],
+    brick: [usize; 2],
+    transform: Transform,
+    scale: ValueScale,
+) -> Result<Manifest> {
     let bands = validate(opts)?;
     let dims = input.dims();
     let layout = PaddedLayout::new(dims, opts.pad)?;
     let kernel = opts.kernel.kernel(opts.pad);
     let halo = kernel.halo();
-    let scale = value_scale(input, opts)?;
     Ok(Manifest {
         format_version: version_for(scale.exponent()),
         value_exponent: scale.exponent(),
@@ -600,7 +612,14 @@ pub fn prepare_into<W: Write>(
                 |k, o| fill(k..k + 1, o),
             )?
             .with_value_scale(scale);
-            let manifest = manifest_for(input, opts, content_hash, opts.brick, Transform::InCore)?;
+            let manifest = manifest_scaled(
+                input,
+                opts,
+                content_hash,
+                opts.brick,
+                Transform::InCore,
+                scale,
+            )?;
             let transform_seconds = start.elapsed().as_secs_f64();
             let mut w = StoreWriter::new(out, manifest.clone())?;
             write_spectrum(&mut w, &spec)?;
@@ -626,8 +645,14 @@ pub fn prepare_into<W: Write>(
                 opts.memory,
                 opts.brick,
             )?;
-            let manifest =
-                manifest_for(input, opts, content_hash, plan.brick, Transform::OutOfCore)?;
+            let manifest = manifest_scaled(
+                input,
+                opts,
+                content_hash,
+                plan.brick,
+                Transform::OutOfCore,
+                scale,
+            )?;
             let mut w = StoreWriter::new(out, manifest.clone())?;
             let enc = w.encoding();
             let stats = forward_out_of_core(
