@@ -113,8 +113,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
         }
         let t = Instant::now();
         f.write(
-            &tmp.join(format!("b.{:04}.exr", f.index)),
+            &fvr::frame_path(&tmp.join("b.exr"), f.index),
             None,
+            &mut fvr::SequencePreview::default(),
             a.exr_compression,
         )?;
         write += t.elapsed().as_secs_f64();

@@ -239,15 +239,71 @@ pub fn parse_pair(flag: &str, text: &str, expected: &str) -> Result<(f64, f64)> 
 /// Output arguments shared by the rendering commands.
 #[derive(clap::Args, Clone, Debug)]
 pub struct OutputArgs {
-    /// Output EXR file (one float32 channel `Y`).
+    /// Output EXR file (one float32 channel `Y`), ending in .exr. A sequence (--turntable,
+    /// --views) numbers it: `out.exr` → out.0000.exr, …; `out.####.exr` or `out.%04d.exr` set
+    /// the place and the padding of the frame number.
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Also write a tone-mapped 16-bit PNG preview here.
+    /// Also write a tone-mapped 16-bit PNG preview here (ending in .png; numbered as -o).
     #[arg(long)]
     pub png: Option<PathBuf>,
     /// EXR compression: none, rle, zips, zip (default, lossless), piz, pxr24 (lossy), b44.
     #[arg(long, default_value = "zip")]
     pub exr_compression: Compression,
+    /// Frame number of the first view of a sequence (e.g. 1001).
+    #[arg(long, default_value_t = 0)]
+    pub start_frame: u64,
+    /// Delete frames of the same name outside this sequence's frame range (left by an
+    /// earlier, longer render) instead of refusing to mix them with the new ones.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// PNG preview window: `first` (the first frame's, for the whole sequence: no flicker),
+    /// `auto` (each frame its own, from its 99.9th percentile) or LO,HI (values shown black
+    /// and white).
+    #[arg(long, default_value = "first", allow_hyphen_values = true)]
+    pub preview_window: fvr::PreviewWindow,
+    /// PNG preview gamma: out = t^gamma (1 is linear).
+    #[arg(long, default_value_t = 1.0 / 2.2)]
+    pub preview_gamma: f64,
+}
+
+impl OutputArgs {
+    /// The frames' file names for `count` views (`sequence`: a turntable or view list),
+    /// refusing a name with the wrong extension and, before anything is rendered, stale
+    /// frames of the same name (removed with --overwrite, saying so).
+    pub fn sequence(&self, count: usize, sequence: bool, quiet: bool) -> Result<fvr::Sequence> {
+        check_output_path(&self.output)?;
+        if let Some(png) = &self.png {
+            check_output_path(png)?;
+        }
+        let seq = fvr::Sequence::new(
+            &self.output,
+            self.png.as_deref(),
+            self.start_frame,
+            count,
+            sequence,
+        )?;
+        let removed = seq.clear_stale(self.overwrite)?;
+        if !removed.is_empty() && !quiet {
+            eprintln!(
+                "fvr: --overwrite: removed {} stale frame(s) of the same name ({}{})",
+                removed.len(),
+                removed[0].display(),
+                if removed.len() > 1 { ", …" } else { "" }
+            );
+        }
+        Ok(seq)
+    }
+
+    /// The previews' window policy.
+    pub fn preview(&self) -> Result<fvr::SequencePreview> {
+        let options = fvr::PreviewOptions {
+            gamma: self.preview_gamma,
+            ..Default::default()
+        };
+        fvr::SequencePreview::new(self.preview_window, options)
+            .map_err(|e| anyhow::anyhow!("--preview-gamma: {e}"))
+    }
 }
 
 /// Checks an output path before any work is done, so a bad path fails fast.

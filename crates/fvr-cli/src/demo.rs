@@ -73,11 +73,13 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let mut write_s = 0.0;
     for (mode, spectra) in &jobs {
         let name = mode.request.kind.name();
+        // One preview window per turntable (its first frame's), so the previews do not flicker.
+        let mut preview = fvr::SequencePreview::default();
         let stats = fvr::render_views(spectra, mode, &views, &grid, 0, true, |f| {
             let t = std::time::Instant::now();
-            let exr = a.out.join(format!("shepp-logan-{name}.{:04}.exr", f.index));
-            let png = a.out.join(format!("shepp-logan-{name}.{:04}.png", f.index));
-            f.write(&exr, Some(&png), Compression::Zip)?;
+            let exr = fvr::frame_path(&a.out.join(format!("shepp-logan-{name}.exr")), f.index);
+            let png = fvr::frame_path(&a.out.join(format!("shepp-logan-{name}.png")), f.index);
+            f.write(&exr, Some(&png), &mut preview, Compression::Zip)?;
             write_s += t.elapsed().as_secs_f64();
             written[f.index].push(format!("{}  {}", exr.display(), png.display()));
             Ok(true)

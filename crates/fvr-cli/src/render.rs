@@ -1,9 +1,7 @@
 //! `fvr render` and `fvr reference`: flags mapped onto the `fvr` library, and logging.
 
 use crate::common::AccuracyArgs;
-use crate::common::{
-    check_output_path, load_volume, ModeArgs, OutputArgs, Stopwatch, ViewArgs, INPUT_FORMATS,
-};
+use crate::common::{load_volume, ModeArgs, OutputArgs, Stopwatch, ViewArgs, INPUT_FORMATS};
 use anyhow::{bail, Context, Result};
 use fvr::{Cache, Frame, Origin, Spectra, SpectraOptions, ViewBasis};
 use fvr_geometry::parse_vec3;
@@ -126,7 +124,9 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let single = a.view.basis()?;
     let batch = a.batch.views()?;
     let mode = a.mode.resolve(a.quiet)?;
-    check_output_path(&a.out.output)?;
+    let count = batch.as_ref().map_or(1, Vec::len);
+    let frames = a.out.sequence(count, batch.is_some(), a.quiet)?;
+    let preview = a.out.preview()?;
     let memory = match &a.memory {
         Some(m) => size_arg("--memory", m)?,
         None => fvr_store::default_memory(),
@@ -224,7 +224,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             views.len()
         ));
     }
-    let (tx, writer) = spawn_writer(a.out.clone());
+    let (tx, writer) = spawn_writer(a.out.clone(), frames, preview);
     // A cached store found damaged while rendering is quarantined, prepared again and the
     // views rendered again (their frames written again).
     let healed = |q: &fvr::Quarantined| {
@@ -250,6 +250,8 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
 /// yields the seconds spent writing.
 fn spawn_writer(
     out: OutputArgs,
+    frames: fvr::Sequence,
+    mut preview: fvr::SequencePreview,
 ) -> (
     std::sync::mpsc::SyncSender<Frame>,
     std::thread::JoinHandle<Result<f64>>,
@@ -259,14 +261,8 @@ fn spawn_writer(
         let mut seconds = 0.0;
         for f in rx {
             let t = std::time::Instant::now();
-            let (exr, png) = match f.attributes.frame {
-                Some((i, _)) => (
-                    fvr::frame_path(&out.output, i),
-                    out.png.as_ref().map(|p| fvr::frame_path(p, i)),
-                ),
-                None => (out.output.clone(), out.png.clone()),
-            };
-            f.write(&exr, png.as_deref(), out.exr_compression)?;
+            let (exr, png) = frames.paths(f.index, &out.output, out.png.as_deref());
+            f.write(&exr, png.as_deref(), &mut preview, out.exr_compression)?;
             seconds += t.elapsed().as_secs_f64();
         }
         Ok(seconds)
@@ -338,14 +334,16 @@ pub fn run_reference(a: ReferenceArgs) -> Result<()> {
     }
     let basis = a.view.basis()?;
     let mode = a.mode.resolve(a.quiet)?;
-    check_output_path(&a.out.output)?;
+    let frames = a.out.sequence(1, false, a.quiet)?;
+    let mut preview = a.out.preview()?;
     let mut clock = Stopwatch::new(a.quiet);
     let vol = load_volume(&a.input, &a.read)?;
     let grid = a.view.grid_for(vol.dims(), vol.spacing())?;
     clock.lap(&format!("read {}", a.input.display()));
     let frame = fvr::reference_view(&vol, &mode, &basis, &grid, a.step, a.exact)?;
     clock.lap(&format!("ray marching {}x{}", grid.width, grid.height));
-    frame.write(&a.out.output, a.out.png.as_deref(), a.out.exr_compression)?;
-    clock.lap(&format!("wrote {}", a.out.output.display()));
+    let (exr, png) = frames.paths(0, &a.out.output, a.out.png.as_deref());
+    frame.write(&exr, png.as_deref(), &mut preview, a.out.exr_compression)?;
+    clock.lap(&format!("wrote {}", exr.display()));
     Ok(())
 }

@@ -40,7 +40,10 @@ pub use attr::{AttrValue, MAX_ATTRIBUTE_NAME_LEN};
 pub use compression::{Compression, ParseCompressionError};
 pub use error::ExrError;
 pub use exr_io::{read_exr, write_exr, CHANNEL_NAME};
-pub use preview::{tone_map, write_png_preview, PreviewOptions, ToneMap};
+pub use preview::{
+    tone_map, write_png_preview, write_png_with_map, PreviewOptions, PreviewWindow,
+    SequencePreview, ToneMap,
+};
 
 /// A single-channel `f32` image, row-major, row 0 is the top row.
 ///

@@ -202,19 +202,66 @@ pub fn write_png_preview(
             reason,
         })?;
 
-    let (map, values) = tone_map(image, options);
-    let mut bytes = Vec::with_capacity(values.len() * 2);
-    for v in values {
-        bytes.extend_from_slice(&v.to_be_bytes());
+    let map = ToneMap::new(image, options);
+    let how = format!("percentile={}", options.percentile);
+    write_png(path, image, &map, &how, width, height)
+}
+
+/// Writes a PNG preview of `image` with a given mapping (a window shared by the frames of a
+/// sequence, see [`SequencePreview`]), atomically; its `Comment` chunk records `lo`, `hi` and
+/// the gamma, and that the window was fixed.
+///
+/// # Errors
+/// As [`write_png_preview`]; [`ExrError::InvalidOptions`] for a non-finite window or gamma.
+pub fn write_png_with_map(path: &Path, image: &Image, map: &ToneMap) -> Result<(), ExrError> {
+    write_mapped(path, image, map, "window=given")
+}
+
+/// [`write_png_with_map`], `how` saying how the window was chosen.
+fn write_mapped(path: &Path, image: &Image, map: &ToneMap, how: &str) -> Result<(), ExrError> {
+    let invalid_image = |reason: String| ExrError::InvalidImage {
+        path: path.to_path_buf(),
+        reason,
+    };
+    image.check().map_err(invalid_image)?;
+    let (Ok(width), Ok(height)) = (u32::try_from(image.width), u32::try_from(image.height)) else {
+        return Err(invalid_image(format!(
+            "image is {}x{}: too large for PNG",
+            image.width, image.height
+        )));
+    };
+    if !(map.lo.is_finite() && map.hi.is_finite() && map.gamma.is_finite() && map.gamma > 0.0) {
+        return Err(ExrError::InvalidOptions {
+            path: path.to_path_buf(),
+            reason: format!(
+                "preview window {}..{} with gamma {} is not finite",
+                map.lo, map.hi, map.gamma
+            ),
+        });
+    }
+    write_png(path, image, map, how, width, height)
+}
+
+/// The PNG of `image` under `map`; `how` says how the window was chosen (for the comment).
+fn write_png(
+    path: &Path,
+    image: &Image,
+    map: &ToneMap,
+    how: &str,
+    width: u32,
+    height: u32,
+) -> Result<(), ExrError> {
+    let mut bytes = Vec::with_capacity(image.data.len() * 2);
+    for &v in &image.data {
+        bytes.extend_from_slice(&map.apply(v).to_be_bytes());
     }
     let comment = format!(
-        "fvr preview: lo={} hi={} percentile={} gamma={}{}",
+        "fvr preview: lo={} hi={} {how} gamma={}{}",
         map.lo,
         map.hi,
-        options.percentile,
         map.gamma,
         if map.is_degenerate() {
-            " (constant image: all zero)"
+            " (constant image or empty window: all zero)"
         } else {
             ""
         }
@@ -236,6 +283,112 @@ pub fn write_png_preview(
         writer.write_image_data(&bytes).map_err(png_error)?;
         writer.finish().map_err(png_error)
     })
+}
+
+/// How the previews of a sequence are windowed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PreviewWindow {
+    /// The window of the first frame ([`ToneMap::new`]) for every frame: a turntable does not
+    /// flicker (the default).
+    First,
+    /// Each frame's own window from its percentiles, as a single image's.
+    PerFrame,
+    /// A fixed window.
+    Fixed {
+        /// Black (and below).
+        lo: f32,
+        /// White (and above).
+        hi: f32,
+    },
+}
+
+impl std::str::FromStr for PreviewWindow {
+    type Err = String;
+
+    /// `first`, `auto` (each frame its own) or `LO,HI` with LO < HI, both finite.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "first" => return Ok(PreviewWindow::First),
+            "auto" => return Ok(PreviewWindow::PerFrame),
+            _ => {}
+        }
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        let [lo, hi] = parts[..] else {
+            return Err(format!(
+                "preview window '{s}': expected first, auto or LO,HI"
+            ));
+        };
+        let num = |t: &str| {
+            t.parse::<f32>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("preview window '{s}': '{t}' is not a finite number"))
+        };
+        let (lo, hi) = (num(lo)?, num(hi)?);
+        if lo >= hi {
+            return Err(format!("preview window '{s}': LO must be below HI"));
+        }
+        Ok(PreviewWindow::Fixed { lo, hi })
+    }
+}
+
+/// The previews of one sequence: the window policy and, for [`PreviewWindow::First`], the
+/// window the first frame set.
+#[derive(Debug, Clone)]
+pub struct SequencePreview {
+    window: PreviewWindow,
+    options: PreviewOptions,
+    first: Option<ToneMap>,
+}
+
+impl SequencePreview {
+    /// Checks `options` ([`PreviewOptions::validate`]).
+    pub fn new(window: PreviewWindow, options: PreviewOptions) -> Result<Self, String> {
+        options.validate()?;
+        Ok(SequencePreview {
+            window,
+            options,
+            first: None,
+        })
+    }
+
+    /// The mapping of the next frame `image`.
+    pub fn map_for(&mut self, image: &Image) -> ToneMap {
+        match self.window {
+            PreviewWindow::PerFrame => ToneMap::new(image, &self.options),
+            PreviewWindow::Fixed { lo, hi } => ToneMap {
+                lo,
+                hi,
+                gamma: self.options.gamma,
+            },
+            PreviewWindow::First => *self
+                .first
+                .get_or_insert_with(|| ToneMap::new(image, &self.options)),
+        }
+    }
+
+    /// Writes the preview of the next frame.
+    pub fn write(&mut self, path: &Path, image: &Image) -> Result<(), ExrError> {
+        if self.window == PreviewWindow::PerFrame {
+            return write_png_preview(path, image, &self.options);
+        }
+        let map = self.map_for(image);
+        let how = match self.window {
+            PreviewWindow::Fixed { .. } => "window=fixed",
+            _ => "window=first-frame",
+        };
+        write_mapped(path, image, &map, how)
+    }
+}
+
+impl Default for SequencePreview {
+    fn default() -> Self {
+        SequencePreview {
+            window: PreviewWindow::First,
+            options: PreviewOptions::default(),
+            first: None,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -347,5 +500,46 @@ mod tests {
         ] {
             assert!(PreviewOptions { percentile, gamma }.validate().is_err());
         }
+    }
+    #[test]
+    fn a_sequence_keeps_the_first_frames_window() {
+        let bright = image(vec![0.0, 1.0, 2.0, 4.0]);
+        let dim = image(vec![0.0, 0.5, 1.0, 2.0]);
+        let linear = PreviewOptions {
+            percentile: 100.0,
+            gamma: 1.0,
+        };
+        let mut seq = SequencePreview::new(PreviewWindow::First, linear).unwrap();
+        assert_eq!(seq.map_for(&bright).hi, 4.0);
+        // The dimmer second frame keeps the first's white point: it is shown half as bright.
+        let second = seq.map_for(&dim);
+        assert_eq!((second.lo, second.hi), (0.0, 4.0));
+        assert_eq!(second.apply(2.0), 32768);
+        let mut own = SequencePreview::new(PreviewWindow::PerFrame, linear).unwrap();
+        own.map_for(&bright);
+        assert_eq!(own.map_for(&dim).hi, 2.0);
+        let mut fixed: SequencePreview =
+            SequencePreview::new("-1,3".parse().unwrap(), linear).unwrap();
+        let m = fixed.map_for(&bright);
+        assert_eq!((m.lo, m.hi), (-1.0, 3.0));
+        assert_eq!(m.apply(1.0), 32768);
+    }
+
+    #[test]
+    fn preview_windows_parse_and_refuse() {
+        assert_eq!("first".parse(), Ok(PreviewWindow::First));
+        assert_eq!("auto".parse(), Ok(PreviewWindow::PerFrame));
+        assert_eq!(
+            " 0.5 , 2 ".trim().parse(),
+            Ok(PreviewWindow::Fixed { lo: 0.5, hi: 2.0 })
+        );
+        for bad in ["", "1", "2,1", "1,1", "0,inf", "nan,1", "a,b", "1,2,3"] {
+            assert!(bad.parse::<PreviewWindow>().is_err(), "{bad}");
+        }
+        let bad_gamma = PreviewOptions {
+            percentile: 50.0,
+            gamma: 0.0,
+        };
+        assert!(SequencePreview::new(PreviewWindow::First, bad_gamma).is_err());
     }
 }

@@ -41,7 +41,7 @@
 //! let out = std::env::temp_dir().join(format!("fvr-doc-{}.exr", std::process::id()));
 //! fvr::render_views(&spectra, &mode, &[view], &grid, fvr::DEFAULT_BATCH_MEMORY, false, |f| {
 //!     assert_eq!(f.attributes.mode.name(), "contour");
-//!     f.write(&out, None, fvr::Compression::Zip)?;
+//!     f.write(&out, None, &mut fvr::SequencePreview::default(), fvr::Compression::Zip)?;
 //!     Ok(true)
 //! })?;
 //! assert!(out.exists());
@@ -59,6 +59,7 @@ mod peak;
 mod quality;
 mod reference;
 mod render;
+mod sequence;
 mod spectra;
 
 pub use attributes::{FrameAttributes, Method};
@@ -77,13 +78,14 @@ pub use quality::{
 };
 pub use reference::{mode_field, reference_view};
 pub use render::{batch_size, frame_path, render_views, Frame, RenderStats, DEFAULT_BATCH_MEMORY};
+pub use sequence::{FramePattern, Sequence, DEFAULT_FRAME_DIGITS, MAX_FRAME};
 pub use spectra::{
     combination_for, image_grid, prepare, Cache, Origin, Prepared, Spectra, SpectraOptions,
     StoreTarget, VIEW_TOLERANCE,
 };
 
 pub use fvr_core::{Band, Combination, Vec3, Volume, VoxelModel};
-pub use fvr_exr::{Compression, Image};
+pub use fvr_exr::{Compression, Image, PreviewOptions, PreviewWindow, SequencePreview};
 pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
 pub use fvr_render::RenderMode;
 pub use fvr_sh::{GradientOperator, ShWindow};

@@ -5,7 +5,7 @@ use crate::attributes::{FrameAttributes, Method};
 use crate::error::Result;
 use crate::mode::ResolvedMode;
 use crate::spectra::Spectra;
-use fvr_exr::{Compression, Image, PreviewOptions};
+use fvr_exr::{Compression, Image, SequencePreview};
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_render::Projector;
 use std::path::{Path, PathBuf};
@@ -27,11 +27,18 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// Writes the EXR (atomically) and, if asked, a tone-mapped PNG preview.
-    pub fn write(&self, exr: &Path, png: Option<&Path>, compression: Compression) -> Result<()> {
+    /// Writes the EXR (atomically) and, if asked, a tone-mapped PNG preview windowed by the
+    /// sequence's `preview` (one window for every frame by default).
+    pub fn write(
+        &self,
+        exr: &Path,
+        png: Option<&Path>,
+        preview: &mut SequencePreview,
+        compression: Compression,
+    ) -> Result<()> {
         fvr_exr::write_exr(exr, &self.image, &self.attributes.to_exr(), compression)?;
         if let Some(png) = png {
-            fvr_exr::write_png_preview(png, &self.image, &PreviewOptions::default())?;
+            preview.write(png, &self.image)?;
         }
         Ok(())
     }
@@ -67,19 +74,10 @@ pub struct RenderStats {
     pub ifft_seconds: f64,
 }
 
-/// `OUT.exr` → `OUT.0007.exr` (the numbering compositing tools expect for sequences).
+/// `OUT.exr` → `OUT.0007.exr` (the numbering compositing tools expect for sequences): frame
+/// `frame` of a plain name ([`crate::FramePattern`] also reads `OUT.####.exr` and `%04d`).
 pub fn frame_path(path: &Path, frame: usize) -> PathBuf {
-    let ext = path.extension().map(|e| e.to_string_lossy().into_owned());
-    let stem = match &ext {
-        Some(_) => path.with_extension(""),
-        None => path.to_path_buf(),
-    };
-    let mut name = stem.into_os_string();
-    name.push(format!(".{frame:04}"));
-    if let Some(e) = ext {
-        name.push(format!(".{e}"));
-    }
-    PathBuf::from(name)
+    crate::sequence::FramePattern::plain(path).path(frame as u64)
 }
 
 /// Views per batch: a store read through its brick cache renders in batches each in one
