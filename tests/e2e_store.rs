@@ -39,6 +39,60 @@ fn second_render_reuses_the_cached_store() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
+    // --json: one entry per store, with its modes.
+    let o = fvr()
+        .env("FVR_CACHE", &cache)
+        .args(["cache", "list", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let listed: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON");
+    let stores: Vec<&serde_json::Value> = listed
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["kind"] == "store")
+        .collect();
+    assert_eq!(stores.len(), 2, "{listed}");
+    let modes: Vec<String> = stores.iter().map(|e| e["modes"].to_string()).collect();
+    assert!(modes.iter().any(|m| m.contains("xray")), "{modes:?}");
+    assert!(modes.iter().any(|m| m.contains("contour")), "{modes:?}");
+    assert!(stores.iter().all(|e| e["bytes"].as_u64().unwrap() > 0));
+    // A dry run with a zero size limit names both stores and removes nothing.
+    let o = fvr()
+        .env("FVR_CACHE", &cache)
+        .args(["cache", "gc", "--max-size", "0", "--dry-run"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        said.matches("would remove ").count(),
+        3,
+        "two stores and the total: {said}"
+    );
+    assert!(said.contains("over the size limit"), "{said}");
+    let count_stores = || {
+        fvr_store::list_cache(&cache)
+            .unwrap()
+            .iter()
+            .filter(|e| !e.temporary && !e.quarantined)
+            .count()
+    };
+    assert_eq!(count_stores(), 2);
+    // Bad limits are refused.
+    for (flag, value) in [
+        ("--max-age", "3 weeks"),
+        ("--max-age", "5y"),
+        ("--max-size", "lots"),
+    ] {
+        let o = fvr()
+            .env("FVR_CACHE", &cache)
+            .args(["cache", "gc", flag, value])
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{flag} {value} accepted");
+    }
     // The two prepares left their (idle) key lock files: gc removes them and says so.
     let locks = || {
         std::fs::read_dir(&cache)
@@ -52,12 +106,17 @@ fn second_render_reuses_the_cached_store() {
     assert_eq!(locks(), 2);
     let o = fvr()
         .env("FVR_CACHE", &cache)
-        .args(["cache", "gc", "--max-size", "1GiB"])
+        .args(["cache", "gc"])
         .output()
         .unwrap();
     let said = String::from_utf8_lossy(&o.stdout);
     assert!(said.contains("and 2 idle lock file(s)"), "{said}");
+    assert!(
+        said.contains("at most 20.0 GiB"),
+        "the default limits: {said}"
+    );
     assert_eq!(locks(), 0);
+    assert_eq!(count_stores(), 2, "the defaults keep fresh, small stores");
 }
 
 #[test]

@@ -3,7 +3,7 @@
 use anyhow::Result;
 use fvr_spectrum::Band;
 use fvr_store::{cache_dir, format_size, hex, parse_size};
-use std::time::SystemTime;
+use std::time::{Duration, SystemTime};
 
 #[derive(clap::Args)]
 pub struct CacheArgs {
@@ -16,18 +16,131 @@ pub enum CacheAction {
     /// Print the cache directory.
     Dir,
     /// List the stores (oldest use first), any temporary files and quarantined stores.
-    List,
+    List {
+        /// One JSON array of objects (name, path, kind, bytes, last_used_unix, unused_seconds,
+        /// and for stores dims, spacing, pad, kernel, precision, codec, bands, modes,
+        /// input_hash, fvr_version, format_version).
+        #[arg(long)]
+        json: bool,
+    },
     /// Remove every store and quarantined store, and the temporary files of prepares that are
     /// no longer running (a running prepare's are kept; where that cannot be told, those older
     /// than an hour).
     Clear,
     /// Remove quarantined stores and the temporary files of prepares no longer running (as
-    /// clear), then least recently used stores until the stores total at most --max-size.
+    /// clear), stores not used within --max-age, then least recently used stores until the
+    /// stores total at most --max-size; prints each file removed and why.
     Gc {
-        /// e.g. 20GiB, 500MiB.
-        #[arg(long, value_parser = parse_size)]
-        max_size: u64,
+        /// Total size of the stores kept, e.g. 20GiB, 500MiB, or `none`.
+        #[arg(long, default_value = "20GiB", value_parser = size_limit)]
+        max_size: Limit<u64>,
+        /// Remove stores not used for longer than this: e.g. 30d, 12h, 90min, or `none`.
+        #[arg(long, default_value = "30d", value_parser = age_limit)]
+        max_age: Limit<Duration>,
+        /// Print what would be removed; remove nothing.
+        #[arg(long)]
+        dry_run: bool,
     },
+}
+
+/// A limit of `cache gc`, or none.
+#[derive(Clone, Copy, Debug)]
+pub struct Limit<T>(Option<T>);
+
+fn size_limit(s: &str) -> Result<Limit<u64>, String> {
+    if s.trim().eq_ignore_ascii_case("none") {
+        return Ok(Limit(None));
+    }
+    parse_size(s).map(|v| Limit(Some(v)))
+}
+
+/// `30d`, `12h`, `90min`, `45s` (or `none`).
+fn age_limit(s: &str) -> Result<Limit<Duration>, String> {
+    let t = s.trim();
+    if t.eq_ignore_ascii_case("none") {
+        return Ok(Limit(None));
+    }
+    let split = t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len());
+    let (n, unit) = t.split_at(split);
+    let n: u64 = n.parse().map_err(|_| {
+        format!("{s:?}: expected a whole number and a unit (30d, 12h, 90min, 45s) or none")
+    })?;
+    let secs = match unit.trim() {
+        "d" => 86_400,
+        "h" => 3600,
+        "min" | "m" => 60,
+        "s" => 1,
+        u => return Err(format!("{s:?}: unknown unit {u:?} (d, h, min, s)")),
+    };
+    n.checked_mul(secs)
+        .map(|v| Limit(Some(Duration::from_secs(v))))
+        .ok_or_else(|| format!("{s:?}: too long"))
+}
+
+/// The modes a store's bands serve.
+fn modes_of(bands: &[Band]) -> Vec<&'static str> {
+    let mut modes = Vec::new();
+    if bands.contains(&Band::Density) {
+        modes.push("xray");
+    }
+    if bands.iter().any(|b| matches!(b, Band::Moment { .. })) {
+        modes.push("xray depth-cue");
+    }
+    if bands.iter().any(|b| matches!(b, Band::Sh { .. })) {
+        modes.extend(["contour", "shaded"]);
+    }
+    if bands.iter().any(|b| matches!(b, Band::Combined { .. })) {
+        modes.push("combined views (a turntable or view list)");
+    }
+    modes
+}
+
+fn unix_seconds(t: SystemTime) -> u64 {
+    t.duration_since(SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0)
+}
+
+/// One `cache list --json` entry.
+fn entry_json(e: &fvr_store::CacheEntry) -> serde_json::Value {
+    let name = e
+        .path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let kind = match (&e.manifest, e.temporary) {
+        _ if e.quarantined => "quarantined",
+        (_, true) => "temporary",
+        (None, false) => "unreadable",
+        (Some(_), false) => "store",
+    };
+    let unused = SystemTime::now()
+        .duration_since(e.modified)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let mut v = serde_json::json!({
+        "name": name,
+        "path": e.path.display().to_string(),
+        "kind": kind,
+        "bytes": e.bytes,
+        "last_used_unix": unix_seconds(e.modified),
+        "unused_seconds": unused,
+    });
+    if let Some(m) = &e.manifest {
+        v["dims"] = serde_json::json!(m.dims);
+        v["spacing"] = serde_json::json!(m.spacing);
+        v["pad"] = serde_json::json!(m.pad);
+        v["kernel"] = serde_json::json!(format!("{}:{}", m.kernel.family, m.kernel.width));
+        v["precision"] = serde_json::json!(m.precision.to_string());
+        v["codec"] = serde_json::json!(m.codec.to_string());
+        v["bands"] = serde_json::json!(bands_summary(&m.bands));
+        v["band_count"] = serde_json::json!(m.bands.len());
+        v["modes"] = serde_json::json!(modes_of(&m.bands));
+        v["input_hash"] = serde_json::json!(hex(&m.content_hash));
+        v["fvr_version"] = serde_json::json!(m.fvr_version);
+        v["format_version"] = serde_json::json!(m.format_version);
+    }
+    v
 }
 
 fn age(t: SystemTime) -> String {
@@ -78,7 +191,12 @@ pub fn run(a: CacheArgs) -> Result<()> {
     let dir = cache_dir();
     match a.action {
         CacheAction::Dir => println!("{}", dir.display()),
-        CacheAction::List => {
+        CacheAction::List { json: true } => {
+            let entries = fvr_store::list_cache(&dir)?;
+            let all: Vec<serde_json::Value> = entries.iter().map(entry_json).collect();
+            println!("{}", serde_json::to_string_pretty(&all)?);
+        }
+        CacheAction::List { json: false } => {
             let entries = fvr_store::list_cache(&dir)?;
             let mut total = 0;
             for e in &entries {
@@ -97,7 +215,7 @@ pub fn run(a: CacheArgs) -> Result<()> {
                     (Some(m), false) => {
                         let bands: Vec<Band> = m.bands.clone();
                         format!(
-                            "{}x{}x{} pad {} {}:{} {} {}{}, {}, input {}",
+                            "{}x{}x{} pad {} {}:{} {} {}{}, {} ({}), input {}",
                             m.dims[0],
                             m.dims[1],
                             m.dims[2],
@@ -108,6 +226,7 @@ pub fn run(a: CacheArgs) -> Result<()> {
                             m.codec,
                             if m.shuffle { "+shuffle" } else { "" },
                             bands_summary(&bands),
+                            modes_of(&bands).join(", "),
                             &hex(&m.content_hash)[..16],
                         )
                     }
@@ -135,15 +254,39 @@ pub fn run(a: CacheArgs) -> Result<()> {
                 dir.display()
             );
         }
-        CacheAction::Gc { max_size } => {
-            let r = fvr_store::gc_cache(&dir, max_size, fvr_store::STALE_TEMP_AGE)?;
+        CacheAction::Gc {
+            max_size,
+            max_age,
+            dry_run,
+        } => {
+            let policy = fvr_store::GcPolicy {
+                max_bytes: max_size.0,
+                max_unused: max_age.0,
+                dry_run,
+                ..Default::default()
+            };
+            let report = fvr_store::gc_cache_with(&dir, &policy)?;
+            let verb = if dry_run { "would remove" } else { "removed" };
+            for (path, bytes, why) in &report.files {
+                let name = path.file_name().unwrap_or_default().to_string_lossy();
+                println!("{verb} {name}  {:>10}  {why}", format_size(*bytes));
+            }
+            let r = &report.removed;
             println!(
-                "removed {} file(s), {}{}; {} of stores left in {}",
+                "{verb} {} file(s), {}{}; {} of stores left in {} (limits: {}, unused {})",
                 r.files,
                 format_size(r.bytes),
-                idle_locks(&r),
+                idle_locks(r),
                 format_size(r.kept_bytes),
-                dir.display()
+                dir.display(),
+                max_size.0.map_or("no size limit".into(), |b| format!(
+                    "at most {}",
+                    format_size(b)
+                )),
+                max_age.0.map_or("at any age".into(), |d| format!(
+                    "at most {} d",
+                    d.as_secs_f64() / 86_400.0
+                )),
             );
         }
     }

@@ -676,32 +676,131 @@ pub fn clear_cache(dir: &Path, all_temporary: bool) -> Result<Removed> {
 /// older than `stale`), and then the least recently used stores until the stores in `dir`
 /// total at most `max_bytes`.
 pub fn gc_cache(dir: &Path, max_bytes: u64, stale: Duration) -> Result<Removed> {
-    let mut r = Removed::default();
+    let policy = GcPolicy {
+        max_bytes: Some(max_bytes),
+        max_unused: None,
+        stale_temporary: stale,
+        dry_run: false,
+    };
+    Ok(gc_cache_with(dir, &policy)?.removed)
+}
+
+/// Default total size of the stores [`GcPolicy::default`] keeps (the cache holds stores of
+/// ~130× their volumes at f32: two 256³ contour stores, or a dozen 128³ ones).
+pub const DEFAULT_GC_MAX_BYTES: u64 = 20 << 30;
+
+/// Default time since its last use after which [`GcPolicy::default`] removes a store.
+pub const DEFAULT_GC_MAX_UNUSED: Duration = Duration::from_secs(30 * 86_400);
+
+/// What [`gc_cache_with`] removes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct GcPolicy {
+    /// Remove the least recently used stores until the stores total at most this (None: no
+    /// size limit).
+    pub max_bytes: Option<u64>,
+    /// Remove stores not used for longer than this (None: no age limit).
+    pub max_unused: Option<Duration>,
+    /// Where a temporary file's writer's liveness cannot be told, it is stale after this.
+    pub stale_temporary: Duration,
+    /// Say what would be removed, remove nothing.
+    pub dry_run: bool,
+}
+
+impl Default for GcPolicy {
+    fn default() -> Self {
+        GcPolicy {
+            max_bytes: Some(DEFAULT_GC_MAX_BYTES),
+            max_unused: Some(DEFAULT_GC_MAX_UNUSED),
+            stale_temporary: STALE_TEMP_AGE,
+            dry_run: false,
+        }
+    }
+}
+
+/// Why a clean-up removed a file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GcReason {
+    /// A store that failed its checks.
+    Quarantined,
+    /// A temporary file whose writer is gone.
+    StaleTemporary,
+    /// A store unused for longer than [`GcPolicy::max_unused`].
+    Unused,
+    /// A least recently used store, over [`GcPolicy::max_bytes`].
+    OverSize,
+}
+
+impl std::fmt::Display for GcReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            GcReason::Quarantined => "quarantined",
+            GcReason::StaleTemporary => "temporary file of a prepare no longer running",
+            GcReason::Unused => "not used within the age limit",
+            GcReason::OverSize => "least recently used, over the size limit",
+        })
+    }
+}
+
+/// What [`gc_cache_with`] removed (or, dry, would remove), file by file.
+#[derive(Debug, Default)]
+pub struct GcReport {
+    pub removed: Removed,
+    /// Each file removed, with its size and why, in the order removed.
+    pub files: Vec<(PathBuf, u64, GcReason)>,
+}
+
+/// Removes quarantined stores and temporary files of writers no longer alive (as
+/// [`gc_cache`]), stores unused for longer than `policy.max_unused`, then the least recently
+/// used stores until the rest total at most `policy.max_bytes`; with `policy.dry_run`,
+/// reports the same files and removes nothing (idle lock files are then not removed either).
+pub fn gc_cache_with(dir: &Path, policy: &GcPolicy) -> Result<GcReport> {
+    let mut report = GcReport::default();
     let now = SystemTime::now();
-    let entries = list_cache(dir)?;
+    let take = |e: &CacheEntry, why: GcReason, report: &mut GcReport| -> Result<()> {
+        if policy.dry_run {
+            report.removed.files += 1;
+            report.removed.bytes += e.bytes;
+        } else {
+            let before = report.removed.files;
+            remove(e, &mut report.removed)?;
+            if report.removed.files == before {
+                return Ok(()); // gone already
+            }
+        }
+        report.files.push((e.path.clone(), e.bytes, why));
+        Ok(())
+    };
     let mut stores = Vec::new();
-    for e in entries {
+    for e in list_cache(dir)? {
         if e.quarantined {
-            remove(&e, &mut r)?;
+            take(&e, GcReason::Quarantined, &mut report)?;
         } else if e.temporary {
-            if temp_removable(&e, now, stale, false) {
-                remove(&e, &mut r)?;
+            if temp_removable(&e, now, policy.stale_temporary, false) {
+                take(&e, GcReason::StaleTemporary, &mut report)?;
             }
         } else {
             stores.push(e);
         }
     }
+    // Oldest use first (list_cache's order).
     let mut total: u64 = stores.iter().map(|e| e.bytes).sum();
     for e in &stores {
-        if total <= max_bytes {
-            break;
-        }
-        remove(e, &mut r)?;
+        let unused = now.duration_since(e.modified).unwrap_or_default();
+        let why = if policy.max_unused.is_some_and(|age| unused > age) {
+            GcReason::Unused
+        } else if policy.max_bytes.is_some_and(|max| total > max) {
+            GcReason::OverSize
+        } else {
+            continue;
+        };
+        take(e, why, &mut report)?;
         total -= e.bytes;
     }
-    r.kept_bytes = total;
-    r.locks += remove_idle_locks(dir);
-    Ok(r)
+    report.removed.kept_bytes = total;
+    if !policy.dry_run {
+        report.removed.locks += remove_idle_locks(dir);
+    }
+    Ok(report)
 }
 
 #[cfg(all(test, unix))]

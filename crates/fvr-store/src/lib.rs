@@ -64,11 +64,12 @@ pub use brick::{
 };
 pub use cache::{BrickCache, BrickData, CacheStats};
 pub use cachedir::{
-    cache_dir, clear_cache, find_in_cache, find_in_dir, gc_cache, list_cache, lookup_in_dir,
-    prepare_cached, prepare_cached_in, prepare_in_cache, quarantine, remove_idle_locks,
-    set_lock_wait_hook, store_file_name, CacheEntry, CacheRequest, CachedStore, LockWait,
-    LockWaitHook, Lookup, Quarantined, Removed, Reuse, LOCK_PREFIX, QUARANTINE_PREFIX,
-    STALE_TEMP_AGE, STORE_EXT,
+    cache_dir, clear_cache, find_in_cache, find_in_dir, gc_cache, gc_cache_with, list_cache,
+    lookup_in_dir, prepare_cached, prepare_cached_in, prepare_in_cache, quarantine,
+    remove_idle_locks, set_lock_wait_hook, store_file_name, CacheEntry, CacheRequest, CachedStore,
+    GcPolicy, GcReason, GcReport, LockWait, LockWaitHook, Lookup, Quarantined, Removed, Reuse,
+    DEFAULT_GC_MAX_BYTES, DEFAULT_GC_MAX_UNUSED, LOCK_PREFIX, QUARANTINE_PREFIX, STALE_TEMP_AGE,
+    STORE_EXT,
 };
 pub use error::{Result, StoreError};
 pub use format::{

@@ -403,6 +403,79 @@ fn gc_removes_least_recently_used_stores_first() {
     assert!(list_cache(dir.path()).unwrap().is_empty());
 }
 
+/// The age limit removes stores unused for longer, the size limit then the least recently
+/// used; a dry run names the same files with the same reasons and removes nothing.
+#[test]
+fn gc_policy_ages_sizes_and_dry_runs() {
+    use fvr_store::{gc_cache_with, GcPolicy, GcReason};
+    let dir = TempDir::new("gc-policy");
+    let vol = volume([10, 10, 10], [1.0; 3], 6);
+    let mut paths = Vec::new();
+    for pad in [1.5, 2.0, 2.5] {
+        let o = PrepareOptions {
+            pad,
+            ..opts(vec![Band::Density])
+        };
+        paths.push(
+            prepare_cached_in(dir.path(), &Input::Memory(&vol), &o)
+                .unwrap()
+                .path,
+        );
+    }
+    let day = 86_400;
+    let now = SystemTime::now();
+    // Unused for 40 days, 2 days and 1 hour.
+    for (p, age) in paths.iter().zip([40 * day, 2 * day, 3600]) {
+        let f = std::fs::OpenOptions::new().append(true).open(p).unwrap();
+        f.set_modified(now - Duration::from_secs(age)).unwrap();
+    }
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len();
+    let policy = GcPolicy {
+        max_bytes: Some(size(&paths[2])),
+        max_unused: Some(Duration::from_secs(30 * day)),
+        dry_run: true,
+        ..GcPolicy::default()
+    };
+    let dry = gc_cache_with(dir.path(), &policy).unwrap();
+    let want = vec![
+        (paths[0].clone(), size(&paths[0]), GcReason::Unused),
+        (paths[1].clone(), size(&paths[1]), GcReason::OverSize),
+    ];
+    assert_eq!(dry.files, want);
+    assert_eq!(dry.removed.files, 2);
+    assert_eq!(dry.removed.kept_bytes, size(&paths[2]));
+    assert!(
+        paths.iter().all(|p| p.exists()),
+        "a dry run removes nothing"
+    );
+    let real = gc_cache_with(
+        dir.path(),
+        &GcPolicy {
+            dry_run: false,
+            ..policy
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        real.files, want,
+        "the dry run named what the real one removed"
+    );
+    assert!(!paths[0].exists() && !paths[1].exists() && paths[2].exists());
+    // No limits: nothing more to remove.
+    let none = GcPolicy {
+        max_bytes: None,
+        max_unused: None,
+        ..GcPolicy::default()
+    };
+    assert!(gc_cache_with(dir.path(), &none).unwrap().files.is_empty());
+    // The defaults keep a fresh, small store.
+    assert!(gc_cache_with(dir.path(), &GcPolicy::default())
+        .unwrap()
+        .files
+        .is_empty());
+    assert!(paths[2].exists());
+}
+
 #[test]
 fn cache_dir_follows_the_environment() {
     // The only test that touches these variables.
