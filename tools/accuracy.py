@@ -250,11 +250,12 @@ FULL = [(k, p) for k in ["linear", "cubic", "es:3", "es:4", "es:5", "es:6", "es:
         for p in [1.25, 1.5, 2.0, 3.0]]
 QUICK = [(k, p) for k in ["linear", "es:4", "es:7"] for p in [1.5, 2.0]]
 # The cells the named settings choose (draft, balanced, exact), also measured with f16 stores.
-NAMED_CELLS = [("es:4", 1.5), ("es:5", 2.0), ("es:7", 2.0)]
-# (These were draft, balanced and exact before the slab slicer's costs and the all-mode fit
-# moved them to es:5, es:7 and es:8 at pad 1.5; the f16 stores and the Sobel, Gaussian and
-# shading modes were measured at these cells. The named settings themselves are measured in
-# every mode by their `quality …` rows.)
+NAMED_CELLS = [("es:5", 1.5), ("es:7", 1.5), ("es:8", 1.5)]
+# (Before the slab slicer's costs and the all-mode fit of 2026-12-16 they were es:4 pad 1.5,
+# es:5 pad 2 and es:7 pad 2, where docs/accuracy-harness.csv measured the f16 stores and the
+# Sobel, Gaussian and shading modes; `--named-cells` measures the cells above in every mode,
+# f32 and f16. The named settings themselves are measured in every mode by their `quality …`
+# rows.)
 QUALITIES = {"draft": 2e-2, "balanced": 1e-3, "exact": 1e-5}
 MAX_ERRORS = [1e-3, 1e-4]
 # An independent reference's own floor on real scans (ISSUE 12: ~3e-5), so `exact` is held to
@@ -372,11 +373,13 @@ def voxel_models(fvr, shared, tmp):
                       flush=True)
 
 
-def cells(mode, quick, sweep, qualities, big=False):
+def cells(mode, quick, sweep, qualities, big=False, named=None):
     """(label, prepare and render args, precision) of every setting measured in a mode (on a
     big volume, the SH modes at the named cells only)."""
     kernels = QUICK if quick else FULL
-    if mode[0] != "xray" and not quick:
+    if named:
+        kernels = named
+    elif mode[0] != "xray" and not quick:
         kernels = [c for c in FULL if c[1] >= 1.5] if mode == MODES[1] and not big else NAMED_CELLS
     if quick and mode[0] != "xray":
         kernels = [c for c in QUICK if c in NAMED_CELLS]
@@ -385,7 +388,7 @@ def cells(mode, quick, sweep, qualities, big=False):
         out += [(f"{k} pad {p:g}", ["--interp", k, "--pad", f"{p:g}"], "f32") for k, p in kernels]
         if not quick or mode[0] == "xray":
             out += [(f"{k} pad {p:g}", ["--interp", k, "--pad", f"{p:g}"], "f16")
-                    for k, p in NAMED_CELLS if (k, p) in kernels]
+                    for k, p in (named or NAMED_CELLS) if (k, p) in kernels]
     if qualities:
         out += [(f"quality {q}", ["--quality", q], "auto") for q in QUALITIES]
         out += [(f"max-error {e:g}", ["--max-error", f"{e:g}"], "auto") for e in MAX_ERRORS]
@@ -444,8 +447,9 @@ def sweep(a, tmp):
                 continue
             f32_images = {}
             # The series' truncation is measured once per view and model, with the first cell.
-            first_cell = cells(mode, a.quick, True, False, big)[0][0]
-            for label, sargs, precision in cells(mode, a.quick, a.sweep, a.qualities, big):
+            first_cell = cells(mode, a.quick, True, False, big, a.cells)[0][0]
+            for label, sargs, precision in cells(mode, a.quick, a.sweep, a.qualities, big,
+                                                 a.cells):
                 store = os.path.join(tmp, "store.fvrs")
                 prep = [a.fvr, "prepare", fv, "-o", store, "--force", *mode_args(*mode, True), *sargs]
                 if precision != "auto":
@@ -511,6 +515,17 @@ def sweep(a, tmp):
     return failures
 
 
+def parse_cells(text):
+    """`es:5@1.25,es:6@1.5` → [("es:5", 1.25), ("es:6", 1.5)]."""
+    out = []
+    for item in text.split(","):
+        k, _, p = item.strip().partition("@")
+        if not k or not p:
+            raise argparse.ArgumentTypeError(f"{item!r}: expected KERNEL@PAD")
+        out.append((k, float(p)))
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="a subset (CI): under 3 minutes")
@@ -521,9 +536,16 @@ def main():
                     help="sweep kernels and pads only")
     ap.add_argument("--qualities-only", dest="sweep", action="store_false",
                     help="render only the named settings and bounds (after a refit of the model)")
+    ap.add_argument("--named-cells", action="store_true",
+                    help="sweep only the named settings' kernel x pad cells (NAMED_CELLS), in every "
+                         "mode, with f32 and f16 stores (with --no-qualities: no named-setting rows)")
+    ap.add_argument("--cells", type=parse_cells, default=None,
+                    help="as --named-cells for these cells: K@P,K@P,… (e.g. es:5@1.25,es:6@1.25)")
     ap.add_argument("--voxel-models", action="store_true",
                     help="only the voxel-model table: both models against the ray march on the scans")
     a = ap.parse_args()
+    if a.named_cells and not a.cells:
+        a.cells = NAMED_CELLS
     if a.voxel_models:
         with tempfile.TemporaryDirectory() as tmp:
             voxel_models(a.fvr, a.shared, tmp)
