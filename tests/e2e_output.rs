@@ -217,3 +217,235 @@ fn a_turntables_previews_share_one_window() {
     );
     assert!(!o.status.success() && stderr(&o).contains("LO must be below HI"));
 }
+
+/// The raw little-endian float32 samples of an image (for tools/check_exr.py).
+fn write_raw(path: &Path, image: &fvr_exr::Image) {
+    let bytes: Vec<u8> = image.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// Whether PyPI OpenEXR can check files (required where FVR_REQUIRE_OPENEXR=1, as in CI).
+fn openexr_available() -> bool {
+    let required = std::env::var("FVR_REQUIRE_OPENEXR").as_deref() == Ok("1");
+    let available = std::process::Command::new("python3")
+        .args(["-c", "import OpenEXR, numpy"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(
+        available || !required,
+        "FVR_REQUIRE_OPENEXR=1 but python3 cannot import OpenEXR and numpy"
+    );
+    if !available {
+        eprintln!("skipping the PyPI OpenEXR check: python3 OpenEXR is not installed");
+    }
+    available
+}
+
+/// `--mode xray,contour,shaded` writes one EXR whose layers `MODE.Y` are bit for bit the
+/// single-mode renders of the same store (and within f32 rounding those of each mode's own
+/// spectra, whose sums over bands group differently), with a coverage alpha, the standard
+/// camera and provenance; PyPI OpenEXR reads the same. On the CT chest of ../shared when
+/// present, else a phantom.
+#[test]
+fn three_modes_render_into_one_layered_exr() {
+    let dir = scratch("e2e-layers");
+    // Pixels large enough for the whole shadow to fit in the frame, with room around it.
+    let (vol, pixel) = match shared_data() {
+        Some(data) => (data.join("ctchest/CTChest4.nrrd"), "8"),
+        None => (volume(&dir), "0.75"),
+    };
+    let size = "64x56";
+    let view = [
+        "--dir",
+        "0.3,1,-0.2",
+        "--up",
+        "0,0,1",
+        "--size",
+        size,
+        "--pixel",
+        pixel,
+    ];
+    let store = dir.join("s.fvrs");
+    let modes = "xray,contour,shaded";
+    run_ok(&["prepare", s(&vol), "--modes", modes, "-o", s(&store), "-q"]);
+    let layered = dir.join("l.exr");
+    let mut args = vec!["render", s(&store), "-q", "-o", s(&layered)];
+    args.extend_from_slice(&view);
+    args.extend_from_slice(&["--mode", "xray,contour,shaded", "--alpha"]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let back = fvr_exr::read_exr_frame(&layered).unwrap();
+    let names: Vec<&str> = back.channels.iter().map(|c| c.0.as_str()).collect();
+    assert_eq!(names, ["A", "contour.Y", "shaded.Y", "xray.Y"]);
+    assert_eq!(back.display_size, [64, 56]);
+    let text = |name: &str| match back.attrs.iter().find(|a| a.0 == name) {
+        Some((_, fvr_exr::AttrValue::Text(t))) => t.clone(),
+        other => panic!("{name}: {other:?}"),
+    };
+    assert_eq!(text("fvrMode"), "xray,contour,shaded");
+    assert_eq!(text("fvrInput"), s(&store));
+    assert_eq!(text("fvrStore"), s(&store));
+    assert_eq!(text("fvrContentHash").len(), 64);
+    for name in [
+        "fvrContourK",
+        "fvrContourLmax",
+        "fvrShadedLight",
+        "fvrShadedLmax",
+    ] {
+        assert!(back.attrs.iter().any(|a| a.0 == name), "{name}");
+    }
+    assert!(
+        !back.attrs.iter().any(|a| a.0 == "fvrK"),
+        "no unprefixed mode attribute"
+    );
+    // The camera maps the world origin to the display window's centre.
+    let cam = back.camera.expect("worldToCamera and worldToNDC");
+    let ndc = cam.world_to_ndc;
+    assert!(
+        (ndc[12] - 0.5).abs() < 1e-6 && (ndc[13] - 0.5).abs() < 1e-6,
+        "{ndc:?}"
+    );
+    // Alpha: in [0, 1], full at the centre, empty in a corner of the default-fitting frame.
+    let alpha = back.channel("A").unwrap();
+    assert!(alpha.data.iter().all(|a| (0.0..=1.0).contains(a)));
+    assert_eq!(alpha.get(32, 28), Some(1.0));
+    let raws = dir.join("raw");
+    std::fs::create_dir_all(&raws).unwrap();
+    let mut expect = Vec::new();
+    for mode in ["xray", "contour", "shaded"] {
+        let single = dir.join(format!("{mode}.exr"));
+        let mut args = vec!["render", s(&store), "-q", "-o", s(&single)];
+        args.extend_from_slice(&view);
+        args.extend_from_slice(&["--mode", mode]);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let (img, attrs) = fvr_exr::read_exr(&single).unwrap();
+        let layer = back.channel(&format!("{mode}.Y")).unwrap();
+        assert!(
+            img.data
+                .iter()
+                .map(|v| v.to_bits())
+                .eq(layer.data.iter().map(|v| v.to_bits())),
+            "layer {mode} differs from the single-mode render"
+        );
+        // From the mode's own spectra (its bands only): the same within f32 rounding.
+        let own = dir.join(format!("{mode}-own.exr"));
+        let mut args = vec!["render", s(&vol), "--no-cache", "-q", "-o", s(&own)];
+        args.extend_from_slice(&view);
+        args.extend_from_slice(&["--mode", mode]);
+        let o = run(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let (own, _) = fvr_exr::read_exr(&own).unwrap();
+        let peak = img.data.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let worst = img
+            .data
+            .iter()
+            .zip(&own.data)
+            .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 1e-5 * peak, "{mode}: {worst} of {peak}");
+        assert!(img.data.iter().any(|v| *v != 0.0), "{mode} is not blank");
+        let single_mode = attrs.iter().find(|a| a.0 == "fvrMode").unwrap();
+        assert_eq!(single_mode.1, fvr_exr::AttrValue::Text(mode.into()));
+        let raw = raws.join(format!("{mode}.f32"));
+        write_raw(&raw, &img);
+        expect.push(format!("{mode}.Y={}", raw.display()));
+    }
+    // A cropped data window holds the same pixels inside the shadow.
+    let cropped = dir.join("c.exr");
+    let mut args = vec!["render", s(&store), "-q", "-o", s(&cropped)];
+    args.extend_from_slice(&view);
+    args.extend_from_slice(&["--mode", "xray,contour,shaded", "--data-window", "shadow"]);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = fvr_exr::read_exr_frame(&cropped).unwrap();
+    assert_eq!(c.display_size, [64, 56]);
+    let (x0, y0) = (c.data_origin[0] as usize, c.data_origin[1] as usize);
+    let xray = c.channel("xray.Y").unwrap();
+    assert!(xray.width < 64 || xray.height < 56, "cropped to the shadow");
+    let full = back.channel("xray.Y").unwrap();
+    for y in 0..xray.height {
+        for x in 0..xray.width {
+            assert_eq!(xray.get(x, y), full.get(x + x0, y + y0));
+        }
+    }
+    // Outside the data window the alpha is zero: nothing of the volume was cut.
+    for y in 0..56 {
+        for x in 0..64 {
+            let inside = (x0..x0 + xray.width).contains(&x) && (y0..y0 + xray.height).contains(&y);
+            if !inside {
+                assert_eq!(alpha.get(x, y), Some(0.0), "({x}, {y})");
+            }
+        }
+    }
+    if !openexr_available() {
+        return;
+    }
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/check_exr.py");
+    let mut cmd = std::process::Command::new("python3");
+    cmd.arg(&script).arg(&layered).args([
+        "--width",
+        "64",
+        "--height",
+        "56",
+        "--channels",
+        "A,contour.Y,shaded.Y,xray.Y",
+        "--display-window",
+        "0,0,64,56",
+        "--attr",
+        "fvrMode=xray,contour,shaded",
+        "--attr",
+        "fvrContourK:int=8",
+    ]);
+    for e in &expect {
+        cmd.args(["--expect", e]);
+    }
+    let status = cmd.status().unwrap();
+    assert!(
+        status.success(),
+        "check_exr.py rejected {}",
+        layered.display()
+    );
+    let status = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(&cropped)
+        .args(["--width", &xray.width.to_string(), "--height"])
+        .arg(xray.height.to_string())
+        .args(["--channels", "contour.Y,shaded.Y,xray.Y", "--data-window"])
+        .arg(format!("{x0},{y0},{},{}", xray.width, xray.height))
+        .status()
+        .unwrap();
+    assert!(
+        status.success(),
+        "check_exr.py rejected {}",
+        cropped.display()
+    );
+}
+
+/// A mode given twice, and several modes where one is rendered, are refused.
+#[test]
+fn layered_modes_are_refused_where_they_cannot_be_honoured() {
+    let dir = scratch("e2e-layers-bad");
+    let vol = volume(&dir);
+    let out = dir.join("x.exr");
+    let o = render(&vol, &["-o", s(&out), "--mode", "xray,xray"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("given twice"), "{}", stderr(&o));
+    let o = run(&[
+        "reference",
+        s(&vol),
+        "-o",
+        s(&out),
+        "--mode",
+        "xray,contour",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("one mode at a time"), "{}", stderr(&o));
+    let o = render(
+        &vol,
+        &["-o", s(&out), "--mode", "contour", "--depth-cue", "1,0.1"],
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("xray only"), "{}", stderr(&o));
+    assert!(!out.exists());
+}

@@ -5,10 +5,13 @@ Reads FILE.exr with the PyPI ``OpenEXR`` module (3.x API, ``OpenEXR.File``),
 which wraps the reference C++ OpenEXR implementation, and compares it with
 what fvr meant to write:
 
-* the file has exactly one part with exactly one FLOAT channel ``Y`` of
-  ``--width`` x ``--height`` pixels;
+* the file has exactly one part with exactly one FLOAT channel ``Y`` (or the
+  ``--channels`` listed, e.g. ``A,contour.Y,xray.Y`` of a layered file) of
+  ``--width`` x ``--height`` pixels (the data window), and the
+  ``--data-window`` / ``--display-window`` X,Y,W,H given;
 * the ``Y`` samples equal the raw little-endian float32 file given with
-  ``--expect-raw`` (row-major, top row first) bit for bit, or within
+  ``--expect-raw`` (row-major, top row first), and each ``--expect
+  CHANNEL=FILE.f32`` channel its file, bit for bit, or within
   ``--max-abs-error`` / ``--max-rel-error`` when given (for lossy
   compressions; NaN and infinities must still match exactly);
 * each ``--attr NAME=VALUE`` (or ``NAME:TYPE=VALUE``) header attribute exists
@@ -157,7 +160,8 @@ def describe(value: np.float32) -> str:
     return f"{float(value)!r} (0x{int(np.float32(value).view(np.uint32)):08x})"
 
 
-def compare_pixels(got: np.ndarray, want: np.ndarray, max_abs: float, max_rel: float) -> None:
+def compare_pixels(got: np.ndarray, want: np.ndarray, max_abs: float, max_rel: float,
+                   name: str = "Y") -> None:
     got_bits = got.view(np.uint32)
     want_bits = want.view(np.uint32)
     if max_abs == 0.0 and max_rel == 0.0:
@@ -174,7 +178,7 @@ def compare_pixels(got: np.ndarray, want: np.ndarray, max_abs: float, max_rel: f
     if count:
         y, x = (int(i) for i in np.argwhere(bad)[0])
         raise Mismatch(
-            f"Y differs ({what}) at {count} of {bad.size} pixels; first at x={x}, y={y}: "
+            f"{name} differs ({what}) at {count} of {bad.size} pixels; first at x={x}, y={y}: "
             f"got {describe(got[y, x])}, expected {describe(want[y, x])}"
         )
 
@@ -190,17 +194,28 @@ def check(args: argparse.Namespace) -> None:
         raise Mismatch(f"file has {len(parts)} parts, expected 1")
     header = exr.header()
     channels = exr.channels()
-    if sorted(channels) != ["Y"]:
-        raise Mismatch(f"channels are {sorted(channels)}, expected exactly ['Y']")
-    channel = channels["Y"]
-    pixels = channel.pixels
-    if pixels.dtype != np.float32:
-        raise Mismatch(f"channel Y has samples of type {pixels.dtype}, expected float32")
-    if pixels.shape != (args.height, args.width):
-        raise Mismatch(
-            f"image is {pixels.shape[1]}x{pixels.shape[0]} (width x height), "
-            f"expected {args.width}x{args.height}"
-        )
+    wanted_channels = sorted(args.channels.split(","))
+    if sorted(channels) != wanted_channels:
+        raise Mismatch(f"channels are {sorted(channels)}, expected exactly {wanted_channels}")
+    for name, channel in channels.items():
+        pixels = channel.pixels
+        if pixels.dtype != np.float32:
+            raise Mismatch(f"channel {name} has samples of type {pixels.dtype}, expected float32")
+        if pixels.shape != (args.height, args.width):
+            raise Mismatch(
+                f"channel {name} is {pixels.shape[1]}x{pixels.shape[0]} (width x height), "
+                f"expected {args.width}x{args.height}"
+            )
+    for flag, key, want in (
+        ("--data-window", "dataWindow", args.data_window),
+        ("--display-window", "displayWindow", args.display_window),
+    ):
+        if want is None:
+            continue
+        x, y, w, h = (int(v) for v in parse_numbers(want))
+        got = [int(v) for v in np.asarray(header[key], dtype=np.int64).ravel()]
+        if got != [x, y, x + w - 1, y + h - 1]:
+            raise Mismatch(f"{key} is {got} (xmin, ymin, xmax, ymax), expected {flag} {want}")
 
     if args.compression is not None:
         wanted = COMPRESSIONS.get(args.compression.lower())
@@ -210,18 +225,25 @@ def check(args: argparse.Namespace) -> None:
         if actual != wanted:
             raise Mismatch(f"compression is {actual}, expected {wanted}")
 
+    expected = list(args.expect)
     if args.expect_raw is not None:
+        expected.append(f"Y={args.expect_raw}")
+    for spec in expected:
+        name, sep, path = spec.partition("=")
+        if not sep or name not in channels:
+            raise Unreadable(f"--expect {spec!r}: expected CHANNEL=FILE.f32 of a channel found")
         try:
-            raw = np.fromfile(args.expect_raw, dtype="<f4")
+            raw = np.fromfile(path, dtype="<f4")
         except OSError as error:
-            raise Unreadable(f"cannot read --expect-raw {args.expect_raw}: {error}") from None
+            raise Unreadable(f"cannot read {path}: {error}") from None
         if raw.size != args.width * args.height:
             raise Unreadable(
-                f"--expect-raw {args.expect_raw} has {raw.size} float32 values, "
+                f"{path} has {raw.size} float32 values, "
                 f"expected {args.width}x{args.height} = {args.width * args.height}"
             )
         want = raw.astype(np.float32).reshape(args.height, args.width)
-        compare_pixels(np.ascontiguousarray(pixels), want, args.max_abs_error, args.max_rel_error)
+        got = np.ascontiguousarray(channels[name].pixels)
+        compare_pixels(got, want, args.max_abs_error, args.max_rel_error, name)
 
     for spec in args.attr:
         check_attribute(header, spec)
@@ -240,6 +262,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--attr", action="append", default=[], metavar="NAME[:TYPE]=VALUE",
                         help="expected header attribute (repeatable)")
     parser.add_argument("--compression", metavar="NAME", help="expected compression")
+    parser.add_argument("--channels", default="Y", metavar="A,B,...",
+                        help="the exact set of channels expected (default: Y)")
+    parser.add_argument("--expect", action="append", default=[], metavar="CHANNEL=FILE.f32",
+                        help="a channel's expected raw samples (repeatable)")
+    parser.add_argument("--data-window", metavar="X,Y,W,H", help="expected data window")
+    parser.add_argument("--display-window", metavar="X,Y,W,H",
+                        help="expected display window")
     parser.add_argument("--max-abs-error", type=float, default=0.0,
                         help="allowed absolute error (default 0: bit-exact)")
     parser.add_argument("--max-rel-error", type=float, default=0.0,

@@ -55,7 +55,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let resolved = a.mode.resolve(true)?;
     let mode = resolved.for_view(&a.view.basis()?);
     let (vol, mixture) = match (&a.input, a.phantom) {
-        (Some(p), _) => (load_volume(p, &a.read)?, None),
+        (Some(p), _) => (load_volume(p, &a.read, false)?, None),
         (None, Some(kind)) => {
             let dims = [a.phantom_size; 3];
             if !(1..=1024).contains(&a.phantom_size) {

@@ -28,6 +28,59 @@ pub struct ReadArgs {
     /// outside the header's own folder; refused otherwise.
     #[arg(long)]
     pub allow_external_data: bool,
+    #[command(flatten)]
+    pub values: ValueArgs,
+}
+
+/// What the voxel values mean: `--window`, `--rescale` and `--hu`, the same on every command
+/// that reads a volume (`render`, `reference`, `prepare`, `bench`, `ingest`); the policy is
+/// the library's [`fvr::ValueOptions`].
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ValueArgs {
+    /// Clamp samples to MIN,MAX (before --rescale). An explicit --window or --rescale turns
+    /// the automatic HU conversion off.
+    #[arg(long, value_name = "MIN,MAX", allow_hyphen_values = true, value_parser = parse_window)]
+    pub window: Option<(f32, f32)>,
+    /// Map every sample v to SLOPE·v + INTERCEPT after --window: e.g. CT Hounsfield units to
+    /// attenuation relative to water with `--window -1000,3000 --rescale 0.001,1`, so air is 0
+    /// and X-ray projections integrate attenuation, not HU.
+    #[arg(long, value_name = "SLOPE,INTERCEPT", allow_hyphen_values = true, value_parser = parse_rescale)]
+    pub rescale: Option<(f64, f64)>,
+    /// CT in Hounsfield units → attenuation relative to water, μ/μ_water = (max(HU, −1000) +
+    /// 1000)/1000: `auto` converts a volume that is plainly CT in HU (DICOM Modality CT, a
+    /// rescale intercept in [−1100, −900], or values reaching air, −900 or below, with at
+    /// most 2 % below −1100 besides one padding value, and a maximum above 100) and says so;
+    /// `on` converts any volume; `off` keeps the values as stored. A .fvrs store, or a .fvol
+    /// (streamed as stored), refuses `on`, --window and --rescale. formats/geometry.md,
+    /// "Voxel values".
+    #[arg(long, value_name = "auto|on|off", default_value = "auto")]
+    pub hu: fvr::HuMode,
+}
+
+impl ValueArgs {
+    /// The library's options.
+    pub fn options(&self) -> fvr::ValueOptions {
+        fvr::ValueOptions {
+            window: self.window,
+            rescale: self.rescale,
+            hu: self.hu,
+        }
+    }
+}
+
+/// Parses `--window MIN,MAX`.
+fn parse_window(s: &str) -> Result<(f32, f32), String> {
+    let (a, b) = parse_pair("--window", s, "MIN,MAX").map_err(|e| e.to_string())?;
+    let (a, b) = (a as f32, b as f32);
+    if !(a.is_finite() && b.is_finite() && a < b) {
+        return Err(format!("--window {s:?}: expected MIN,MAX with MIN < MAX"));
+    }
+    Ok((a, b))
+}
+
+/// Parses `--rescale SLOPE,INTERCEPT`.
+fn parse_rescale(s: &str) -> Result<(f64, f64), String> {
+    parse_pair("--rescale", s, "SLOPE,INTERCEPT").map_err(|e| e.to_string())
 }
 
 impl ReadArgs {
@@ -47,7 +100,20 @@ impl ReadArgs {
     pub fn input_options(&self) -> fvr::OpenOptions {
         fvr::OpenOptions {
             volume: self.options(),
+            values: self.values.options(),
             ..Default::default()
+        }
+    }
+}
+
+/// Prints what opening an input noticed: the reader's warnings (those `fvr info` lists, also
+/// the ones a `.fvol` recorded when it was made) always, and unless `quiet` what was done to
+/// the values (CT in HU converted, ...).
+pub fn print_input_notes(path: &Path, input: &fvr::Input, quiet: bool) {
+    print_read_warnings(path, input.warnings());
+    if !quiet {
+        for n in input.notes() {
+            eprintln!("fvr: {n}");
         }
     }
 }
@@ -59,21 +125,37 @@ pub fn print_read_warnings(path: &Path, warnings: &[String]) {
     }
 }
 
-/// Opens any supported volume file in the patient frame of `formats/geometry.md`, printing
-/// the reader's warnings.
-pub fn load_volume(path: &Path, read: &ReadArgs) -> Result<fvr::Volume> {
-    if !path.exists() {
-        bail!("{}: no such file or directory", path.display());
+/// Opens any supported volume file (a `.fvol` read whole) in the patient frame of
+/// `formats/geometry.md`, its values as `read` asks (CT in HU converted by default), printing
+/// the reader's warnings and, unless `quiet`, what was done to the values.
+pub fn load_volume(path: &Path, read: &ReadArgs, quiet: bool) -> Result<fvr::Volume> {
+    let opts = fvr::OpenOptions {
+        load_fvol: true,
+        ..read.input_options()
+    };
+    let input = fvr::open_with(path, &opts)?;
+    print_input_notes(path, &input, quiet);
+    match input {
+        fvr::Input::Volume { volume, .. } => Ok(volume),
+        _ => bail!(
+            "{}: a spectrum store (.fvrs) has no voxels; give the volume it was prepared from",
+            path.display()
+        ),
     }
-    let (scan, volume, _) = fvr_volume::open_lps_with(path, &read.options())?;
-    print_read_warnings(path, &scan.warnings);
-    Ok(volume)
 }
 
 /// The view arguments every rendering command takes.
 #[derive(clap::Args, Clone, Debug)]
 pub struct ViewArgs {
-    /// Direction the rays travel, X,Y,Z (normalised internally).
+    /// A named view in the patient (LPS) frame: ap, pa, lat-left, lat-right (rays as the
+    /// radiographic name says: a left lateral's rays travel from the patient's right to the
+    /// left; head up), axial (seen from the feet, as CT is read: anterior up, the patient's
+    /// left on the right) or axial-superior (seen from above). formats/geometry.md, "Named
+    /// views". Instead of --dir and --up.
+    #[arg(long, conflicts_with_all = ["dir", "up"])]
+    pub view: Option<fvr::NamedView>,
+    /// Direction the rays travel, X,Y,Z (normalised internally). The default looks down from
+    /// the head with posterior at the top; --view names the radiographic views.
     #[arg(long, default_value = "0,0,-1", allow_hyphen_values = true)]
     pub dir: String,
     /// Up hint X,Y,Z (default +y; +z when dir is parallel to it).
@@ -90,6 +172,9 @@ pub struct ViewArgs {
 impl ViewArgs {
     /// The camera basis.
     pub fn basis(&self) -> Result<ViewBasis> {
+        if let Some(v) = self.view {
+            return Ok(v.basis());
+        }
         let dir = parse_vec3(&self.dir, "--dir")?;
         let up = self
             .up
@@ -158,8 +243,11 @@ impl From<Mode> for ModeKind {
 /// Mode parameters shared by `render`, `reference` and `bench`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct ModeArgs {
-    #[arg(long, value_enum, default_value = "xray")]
-    pub mode: Mode,
+    /// What the pixels measure. `fvr render` takes several, comma-separated
+    /// (`xray,contour,shaded`): rendered in one pass over the store into the layers of one
+    /// EXR (`xray.Y`, `contour.Y`, …).
+    #[arg(long, value_enum, default_value = "xray", value_delimiter = ',')]
+    pub mode: Vec<Mode>,
     /// Contour sharpness k of sin^{2k}θ (contour mode).
     #[arg(long, default_value_t = fvr::DEFAULT_K)]
     pub k: u32,
@@ -190,8 +278,9 @@ pub struct ModeArgs {
 }
 
 impl ModeArgs {
-    /// The library's request, from the flags.
-    pub fn request(&self) -> Result<ModeRequest> {
+    /// The library's requests, one per mode given, from the flags: `--depth-cue` applies to
+    /// the X-ray mode (refused without it), `--k` to contours, `--light` to shading.
+    pub fn requests(&self) -> Result<Vec<ModeRequest>> {
         let light = self
             .light
             .as_deref()
@@ -202,25 +291,66 @@ impl ModeArgs {
             .as_deref()
             .map(|t| parse_pair("--depth-cue", t, "A,B (two numbers)"))
             .transpose()?;
-        Ok(ModeRequest {
-            kind: self.mode.into(),
-            k: self.k,
-            degree: self.degree.request(),
-            light,
-            depth_cue,
-            gradient: self.gradient.unwrap_or(GradientOperator::Central),
-            voxel_model: self.voxel_model,
-            sh_window: self.sh_window,
-        })
+        let kinds: Vec<ModeKind> = self.mode.iter().map(|&m| m.into()).collect();
+        if kinds.is_empty() {
+            bail!("--mode: give at least one of xray, contour, shaded");
+        }
+        for (i, k) in kinds.iter().enumerate() {
+            if kinds[..i].contains(k) {
+                bail!("--mode: {} is given twice", k.name());
+            }
+        }
+        if depth_cue.is_some() && !kinds.contains(&ModeKind::Xray) {
+            bail!("--depth-cue applies to --mode xray only");
+        }
+        Ok(kinds
+            .into_iter()
+            .map(|kind| ModeRequest {
+                kind,
+                k: self.k,
+                degree: self.degree.request(),
+                light,
+                depth_cue: depth_cue.filter(|_| kind == ModeKind::Xray),
+                gradient: self.gradient.unwrap_or(GradientOperator::Central),
+                voxel_model: self.voxel_model,
+                sh_window: self.sh_window,
+            })
+            .collect())
     }
 
-    /// The resolved mode, its degree logged unless `quiet`.
+    /// The one mode of a command that renders one (several are refused: `fvr render` writes
+    /// them as layers).
+    pub fn request(&self) -> Result<ModeRequest> {
+        let mut r = self.requests()?;
+        if r.len() > 1 {
+            bail!(
+                "--mode: this command renders one mode at a time; `fvr render` renders several \
+                 into the layers of one EXR"
+            );
+        }
+        Ok(r.remove(0))
+    }
+
+    /// The resolved mode (one), its degree logged unless `quiet`.
     pub fn resolve(&self, quiet: bool) -> Result<ResolvedMode> {
         let r = self.request()?.resolve()?;
         if let (Some(d), false) = (&r.degree, quiet) {
             log_degree(r.request.kind.name(), d);
         }
         Ok(r)
+    }
+
+    /// Every mode given, resolved, each degree logged unless `quiet`.
+    pub fn resolve_all(&self, quiet: bool) -> Result<Vec<ResolvedMode>> {
+        let mut out = Vec::new();
+        for r in self.requests()? {
+            let r = r.resolve()?;
+            if let (Some(d), false) = (&r.degree, quiet) {
+                log_degree(r.request.kind.name(), d);
+            }
+            out.push(r);
+        }
+        Ok(out)
     }
 }
 
@@ -239,7 +369,7 @@ pub fn parse_pair(flag: &str, text: &str, expected: &str) -> Result<(f64, f64)> 
 /// Output arguments shared by the rendering commands.
 #[derive(clap::Args, Clone, Debug)]
 pub struct OutputArgs {
-    /// Output EXR file (one float32 channel `Y`), ending in .exr. A sequence (--turntable,
+    /// Output EXR file (one float32 channel `Y`; several modes: a layer `MODE.Y` each), ending in .exr. A sequence (--turntable,
     /// --views) numbers it: `out.exr` → out.0000.exr, …; `out.####.exr` or `out.%04d.exr` set
     /// the place and the padding of the frame number.
     #[arg(short, long)]
@@ -265,6 +395,14 @@ pub struct OutputArgs {
     /// PNG preview gamma: out = t^gamma (1 is linear).
     #[arg(long, default_value_t = 1.0 / 2.2)]
     pub preview_gamma: f64,
+    /// Add a coverage alpha channel `A`: per pixel the fraction of its 4×4 rays that meet the
+    /// volume's box (the volume's shadow), for compositing over a background.
+    #[arg(long)]
+    pub alpha: bool,
+    /// Which pixels the EXR stores: `full` (every pixel) or `shadow` (the bounding box of the
+    /// volume's shadow as the data window; the display window stays the whole image).
+    #[arg(long, default_value = "full")]
+    pub data_window: fvr::DataWindow,
 }
 
 impl OutputArgs {
@@ -293,6 +431,16 @@ impl OutputArgs {
             );
         }
         Ok(seq)
+    }
+
+    /// How frames become EXR files, with the provenance each header states.
+    pub fn exr_options(&self, provenance: fvr::Provenance) -> fvr::ExrOptions {
+        fvr::ExrOptions {
+            compression: self.exr_compression,
+            alpha: self.alpha,
+            data_window: self.data_window,
+            provenance,
+        }
     }
 
     /// The previews' window policy.

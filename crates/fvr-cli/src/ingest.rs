@@ -1,7 +1,8 @@
 //! `fvr ingest`: any supported input → a `.fvol` volume store (see formats/volume.md).
 //!
 //! Stages, in order: read (any format; raw via `--raw-*`), orient to LPS (oblique scans
-//! resampled), `--window`, `--crop`, `--downsample` / `--resize`, write. Reader warnings (DICOM
+//! resampled), the values (CT in HU → μ/μ_water by default, or `--window`, `--rescale`;
+//! `fvr::ValueOptions`), `--crop`, `--downsample` / `--resize`, write. Reader warnings (DICOM
 //! gaps, uneven spacing, ...) are printed to stderr and recorded in the store.
 
 use crate::common::check_output_path;
@@ -39,14 +40,6 @@ pub struct IngestArgs {
     /// Background threshold of --crop auto (default: minimum + 1 % of the value range).
     #[arg(long, allow_hyphen_values = true)]
     pub crop_threshold: Option<f32>,
-    /// Clamp samples to MIN,MAX.
-    #[arg(long, allow_hyphen_values = true)]
-    pub window: Option<String>,
-    /// Map every sample v to SLOPE·v + INTERCEPT after --window: e.g. CT Hounsfield units to
-    /// attenuation relative to water with `--window -1000,3000 --rescale 0.001,1`, so air is 0
-    /// and X-ray projections integrate attenuation, not HU.
-    #[arg(long, allow_hyphen_values = true)]
-    pub rescale: Option<String>,
     /// DICOM: the SeriesInstanceUID to read when the folder holds several series.
     #[arg(long)]
     pub series: Option<String>,
@@ -137,19 +130,6 @@ fn parse_list<T: std::str::FromStr>(s: &str, flag: &str, what: &str) -> Result<[
     }
 }
 
-/// Parses `MIN,MAX`.
-fn parse_window(s: &str) -> Result<(f32, f32)> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("--window {s:?}: expected MIN,MAX"))?;
-    match v.as_slice() {
-        [a, b] if a.is_finite() && b.is_finite() && a < b => Ok((*a, *b)),
-        _ => bail!("--window {s:?}: expected MIN,MAX with MIN < MAX"),
-    }
-}
-
 fn parse_crop(s: &str, threshold: Option<f32>) -> Result<Crop> {
     if s.trim().eq_ignore_ascii_case("auto") {
         return Ok(Crop::Auto { threshold });
@@ -171,15 +151,11 @@ fn parse_crop(s: &str, threshold: Option<f32>) -> Result<Crop> {
 }
 
 impl IngestArgs {
-    /// The volume operations the flags ask for.
+    /// The volume operations the flags ask for but the values' (`ValueOptions::plan` adds
+    /// them once the volume is read).
     fn ops(&self) -> Result<VolumeOps> {
+        self.read.values.options().validate()?;
         let ops = VolumeOps {
-            window: self.window.as_deref().map(parse_window).transpose()?,
-            rescale: self
-                .rescale
-                .as_deref()
-                .map(|t| crate::common::parse_pair("--rescale", t, "SLOPE,INTERCEPT"))
-                .transpose()?,
             crop: self
                 .crop
                 .as_deref()
@@ -187,6 +163,7 @@ impl IngestArgs {
                 .transpose()?,
             downsample: self.downsample,
             resize: self.resize,
+            ..Default::default()
         };
         ops.validate()?;
         Ok(ops)
@@ -280,6 +257,22 @@ pub fn run(a: IngestArgs) -> Result<()> {
         scan.volume.spacing()
     ));
     let mut info = StoreInfo::from_scan(&scan);
+    // CT in HU → μ/μ_water by default, or the window and rescale given.
+    let facts = fvr::ValueFacts::from_fields(&scan.fields, Some(&scan.volume));
+    let plan = a
+        .read
+        .values
+        .options()
+        .plan(&facts, &a.input[0].display().to_string());
+    if let Some(n) = &plan.note {
+        say(n.clone());
+    }
+    let ops = VolumeOps {
+        hu_to_mu: plan.ops.hu_to_mu,
+        window: plan.ops.window,
+        rescale: plan.ops.rescale,
+        ..ops
+    };
     // Axis-aligned scans move into LPS without a copy when already in LPS order.
     let (vol, placement) = if scan.is_oblique() {
         scan.lps_volume(bars.as_ref())?

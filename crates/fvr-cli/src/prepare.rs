@@ -215,7 +215,7 @@ pub fn run(a: PrepareArgs) -> Result<()> {
     }
     let start = Instant::now();
     let source = fvr::open_with(&a.input, &a.read.input_options())?;
-    crate::common::print_read_warnings(&a.input, source.warnings());
+    crate::common::print_input_notes(&a.input, &source, a.quiet);
     let d = source.dims();
     let voxels = (d[0] * d[1] * d[2]) as u64;
     if !a.quiet {

@@ -123,7 +123,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let choice = a.accuracy.resolve(a.quiet)?;
     let single = a.view.basis()?;
     let batch = a.batch.views()?;
-    let mode = a.mode.resolve(a.quiet)?;
+    let modes = a.mode.resolve_all(a.quiet)?;
     let count = batch.as_ref().map_or(1, Vec::len);
     let frames = a.out.sequence(count, batch.is_some(), a.quiet)?;
     let preview = a.out.preview()?;
@@ -139,9 +139,9 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         }
     };
     let input = fvr::open_with(&a.input, &a.read.input_options())?;
-    crate::common::print_read_warnings(&a.input, input.warnings());
+    crate::common::print_input_notes(&a.input, &input, a.quiet);
     clock.lap(&match &input {
-        fvr::Input::Fvol(_) => format!(
+        fvr::Input::Fvol { .. } => format!(
             "read the header of {} (samples not loaded)",
             a.input.display()
         ),
@@ -172,9 +172,11 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     }
     let sequence = batch.is_some();
     let views = batch.unwrap_or_else(|| vec![single]);
-    let combination = match (&input, a.no_cache || a.general_store) {
-        (fvr::Input::Store { .. }, _) | (_, true) => None,
-        _ => fvr::combination_for(&mode, &views),
+    // A combined store serves one mode's weights; several modes read the bands themselves.
+    let combination = match (&input, a.no_cache || a.general_store, modes.as_slice()) {
+        (fvr::Input::Store { .. }, _, _) | (_, true, _) => None,
+        (_, false, [mode]) => fvr::combination_for(mode, &views),
+        _ => None,
     };
     if let Some(c) = &combination {
         say(format!(
@@ -199,11 +201,36 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         },
         combination,
     };
-    let mut spectra = Spectra::obtain(&input, &mode.bands(), &opts)?;
+    let mut bands: Vec<fvr::Band> = Vec::new();
+    for b in modes.iter().flat_map(|m| m.bands()) {
+        if !bands.contains(&b) {
+            bands.push(b);
+        }
+    }
+    let mut spectra = Spectra::obtain(&input, &bands, &opts)?;
     spectra.quarantined().iter().for_each(warn_quarantined);
     log_origin(&spectra, &say);
-    if let Err(e) = spectra.check_serves(&mode.for_view(&views[0]), &views[0]) {
-        bail!("{}: {e}", a.input.display());
+    for mode in &modes {
+        if let Err(e) = spectra.check_serves(&mode.for_view(&views[0]), &views[0]) {
+            bail!("{}: {e}", a.input.display());
+        }
+    }
+    if modes.len() > 1 {
+        let names: Vec<&str> = modes.iter().map(|m| m.request.kind.name()).collect();
+        say(format!(
+            "{} modes in one pass over the spectra, as the layers {} of each EXR{}",
+            modes.len(),
+            names
+                .iter()
+                .map(|n| format!("{n}.Y"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            if a.out.png.is_some() {
+                format!(" (the PNG previews show {})", names[0])
+            } else {
+                String::new()
+            }
+        ));
     }
     let grid = a
         .view
@@ -217,14 +244,19 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         p[2],
         m.kernel
     ));
-    let per_batch = fvr::batch_size(&spectra, &views[0], &grid, batch_memory);
+    let per_batch =
+        (fvr::batch_size(&spectra, &views[0], &grid, batch_memory) / modes.len()).max(1);
     if per_batch > 1 && views.len() > 1 {
         say(format!(
             "{} views in batches of up to {per_batch}, each in one pass over the store",
             views.len()
         ));
     }
-    let (tx, writer) = spawn_writer(a.out.clone(), frames, preview);
+    let mut provenance = spectra.provenance();
+    provenance.input = Some(a.input.display().to_string());
+    provenance.value_ops = input.value_provenance();
+    let exr_options = a.out.exr_options(provenance);
+    let (tx, writer) = spawn_writer(a.out.clone(), frames, preview, exr_options);
     // A cached store found damaged while rendering is quarantined, prepared again and the
     // views rendered again (their frames written again).
     let healed = |q: &fvr::Quarantined| {
@@ -232,7 +264,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         say("rendering the views again".into());
     };
     let stats = spectra.render_healing(&input, healed, |s| {
-        fvr::render_views(s, &mode, &views, &grid, batch_memory, sequence, |f| {
+        fvr::render_layered(s, &modes, &views, &grid, batch_memory, sequence, |f| {
             Ok(tx.send(f).is_ok()) // the writer stopped on an error, reported below
         })
     });
@@ -252,17 +284,19 @@ fn spawn_writer(
     out: OutputArgs,
     frames: fvr::Sequence,
     mut preview: fvr::SequencePreview,
+    options: fvr::ExrOptions,
 ) -> (
-    std::sync::mpsc::SyncSender<Frame>,
+    std::sync::mpsc::SyncSender<Vec<Frame>>,
     std::thread::JoinHandle<Result<f64>>,
 ) {
-    let (tx, rx) = std::sync::mpsc::sync_channel::<Frame>(2);
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Frame>>(2);
     let writer = std::thread::spawn(move || -> Result<f64> {
         let mut seconds = 0.0;
         for f in rx {
             let t = std::time::Instant::now();
-            let (exr, png) = frames.paths(f.index, &out.output, out.png.as_deref());
-            f.write(&exr, png.as_deref(), &mut preview, out.exr_compression)?;
+            let index = f.first().map_or(0, |f| f.index);
+            let (exr, png) = frames.paths(index, &out.output, out.png.as_deref());
+            fvr::write_frames(&f, &exr, png.as_deref(), &mut preview, &options)?;
             seconds += t.elapsed().as_secs_f64();
         }
         Ok(seconds)
@@ -337,13 +371,19 @@ pub fn run_reference(a: ReferenceArgs) -> Result<()> {
     let frames = a.out.sequence(1, false, a.quiet)?;
     let mut preview = a.out.preview()?;
     let mut clock = Stopwatch::new(a.quiet);
-    let vol = load_volume(&a.input, &a.read)?;
+    let vol = load_volume(&a.input, &a.read, a.quiet)?;
     let grid = a.view.grid_for(vol.dims(), vol.spacing())?;
     clock.lap(&format!("read {}", a.input.display()));
     let frame = fvr::reference_view(&vol, &mode, &basis, &grid, a.step, a.exact)?;
     clock.lap(&format!("ray marching {}x{}", grid.width, grid.height));
     let (exr, png) = frames.paths(0, &a.out.output, a.out.png.as_deref());
-    frame.write(&exr, png.as_deref(), &mut preview, a.out.exr_compression)?;
+    let provenance = fvr::Provenance {
+        input: Some(a.input.display().to_string()),
+        ..Default::default()
+    };
+    let options = a.out.exr_options(provenance);
+    let frame = std::slice::from_ref(&frame);
+    fvr::write_frames(frame, &exr, png.as_deref(), &mut preview, &options)?;
     clock.lap(&format!("wrote {}", exr.display()));
     Ok(())
 }

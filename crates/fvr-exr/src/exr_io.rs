@@ -6,8 +6,9 @@ use std::io::{BufReader, Cursor, Write};
 use std::path::Path;
 
 use exr::image::{AnyChannel, AnyChannels, Blocks, Encoding, FlatSamples, Layer};
-use exr::meta::attribute::{LineOrder, Text};
-use exr::meta::header::LayerAttributes;
+use exr::math::Vec2;
+use exr::meta::attribute::{IntegerBounds, LineOrder, Text};
+use exr::meta::header::{ImageAttributes, LayerAttributes};
 use exr::prelude::{ReadChannels, ReadLayers, SmallVec, WritableImage};
 
 use crate::attr::{check_name, text_to_string};
@@ -21,6 +22,53 @@ pub const CHANNEL_NAME: &str = "Y";
 /// Largest width or height accepted; the OpenEXR data window must fit in
 /// `i32` coordinates with room to spare (the `exr` crate's own limit).
 const MAX_DIMENSION: usize = 1 << 30;
+
+/// The name of the coverage alpha channel of a file written with [`ExrFrame::alpha`]: `A`,
+/// which OpenEXR, OpenImageIO, Nuke and Blender read as the image's alpha.
+pub const ALPHA_CHANNEL: &str = "A";
+
+/// A rectangle of pixels: columns `x..x + width`, rows `y..y + height` (row 0 at the top).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PixelRect {
+    /// First column.
+    pub x: usize,
+    /// First row.
+    pub y: usize,
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+}
+
+/// The standard OpenEXR camera attributes `worldToCamera` and `worldToNDC` (`m44f`): 4×4
+/// matrices stored row by row and applied to row vectors, `p' = (x, y, z, 1) · M`, as
+/// OpenEXR's Imath does.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraMatrices {
+    /// World to camera space (left-handed: x right, y up, z the viewing direction).
+    pub world_to_camera: [f32; 16],
+    /// World to normalized device coordinates: (0, 0) the display window's top-left corner,
+    /// (1, 1) its bottom-right corner (z is the camera-space depth).
+    pub world_to_ndc: [f32; 16],
+}
+
+/// Everything one OpenEXR file holds: one or more named single-channel layers, an optional
+/// alpha, an optional data window, the camera and the custom attributes.
+#[derive(Clone, Copy, Debug)]
+pub struct ExrFrame<'a> {
+    /// `(layer name, image)`. One layer named `""` is written as the plain channel `Y`;
+    /// otherwise each layer `NAME` becomes the channel `NAME.Y`, which OpenImageIO, Nuke and
+    /// Blender read as a layer (or pass) `NAME`. All images have one size, the display window.
+    pub layers: &'a [(&'a str, &'a Image)],
+    /// A coverage alpha channel `A`, of the layers' size.
+    pub alpha: Option<&'a Image>,
+    /// Store only these pixels (the data window); the display window stays the full image.
+    pub data_window: Option<PixelRect>,
+    /// The standard camera attributes, if known.
+    pub camera: Option<CameraMatrices>,
+    /// Custom header attributes (see [`write_exr`]).
+    pub attrs: &'a [(String, AttrValue)],
+}
 
 /// Writes `image` as a one-part scan-line OpenEXR file with a single
 /// `float32` channel `Y`, the given compression and the custom header
@@ -46,36 +94,157 @@ pub fn write_exr(
     attrs: &[(String, AttrValue)],
     compression: Compression,
 ) -> Result<(), ExrError> {
-    check_image(path, image)?;
+    let frame = ExrFrame {
+        layers: &[("", image)],
+        alpha: None,
+        data_window: None,
+        camera: None,
+        attrs,
+    };
+    write_exr_frame(path, &frame, compression)
+}
 
-    let layer_attributes = LayerAttributes {
-        other: exr_attributes(path, attrs)?,
+/// Checks a layer name: 1 to 64 ASCII letters, digits, `_` or `-`, not starting with a digit.
+fn check_layer_name(name: &str) -> Result<(), String> {
+    if name.is_empty() || name.len() > 64 {
+        return Err(format!("layer name {name:?} must have 1 to 64 characters"));
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-'))
+    {
+        return Err(format!(
+            "layer name {name:?} contains {c:?}: only ASCII letters, digits, `_` and `-`"
+        ));
+    }
+    if name.as_bytes()[0].is_ascii_digit() {
+        return Err(format!("layer name {name:?} starts with a digit"));
+    }
+    Ok(())
+}
+
+/// The samples of `image` inside `rect`, row by row.
+fn crop(image: &Image, rect: PixelRect) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rect.width * rect.height);
+    for y in rect.y..rect.y + rect.height {
+        let row = y * image.width + rect.x;
+        out.extend_from_slice(&image.data[row..row + rect.width]);
+    }
+    out
+}
+
+/// Writes an [`ExrFrame`]: one part of scan lines holding every layer's channel (and `A`),
+/// atomically, with the rules of [`write_exr`] for attributes and errors. The display window
+/// is the layers' size at origin 0,0; the data window is [`ExrFrame::data_window`] or the
+/// whole image.
+///
+/// # Errors
+///
+/// As [`write_exr`]; besides, [`ExrError::InvalidImage`] for no layers, layers (or alpha) of
+/// different sizes, a bad or repeated layer name, an unnamed layer beside others, or a data
+/// window that is empty or not inside the image.
+pub fn write_exr_frame(
+    path: &Path,
+    frame: &ExrFrame<'_>,
+    compression: Compression,
+) -> Result<(), ExrError> {
+    let invalid = |reason: String| ExrError::InvalidImage {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let Some(&(_, first)) = frame.layers.first() else {
+        return Err(invalid("no image to write".into()));
+    };
+    let images = frame.layers.iter().map(|l| l.1).chain(frame.alpha);
+    for image in images {
+        check_image(path, image)?;
+        if (image.width, image.height) != (first.width, first.height) {
+            return Err(invalid(format!(
+                "images of {}x{} and {}x{} in one file: every layer has the same size",
+                first.width, first.height, image.width, image.height
+            )));
+        }
+    }
+    let mut names: Vec<String> = Vec::with_capacity(frame.layers.len() + 1);
+    for (layer, _) in frame.layers {
+        let name = if layer.is_empty() && frame.layers.len() == 1 {
+            CHANNEL_NAME.to_string()
+        } else {
+            check_layer_name(layer).map_err(&invalid)?;
+            format!("{layer}.{CHANNEL_NAME}")
+        };
+        if names.contains(&name) {
+            return Err(invalid(format!("layer {layer:?} given twice")));
+        }
+        names.push(name);
+    }
+    let rect = frame.data_window.unwrap_or(PixelRect {
+        x: 0,
+        y: 0,
+        width: first.width,
+        height: first.height,
+    });
+    let inside = rect.width >= 1
+        && rect.height >= 1
+        && rect
+            .x
+            .checked_add(rect.width)
+            .is_some_and(|e| e <= first.width)
+        && rect
+            .y
+            .checked_add(rect.height)
+            .is_some_and(|e| e <= first.height);
+    if !inside {
+        return Err(invalid(format!(
+            "data window {}x{} at {},{} is not inside the {}x{} image",
+            rect.width, rect.height, rect.x, rect.y, first.width, first.height
+        )));
+    }
+
+    let mut layer_attributes = LayerAttributes {
+        other: exr_attributes(path, frame.attrs)?,
+        // Within the 1 << 30 size limit checked above.
+        layer_position: Vec2(rect.x as i32, rect.y as i32),
         ..LayerAttributes::default()
     };
+    if let Some(c) = frame.camera {
+        layer_attributes.world_to_camera = Some(c.world_to_camera);
+        layer_attributes.world_to_normalized_device = Some(c.world_to_ndc);
+    }
     let encoding = Encoding {
         compression: compression.to_exr(),
         blocks: Blocks::ScanLines,
         line_order: LineOrder::Increasing,
     };
     let mut list = SmallVec::new();
-    list.push(AnyChannel::new(
-        CHANNEL_NAME,
-        FlatSamples::F32(image.data.clone()),
-    ));
+    for (name, (_, image)) in names.iter().zip(frame.layers) {
+        list.push(AnyChannel::new(
+            name.as_str(),
+            FlatSamples::F32(crop(image, rect)),
+        ));
+    }
+    if let Some(alpha) = frame.alpha {
+        list.push(AnyChannel::new(
+            ALPHA_CHANNEL,
+            FlatSamples::F32(crop(alpha, rect)),
+        ));
+    }
     let layer = Layer::new(
-        (image.width, image.height),
+        (rect.width, rect.height),
         layer_attributes,
         encoding,
         AnyChannels::sort(list),
     );
-    let exr_image = exr::image::Image::from_layer(layer);
+    let display = IntegerBounds::from_dimensions((first.width, first.height));
+    let exr_image = exr::image::Image::new(ImageAttributes::new(display), layer);
 
     let exr_error = |source| ExrError::Exr {
         path: path.to_path_buf(),
         action: "write",
         source,
     };
-    let mut bytes = Vec::with_capacity(image.data.len() * 4 + 4096);
+    let samples = rect.width * rect.height * (names.len() + usize::from(frame.alpha.is_some()));
+    let mut bytes = Vec::with_capacity(samples * 4 + 4096);
     exr_image
         .write()
         .to_buffered(Cursor::new(&mut bytes))
@@ -138,6 +307,29 @@ fn sort_header_attributes(bytes: &mut [u8]) -> Result<(), String> {
     Ok(())
 }
 
+/// What [`read_exr_frame`] found in a file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExrContents {
+    /// Width and height of the display window.
+    pub display_size: [usize; 2],
+    /// Where the data window starts, relative to the display window's top-left corner.
+    pub data_origin: [i64; 2],
+    /// Every channel of the first part (data-window sized, converted to `f32`), sorted by
+    /// name: `Y`, or `NAME.Y` per layer, and `A`.
+    pub channels: Vec<(String, Image)>,
+    /// The custom attributes, sorted by name (see [`read_exr`]).
+    pub attrs: Vec<(String, AttrValue)>,
+    /// `worldToCamera` and `worldToNDC`, when the file has both.
+    pub camera: Option<CameraMatrices>,
+}
+
+impl ExrContents {
+    /// The channel of that name.
+    pub fn channel(&self, name: &str) -> Option<&Image> {
+        self.channels.iter().find(|c| c.0 == name).map(|c| &c.1)
+    }
+}
+
 /// Reads an OpenEXR file: the `Y` channel of its first part as an [`Image`]
 /// (`half` and `uint` samples are converted to `f32`) and its custom header
 /// attributes, sorted by name.
@@ -153,8 +345,27 @@ fn sort_header_attributes(bytes: &mut [u8]) -> Result<(), String> {
 ///
 /// [`ExrError::Io`] when the file cannot be opened, [`ExrError::Exr`] when it
 /// is not a readable OpenEXR file, [`ExrError::MissingChannel`] when it has no
-/// `Y` channel.
+/// `Y` channel (a layered file: [`read_exr_frame`]).
 pub fn read_exr(path: &Path) -> Result<(Image, Vec<(String, AttrValue)>), ExrError> {
+    let contents = read_exr_frame(path)?;
+    let Some(i) = contents.channels.iter().position(|c| c.0 == CHANNEL_NAME) else {
+        return Err(ExrError::MissingChannel {
+            path: path.to_path_buf(),
+            channels: contents.channels.into_iter().map(|c| c.0).collect(),
+        });
+    };
+    let mut channels = contents.channels;
+    Ok((channels.swap_remove(i).1, contents.attrs))
+}
+
+/// Reads every channel of an OpenEXR file's first part, with its windows, custom attributes
+/// and camera (as [`read_exr`]).
+///
+/// # Errors
+///
+/// [`ExrError::Io`] when the file cannot be opened, [`ExrError::Exr`] when it is not a
+/// readable OpenEXR file.
+pub fn read_exr_frame(path: &Path) -> Result<ExrContents, ExrError> {
     let file = File::open(path).map_err(|e| ExrError::io(path, "cannot open", e))?;
     let exr_image = exr::prelude::read()
         .no_deep_data()
@@ -170,27 +381,27 @@ pub fn read_exr(path: &Path) -> Result<(Image, Vec<(String, AttrValue)>), ExrErr
         })?;
 
     let layer = &exr_image.layer_data;
-    let channels = &layer.channel_data.list;
-    let Some(channel) = channels
+    let (width, height) = (layer.size.width(), layer.size.height());
+    let mut channels: Vec<(String, Image)> = layer
+        .channel_data
+        .list
         .iter()
-        .find(|c| c.name.as_slice() == CHANNEL_NAME.as_bytes())
-    else {
-        return Err(ExrError::MissingChannel {
-            path: path.to_path_buf(),
-            channels: channels.iter().map(|c| c.name.to_string()).collect(),
-        });
-    };
-    let data: Vec<f32> = match &channel.sample_data {
-        FlatSamples::F32(v) => v.clone(),
-        FlatSamples::F16(v) => v.iter().map(|h| h.to_f32()).collect(),
-        // Integer ids: converted numerically (exact up to 2^24).
-        FlatSamples::U32(v) => v.iter().map(|&u| u as f32).collect(),
-    };
-    let image = Image {
-        width: layer.size.width(),
-        height: layer.size.height(),
-        data,
-    };
+        .map(|c| {
+            let data: Vec<f32> = match &c.sample_data {
+                FlatSamples::F32(v) => v.clone(),
+                FlatSamples::F16(v) => v.iter().map(|h| h.to_f32()).collect(),
+                // Integer ids: converted numerically (exact up to 2^24).
+                FlatSamples::U32(v) => v.iter().map(|&u| u as f32).collect(),
+            };
+            let image = Image {
+                width,
+                height,
+                data,
+            };
+            (text_to_string(c.name.as_slice()), image)
+        })
+        .collect();
+    channels.sort_by(|a, b| a.0.cmp(&b.0));
 
     let mut attrs: Vec<(String, AttrValue)> = exr_image
         .attributes
@@ -203,7 +414,28 @@ pub fn read_exr(path: &Path) -> Result<(Image, Vec<(String, AttrValue)>), ExrErr
         })
         .collect();
     attrs.sort_by(|a, b| a.0.cmp(&b.0));
-    Ok((image, attrs))
+    let display = exr_image.attributes.display_window;
+    let position = layer.attributes.layer_position;
+    let camera = match (
+        layer.attributes.world_to_camera,
+        layer.attributes.world_to_normalized_device,
+    ) {
+        (Some(world_to_camera), Some(world_to_ndc)) => Some(CameraMatrices {
+            world_to_camera,
+            world_to_ndc,
+        }),
+        _ => None,
+    };
+    Ok(ExrContents {
+        display_size: [display.size.width(), display.size.height()],
+        data_origin: [
+            i64::from(position.x()) - i64::from(display.position.x()),
+            i64::from(position.y()) - i64::from(display.position.y()),
+        ],
+        channels,
+        attrs,
+        camera,
+    })
 }
 
 fn check_image(path: &Path, image: &Image) -> Result<(), ExrError> {

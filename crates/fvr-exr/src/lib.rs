@@ -1,13 +1,18 @@
 //! Float image output for fvr: OpenEXR files and 16-bit PNG previews.
 //!
-//! Renders leave fvr as single-channel `float32` OpenEXR images meant for
-//! compositing tools (Nuke, Blender, `oiiotool`). Every file written here has
+//! Renders leave fvr as `float32` OpenEXR images meant for compositing tools
+//! (Nuke, Blender, `oiiotool`). Every file written here ([`write_exr`],
+//! [`write_exr_frame`]) has
 //!
 //! * exactly one part (no multi-part, no `name` attribute) of scan lines in
 //!   increasing line order (row 0 of [`Image`] is the top row),
-//! * exactly one `FLOAT` channel named `Y`, which OpenEXR, OpenImageIO and
-//!   Blender read as luminance (a gray image),
-//! * a display window equal to the data window (origin `0,0`),
+//! * one `FLOAT` channel `Y` (which OpenEXR, OpenImageIO and Blender read as
+//!   luminance), or one `NAME.Y` per layer of an [`ExrFrame`], which they read
+//!   as layers, and optionally a coverage alpha `A`,
+//! * a display window at origin `0,0` of the images' size, and a data window
+//!   equal to it or a rectangle inside it ([`PixelRect`]),
+//! * optionally the standard camera attributes `worldToCamera` and
+//!   `worldToNDC` ([`CameraMatrices`]),
 //! * the requested [`Compression`] (default [`Compression::Zip`], lossless),
 //! * the caller's custom header attributes ([`AttrValue`]), stored as ordinary
 //!   typed header attributes (`int`, `float`, `double`, `string`, `v2i`,
@@ -39,7 +44,10 @@ mod preview;
 pub use attr::{AttrValue, MAX_ATTRIBUTE_NAME_LEN};
 pub use compression::{Compression, ParseCompressionError};
 pub use error::ExrError;
-pub use exr_io::{read_exr, write_exr, CHANNEL_NAME};
+pub use exr_io::{
+    read_exr, read_exr_frame, write_exr, write_exr_frame, CameraMatrices, ExrContents, ExrFrame,
+    PixelRect, ALPHA_CHANNEL, CHANNEL_NAME,
+};
 pub use preview::{
     tone_map, write_png_preview, write_png_with_map, PreviewOptions, PreviewWindow,
     SequencePreview, ToneMap,

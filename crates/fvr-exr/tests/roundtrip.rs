@@ -406,3 +406,121 @@ fn output_is_byte_identical_for_identical_input() {
         assert_eq!(read_exr(&a).unwrap().1.len(), many.len());
     }
 }
+
+/// Layers, alpha, a data window and the camera survive a write and a read; the cropped
+/// channels are the images' pixels inside the window, the display window is the whole image.
+#[test]
+fn layered_frames_keep_layers_alpha_window_and_camera() {
+    use fvr_exr::{read_exr_frame, write_exr_frame, CameraMatrices, ExrFrame, PixelRect};
+    let dir = TestDir::new("layered");
+    let (w, h) = (37, 21);
+    let a = random_image(w, h, 11);
+    let b = random_image(w, h, 12);
+    let alpha = Image::from_fn(w, h, |x, y| ((x + y) % 3) as f32 / 2.0);
+    let camera = CameraMatrices {
+        world_to_camera: std::array::from_fn(|i| i as f32 - 3.5),
+        world_to_ndc: std::array::from_fn(|i| 0.25 * i as f32),
+    };
+    let rect = PixelRect {
+        x: 5,
+        y: 3,
+        width: 20,
+        height: 11,
+    };
+    let extra = attrs(&[("fvrMode", AttrValue::Text("xray,contour".into()))]);
+    for window in [None, Some(rect)] {
+        let path = dir.join(format!("layers-{}.exr", window.is_some()));
+        let frame = ExrFrame {
+            layers: &[("xray", &a), ("contour", &b)],
+            alpha: Some(&alpha),
+            data_window: window,
+            camera: Some(camera),
+            attrs: &extra,
+        };
+        write_exr_frame(&path, &frame, Compression::Zip).unwrap();
+        let back = read_exr_frame(&path).unwrap();
+        assert_eq!(back.display_size, [w, h]);
+        let r = window.unwrap_or(PixelRect {
+            x: 0,
+            y: 0,
+            width: w,
+            height: h,
+        });
+        assert_eq!(back.data_origin, [r.x as i64, r.y as i64]);
+        let names: Vec<&str> = back.channels.iter().map(|c| c.0.as_str()).collect();
+        assert_eq!(names, ["A", "contour.Y", "xray.Y"]);
+        for (name, full) in [("xray.Y", &a), ("contour.Y", &b), ("A", &alpha)] {
+            let got = back.channel(name).unwrap();
+            assert_eq!((got.width, got.height), (r.width, r.height), "{name}");
+            for y in 0..r.height {
+                for x in 0..r.width {
+                    let want = full.get(x + r.x, y + r.y).unwrap();
+                    assert_eq!(got.get(x, y).unwrap().to_bits(), want.to_bits(), "{name}");
+                }
+            }
+        }
+        assert_eq!(back.camera, Some(camera));
+        assert_eq!(back.attrs, extra);
+        // A layered file has no plain Y: read_exr names the channels it found.
+        let err = read_exr(&path).unwrap_err().to_string();
+        assert!(err.contains("xray.Y"), "{err}");
+    }
+}
+
+/// Bad layers and windows are refused before any file is created.
+#[test]
+fn layered_frames_refuse_bad_layers_and_windows() {
+    use fvr_exr::{write_exr_frame, ExrFrame, PixelRect};
+    let dir = TestDir::new("layered-bad");
+    let a = Image::zeros(8, 6);
+    let small = Image::zeros(7, 6);
+    let rect = |x, y, width, height| PixelRect {
+        x,
+        y,
+        width,
+        height,
+    };
+    type Case<'a> = (
+        &'a str,
+        Vec<(&'a str, &'a Image)>,
+        Option<PixelRect>,
+        &'a str,
+    );
+    let cases: Vec<Case> = vec![
+        ("none", vec![], None, "no image"),
+        ("sizes", vec![("a", &a), ("b", &small)], None, "same size"),
+        ("twice", vec![("a", &a), ("a", &a)], None, "twice"),
+        ("unnamed", vec![("", &a), ("b", &a)], None, "layer name"),
+        ("dot", vec![("a.b", &a)], None, "contains '.'"),
+        ("digit", vec![("1a", &a)], None, "starts with a digit"),
+        (
+            "outside",
+            vec![("a", &a)],
+            Some(rect(4, 0, 5, 6)),
+            "not inside",
+        ),
+        (
+            "empty",
+            vec![("a", &a)],
+            Some(rect(0, 0, 0, 6)),
+            "not inside",
+        ),
+    ];
+    for (name, layers, window, why) in cases {
+        let path = dir.join(format!("{name}.exr"));
+        let frame = ExrFrame {
+            layers: &layers,
+            alpha: None,
+            data_window: window,
+            camera: None,
+            attrs: &[],
+        };
+        let err = write_exr_frame(&path, &frame, Compression::Zip).unwrap_err();
+        assert!(
+            matches!(err, ExrError::InvalidImage { .. }),
+            "{name}: {err}"
+        );
+        assert!(err.to_string().contains(why), "{name}: {err}");
+        assert!(!path.exists(), "{name}");
+    }
+}

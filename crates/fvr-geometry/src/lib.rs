@@ -89,6 +89,106 @@ impl ViewBasis {
     }
 }
 
+/// A view named as radiographers name them, in the LPS patient frame (+x the patient's left,
+/// +y posterior, +z superior; `formats/geometry.md`, "Named views").
+///
+/// The name says which way the rays travel (AP: entering the patient's front, leaving the
+/// back; a left lateral: the patient's left side against the detector, rays from the right to
+/// the left). The image is what fvr always shows: the view of an eye looking along the rays
+/// (the beam's-eye view of radiotherapy DRRs). For AP that is also how a radiograph is read
+/// (the patient's left on the image's right). A PA or lateral radiograph is read from the
+/// detector side, the mirror image: in xray and contour modes, whose images do not depend on
+/// which way along a line the rays travel, that reading is exactly the opposite view (`ap` for
+/// a PA film as read, `lat-right` for a left lateral film as read). The axial views put
+/// anterior at the top.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum NamedView {
+    /// Anterior–posterior: rays +y; the patient's left on the image's right, head up.
+    Ap,
+    /// Posterior–anterior: rays −y, seen from behind; the patient's right on the image's
+    /// right, head up.
+    Pa,
+    /// Left lateral: rays +x (right to left); anterior on the image's right, head up.
+    LatLeft,
+    /// Right lateral: rays −x (left to right); posterior on the image's right, head up.
+    LatRight,
+    /// Axial as CT is displayed (the radiological convention): seen from the feet, rays +z;
+    /// anterior up, the patient's left on the image's right. Also `axial-inferior`.
+    Axial,
+    /// Axial seen from above the head, rays −z; anterior up, the patient's right on the
+    /// image's right.
+    AxialSuperior,
+}
+
+impl NamedView {
+    /// Every named view, in the order `--help` lists them.
+    pub const ALL: [NamedView; 6] = [
+        NamedView::Ap,
+        NamedView::Pa,
+        NamedView::LatLeft,
+        NamedView::LatRight,
+        NamedView::Axial,
+        NamedView::AxialSuperior,
+    ];
+
+    /// The name `--view` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            NamedView::Ap => "ap",
+            NamedView::Pa => "pa",
+            NamedView::LatLeft => "lat-left",
+            NamedView::LatRight => "lat-right",
+            NamedView::Axial => "axial",
+            NamedView::AxialSuperior => "axial-superior",
+        }
+    }
+
+    /// The names, comma-separated (for messages and help).
+    pub fn names() -> String {
+        Self::ALL.map(|v| v.name()).join(", ")
+    }
+
+    /// The direction the rays travel and the up hint, in LPS.
+    pub fn dir_up(self) -> (Vec3, Vec3) {
+        const S: Vec3 = [0.0, 0.0, 1.0];
+        const A: Vec3 = [0.0, -1.0, 0.0];
+        match self {
+            NamedView::Ap => ([0.0, 1.0, 0.0], S),
+            NamedView::Pa => ([0.0, -1.0, 0.0], S),
+            NamedView::LatLeft => ([1.0, 0.0, 0.0], S),
+            NamedView::LatRight => ([-1.0, 0.0, 0.0], S),
+            NamedView::Axial => ([0.0, 0.0, 1.0], A),
+            NamedView::AxialSuperior => ([0.0, 0.0, -1.0], A),
+        }
+    }
+
+    /// The camera basis.
+    pub fn basis(self) -> ViewBasis {
+        let (dir, up) = self.dir_up();
+        ViewBasis::new(dir, Some(up)).expect("named views are orthogonal unit vectors")
+    }
+}
+
+impl fmt::Display for NamedView {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for NamedView {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let t = s.trim().to_ascii_lowercase();
+        if t == "axial-inferior" {
+            return Ok(NamedView::Axial);
+        }
+        Self::ALL
+            .into_iter()
+            .find(|v| v.name() == t)
+            .ok_or_else(|| format!("unknown view {s:?}: expected one of {}", Self::names()))
+    }
+}
+
 /// The pixel grid of an output image: `width`×`height` square pixels of side `pixel` world
 /// units, column index along `right`, row 0 at the top (largest `up`), the world origin at
 /// pixel centre ((W−1)/2, (H−1)/2).
@@ -150,6 +250,84 @@ impl ImageGrid {
         let y = self.y_of_row(row);
         std::array::from_fn(|d| x * basis.right[d] + y * basis.up[d])
     }
+
+    /// The OpenEXR standard camera of this orthographic view, `(worldToCamera, worldToNDC)`,
+    /// as 4×4 matrices stored row by row and applied to row vectors (`p' = (x, y, z, 1)·M`,
+    /// Imath's convention). Camera space is OpenEXR's (left-handed): x along `right`, y along
+    /// `up`, z along `forward` (the rays' direction), its origin `distance` world units before
+    /// the world origin, so points of a volume within that distance of the origin have z > 0.
+    /// NDC maps the image's top-left corner (the outer edge of pixel 0, 0) to (0, 0) and its
+    /// bottom-right corner to (1, 1); its z is the camera-space z.
+    pub fn camera_matrices(&self, basis: &ViewBasis, distance: f64) -> ([f64; 16], [f64; 16]) {
+        let (r, u, f) = (basis.right, basis.up, basis.forward);
+        let mut cam = [0.0; 16];
+        for d in 0..3 {
+            cam[4 * d] = r[d];
+            cam[4 * d + 1] = u[d];
+            cam[4 * d + 2] = f[d];
+        }
+        cam[14] = distance;
+        cam[15] = 1.0;
+        // NDC from camera space: x/(pixel·W) + 1/2, −y/(pixel·H) + 1/2, z.
+        let (sx, sy) = (
+            1.0 / (self.pixel * self.width as f64),
+            -1.0 / (self.pixel * self.height as f64),
+        );
+        let mut ndc = [0.0; 16];
+        for row in 0..4 {
+            let c = &cam[4 * row..4 * row + 4];
+            let w = c[3];
+            ndc[4 * row] = c[0] * sx + 0.5 * w;
+            ndc[4 * row + 1] = c[1] * sy + 0.5 * w;
+            ndc[4 * row + 2] = c[2];
+            ndc[4 * row + 3] = w;
+        }
+        (cam, ndc)
+    }
+
+    /// For every pixel (row by row, top row first), the fraction of `samples`×`samples`
+    /// evenly spread rays through it (in the direction `forward`) that meet the box
+    /// |x| ≤ half[0], |y| ≤ half[1], |z| ≤ half[2]: the box's shadow, antialiased.
+    pub fn box_coverage(&self, basis: &ViewBasis, half: Vec3, samples: usize) -> Vec<f32> {
+        let s = samples.max(1);
+        let f = basis.forward;
+        let meets = |q: Vec3| {
+            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+            for d in 0..3 {
+                if f[d] == 0.0 {
+                    if q[d].abs() > half[d] {
+                        return false;
+                    }
+                } else {
+                    let a = (-half[d] - q[d]) / f[d];
+                    let b = (half[d] - q[d]) / f[d];
+                    lo = lo.max(a.min(b));
+                    hi = hi.min(a.max(b));
+                }
+            }
+            lo <= hi
+        };
+        let offsets: Vec<f64> = (0..s)
+            .map(|i| ((i as f64 + 0.5) / s as f64 - 0.5) * self.pixel)
+            .collect();
+        let mut out = Vec::with_capacity(self.width * self.height);
+        for row in 0..self.height {
+            for col in 0..self.width {
+                let (x, y) = (self.x_of_col(col), self.y_of_row(row));
+                let mut hits = 0usize;
+                for dy in &offsets {
+                    for dx in &offsets {
+                        let q = std::array::from_fn(|d| {
+                            (x + dx) * basis.right[d] + (y - dy) * basis.up[d]
+                        });
+                        hits += usize::from(meets(q));
+                    }
+                }
+                out.push(hits as f32 / (s * s) as f32);
+            }
+        }
+        out
+    }
 }
 
 /// The views of a turntable: `n` directions circling `axis` at `elevation_deg` above the plane
@@ -157,7 +335,8 @@ impl ImageGrid {
 /// the camera of frame i sits at cos(e)·(cos θᵢ·e₁ + sin θᵢ·e₂) + sin(e)·a with θᵢ = 2πi/n,
 /// e₁ the unit vector of −y perpendicular to a (−z if a ∥ y) and e₂ = a × e₁, and the rays
 /// travel from the camera through the origin. For a = +z (superior in LPS) frame 0 is the
-/// anterior–posterior view and frame n/4 the left lateral.
+/// anterior–posterior view ([`NamedView::Ap`]) and frame n/4 looks from the patient's left,
+/// rays left to right ([`NamedView::LatRight`], a right lateral).
 pub fn turntable(
     n: usize,
     axis: Vec3,
@@ -309,6 +488,61 @@ mod tests {
         (0..3).all(|d| (a[d] - b[d]).abs() < 1e-12)
     }
 
+    /// Where the patient's left (+x), posterior (+y) and superior (+z) land in each named
+    /// view's image: (image right, image top) as LPS letters.
+    #[test]
+    fn named_views_put_the_patient_where_radiographers_expect() {
+        let letter = |v: Vec3| -> &str {
+            let i = (0..3).find(|&d| v[d].abs() > 0.5).unwrap();
+            match (i, v[i] > 0.0) {
+                (0, true) => "L",
+                (0, false) => "R",
+                (1, true) => "P",
+                (1, false) => "A",
+                (2, true) => "S",
+                _ => "I",
+            }
+        };
+        for (view, rays, right, top) in [
+            // AP as read: the patient's right on the image's left, head up.
+            (NamedView::Ap, "P", "L", "S"),
+            // PA seen from the source, behind the patient.
+            (NamedView::Pa, "A", "R", "S"),
+            // Left lateral: rays from the patient's right to the left.
+            (NamedView::LatLeft, "L", "A", "S"),
+            (NamedView::LatRight, "R", "P", "S"),
+            // Axial as CT is read: from the feet, anterior up, the patient's left on the right.
+            (NamedView::Axial, "S", "L", "A"),
+            (NamedView::AxialSuperior, "I", "R", "A"),
+        ] {
+            let b = view.basis();
+            assert_eq!(letter(b.forward), rays, "{view}: rays");
+            assert_eq!(letter(b.right), right, "{view}: image right");
+            assert_eq!(letter(b.up), top, "{view}: image top");
+            assert_eq!(view.name().parse::<NamedView>(), Ok(view));
+        }
+        // A PA or lateral film as read (from the detector side) is the opposite view.
+        for (a, b) in [
+            (NamedView::Ap, NamedView::Pa),
+            (NamedView::LatLeft, NamedView::LatRight),
+        ] {
+            let (a, b) = (a.basis(), b.basis());
+            assert!(close(a.forward, b.forward.map(|x| -x)) && close(a.up, b.up));
+            assert!(close(a.right, b.right.map(|x| -x)));
+        }
+        assert_eq!("Axial-Inferior".parse::<NamedView>(), Ok(NamedView::Axial));
+        let e = "lateral".parse::<NamedView>().unwrap_err();
+        assert!(
+            e.contains("lat-left") && e.contains("axial-superior"),
+            "{e}"
+        );
+        // The turntable's frame 0 is AP and frame n/4 the right lateral, as documented.
+        let t = turntable(4, [0.0, 0.0, 1.0], 0.0).unwrap();
+        assert!(close(t[0].forward, NamedView::Ap.basis().forward));
+        assert!(close(t[1].forward, NamedView::LatRight.basis().forward));
+        assert!(close(t[1].right, NamedView::LatRight.basis().right));
+    }
+
     #[test]
     fn minus_z_gives_plus_x_right_and_plus_y_up() {
         let b = ViewBasis::new([0.0, 0.0, -1.0], None).unwrap();
@@ -416,5 +650,54 @@ mod tests {
         assert_eq!(parse_vec3("1, 2,-3", "dir").unwrap(), [1.0, 2.0, -3.0]);
         assert!(parse_vec3("1,2", "dir").is_err());
         assert!(parse_vec3("1,2,inf", "dir").is_err());
+    }
+    /// The camera matrices put each pixel centre's world point at its pixel in NDC and at
+    /// x = offset along right, y along up, z = distance + depth in camera space.
+    #[test]
+    fn camera_matrices_map_pixels_to_ndc() {
+        let apply = |m: &[f64; 16], p: Vec3| -> [f64; 3] {
+            std::array::from_fn(|c| p[0] * m[c] + p[1] * m[4 + c] + p[2] * m[8 + c] + m[12 + c])
+        };
+        let basis = ViewBasis::new([0.3, 1.0, -0.2], Some([0.0, 0.0, 1.0])).unwrap();
+        let grid = ImageGrid::new(9, 5, 0.7).unwrap();
+        let (cam, ndc) = grid.camera_matrices(&basis, 100.0);
+        assert_eq!(cam[15], 1.0);
+        for (col, row) in [(0, 0), (8, 4), (3, 1)] {
+            for depth in [-2.0, 0.0, 5.0] {
+                let on_plane = grid.world_of_pixel(&basis, col, row);
+                let p: Vec3 = std::array::from_fn(|d| on_plane[d] + depth * basis.forward[d]);
+                let c = apply(&cam, p);
+                assert!((c[0] - grid.x_of_col(col)).abs() < 1e-12);
+                assert!((c[1] - grid.y_of_row(row)).abs() < 1e-12);
+                assert!((c[2] - (100.0 + depth)).abs() < 1e-12);
+                let n = apply(&ndc, p);
+                assert!((n[0] - (col as f64 + 0.5) / 9.0).abs() < 1e-12, "{n:?}");
+                assert!((n[1] - (row as f64 + 0.5) / 5.0).abs() < 1e-12, "{n:?}");
+            }
+        }
+    }
+
+    /// Looking down −z at a box, the shadow is the box's x–y rectangle: full inside, empty
+    /// outside, a half-covered pixel at an edge through pixel centres; an oblique view of a
+    /// cube covers the hexagon's area.
+    #[test]
+    fn box_coverage_is_the_shadow() {
+        let basis = ViewBasis::new([0.0, 0.0, -1.0], None).unwrap();
+        let grid = ImageGrid::new(11, 11, 1.0).unwrap();
+        // The edges x = ±2 pass through the centres of columns 3 and 7, y = 4 through row 1's.
+        let cov = grid.box_coverage(&basis, [2.0, 4.0, 1.0], 4);
+        let at = |c: usize, r: usize| cov[r * 11 + c];
+        assert_eq!(at(5, 5), 1.0);
+        assert_eq!(at(0, 5), 0.0);
+        assert_eq!(at(3, 5), 0.5);
+        assert_eq!(at(7, 5), 0.5);
+        assert_eq!(at(5, 1), 0.5);
+        assert_eq!(at(5, 0), 0.0);
+        let cube = ViewBasis::new([1.0, 1.0, 1.0], None).unwrap();
+        let grid = ImageGrid::new(64, 64, 0.05).unwrap();
+        let cov = grid.box_coverage(&cube, [0.5, 0.5, 0.5], 8);
+        let area: f64 = cov.iter().map(|&c| c as f64).sum::<f64>() * 0.05 * 0.05;
+        // A unit cube seen along a body diagonal: a regular hexagon of area √3.
+        assert!((area - 3f64.sqrt()).abs() < 0.01, "{area}");
     }
 }

@@ -40,6 +40,60 @@ pub struct FrameAttributes {
     pub method: Method,
     /// (frame index, frame count) of an image sequence.
     pub frame: Option<(usize, usize)>,
+    /// The volume's box, Nd·sd world units per axis, centred on the world origin
+    /// (`formats/geometry.md`): where the camera attributes place the volume.
+    pub extent: Vec3,
+}
+
+/// What an image came from, stated in its header (`formats/exr.md`, "Provenance").
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Provenance {
+    /// The input as the user named it (`fvrInput`).
+    pub input: Option<String>,
+    /// The spectrum store the image was rendered from (`fvrStore`).
+    pub store: Option<String>,
+    /// BLAKE3 of the volume's samples, hex (`fvrContentHash`), as a store records it.
+    pub content_hash: Option<String>,
+    /// The operations applied to the volume's values before its spectra were made (window,
+    /// rescale, a Hounsfield-unit conversion), one line each (`fvrValueOps`, joined by `; `).
+    pub value_ops: Vec<String>,
+}
+
+impl Provenance {
+    /// The attributes, those known only.
+    pub fn to_exr(&self) -> Vec<(String, AttrValue)> {
+        let mut a = Vec::new();
+        let text = |v: &str| AttrValue::Text(v.to_string());
+        if let Some(i) = &self.input {
+            a.push(("fvrInput".to_string(), text(i)));
+        }
+        if let Some(s) = &self.store {
+            a.push(("fvrStore".to_string(), text(s)));
+        }
+        if let Some(h) = &self.content_hash {
+            a.push(("fvrContentHash".to_string(), text(h)));
+        }
+        if !self.value_ops.is_empty() {
+            a.push(("fvrValueOps".to_string(), text(&self.value_ops.join("; "))));
+        }
+        a
+    }
+}
+
+/// The attribute name of a per-mode attribute in a layered file: the layer's name after
+/// `fvr`, capitalised (`fvrK` of layer `contour` is `fvrContourK`).
+pub fn layered_name(layer: &str, name: &str) -> String {
+    let rest = name.strip_prefix("fvr").unwrap_or(name);
+    let mut out = String::from("fvr");
+    for part in layer.split(['-', '_']) {
+        let mut c = part.chars();
+        if let Some(first) = c.next() {
+            out.extend(first.to_uppercase());
+            out.push_str(c.as_str());
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 fn v3(a: Vec3) -> AttrValue {
@@ -47,21 +101,50 @@ fn v3(a: Vec3) -> AttrValue {
 }
 
 impl FrameAttributes {
-    /// The attributes, in the order they are written.
+    /// The attributes of a file holding this one image (the writer sorts them by name).
     pub fn to_exr(&self) -> Vec<(String, AttrValue)> {
-        let b = &self.basis;
-        let mut a: Vec<(&str, AttrValue)> = vec![
-            ("fvrDir", v3(b.forward)),
-            ("fvrUp", v3(b.up_hint)),
-            ("fvrRight", v3(b.right)),
-            ("fvrImageUp", v3(b.up)),
-            ("fvrPixelSize", AttrValue::F64(self.pixel)),
-            (
-                "fvrVersion",
-                AttrValue::Text(env!("CARGO_PKG_VERSION").into()),
-            ),
-            ("fvrMode", AttrValue::Text(self.mode.name().into())),
-        ];
+        let mut a = self.common();
+        a.push(("fvrMode", AttrValue::Text(self.mode.name().into())));
+        a.extend(self.mode_attributes());
+        a.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+    }
+
+    /// The attributes of a layered file holding `layers` (one view, one frame per mode): the
+    /// view, method and sequence of the first (all must share them), `fvrMode` listing the
+    /// layers' modes in order, and each layer's mode attributes under [`layered_name`].
+    /// None when the layers do not share the view, the grid, the method and the sequence, or
+    /// repeat a mode.
+    pub fn layered_exr(layers: &[FrameAttributes]) -> Option<Vec<(String, AttrValue)>> {
+        let first = layers.first()?;
+        let mut names: Vec<&str> = Vec::with_capacity(layers.len());
+        for l in layers {
+            let shared = l.basis == first.basis
+                && l.pixel == first.pixel
+                && l.method == first.method
+                && l.frame == first.frame
+                && l.extent == first.extent;
+            if !shared || names.contains(&l.mode.name()) {
+                return None;
+            }
+            names.push(l.mode.name());
+        }
+        let mut a: Vec<(String, AttrValue)> = first
+            .common()
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect();
+        a.push(("fvrMode".into(), AttrValue::Text(names.join(","))));
+        for l in layers {
+            for (k, v) in l.mode_attributes() {
+                a.push((layered_name(l.mode.name(), k), v));
+            }
+        }
+        Some(a)
+    }
+
+    /// What depends on the mode (its parameters), without `fvrMode`.
+    fn mode_attributes(&self) -> Vec<(&'static str, AttrValue)> {
+        let mut a = Vec::new();
         let gradient = || AttrValue::Text(self.gradient.to_string());
         match &self.mode {
             RenderMode::Xray => {}
@@ -85,6 +168,23 @@ impl FrameAttributes {
                 a.push(("fvrGradient", gradient()));
             }
         }
+        a
+    }
+
+    /// What every layer of a view shares: the view, the method, the sequence, the volume.
+    fn common(&self) -> Vec<(&'static str, AttrValue)> {
+        let b = &self.basis;
+        let mut a: Vec<(&str, AttrValue)> = vec![
+            ("fvrDir", v3(b.forward)),
+            ("fvrUp", v3(b.up_hint)),
+            ("fvrRight", v3(b.right)),
+            ("fvrImageUp", v3(b.up)),
+            ("fvrPixelSize", AttrValue::F64(self.pixel)),
+            (
+                "fvrVersion",
+                AttrValue::Text(env!("CARGO_PKG_VERSION").into()),
+            ),
+        ];
         match &self.method {
             Method::Fourier {
                 pad,
@@ -119,6 +219,7 @@ impl FrameAttributes {
             a.push(("fvrFrame", AttrValue::I32(i as i32)));
             a.push(("fvrFrameCount", AttrValue::I32(n as i32)));
         }
-        a.into_iter().map(|(k, v)| (k.to_string(), v)).collect()
+        a.push(("fvrVolumeExtent", v3(self.extent)));
+        a
     }
 }

@@ -61,8 +61,9 @@ mod reference;
 mod render;
 mod sequence;
 mod spectra;
+mod values;
 
-pub use attributes::{FrameAttributes, Method};
+pub use attributes::{layered_name, FrameAttributes, Method, Provenance};
 pub use degree::{
     check_k, check_pad, transfer_name, Degree, DegreeChoice, DegreeRequest,
     DEFAULT_CONTOUR_TOLERANCE, DEFAULT_K, DEFAULT_PAD, DEFAULT_SHADED_LMAX, MAX_K, MAX_RENDER_LMAX,
@@ -70,23 +71,30 @@ pub use degree::{
 pub use error::{Error, Result};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
 pub use mode::{ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
-pub use ops::{Crop, VolumeOps};
+pub use ops::{Crop, VolumeOps, HU_PROVENANCE};
 pub use peak::{measure_peak, view_flops, MachinePeak};
 pub use quality::{
     fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest, Quality, Setting,
     COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,
 };
 pub use reference::{mode_field, reference_view};
-pub use render::{batch_size, frame_path, render_views, Frame, RenderStats, DEFAULT_BATCH_MEMORY};
+pub use render::{
+    batch_size, frame_path, nonzero_rect, render_layered, render_views, write_frames, DataWindow,
+    ExrOptions, Frame, RenderStats, COVERAGE_SAMPLES, DEFAULT_BATCH_MEMORY,
+};
 pub use sequence::{FramePattern, Sequence, DEFAULT_FRAME_DIGITS, MAX_FRAME};
 pub use spectra::{
     combination_for, image_grid, prepare, Cache, Origin, Prepared, Spectra, SpectraOptions,
     StoreTarget, VIEW_TOLERANCE,
 };
+pub use values::{
+    CtEvidence, HuMode, ValueFacts, ValueOptions, ValuePlan, HU_AIR, HU_AIR_RANGE, HU_INTERCEPT,
+    HU_MIN_MAXIMUM,
+};
 
 pub use fvr_core::{Band, Combination, Vec3, Volume, VoxelModel};
 pub use fvr_exr::{Compression, Image, PreviewOptions, PreviewWindow, SequencePreview};
-pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, ViewBasis};
+pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, NamedView, ViewBasis};
 pub use fvr_render::RenderMode;
 pub use fvr_sh::{GradientOperator, ShWindow};
 pub use fvr_spectrum::{Deapodization, KernelChoice, DEFAULT_KERNEL};

@@ -1,6 +1,7 @@
-//! Operations on a volume before its spectra are made (`fvr ingest` today; the same calls
-//! serve any program): window, rescale, crop, downsample, resize — each applied in that
-//! order and recorded as a provenance line.
+//! Operations on a volume before its spectra are made (`fvr ingest`, and the value
+//! operations of every command that reads a volume, through [`crate::ValueOptions`]): HU
+//! conversion, window, rescale, crop, downsample, resize — each applied in that order and
+//! recorded as a provenance line.
 
 use crate::error::{invalid, Result};
 use fvr_core::Volume;
@@ -16,9 +17,15 @@ pub enum Crop {
     Box(ops::CropBox),
 }
 
+/// The provenance line of the HU conversion (a `.fvol` records it as an `operation`).
+pub const HU_PROVENANCE: &str = "hu to mu/mu_water: 0.001*max(HU,-1000)+1";
+
 /// The operations, each optional.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct VolumeOps {
+    /// CT Hounsfield units → μ/μ_water: x → 0.001·max(x, −1000) + 1 (in f64, rounded once;
+    /// `crate::values`), before any window or rescale.
+    pub hu_to_mu: bool,
     /// Clamp samples to [lo, hi].
     pub window: Option<(f32, f32)>,
     /// x → slope·x + intercept (in f64, rounded once), e.g. HU → μ/μ_water.
@@ -61,13 +68,19 @@ impl VolumeOps {
     pub fn apply(&self, mut vol: Volume, progress: &dyn Progress) -> Result<(Volume, Vec<String>)> {
         self.validate()?;
         let mut done = Vec::new();
+        if self.hu_to_mu {
+            for x in vol.data_mut() {
+                *x = crate::values::hu_to_mu(*x);
+            }
+            done.push(HU_PROVENANCE.to_string());
+        }
         if let Some((lo, hi)) = self.window {
             ops::window(&mut vol, lo, hi)?;
             done.push(format!("window {lo},{hi}"));
         }
         if let Some((slope, intercept)) = self.rescale {
             for x in vol.data_mut() {
-                *x = (slope * *x as f64 + intercept) as f32;
+                *x = crate::values::rescale(*x, slope, intercept);
             }
             done.push(format!("rescale {slope},{intercept}"));
         }

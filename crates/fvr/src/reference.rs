@@ -77,6 +77,7 @@ pub fn reference_view(
             gradient: mode.request.gradient,
             method: Method::Reference { exact, step },
             frame: None,
+            extent: std::array::from_fn(|d| vol.dims()[d] as f64 * vol.spacing()[d]),
         },
         slice_seconds: 0.0,
         ifft_seconds: 0.0,

@@ -1,7 +1,7 @@
 //! Rendering views from [`Spectra`]: single views, turntables and view lists, in batches of
 //! one pass over a store when it is read through its brick cache.
 
-use crate::attributes::{FrameAttributes, Method};
+use crate::attributes::{FrameAttributes, Method, Provenance};
 use crate::error::Result;
 use crate::mode::ResolvedMode;
 use crate::spectra::Spectra;
@@ -27,8 +27,9 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// Writes the EXR (atomically) and, if asked, a tone-mapped PNG preview windowed by the
-    /// sequence's `preview` (one window for every frame by default).
+    /// Writes the EXR (atomically, with the camera attributes) and, if asked, a tone-mapped
+    /// PNG preview windowed by the sequence's `preview` (one window for every frame by
+    /// default).
     pub fn write(
         &self,
         exr: &Path,
@@ -36,12 +37,146 @@ impl Frame {
         preview: &mut SequencePreview,
         compression: Compression,
     ) -> Result<()> {
-        fvr_exr::write_exr(exr, &self.image, &self.attributes.to_exr(), compression)?;
-        if let Some(png) = png {
-            preview.write(png, &self.image)?;
-        }
-        Ok(())
+        let opts = ExrOptions {
+            compression,
+            ..Default::default()
+        };
+        write_frames(std::slice::from_ref(self), exr, png, preview, &opts)
     }
+}
+
+/// What pixels of an image an EXR stores.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DataWindow {
+    /// Every pixel.
+    #[default]
+    Full,
+    /// The bounding box of the volume's shadow (the pixels whose coverage is above zero); the
+    /// display window stays the whole image.
+    Shadow,
+}
+
+impl std::str::FromStr for DataWindow {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "full" => Ok(DataWindow::Full),
+            "shadow" => Ok(DataWindow::Shadow),
+            _ => Err(format!("expected full or shadow, got {s:?}")),
+        }
+    }
+}
+
+/// Subsamples per pixel side of the coverage alpha (16 rays per pixel).
+pub const COVERAGE_SAMPLES: usize = 4;
+
+/// How frames become an EXR file.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ExrOptions {
+    pub compression: Compression,
+    /// A coverage alpha channel `A`: per pixel, the fraction of 4×4 rays through it that meet
+    /// the volume's box (its shadow).
+    pub alpha: bool,
+    pub data_window: DataWindow,
+    /// Stated in every file's header.
+    pub provenance: Provenance,
+}
+
+/// The bounding box of the pixels whose value is above zero (None: no such pixel).
+pub fn nonzero_rect(image: &Image) -> Option<fvr_exr::PixelRect> {
+    let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+    for (i, v) in image.data.iter().enumerate() {
+        if *v > 0.0 {
+            let (x, y) = (i % image.width, i / image.width);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+        }
+    }
+    (x0 != usize::MAX).then(|| fvr_exr::PixelRect {
+        x: x0,
+        y: y0,
+        width: x1 - x0 + 1,
+        height: y1 - y0 + 1,
+    })
+}
+
+/// Writes the frames of one view as one EXR: a single frame as the plain channel `Y`,
+/// several (one per mode) as the layers `MODE.Y` of one part, with the standard camera
+/// attributes, the coverage alpha and data window `opts` asks for, and the provenance; then,
+/// if asked, a PNG preview of the first frame. `formats/exr.md` specifies the file.
+///
+/// Refuses frames that do not share one view (or repeat a mode).
+pub fn write_frames(
+    frames: &[Frame],
+    exr: &Path,
+    png: Option<&Path>,
+    preview: &mut SequencePreview,
+    opts: &ExrOptions,
+) -> Result<()> {
+    let Some(first) = frames.first() else {
+        return Err(crate::error::invalid("no frame to write"));
+    };
+    let layers: Vec<FrameAttributes> = frames.iter().map(|f| f.attributes.clone()).collect();
+    let mut attrs = if frames.len() == 1 {
+        first.attributes.to_exr()
+    } else {
+        FrameAttributes::layered_exr(&layers).ok_or_else(|| {
+            crate::error::invalid(format!(
+                "{}: the layers of one file must be distinct modes of one view",
+                exr.display()
+            ))
+        })?
+    };
+    attrs.extend(opts.provenance.to_exr());
+    let a = &first.attributes;
+    let grid = ImageGrid {
+        width: first.image.width,
+        height: first.image.height,
+        pixel: a.pixel,
+    };
+    let half = a.extent.map(|e| e / 2.0);
+    let (cam, ndc) = grid.camera_matrices(&a.basis, fvr_core::norm(half));
+    let camera = fvr_exr::CameraMatrices {
+        world_to_camera: cam.map(|v| v as f32),
+        world_to_ndc: ndc.map(|v| v as f32),
+    };
+    let coverage = (opts.alpha || opts.data_window == DataWindow::Shadow).then(|| Image {
+        width: grid.width,
+        height: grid.height,
+        data: grid.box_coverage(&a.basis, half, COVERAGE_SAMPLES),
+    });
+    let data_window = match (&coverage, opts.data_window) {
+        // A view that misses the volume keeps one pixel: an EXR data window is never empty.
+        (Some(c), DataWindow::Shadow) => Some(nonzero_rect(c).unwrap_or(fvr_exr::PixelRect {
+            x: 0,
+            y: 0,
+            width: 1,
+            height: 1,
+        })),
+        _ => None,
+    };
+    let named: Vec<(&str, &Image)> = frames
+        .iter()
+        .map(|f| {
+            let name = if frames.len() == 1 {
+                ""
+            } else {
+                f.attributes.mode.name()
+            };
+            (name, &f.image)
+        })
+        .collect();
+    let frame = fvr_exr::ExrFrame {
+        layers: &named,
+        alpha: coverage.as_ref().filter(|_| opts.alpha),
+        data_window,
+        camera: Some(camera),
+        attrs: &attrs,
+    };
+    fvr_exr::write_exr_frame(exr, &frame, opts.compression)?;
+    if let Some(png) = png {
+        preview.write(png, &first.image)?;
+    }
+    Ok(())
 }
 
 /// Refuses an image holding a NaN or ±Inf pixel (never a silent NaN): readers refuse non-finite
@@ -114,12 +249,44 @@ pub fn render_views(
     sequence: bool,
     mut sink: impl FnMut(Frame) -> Result<bool>,
 ) -> Result<RenderStats> {
-    let Some(first) = views.first() else {
+    let modes = std::slice::from_ref(mode);
+    render_layered(
+        spectra,
+        modes,
+        views,
+        grid,
+        batch_memory,
+        sequence,
+        |mut f| sink(f.remove(0)),
+    )
+}
+
+/// Renders every mode of `modes` for each of `views` in the same passes over the store (the
+/// views of a batch and all their modes read each brick once), handing the frames of each
+/// view (one per mode, in the order of `modes`) to `sink` in view order; otherwise as
+/// [`render_views`]. The batch memory is shared by the modes.
+pub fn render_layered(
+    spectra: &Spectra,
+    modes: &[ResolvedMode],
+    views: &[ViewBasis],
+    grid: &ImageGrid,
+    batch_memory: u64,
+    sequence: bool,
+    mut sink: impl FnMut(Vec<Frame>) -> Result<bool>,
+) -> Result<RenderStats> {
+    let (Some(first), Some(mode)) = (views.first(), modes.first()) else {
         return Ok(RenderStats::default());
     };
-    spectra.check_serves(&mode.for_view(first), first)?;
+    for m in modes {
+        spectra.check_serves(&m.for_view(first), first)?;
+    }
     let meta = spectra.meta();
     let voxel_model = mode.request.voxel_model;
+    if modes.iter().any(|m| m.request.voxel_model != voxel_model) {
+        return Err(crate::error::invalid(
+            "the modes of one render share one voxel model",
+        ));
+    }
     let method = |period| Method::Fourier {
         pad: meta.pad,
         interp: meta.kernel.family().to_string(),
@@ -127,7 +294,8 @@ pub fn render_views(
         voxel_model,
         period,
     };
-    let per_batch = batch_size(spectra, first, grid, batch_memory);
+    let extent: [f64; 3] = std::array::from_fn(|d| meta.dims[d] as f64 * meta.spacing[d]);
+    let per_batch = (batch_size(spectra, first, grid, batch_memory) / modes.len()).max(1);
     let projector = Projector::with_voxel_model(voxel_model);
     let count = views.len();
     let mut stats = RenderStats {
@@ -136,44 +304,61 @@ pub fn render_views(
         ..Default::default()
     };
     for (c, chunk) in views.chunks(per_batch).enumerate() {
-        let modes: Vec<_> = chunk.iter().map(|b| mode.for_view(b)).collect();
-        let mut requests = Vec::with_capacity(chunk.len());
-        for (basis, m) in chunk.iter().zip(&modes) {
-            let w = spectra.weights(m, basis).ok_or_else(|| {
-                crate::error::invalid(format!(
-                    "the spectra cannot serve {} mode for the view {:?}",
-                    m.name(),
-                    basis.forward
-                ))
-            })?;
-            requests.push((w, *basis));
+        let mut requests = Vec::with_capacity(chunk.len() * modes.len());
+        let mut render_modes = Vec::with_capacity(requests.capacity());
+        for basis in chunk {
+            for mode in modes {
+                let m = mode.for_view(basis);
+                let w = spectra.weights(&m, basis).ok_or_else(|| {
+                    crate::error::invalid(format!(
+                        "the spectra cannot serve {} mode for the view {:?}",
+                        m.name(),
+                        basis.forward
+                    ))
+                })?;
+                requests.push((w, *basis));
+                render_modes.push((m, mode.request.gradient));
+            }
         }
-        let images = spectra.source().render_batch(&projector, &requests, grid)?;
-        for (j, ((basis, m), img)) in chunk.iter().zip(modes).zip(images).enumerate() {
+        let mut images = spectra
+            .source()
+            .render_batch(&projector, &requests, grid)?
+            .into_iter();
+        let mut render_modes = render_modes.into_iter();
+        for (j, basis) in chunk.iter().enumerate() {
             let index = c * per_batch + j;
-            stats.slice_seconds += img.slice_seconds;
-            stats.ifft_seconds += img.ifft_seconds;
-            let frame = Frame {
-                index,
-                attributes: FrameAttributes {
-                    basis: *basis,
-                    pixel: grid.pixel,
-                    mode: m,
-                    // What the SH bands were made with (a store's own), not what was asked.
-                    gradient: spectra.gradient().unwrap_or(mode.request.gradient),
-                    method: method(img.period),
-                    frame: sequence.then_some((index, count)),
-                },
-                image: Image {
-                    width: img.width,
-                    height: img.height,
-                    data: img.data,
-                },
-                slice_seconds: img.slice_seconds,
-                ifft_seconds: img.ifft_seconds,
-            };
-            check_finite(&format!("view {index}"), &frame.image)?;
-            if !sink(frame)? {
+            let mut frames = Vec::with_capacity(modes.len());
+            for _ in modes {
+                let (img, (m, gradient)) = images
+                    .next()
+                    .zip(render_modes.next())
+                    .ok_or_else(|| crate::error::invalid("a batch returned too few images"))?;
+                stats.slice_seconds += img.slice_seconds;
+                stats.ifft_seconds += img.ifft_seconds;
+                let frame = Frame {
+                    index,
+                    attributes: FrameAttributes {
+                        basis: *basis,
+                        pixel: grid.pixel,
+                        mode: m,
+                        // What the SH bands were made with (a store's own), not what was asked.
+                        gradient: spectra.gradient().unwrap_or(gradient),
+                        method: method(img.period),
+                        frame: sequence.then_some((index, count)),
+                        extent,
+                    },
+                    image: Image {
+                        width: img.width,
+                        height: img.height,
+                        data: img.data,
+                    },
+                    slice_seconds: img.slice_seconds,
+                    ifft_seconds: img.ifft_seconds,
+                };
+                check_finite(&format!("view {index}"), &frame.image)?;
+                frames.push(frame);
+            }
+            if !sink(frames)? {
                 return Ok(stats);
             }
         }

@@ -239,7 +239,7 @@ impl Spectra {
                 let volume = match input {
                     Input::Volume { volume, .. } => volume,
                     // A streamed .fvol is read whole only when asked for no store.
-                    Input::Fvol(f) => &f.read_volume()?,
+                    Input::Fvol { reader, .. } => &reader.read_volume()?,
                     Input::Store { .. } => unreachable!("handled above"),
                 };
                 let h = fvr_spectrum::forward_spectrum(
@@ -301,6 +301,24 @@ impl Spectra {
     /// How they were obtained.
     pub fn origin(&self) -> &Origin {
         &self.origin
+    }
+
+    /// What images rendered from these spectra came from: the store (none for spectra built
+    /// in memory) and the volume's content hash a store records; the caller adds the input's
+    /// name and the value operations.
+    pub fn provenance(&self) -> crate::Provenance {
+        let store = match &self.origin {
+            Origin::Built => None,
+            Origin::Opened(p) | Origin::Reused(p) => Some(p.display().to_string()),
+            Origin::Prepared(r) => Some(r.path.display().to_string()),
+        };
+        crate::Provenance {
+            store,
+            content_hash: self
+                .store()
+                .map(|s| fvr_core::hex(&s.manifest().content_hash)),
+            ..Default::default()
+        }
     }
 
     /// The gradient operator the SH bands were made with (None when no band depends on

@@ -59,6 +59,7 @@ fn the_attribute_set_matches_formats_exr_md() {
                     gradient: GradientOperator::Sobel,
                     method: method.clone(),
                     frame,
+                    extent: [10.0, 20.0, 30.0],
                 };
                 let attrs = a.to_exr();
                 let names: BTreeSet<_> = attrs.iter().map(|(n, _)| n.clone()).collect();
@@ -76,6 +77,74 @@ fn the_attribute_set_matches_formats_exr_md() {
             }
         }
     }
+    // Provenance: each name in the table with its type.
+    let provenance = fvr::Provenance {
+        input: Some("head.nrrd".into()),
+        store: Some("/cache/x.fvrs".into()),
+        content_hash: Some("ab".repeat(32)),
+        value_ops: vec!["window -1000,3000".into(), "rescale 0.001,1".into()],
+    };
+    for (name, value) in provenance.to_exr() {
+        assert_eq!(
+            table.get(&name).map(String::as_str),
+            Some(value.type_name()),
+            "{name}"
+        );
+        written.insert(name);
+    }
+    // A layered file: the shared names of the table, `fvrMode` listing the layers, and each
+    // layer's mode attributes under its prefixed name, never unprefixed.
+    let layers: Vec<FrameAttributes> = [&modes[0], &modes[2], &modes[3]]
+        .into_iter()
+        .map(|mode| FrameAttributes {
+            basis,
+            pixel: 0.5,
+            mode: mode.clone(),
+            gradient: GradientOperator::Sobel,
+            method: methods[0].clone(),
+            frame: Some((1, 4)),
+            extent: [10.0, 20.0, 30.0],
+        })
+        .collect();
+    let layered = FrameAttributes::layered_exr(&layers).unwrap();
+    let mut per_mode = BTreeSet::new();
+    for l in &layers {
+        let single = l.to_exr();
+        for (name, value) in &single {
+            if name == "fvrMode" {
+                continue;
+            }
+            let shared = layered.iter().any(|(n, v)| n == name && v == value);
+            let prefixed = fvr::layered_name(l.mode.name(), name);
+            let moved = layered.iter().any(|(n, v)| *n == prefixed && v == value);
+            assert!(
+                shared != moved,
+                "{name} of {}: shared or prefixed",
+                l.mode.name()
+            );
+            if moved {
+                per_mode.insert(name.clone());
+            }
+        }
+    }
+    assert!(per_mode.contains("fvrK") && per_mode.contains("fvrLight"));
+    assert!(
+        !layered.iter().any(|(n, _)| per_mode.contains(n)),
+        "{layered:?}"
+    );
+    let mode = layered.iter().find(|(n, _)| n == "fvrMode").unwrap();
+    assert_eq!(
+        mode.1,
+        fvr_exr::AttrValue::Text("xray,contour,shaded".into())
+    );
+    let names: BTreeSet<_> = layered.iter().map(|(n, _)| n.clone()).collect();
+    assert_eq!(names.len(), layered.len(), "no attribute twice");
+    // Layers that do not share a view, or repeat a mode, are not one file.
+    let mut other = layers.clone();
+    other[1].pixel = 0.25;
+    assert!(FrameAttributes::layered_exr(&other).is_none());
+    let twice = vec![layers[0].clone(), layers[0].clone()];
+    assert!(FrameAttributes::layered_exr(&twice).is_none());
     let listed: BTreeSet<_> = table.keys().cloned().collect();
     assert_eq!(
         written, listed,

@@ -182,7 +182,16 @@ fn ct_chest_ap_with_the_linear_model_has_no_stripes() {
         eprintln!("SKIPPED: ../shared/data absent");
         return;
     };
-    let Input::Volume { volume: raw, .. } = fvr::open(&data.join("ctchest/CTChest4.nrrd")).unwrap()
+    // The values as stored (HU), converted below as this test always has.
+    let keep = fvr::OpenOptions {
+        values: fvr::ValueOptions {
+            hu: fvr::HuMode::Off,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let Input::Volume { volume: raw, .. } =
+        fvr::open_with(&data.join("ctchest/CTChest4.nrrd"), &keep).unwrap()
     else {
         panic!("a volume")
     };
