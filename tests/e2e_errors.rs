@@ -270,10 +270,16 @@ fn values_whose_transform_overflows_f32_render_scaled_and_exact() {
     let store = std::fs::read_dir(&cache)
         .unwrap()
         .map(|e| e.unwrap().path())
-        .find(|p| p.extension().is_some_and(|e| e == "fvrs"))
+        // Not a lock or temporary file (hidden names) beside it.
+        .find(|p| {
+            p.extension().is_some_and(|e| e == "fvrs")
+                && !p.file_name().unwrap().to_string_lossy().starts_with('.')
+        })
         .expect("a cached store");
     let info = String::from_utf8_lossy(&run_ok(&["info", s(&store)]).stdout).to_string();
-    assert!(info.contains("format_version: 3"), "{info}");
+    // Version 4: fvr records the source; a scaled store holds its exponent.
+    assert!(info.contains("format_version: 4"), "{info}");
+    assert!(info.contains("big.nrrd"), "the source is named: {info}");
     assert!(!info.contains("value_exponent: 0"), "{info}");
 }
 

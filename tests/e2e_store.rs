@@ -3,6 +3,7 @@
 
 mod common;
 use common::*;
+use std::path::Path;
 
 #[test]
 fn second_render_reuses_the_cached_store() {
@@ -58,6 +59,38 @@ fn second_render_reuses_the_cached_store() {
     assert!(modes.iter().any(|m| m.contains("xray")), "{modes:?}");
     assert!(modes.iter().any(|m| m.contains("contour")), "{modes:?}");
     assert!(stores.iter().all(|e| e["bytes"].as_u64().unwrap() > 0));
+    // Each names its source file and when it was made (store format 4).
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    for e in &stores {
+        let source = e["source"].as_str().expect("a source");
+        assert!(
+            source.ends_with(".nrrd") && Path::new(source).is_absolute(),
+            "{e}"
+        );
+        let made = e["created_unix"].as_u64().expect("a creation time");
+        assert!(made <= now && made + 600 >= now, "{e}");
+    }
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    let o = fvr()
+        .env("FVR_CACHE", &cache)
+        .args(["cache", "list"])
+        .output()
+        .unwrap();
+    let listing = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        listing.contains(", from /") && listing.contains("(made 20"),
+        "{listing}"
+    );
+    let path = stores[0]["path"].as_str().unwrap();
+    let info = String::from_utf8_lossy(&run_ok(&["info", path]).stdout).to_string();
+    let source = stores[0]["source"].as_str().unwrap();
+    assert!(
+        info.contains(source) && info.contains("created: 20"),
+        "{info} {text}"
+    );
     // A dry run with a zero size limit names both stores and removes nothing.
     let o = fvr()
         .env("FVR_CACHE", &cache)

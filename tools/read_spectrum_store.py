@@ -126,7 +126,14 @@ def parse_manifest(b):
     # Version 3 appended the value exponent e (the bands are transforms of rho * 2^-e);
     # earlier versions imply 0, and version 3 is written only for e > 0.
     m["value_exponent"] = r.varint() if m["format_version"] >= 3 else 0
-    assert (m["value_exponent"] > 0) == (m["format_version"] >= 3), "value exponent vs version"
+    if m["format_version"] == 3:
+        assert m["value_exponent"] > 0, "a version-3 manifest holds e > 0"
+    elif m["format_version"] < 3:
+        assert m["value_exponent"] == 0, "value exponent vs version"
+    # Version 4 appended the source (a string) and the creation time (u64 seconds since
+    # 1970); earlier versions imply "" and 0.
+    m["source"] = r.string() if m["format_version"] >= 4 else ""
+    m["created_unix"] = r.varint() if m["format_version"] >= 4 else 0
     assert r.pos == len(b), f"manifest has {len(b) - r.pos} trailing bytes"
     return m
 
@@ -139,7 +146,7 @@ def open_store(path):
     b = open(path, "rb").read()
     assert b[:8] == MAGIC, "bad header magic"
     version, flags = struct.unpack_from("<II", b, 8)
-    assert version in (1, 2, 3), f"version {version}"
+    assert version in (1, 2, 3, 4), f"version {version}"
     f = b[-64:]
     assert f[56:64] == MAGIC, "footer magic missing (truncated?)"
     index_off, count, man_off, man_len, index_crc, man_crc, fversion = struct.unpack_from(

@@ -19,7 +19,7 @@ pub enum CacheAction {
     List {
         /// One JSON array of objects (name, path, kind, bytes, last_used_unix, unused_seconds,
         /// and for stores dims, spacing, pad, kernel, precision, codec, bands, modes,
-        /// input_hash, fvr_version, format_version).
+        /// input_hash, fvr_version, format_version, source, created_unix).
         #[arg(long)]
         json: bool,
     },
@@ -139,8 +139,26 @@ fn entry_json(e: &fvr_store::CacheEntry) -> serde_json::Value {
         v["input_hash"] = serde_json::json!(hex(&m.content_hash));
         v["fvr_version"] = serde_json::json!(m.fvr_version);
         v["format_version"] = serde_json::json!(m.format_version);
+        // Version 4 on: where the volume came from and when the store was made.
+        v["source"] = serde_json::json!((!m.source.is_empty()).then_some(&m.source));
+        v["created_unix"] = serde_json::json!((m.created_unix != 0).then_some(m.created_unix));
     }
     v
+}
+
+/// `, from FILE (made DATE)` of a store that records them (format version 4 on).
+fn source_note(m: &fvr_store::Manifest) -> String {
+    let mut s = String::new();
+    if !m.source.is_empty() {
+        s.push_str(&format!(", from {}", m.source));
+    }
+    if m.created_unix != 0 {
+        s.push_str(&format!(
+            " (made {})",
+            fvr_core::utc_iso8601(m.created_unix)
+        ));
+    }
+    s
 }
 
 fn age(t: SystemTime) -> String {
@@ -215,7 +233,7 @@ pub fn run(a: CacheArgs) -> Result<()> {
                     (Some(m), false) => {
                         let bands: Vec<Band> = m.bands.clone();
                         format!(
-                            "{}x{}x{} pad {} {}:{} {} {}{}, {} ({}), input {}",
+                            "{}x{}x{} pad {} {}:{} {} {}{}, {} ({}), input {}{}",
                             m.dims[0],
                             m.dims[1],
                             m.dims[2],
@@ -228,6 +246,7 @@ pub fn run(a: CacheArgs) -> Result<()> {
                             bands_summary(&bands),
                             modes_of(&bands).join(", "),
                             &hex(&m.content_hash)[..16],
+                            source_note(m),
                         )
                     }
                 };

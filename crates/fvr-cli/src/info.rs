@@ -231,6 +231,12 @@ fn spectrum_info(path: &Path) -> Result<Fields> {
         "kind" => "spectrum store (.fvrs)",
         "format_version" => m.format_version,
         "fvr_version" => m.fvr_version,
+        "source" => if m.source.is_empty() { "(not recorded)".to_string() } else { m.source.clone() },
+        "created" => if m.created_unix == 0 {
+            "(not recorded)".to_string()
+        } else {
+            fvr_core::utc_iso8601(m.created_unix)
+        },
         "dims" => m.dims,
         "spacing" => m.spacing,
         "pad" => m.pad,

@@ -43,3 +43,40 @@ pub use voxel_model::{sinc, VoxelModel};
 pub fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
+
+/// `secs` seconds since 1970-01-01 UTC as ISO 8601, `YYYY-MM-DDThh:mm:ssZ` (the proleptic
+/// Gregorian calendar; days from the epoch to a civil date by Hinnant's algorithm).
+pub fn utc_iso8601(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1_460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod time_tests {
+    use super::utc_iso8601;
+
+    #[test]
+    fn iso8601_at_the_epoch_leap_days_and_far_ahead() {
+        assert_eq!(utc_iso8601(0), "1970-01-01T00:00:00Z");
+        assert_eq!(utc_iso8601(1_797_465_600), "2026-12-17T00:00:00Z");
+        assert_eq!(utc_iso8601(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(utc_iso8601(4_107_542_399), "2100-02-28T23:59:59Z");
+        assert_eq!(utc_iso8601(4_107_542_400), "2100-03-01T00:00:00Z");
+        assert_eq!(utc_iso8601(253_402_300_799), "9999-12-31T23:59:59Z");
+    }
+}

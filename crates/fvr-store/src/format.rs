@@ -8,17 +8,19 @@ use serde::{Deserialize, Serialize};
 /// The first and last eight bytes of every store.
 pub const MAGIC: [u8; 8] = *b"FVRSPEC\0";
 /// The newest format version this code reads and writes. A store is written in the lowest
-/// version that holds what it records: version 2 unless its values are scaled
-/// ([`Manifest::value_exponent`], new in version 3), so the stores (and cache names) of every
-/// ordinary volume are those of version 2.
-pub const FORMAT_VERSION: u32 = 3;
+/// version that holds what it records ([`version_for`]): version 2 for an ordinary volume
+/// prepared without provenance, 3 when its values are scaled ([`Manifest::value_exponent`]),
+/// 4 when it records where it came from and when it was made ([`Manifest::source`],
+/// [`Manifest::created_unix`]) — what `fvr` records for every store it prepares.
+pub const FORMAT_VERSION: u32 = 4;
 
-/// The version a store of values scaled by 2^−`exponent` is written in (see [`FORMAT_VERSION`]).
-pub fn version_for(exponent: u32) -> u32 {
-    if exponent == 0 {
-        2
-    } else {
-        3
+/// The version a store of values scaled by 2^−`exponent`, with provenance or without, is
+/// written in (see [`FORMAT_VERSION`]).
+pub fn version_for(exponent: u32, provenance: bool) -> u32 {
+    match (provenance, exponent) {
+        (true, _) => 4,
+        (false, 0) => 2,
+        (false, _) => 3,
     }
 }
 /// Bytes of the header: magic, version, flags.
@@ -189,6 +191,12 @@ pub struct Manifest {
     /// The bands hold the transforms of ρ·2^−e ([`fvr_core::ValueScale`]): e > 0 only for
     /// values whose transform would overflow f32. New in version 3; earlier manifests imply 0.
     pub value_exponent: u32,
+    /// Where the volume came from, as the preparing program names it (fvr: the input file's
+    /// absolute path); empty when unknown. New in version 4; earlier manifests imply empty.
+    pub source: String,
+    /// When the store was made, seconds since 1970-01-01 UTC; 0 when unknown. New in
+    /// version 4; earlier manifests imply 0.
+    pub created_unix: u64,
 }
 
 /// The manifest fields that version 2 appended, as a version-1 manifest implies them:
@@ -204,6 +212,13 @@ fn version1_tail() -> Vec<u8> {
 fn version2_tail() -> Vec<u8> {
     bincode::serde::encode_to_vec(0u32, bincode::config::standard())
         .expect("an integer always serialises")
+}
+
+/// The manifest fields that version 4 appended, as earlier manifests imply them: bincode's
+/// encoding of the empty source and of the creation time 0.
+fn version3_tail() -> Vec<u8> {
+    bincode::serde::encode_to_vec(("", 0u64), bincode::config::standard())
+        .expect("a string and an integer always serialise")
 }
 
 impl Manifest {
@@ -237,7 +252,12 @@ impl Manifest {
                 },
             )?,
         };
-        if (self.value_exponent > 0) != (self.format_version >= 3) {
+        let exponent_fits = match self.format_version {
+            1 | 2 => self.value_exponent == 0,
+            3 => self.value_exponent > 0,
+            _ => true,
+        };
+        if !exponent_fits {
             return Err(corrupt(format!(
                 "value exponent {} in a version {} manifest",
                 self.value_exponent, self.format_version
@@ -281,31 +301,47 @@ impl Manifest {
         Ok(meta)
     }
 
-    /// Bytes of the manifest as stored: a version-2 manifest (no value scale) ends before
-    /// [`Manifest::value_exponent`], which version 3 appended.
+    /// Whether it records where the volume came from or when the store was made (version 4).
+    pub fn has_provenance(&self) -> bool {
+        !self.source.is_empty() || self.created_unix != 0
+    }
+
+    /// Bytes of the manifest as stored: a version-3 manifest ends before
+    /// [`Manifest::source`], which version 4 appended, and a version-2 one (no value scale)
+    /// also before [`Manifest::value_exponent`], which version 3 appended.
     pub fn encode(&self) -> Vec<u8> {
         let mut b = bincode::serde::encode_to_vec(self, bincode::config::standard())
             .expect("a manifest always serialises");
-        if self.format_version < 3 && self.value_exponent == 0 {
-            let tail = version2_tail();
+        if self.format_version < 4 && !self.has_provenance() {
+            let tail = version3_tail();
             debug_assert!(b.ends_with(&tail));
             b.truncate(b.len() - tail.len());
+            if self.format_version < 3 && self.value_exponent == 0 {
+                let tail = version2_tail();
+                debug_assert!(b.ends_with(&tail));
+                b.truncate(b.len() - tail.len());
+            }
         }
         b
     }
 
     /// Decodes stored manifest bytes, of any version (a version-1 manifest is a version-2
     /// one without the fields version 2 appended, which it implies — see
-    /// [`Manifest::deapodization`] — and a version-2 one lacks [`Manifest::value_exponent`]).
+    /// [`Manifest::deapodization`] —, a version-2 one lacks [`Manifest::value_exponent`] and
+    /// a version-3 one [`Manifest::source`] and [`Manifest::created_unix`]).
     pub fn decode(bytes: &[u8], file: &str) -> Result<Self> {
         let upgraded;
         let bytes = match bytes.first() {
             Some(&1) => {
-                upgraded = [bytes, &version1_tail(), &version2_tail()].concat();
+                upgraded = [bytes, &version1_tail(), &version2_tail(), &version3_tail()].concat();
                 &upgraded[..]
             }
             Some(&2) => {
-                upgraded = [bytes, &version2_tail()].concat();
+                upgraded = [bytes, &version2_tail(), &version3_tail()].concat();
+                &upgraded[..]
+            }
+            Some(&3) => {
+                upgraded = [bytes, &version3_tail()].concat();
                 &upgraded[..]
             }
             _ => bytes,

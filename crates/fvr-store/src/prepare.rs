@@ -94,6 +94,10 @@ pub struct PrepareOptions {
     /// Where the out-of-core transform puts its (immediately unlinked) temporary files;
     /// default: the output's directory (not /tmp, which may be memory-backed).
     pub temp_dir: Option<PathBuf>,
+    /// Where the volume came from (fvr: the input file's absolute path; may be empty): with
+    /// it the manifest records it and the creation time (version 4, [`Manifest::source`]);
+    /// without, neither (the lowest version that holds the rest).
+    pub source: Option<String>,
 }
 
 impl Default for PrepareOptions {
@@ -112,6 +116,7 @@ impl Default for PrepareOptions {
             brick: DEFAULT_BRICK,
             transform: Transform::Auto,
             temp_dir: None,
+            source: None,
         }
     }
 }
@@ -451,8 +456,16 @@ fn manifest_scaled(
     let kernel = opts.kernel.kernel(opts.pad);
     let halo = kernel.halo();
     Ok(Manifest {
-        format_version: version_for(scale.exponent()),
+        format_version: version_for(scale.exponent(), opts.source.is_some()),
         value_exponent: scale.exponent(),
+        source: opts.source.clone().unwrap_or_default(),
+        // A clock before 1970 records "unknown" (0), never a panic.
+        created_unix: match &opts.source {
+            Some(_) => std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs().max(1)),
+            None => 0,
+        },
         fvr_version: env!("CARGO_PKG_VERSION").to_string(),
         content_hash,
         dims: dims.map(|d| d as u64),

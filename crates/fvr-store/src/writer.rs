@@ -24,11 +24,13 @@ impl<W: Write> StoreWriter<W> {
     /// Writes the header. `manifest` must describe the bricks that follow.
     pub fn new(mut out: W, manifest: Manifest) -> Result<Self> {
         let meta = manifest.meta("(new store)")?;
-        if manifest.format_version != version_for(manifest.value_exponent) {
+        if manifest.format_version
+            != version_for(manifest.value_exponent, manifest.has_provenance())
+        {
             return Err(StoreError::Invalid(format!(
                 "a store of value exponent {} is written in version {}, not {}",
                 manifest.value_exponent,
-                version_for(manifest.value_exponent),
+                version_for(manifest.value_exponent, manifest.has_provenance()),
                 manifest.format_version
             )));
         }

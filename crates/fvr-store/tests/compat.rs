@@ -136,6 +136,89 @@ fn scaled_case() -> (&'static str, i32, PrepareOptions) {
     ("v3-scaled-f32.fvrs", 60, opts)
 }
 
+/// The source a version-4 compatibility store records (format 4 on: provenance).
+const V4_SOURCE: &str = "/data/compat/volume.nrrd";
+
+/// A store with provenance, committed as `v4-source-f32.fvrs` (uncompressed, for
+/// tools/read_spectrum_store.py).
+fn v4_case() -> (&'static str, PrepareOptions) {
+    let opts = PrepareOptions {
+        pad: 1.25,
+        bands: bands(),
+        brick: [4, 3],
+        memory: 1 << 30,
+        transform: Transform::InCore,
+        zstd_level: 0,
+        source: Some(V4_SOURCE.into()),
+        ..Default::default()
+    };
+    ("v4-source-f32.fvrs", opts)
+}
+
+/// The committed version-4 store names its source and creation time, serves the request it
+/// was made for, and renders as a store prepared now without provenance (version 2); a store
+/// prepared now with a source is version 4 and stamped with the present time.
+#[test]
+fn committed_v4_store_records_its_source() {
+    let vol = compat_volume();
+    let (name, opts) = v4_case();
+    let store = SpectrumStore::open(&data(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    store.verify().unwrap();
+    let m = store.manifest();
+    assert_eq!(m.format_version, 4, "{name}");
+    assert_eq!(m.source, V4_SOURCE);
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    // Made on or after 2026-12-17 (when version 4 began), and not in the future.
+    assert!(
+        (1_797_465_600..=now).contains(&m.created_unix),
+        "{}",
+        m.created_unix
+    );
+    assert_eq!(m.value_exponent, 0);
+    assert!(fvr_store::CacheRequest::new(&vol, &opts).served_by(m));
+    let plain = PrepareOptions {
+        source: None,
+        ..opts.clone()
+    };
+    let unit = fresh_store(&vol, &plain, "plain");
+    assert_eq!(
+        unit.manifest().format_version,
+        2,
+        "no provenance: version 2"
+    );
+    assert!(unit.manifest().source.is_empty() && unit.manifest().created_unix == 0);
+    let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
+    let grid = ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
+    let a = Projector::new()
+        .render(&store, &[1.0, 0.0, 0.0], &basis, &grid)
+        .unwrap()
+        .data;
+    let b = Projector::new()
+        .render(&unit, &[1.0, 0.0, 0.0], &basis, &grid)
+        .unwrap()
+        .data;
+    assert!(b.iter().any(|v| *v != 0.0));
+    let err = fvr_testkit::rel_l2(&a, &b);
+    assert!(err < 1e-6, "{name}: {err:e}");
+    let fresh = fresh_store(&vol, &opts, "fresh");
+    let f = fresh.manifest();
+    assert_eq!((f.format_version, f.source.as_str()), (4, V4_SOURCE));
+    assert!(f.created_unix + 60 >= now && f.created_unix <= now + 60);
+    // A manifest round-trips through its bytes in every version it can be written in.
+    for version in [2, 4] {
+        let m = if version == 4 {
+            f.clone()
+        } else {
+            unit.manifest().clone()
+        };
+        let back = fvr_store::Manifest::decode(&m.encode(), "m").unwrap();
+        assert_eq!(back, m, "version {version}");
+    }
+}
+
 #[test]
 #[ignore = "writes the committed compatibility stores"]
 fn regenerate() {
@@ -152,6 +235,10 @@ fn regenerate() {
     if FORMAT_VERSION == 3 {
         let (name, k, opts) = scaled_case();
         fvr_store::prepare(&scaled_volume(k), &opts, &data(name)).unwrap();
+    }
+    if FORMAT_VERSION == 4 {
+        let (name, opts) = v4_case();
+        fvr_store::prepare(&vol, &opts, &data(name)).unwrap();
     }
 }
 

@@ -272,6 +272,7 @@ impl Spectra {
                 combination: opts.combination.clone(),
                 gradient,
                 memory: opts.memory,
+                source: Some(source_of(input)),
                 ..Default::default()
             },
             memory: opts.memory,
@@ -524,8 +525,30 @@ pub struct Prepared {
     pub quarantined: Vec<Quarantined>,
 }
 
-/// Prepares the store of `input` with `opts` at `target` (`fvr prepare`).
+/// What a store's manifest records as its source: the input file's absolute path (as given
+/// when it cannot be resolved), empty for a volume built in memory.
+fn source_of(input: &Input) -> String {
+    input.path().map_or_else(String::new, |p| {
+        std::fs::canonicalize(p)
+            .unwrap_or_else(|_| p.to_path_buf())
+            .display()
+            .to_string()
+    })
+}
+
+/// Prepares the store of `input` with `opts` at `target` (`fvr prepare`), recording its
+/// source and the time unless `opts` names a source already.
 pub fn prepare(input: &Input, opts: &PrepareOptions, target: &StoreTarget) -> Result<Prepared> {
+    let with_source;
+    let opts = if opts.source.is_none() {
+        with_source = PrepareOptions {
+            source: Some(source_of(input)),
+            ..opts.clone()
+        };
+        &with_source
+    } else {
+        opts
+    };
     let Some(source) = input.prepare_input() else {
         return Err(invalid(format!(
             "{}: is a spectrum store already",
