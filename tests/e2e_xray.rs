@@ -576,13 +576,24 @@ fn named_settings_keep_their_bounds_and_refuse_what_they_cannot_give() {
         "--pad 2 cannot be honoured",
     );
     run_ok(&[&from_store[..], &["--quality", "draft"]].concat());
-    // prepare with a bound writes f16 samples only where the bound keeps them: draft's cell
-    // has no measured f16 store (quality.rs, F16_SETTINGS), so it writes f32 and refuses f16.
+    // prepare with a bound writes f16 samples only where the bound keeps them (quality.rs,
+    // F16_SETTINGS): draft's cell keeps 2e-2 with f16 (predicted 3.6e-3), so draft writes
+    // f16, and a render from that store gives draft but refuses balanced; exact's cell does
+    // not keep 1e-5 with f16, so exact writes f32 and refuses f16.
     let half = dir.join("h.fvrs");
     let o = run_ok(&["prepare", s(&vol), "-o", s(&half), "--quality", "draft"]);
     let log = String::from_utf8_lossy(&o.stderr);
+    assert!(log.contains("f16 precision"), "{log}");
+    let from_half = ["render", s(&half), "-o", s(&out), "-q"];
+    run_ok(&[&from_half[..], &["--quality", "draft"]].concat());
+    refused(
+        &[&from_half[..], &["--quality", "balanced"]].concat(),
+        "holds f16 samples",
+    );
+    let o = run_ok(&["prepare", s(&vol), "-o", s(&half), "--quality", "exact"]);
+    let log = String::from_utf8_lossy(&o.stderr);
     assert!(log.contains("f32 precision"), "{log}");
-    for quality in ["draft", "exact"] {
+    for quality in ["balanced", "exact"] {
         refused(
             &[
                 "prepare",

@@ -357,7 +357,11 @@ const fn es(width: usize) -> KernelChoice {
 
 /// The measured settings (see the module docs): predicted errors are twice the largest
 /// measured by `tools/accuracy.py` (fitted by `tools/fit_error_model.py`, rounded up); costs are the slice time per view relative to linear at
-/// pad 2, contour L = 4 at 128³ (`fvr bench`, BENCHMARKS.md "Named settings").
+/// pad 2, contour L = 4 at 128³ (`fvr bench`, BENCHMARKS.md "Named settings"). Every cell is
+/// measured in X-ray and contours (central differences, `docs/accuracy-harness.csv`); the
+/// named qualities' cells (es:5, es:7, es:8 at pad 1.5) also with Sobel and Gaussian
+/// gradients and in shaded mode (`docs/accuracy-named-cells.csv`), their rows the larger of
+/// the two fits.
 #[rustfmt::skip]
 pub const SETTINGS: &[Setting] = &[
     Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-01, predicted_integral: 1.1e-01, relative_cost: 0.8 },
@@ -372,16 +376,16 @@ pub const SETTINGS: &[Setting] = &[
     Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 2.5e-03, relative_cost: 1.52 },
     Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-03, predicted_integral: 1.6e-04, relative_cost: 2.24 },
     Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-03, predicted_integral: 6.1e-05, relative_cost: 3.21 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 2.1e-03, predicted_integral: 9.6e-05, relative_cost: 1.52 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.5e-03, predicted_integral: 1.8e-04, relative_cost: 1.52 },
     Setting { kernel: es(5), pad: 2.0, predicted_error: 5.2e-04, predicted_integral: 3.4e-05, relative_cost: 2.07 },
     Setting { kernel: es(5), pad: 3.0, predicted_error: 1.1e-04, predicted_integral: 8.8e-06, relative_cost: 3.32 },
     Setting { kernel: es(6), pad: 1.5, predicted_error: 3.0e-04, predicted_integral: 1.3e-05, relative_cost: 2.41 },
     Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-05, predicted_integral: 2.3e-06, relative_cost: 3.04 },
     Setting { kernel: es(6), pad: 3.0, predicted_error: 7.9e-06, predicted_integral: 1.3e-06, relative_cost: 4.35 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.5e-05, predicted_integral: 2.7e-06, relative_cost: 2.4 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 7.4e-05, predicted_integral: 4.5e-06, relative_cost: 2.4 },
     Setting { kernel: es(7), pad: 2.0, predicted_error: 6.9e-06, predicted_integral: 1.9e-06, relative_cost: 3.57 },
     Setting { kernel: es(7), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.7e-06, relative_cost: 4.78 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 6.1e-06, predicted_integral: 1.3e-06, relative_cost: 3.47 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-06, predicted_integral: 1.5e-06, relative_cost: 3.47 },
     Setting { kernel: es(8), pad: 2.0, predicted_error: 5.4e-06, predicted_integral: 2.3e-06, relative_cost: 3.96 },
     Setting { kernel: es(8), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.8e-06, relative_cost: 6.33 },
 ];
@@ -389,12 +393,17 @@ pub const SETTINGS: &[Setting] = &[
 /// The settings of the named qualities with f16 store samples, measured by
 /// `tools/accuracy.py` (f16 stores prepared and rendered, X-ray and contours, every harness
 /// volume and view against the exact image; BENCHMARKS.md "f16 stores"): predicted errors are twice
-/// the largest measured (the kernel's error included), costs as for f32.
+/// the largest measured (the kernel's error included), costs as for f32. The named qualities'
+/// cells at pad 1.5 are measured in every mode and gradient operator
+/// (`docs/accuracy-named-cells.csv`): of them only draft's (es:5) keeps its bound with f16.
 #[rustfmt::skip]
 pub const F16_SETTINGS: &[Setting] = &[
     Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 3.0e-03, relative_cost: 1.52 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.6e-03, predicted_integral: 7.6e-04, relative_cost: 1.52 },
     Setting { kernel: es(5), pad: 2.0, predicted_error: 6.2e-04, predicted_integral: 4.7e-04, relative_cost: 2.07 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.8e-03, predicted_integral: 1.1e-03, relative_cost: 2.4 },
     Setting { kernel: es(7), pad: 2.0, predicted_error: 4.8e-04, predicted_integral: 5.6e-04, relative_cost: 3.57 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-03, predicted_integral: 1.1e-03, relative_cost: 3.47 },
 ];
 
 #[cfg(test)]
