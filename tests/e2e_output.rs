@@ -378,6 +378,7 @@ fn three_modes_render_into_one_layered_exr() {
             }
         }
     }
+    oiiotool_reads_the_layers(&dir, &layered, &expect);
     if !openexr_available() {
         return;
     }
@@ -448,4 +449,44 @@ fn layered_modes_are_refused_where_they_cannot_be_honoured() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("xray only"), "{}", stderr(&o));
     assert!(!out.exists());
+}
+
+/// OpenImageIO (`oiiotool`, what compositors' pipelines script) lists the layered file's three
+/// layers, alpha and camera, and `--ch MODE.Y` extracts each layer bit for bit as the
+/// single-mode render (`expect`: `MODE.Y=RAW` files of those renders). `tools/test.sh`
+/// installs it and sets FVR_REQUIRE_OIIO=1, so there the check cannot be skipped.
+fn oiiotool_reads_the_layers(dir: &Path, layered: &Path, expect: &[String]) {
+    let required = std::env::var("FVR_REQUIRE_OIIO").as_deref() == Ok("1");
+    let oiio = |args: &[&str]| std::process::Command::new("oiiotool").args(args).output();
+    let Ok(info) = oiio(&["--info", "-v", s(layered)]) else {
+        assert!(!required, "FVR_REQUIRE_OIIO=1 but oiiotool does not run");
+        eprintln!("skipping the OpenImageIO check: oiiotool is not installed");
+        return;
+    };
+    let text = String::from_utf8_lossy(&info.stdout);
+    assert!(info.status.success(), "{text}");
+    assert!(
+        text.contains("channel list: A, contour.Y, shaded.Y, xray.Y"),
+        "{text}"
+    );
+    for attr in [
+        "worldToCamera:",
+        "worldToNDC:",
+        "fvrMode: \"xray,contour,shaded\"",
+    ] {
+        assert!(text.contains(attr), "{attr}: {text}");
+    }
+    for e in expect {
+        let (channel, raw) = e.split_once('=').unwrap();
+        let out = dir.join(format!("oiio-{channel}.exr"));
+        let o = oiio(&[s(layered), "--ch", channel, "--chnames", "Y", "-o", s(&out)]).unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (img, _) = fvr_exr::read_exr(&out).unwrap();
+        let want = std::fs::read(raw).unwrap();
+        let got: Vec<u8> = img.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        assert!(
+            got == want,
+            "oiiotool --ch {channel} differs from the single-mode render"
+        );
+    }
 }

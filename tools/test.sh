@@ -26,6 +26,18 @@ fi
 export PATH="$PWD/$VENV/bin:$PATH"
 export FVR_REQUIRE_OPENEXR=1
 
+# OpenImageIO's oiiotool, what compositing pipelines script, reads the layered EXRs in
+# tests/e2e_output.rs: installed by apt as root (CI), required wherever it is present.
+if ! command -v oiiotool >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "installing openimageio-tools (apt)" >&2
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq openimageio-tools
+fi
+if command -v oiiotool >/dev/null; then
+    export FVR_REQUIRE_OIIO=1
+else
+    echo "oiiotool not installed (not root): the OpenImageIO checks are skipped" >&2
+fi
+
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release

@@ -96,8 +96,10 @@ pub fn layered_name(layer: &str, name: &str) -> String {
     out
 }
 
+/// A vector attribute; −0 is written as 0 (a headlight's light of `--dir 0,1,0` is 0,−1,0,
+/// not −0,−1,−0).
 fn v3(a: Vec3) -> AttrValue {
-    AttrValue::V3F([a[0] as f32, a[1] as f32, a[2] as f32])
+    AttrValue::V3F(a.map(|x| x as f32 + 0.0))
 }
 
 impl FrameAttributes {
