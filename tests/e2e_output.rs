@@ -379,6 +379,7 @@ fn three_modes_render_into_one_layered_exr() {
         }
     }
     oiiotool_reads_the_layers(&dir, &layered, &expect);
+    blender_reads_a_layer(&dir, &layered, &expect[1]);
     if !openexr_available() {
         return;
     }
@@ -489,4 +490,40 @@ fn oiiotool_reads_the_layers(dir: &Path, layered: &Path, expect: &[String]) {
             "oiiotool --ch {channel} differs from the single-mode render"
         );
     }
+}
+
+/// Blender (3.4, the Debian package) opens the layered file as a multilayer image whose Image
+/// node offers every layer as a pass, and its compositor passes the layer through bit for bit
+/// (`tools/blender_layer.py`). Skipped where Blender is not installed (CI does not install it).
+fn blender_reads_a_layer(dir: &Path, layered: &Path, expect: &str) {
+    let (channel, raw) = expect.split_once('=').unwrap();
+    let layer = channel.trim_end_matches(".Y");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/blender_layer.py");
+    let out = dir.join(format!("blender-{layer}.exr"));
+    let run = std::process::Command::new("blender")
+        .args(["-b", "--factory-startup", "--python"])
+        .arg(&script)
+        .args(["--", s(layered), layer, s(&out)])
+        .output();
+    let Ok(o) = run else {
+        eprintln!("skipping the Blender check: blender is not installed");
+        return;
+    };
+    let log = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{log}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        log.contains("passes: Combined, Alpha, contour, shaded, xray"),
+        "{log}"
+    );
+    let back = fvr_exr::read_exr_frame(&out).unwrap();
+    let red = back.channel("R").expect("an RGB image");
+    let got: Vec<u8> = red.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+    assert!(
+        got == std::fs::read(raw).unwrap(),
+        "Blender's {layer} pass differs"
+    );
 }
