@@ -275,7 +275,8 @@ fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
         "{}",
         stderr(&o)
     );
-    // "brick cache of … MiB: N decodes of M bricks": each brick decoded at most once.
+    // "brick cache of … MiB: N decodes of M bricks (… MiB decoded)": each brick decoded at
+    // most once.
     let log = stderr(&o);
     let line = log
         .lines()
@@ -285,7 +286,7 @@ fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
         .split(|c: char| !c.is_ascii_digit())
         .filter_map(|w| w.parse().ok())
         .collect();
-    let (decodes, bricks) = (numbers[numbers.len() - 2], numbers[numbers.len() - 1]);
+    let (decodes, bricks) = (numbers[1], numbers[2]);
     assert!(decodes <= bricks && bricks > 4, "{line}");
     let loaded = dir.join("l.exr");
     let o = run_ok(&["render", s(&store), "-o", s(&loaded), "--turntable", "5"]);
@@ -632,4 +633,62 @@ fn a_store_input_refuses_what_it_cannot_honour_and_states_what_it_used() {
     assert_eq!(code, Some(0), "{log}");
     let from_store = fvr_exr::read_exr(&out).unwrap().0.data;
     assert!(rel_l2(&from_cache, &from_store) < 1e-6);
+}
+
+/// One view from a store decodes only the bricks its slice touches (a view down z: the slab
+/// of rows near kz = 0), not the whole store, and gives the image of the store read whole.
+#[test]
+fn a_single_view_decodes_only_the_bricks_it_touches() {
+    let dir = scratch("e2e-store-lazy");
+    let vol = dir.join("g.nrrd");
+    phantom(&vol, "gaussians", &["--size", "24", "--seed", "5"]);
+    let store = dir.join("g.fvrs");
+    run_ok(&[
+        "prepare",
+        s(&vol),
+        "--modes",
+        "contour",
+        "-o",
+        s(&store),
+        "-q",
+    ]);
+    let lazy = dir.join("lazy.exr");
+    let o = run_ok(&["render", s(&store), "-o", s(&lazy), "--mode", "contour"]);
+    let log = stderr(&o);
+    assert!(log.contains("only the bricks the views touch"), "{log}");
+    let line = log.lines().find(|l| l.contains("decodes of")).unwrap();
+    let numbers: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let (decodes, bricks) = (numbers[1], numbers[2]);
+    assert!(decodes > 0 && 2 * decodes < bricks, "a thin slab: {line}");
+    // Two views load the store whole; the first is the same view.
+    let views = dir.join("views.txt");
+    std::fs::write(&views, "0,0,-1\n0,1,0\n").unwrap();
+    let whole = dir.join("whole.exr");
+    let o = run_ok(
+        &[
+            "render",
+            s(&store),
+            "-o",
+            s(&whole),
+            "--mode",
+            "contour",
+            "--views",
+        ]
+        .iter()
+        .copied()
+        .chain([s(&views)])
+        .collect::<Vec<_>>(),
+    );
+    assert!(stderr(&o).contains("decoded into memory"), "{}", stderr(&o));
+    let a = fvr_exr::read_exr(&lazy).unwrap().0.data;
+    let b = fvr_exr::read_exr(&whole.with_file_name("whole.0000.exr"))
+        .unwrap()
+        .0
+        .data;
+    assert!(b.iter().any(|v| *v != 0.0));
+    let err = rel_l2(&a, &b);
+    assert!(err < 1e-6, "lazy and whole reads differ by {err:e}");
 }

@@ -96,6 +96,15 @@ pub fn warn_quarantined(q: &fvr::Quarantined) {
     eprintln!("fvr: warning: {q}");
 }
 
+/// How a store is read: whole, or lazily through its brick cache.
+fn read_as(s: &Spectra) -> &'static str {
+    if s.all_in_memory() {
+        "decoded into memory"
+    } else {
+        "through a brick cache: only the bricks the views touch are decoded"
+    }
+}
+
 /// Logs where the spectra came from.
 fn log_origin(s: &Spectra, say: &dyn Fn(String)) {
     match s.origin() {
@@ -103,13 +112,13 @@ fn log_origin(s: &Spectra, say: &dyn Fn(String)) {
         Origin::Opened(p) => say(format!(
             "rendering the store {} ({})",
             p.display(),
-            if s.all_in_memory() {
-                "decoded into memory"
-            } else {
-                "through a brick cache"
-            }
+            read_as(s)
         )),
-        Origin::Reused(p) => say(format!("reusing the cached store {} (no FFT)", p.display())),
+        Origin::Reused(p) => say(format!(
+            "reusing the cached store {} (no FFT; {})",
+            p.display(),
+            read_as(s)
+        )),
         Origin::Prepared(r) => say(format!(
             "prepared {} ({} transform, {:.2} s)",
             r.path.display(),
@@ -200,6 +209,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             Cache::Default
         },
         combination,
+        views: Some(views.len()),
     };
     let mut bands: Vec<fvr::Band> = Vec::new();
     for b in modes.iter().flat_map(|m| m.bands()) {
@@ -326,10 +336,11 @@ fn log_render(
     if let Some(store) = spectra.store().and_then(|s| s.store()) {
         let c = store.cache_stats();
         say(format!(
-            "brick cache of {} MiB: {} decodes of {} bricks",
+            "brick cache of {} MiB: {} decodes of {} bricks ({} MiB decoded)",
             c.budget_bytes >> 20,
             c.decodes,
-            store.grid().count()
+            store.grid().count(),
+            c.decoded_bytes >> 20
         ));
     }
 }

@@ -27,6 +27,8 @@ struct Slot {
 pub struct CacheStats {
     /// Bricks decoded (checksummed and decompressed) so far.
     pub decodes: u64,
+    /// Bytes those decodes produced (decoded samples).
+    pub decoded_bytes: u64,
     /// Bricks dropped to stay within the budget.
     pub evictions: u64,
     /// Decoded bytes currently held.
@@ -42,6 +44,7 @@ pub struct BrickCache {
     resident: AtomicUsize,
     clock: AtomicU64,
     decodes: AtomicU64,
+    decoded_bytes: AtomicU64,
     evictions: AtomicU64,
     evicting: Mutex<()>,
 }
@@ -61,6 +64,7 @@ impl BrickCache {
             resident: AtomicUsize::new(0),
             clock: AtomicU64::new(1),
             decodes: AtomicU64::new(0),
+            decoded_bytes: AtomicU64::new(0),
             evictions: AtomicU64::new(0),
             evicting: Mutex::new(()),
         }
@@ -70,6 +74,7 @@ impl BrickCache {
     pub fn stats(&self) -> CacheStats {
         CacheStats {
             decodes: self.decodes.load(Relaxed),
+            decoded_bytes: self.decoded_bytes.load(Relaxed),
             evictions: self.evictions.load(Relaxed),
             resident_bytes: self.resident.load(Relaxed),
             budget_bytes: self.budget,
@@ -116,6 +121,7 @@ impl BrickCache {
             let data = load();
             self.decodes.fetch_add(1, Relaxed);
             let bytes = std::mem::size_of_val::<[Complex32]>(&data);
+            self.decoded_bytes.fetch_add(bytes as u64, Relaxed);
             slot.bytes.store(bytes, Relaxed);
             *g = Some(data.clone());
             self.resident.fetch_add(bytes, Relaxed);

@@ -84,7 +84,7 @@ pub use prepare::{
 };
 pub use reader::{read_manifest, RowRef, SpectrumStore, DEFAULT_CACHE_BYTES};
 pub use source::{ByteSource, MemSource, MmapSource};
-pub use spectrum::{extent, Spectrum, SpectrumGroup, SpectrumRow};
+pub use spectrum::{extent, Load, Spectrum, SpectrumGroup, SpectrumRow};
 pub use writer::{
     brick_values, encoding_of, temp_name, write_atomically, write_spectrum, StoreWriter,
     TEMP_MARKER,

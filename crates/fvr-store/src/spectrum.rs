@@ -54,14 +54,31 @@ impl std::ops::Deref for SpectrumGroup<'_> {
     }
 }
 
+/// How [`Spectrum::open_with`] reads a store.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Load {
+    /// Decoded whole into memory when that fits the budget (rows are then plain slices, the
+    /// fastest for many views), else mapped with a brick cache.
+    #[default]
+    Auto,
+    /// Mapped with a brick cache whatever its size: a render decodes only the bricks its
+    /// slices touch (a view's thin slab of a large store), within the budget.
+    Lazy,
+}
+
 impl Spectrum {
     /// Opens `path`: decoded whole into memory if that takes at most `memory` bytes (rows are
     /// then plain slices, the fastest to render), else mapped with a brick cache of `memory`
     /// bytes. Every brick is checksummed when decoded.
     pub fn open(path: &Path, memory: u64) -> Result<Self> {
+        Self::open_with(path, memory, Load::Auto)
+    }
+
+    /// [`open`](Self::open), read as `load` asks.
+    pub fn open_with(path: &Path, memory: u64, load: Load) -> Result<Self> {
         let cache = usize::try_from(memory).unwrap_or(usize::MAX);
         let store = SpectrumStore::open_with_cache(path, cache)?;
-        if store.decoded_bytes() <= memory {
+        if load == Load::Auto && store.decoded_bytes() <= memory {
             Ok(Spectrum {
                 manifest: store.manifest().clone(),
                 body: Body::Memory(store.load()?),

@@ -64,6 +64,26 @@ pub struct SpectraOptions {
     /// ([`combination_for`]); used only when the spectra go through a store (not with
     /// [`Cache::Off`]) and never for a store given as the input.
     pub combination: Option<Combination>,
+    /// How many views the caller will render from these spectra, if known: a store read for
+    /// at most [`LAZY_VIEWS`] views is not decoded whole but mapped, each view decoding only
+    /// the bricks its slice touches (within `memory`); more views, or None, load a store
+    /// that fits `memory` whole.
+    pub views: Option<usize>,
+}
+
+/// Views up to which a store is read lazily (see [`SpectraOptions::views`]). Measured
+/// (BENCHMARKS.md, "First view from a warm cache"): one view of a store decodes a thin slab
+/// of bricks instead of all of them.
+pub const LAZY_VIEWS: usize = 1;
+
+impl SpectraOptions {
+    /// How a store is read for these options.
+    fn load(&self) -> fvr_store::Load {
+        match self.views {
+            Some(n) if n <= LAZY_VIEWS => fvr_store::Load::Lazy,
+            _ => fvr_store::Load::Auto,
+        }
+    }
 }
 
 impl Default for SpectraOptions {
@@ -76,6 +96,7 @@ impl Default for SpectraOptions {
             memory: fvr_store::default_memory(),
             cache: Cache::Default,
             combination: None,
+            views: None,
         }
     }
 }
@@ -128,6 +149,7 @@ struct Recipe {
     dir: PathBuf,
     options: PrepareOptions,
     memory: u64,
+    load: fvr_store::Load,
 }
 
 /// Spectra ready to render from.
@@ -194,7 +216,7 @@ fn open_cached(
     loop {
         let cached = fvr_store::prepare_in_cache(&recipe.dir, &prep, &recipe.options, reuse)?;
         quarantined.extend(cached.quarantined);
-        match Spectrum::open(&cached.path, recipe.memory) {
+        match Spectrum::open_with(&cached.path, recipe.memory, recipe.load) {
             Ok(s) => {
                 let origin = match cached.built {
                     None => Origin::Reused(cached.path),
@@ -225,7 +247,7 @@ impl Spectra {
         let gradient = opts.gradient.unwrap_or(GradientOperator::Central);
         if let Input::Store { path, manifest } = input {
             check_store_input(path, manifest, bands, opts)?;
-            let s = Spectrum::open(path, opts.memory)?;
+            let s = Spectrum::open_with(path, opts.memory, opts.load())?;
             return Ok(Spectra {
                 gradient: store_gradient(s.manifest()),
                 body: Body::Store(Box::new(s)),
@@ -276,6 +298,7 @@ impl Spectra {
                 ..Default::default()
             },
             memory: opts.memory,
+            load: opts.load(),
         };
         let mut quarantined = Vec::new();
         let (s, origin) = open_cached(input, &recipe, Reuse::Opened, &mut quarantined)?;
