@@ -692,3 +692,43 @@ fn a_single_view_decodes_only_the_bricks_it_touches() {
     let err = rel_l2(&a, &b);
     assert!(err < 1e-6, "lazy and whole reads differ by {err:e}");
 }
+
+/// A render into the cache prepares f16 samples where the bound allows them (draft: half
+/// the bytes) and f32 otherwise (balanced); a cached f16 store never serves balanced, while
+/// draft is served by what the cache holds.
+#[test]
+fn the_cache_holds_f16_stores_where_the_bound_allows() {
+    let dir = scratch("e2e-store-f16");
+    let vol = dir.join("g.nrrd");
+    phantom(&vol, "gaussians", &["--size", "20", "--seed", "6"]);
+    let cache = dir.join("cache");
+    let render = |quality: &str| {
+        let out = dir.join(format!("{quality}.exr"));
+        let o = fvr()
+            .env("FVR_CACHE", &cache)
+            .args(["render", s(&vol), "-o", s(&out), "--quality", quality])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let draft = render("draft");
+    assert!(
+        draft.contains("prepared") && draft.contains("f16 samples"),
+        "{draft}"
+    );
+    let balanced = render("balanced");
+    assert!(
+        balanced.contains("prepared") && balanced.contains("f32 samples"),
+        "{balanced}"
+    );
+    let again = render("draft");
+    assert!(again.contains("reusing the cached store"), "{again}");
+    let stores = fvr_store::list_cache(&cache).unwrap();
+    let precisions: Vec<String> = stores
+        .iter()
+        .filter_map(|e| e.manifest.as_ref().map(|m| m.precision.to_string()))
+        .collect();
+    assert_eq!(precisions.len(), 2, "{precisions:?}");
+    assert!(precisions.contains(&"f16".to_string()) && precisions.contains(&"f32".to_string()));
+}

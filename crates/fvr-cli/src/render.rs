@@ -120,10 +120,12 @@ fn log_origin(s: &Spectra, say: &dyn Fn(String)) {
             read_as(s)
         )),
         Origin::Prepared(r) => say(format!(
-            "prepared {} ({} transform, {:.2} s)",
+            "prepared {} ({} transform, {:.2} s; {} samples)",
             r.path.display(),
             r.transform,
-            r.total_seconds
+            r.total_seconds,
+            s.store()
+                .map_or("f32".into(), |st| st.manifest().precision.to_string())
         )),
     }
 }
@@ -210,6 +212,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         },
         combination,
         views: Some(views.len()),
+        precision: choice.precision(None)?,
     };
     let mut bands: Vec<fvr::Band> = Vec::new();
     for b in modes.iter().flat_map(|m| m.bands()) {

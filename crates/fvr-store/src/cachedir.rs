@@ -97,7 +97,7 @@ impl CacheRequest {
     }
 
     /// Whether a store with manifest `m` serves this request: same input, dims, spacing, pad,
-    /// kernel, deapodization and precision, every requested band present, and the same gradient operator if
+    /// kernel and deapodization, the precision (or f32 for f16), every requested band present, and the same gradient operator if
     /// any requested band depends on gradients. Brick shape, shuffle and compression do not
     /// matter.
     pub fn served_by(&self, m: &Manifest) -> bool {
@@ -109,7 +109,9 @@ impl CacheRequest {
             && m.kernel == KernelSpec::of(&self.kernel)
             && m.deapodization == self.deapodization.name()
             && m.combination == self.combination
-            && m.precision == self.precision
+            // f32 samples serve a request for f16 ones (they are at least as accurate).
+            && (m.precision == self.precision
+                || (self.precision == Precision::F16 && m.precision == Precision::F32))
             && self.bands.iter().all(|b| m.bands.contains(b))
             && (!needs_gradient || m.gradient.as_deref() == Some(&self.gradient.to_string()))
     }

@@ -57,11 +57,17 @@ fn finds_exact_and_superset_stores() {
     assert_eq!(find(&sobel(contour(4))), None);
     // Anything else that changes the samples does not match.
     assert_eq!(find(&opts(contour(8))), None);
+    // f32 samples serve a request for f16 ones (at least as accurate), never the reverse.
     let f16 = PrepareOptions {
         precision: Precision::F16,
         ..opts(vec![Band::Density])
     };
-    assert_eq!(find(&f16), None);
+    assert_eq!(find(&f16), Some(built.path.clone()));
+    let half_dir = TempDir::new("lookup-f16");
+    let half = prepare_cached_in(half_dir.path(), &Input::Memory(&vol), &f16).unwrap();
+    let in_half = |o: &PrepareOptions| find_in_dir(half_dir.path(), &CacheRequest::new(&vol, o));
+    assert_eq!(in_half(&f16), Some(half.path.clone()));
+    assert_eq!(in_half(&opts(vec![Band::Density])), None);
     let pad = PrepareOptions {
         pad: 1.5,
         ..opts(vec![Band::Density])

@@ -69,6 +69,10 @@ pub struct SpectraOptions {
     /// the bricks its slice touches (within `memory`); more views, or None, load a store
     /// that fits `memory` whole.
     pub views: Option<usize>,
+    /// The sample precision of a store prepared now (a cached f32 store also serves f16):
+    /// [`AccuracyChoice::precision`](crate::AccuracyChoice::precision) gives f16 where the
+    /// bound allows it.
+    pub precision: fvr_store::Precision,
 }
 
 /// Views up to which a store is read lazily (see [`SpectraOptions::views`]). Measured
@@ -97,6 +101,7 @@ impl Default for SpectraOptions {
             cache: Cache::Default,
             combination: None,
             views: None,
+            precision: fvr_store::Precision::F32,
         }
     }
 }
@@ -295,6 +300,7 @@ impl Spectra {
                 gradient,
                 memory: opts.memory,
                 source: Some(source_of(input)),
+                precision: opts.precision,
                 ..Default::default()
             },
             memory: opts.memory,
