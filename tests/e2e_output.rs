@@ -224,24 +224,6 @@ fn write_raw(path: &Path, image: &fvr_exr::Image) {
     std::fs::write(path, bytes).unwrap();
 }
 
-/// Whether PyPI OpenEXR can check files (required where FVR_REQUIRE_OPENEXR=1, as in CI).
-fn openexr_available() -> bool {
-    let required = std::env::var("FVR_REQUIRE_OPENEXR").as_deref() == Ok("1");
-    let available = std::process::Command::new("python3")
-        .args(["-c", "import OpenEXR, numpy"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    assert!(
-        available || !required,
-        "FVR_REQUIRE_OPENEXR=1 but python3 cannot import OpenEXR and numpy"
-    );
-    if !available {
-        eprintln!("skipping the PyPI OpenEXR check: python3 OpenEXR is not installed");
-    }
-    available
-}
-
 /// `--mode xray,contour,shaded` writes one EXR whose layers `MODE.Y` are bit for bit the
 /// single-mode renders of the same store (and within f32 rounding those of each mode's own
 /// spectra, whose sums over bands group differently), with a coverage alpha, the standard

@@ -197,18 +197,7 @@ fn png_preview_and_exr_are_written() {
 /// installs it and sets FVR_REQUIRE_OPENEXR=1, so there the check cannot be skipped.
 #[test]
 fn independent_reader_agrees() {
-    let required = std::env::var("FVR_REQUIRE_OPENEXR").as_deref() == Ok("1");
-    let available = std::process::Command::new("python3")
-        .args(["-c", "import OpenEXR, numpy"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
-    if !available {
-        assert!(
-            !required,
-            "FVR_REQUIRE_OPENEXR=1 but python3 cannot import OpenEXR and numpy"
-        );
-        eprintln!("skipping: python3 OpenEXR is not installed");
+    if !openexr_available() {
         return;
     }
     let dir = scratch("e2e-indep");

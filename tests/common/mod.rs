@@ -74,3 +74,23 @@ pub fn gaussians_nrrd(path: &Path, size: &str, seed: u64) {
 pub fn frame_exists(out: &Path) -> bool {
     (0..16).any(|i| fvr::frame_path(out, i).exists())
 }
+
+/// Whether PyPI OpenEXR can check files (python3 imports OpenEXR and numpy). `tools/test.sh`
+/// installs it and sets FVR_REQUIRE_OPENEXR=1: there a missing module fails the test instead
+/// of skipping it.
+pub fn openexr_available() -> bool {
+    let required = std::env::var("FVR_REQUIRE_OPENEXR").as_deref() == Ok("1");
+    let available = Command::new("python3")
+        .args(["-c", "import OpenEXR, numpy"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    assert!(
+        available || !required,
+        "FVR_REQUIRE_OPENEXR=1 but python3 cannot import OpenEXR and numpy"
+    );
+    if !available {
+        eprintln!("skipping the PyPI OpenEXR check: python3 OpenEXR is not installed");
+    }
+    available
+}

@@ -184,17 +184,7 @@ pub fn write_png_preview(
     image: &Image,
     options: &PreviewOptions,
 ) -> Result<(), ExrError> {
-    let invalid_image = |reason: String| ExrError::InvalidImage {
-        path: path.to_path_buf(),
-        reason,
-    };
-    image.check().map_err(invalid_image)?;
-    let (Ok(width), Ok(height)) = (u32::try_from(image.width), u32::try_from(image.height)) else {
-        return Err(invalid_image(format!(
-            "image is {}x{}: too large for PNG",
-            image.width, image.height
-        )));
-    };
+    let (width, height) = png_size(path, image)?;
     options
         .validate()
         .map_err(|reason| ExrError::InvalidOptions {
@@ -219,17 +209,7 @@ pub fn write_png_with_map(path: &Path, image: &Image, map: &ToneMap) -> Result<(
 
 /// [`write_png_with_map`], `how` saying how the window was chosen.
 fn write_mapped(path: &Path, image: &Image, map: &ToneMap, how: &str) -> Result<(), ExrError> {
-    let invalid_image = |reason: String| ExrError::InvalidImage {
-        path: path.to_path_buf(),
-        reason,
-    };
-    image.check().map_err(invalid_image)?;
-    let (Ok(width), Ok(height)) = (u32::try_from(image.width), u32::try_from(image.height)) else {
-        return Err(invalid_image(format!(
-            "image is {}x{}: too large for PNG",
-            image.width, image.height
-        )));
-    };
+    let (width, height) = png_size(path, image)?;
     if !(map.lo.is_finite() && map.hi.is_finite() && map.gamma.is_finite() && map.gamma > 0.0) {
         return Err(ExrError::InvalidOptions {
             path: path.to_path_buf(),
@@ -240,6 +220,22 @@ fn write_mapped(path: &Path, image: &Image, map: &ToneMap, how: &str) -> Result<
         });
     }
     write_png(path, image, map, how, width, height)
+}
+
+/// The PNG width and height of a valid `image` (an error naming `path` otherwise).
+fn png_size(path: &Path, image: &Image) -> Result<(u32, u32), ExrError> {
+    let invalid_image = |reason: String| ExrError::InvalidImage {
+        path: path.to_path_buf(),
+        reason,
+    };
+    image.check().map_err(invalid_image)?;
+    match (u32::try_from(image.width), u32::try_from(image.height)) {
+        (Ok(width), Ok(height)) => Ok((width, height)),
+        _ => Err(invalid_image(format!(
+            "image is {}x{}: too large for PNG",
+            image.width, image.height
+        ))),
+    }
 }
 
 /// The PNG of `image` under `map`; `how` says how the window was chosen (for the comment).
