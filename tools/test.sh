@@ -26,6 +26,18 @@ fi
 export PATH="$PWD/$VENV/bin:$PATH"
 export FVR_REQUIRE_OPENEXR=1
 
+# The Python module (crates/fvr-python) builds against the venv's interpreter. The variables
+# maturin sets for its build are set for every cargo command here too, so that the PyO3
+# crates compiled by clippy and the tests are the ones maturin reuses (a different value
+# would rebuild them).
+export PYO3_PYTHON="$PWD/$VENV/bin/python" PYTHON_SYS_EXECUTABLE="$PWD/$VENV/bin/python"
+export PYO3_BUILD_EXTENSION_MODULE=1
+PYO3_ENVIRONMENT_SIGNATURE=$("$PYO3_PYTHON" -c 'import sys, struct; v = sys.version_info; print("%s-%d.%d-%dbit" % (sys.implementation.name, v[0], v[1], struct.calcsize("P") * 8))')
+export PYO3_ENVIRONMENT_SIGNATURE
+if ! "$VENV/bin/python3" -c "import maturin, pytest" 2>/dev/null; then
+    "$VENV/bin/python3" -m pip install --quiet --disable-pip-version-check "maturin>=1.7,<2" pytest
+fi
+
 # OpenImageIO's oiiotool, what compositing pipelines script, reads the layered EXRs in
 # tests/e2e_output.rs: installed by apt as root (CI), required wherever it is present.
 if ! command -v oiiotool >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
@@ -41,6 +53,13 @@ fi
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release
+# The Python module: a wheel built by maturin into this workspace's target dir with the
+# release profile (the library crates compiled above are reused), installed into the test
+# venv, and its pytest suite (against the CLI built above, bit for bit).
+rm -rf target/wheels/fvr-python
+(cd crates/fvr-python && maturin build --release --quiet -i "$PYO3_PYTHON" --out ../../target/wheels/fvr-python)
+"$VENV/bin/python3" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/fvr-python/fvr-*.whl
+FVR_BIN="$PWD/target/release/fvr" "$VENV/bin/python3" -m pytest -q -p no:cacheprovider crates/fvr-python/tests
 # The small core crates once more without --release, so debug_assert! and overflow checks run.
 cargo test -p fvr-core -p fvr-geometry
 # The speed/accuracy harness, quick: every named setting within its bound on phantoms, white
