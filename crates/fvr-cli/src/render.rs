@@ -214,13 +214,7 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         views: Some(views.len()),
         precision: choice.precision(None)?,
     };
-    let mut bands: Vec<fvr::Band> = Vec::new();
-    for b in modes.iter().flat_map(|m| m.bands()) {
-        if !bands.contains(&b) {
-            bands.push(b);
-        }
-    }
-    let mut spectra = Spectra::obtain(&input, &bands, &opts)?;
+    let mut spectra = Spectra::obtain(&input, &fvr::bands_of(&modes), &opts)?;
     spectra.quarantined().iter().for_each(warn_quarantined);
     log_origin(&spectra, &say);
     for mode in &modes {

@@ -1152,20 +1152,14 @@ fn prepare(
     if names.is_empty() && !is_store {
         return value_err("modes: give at least one of xray, contour, shaded");
     }
-    let mut bands: Vec<fvr::Band> = Vec::new();
     let mut resolved = Vec::new();
     for (i, name) in names.iter().enumerate() {
         if names[..i].contains(name) {
             return value_err(format!("modes: {name} is given twice"));
         }
-        let m = params.resolve(name)?;
-        for b in m.bands() {
-            if !bands.contains(&b) {
-                bands.push(b);
-            }
-        }
-        resolved.push(m);
+        resolved.push(params.resolve(name)?);
     }
+    let bands = fvr::bands_of(&resolved);
     if params.depth_cue.is_some() && !names.iter().any(|n| n == "xray") {
         return value_err("depth_cue applies to mode xray only");
     }

@@ -70,7 +70,7 @@ pub use degree::{
 };
 pub use error::{Error, Result};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
-pub use mode::{ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
+pub use mode::{bands_of, ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
 pub use ops::{Crop, VolumeOps, HU_PROVENANCE};
 pub use peak::{measure_peak, view_flops, MachinePeak};
 pub use quality::{

@@ -177,3 +177,44 @@ impl ResolvedMode {
             .bands()
     }
 }
+
+/// The bands that serve every mode of `modes`, each once, in the order first needed: what
+/// spectra for a layered render of them hold.
+pub fn bands_of(modes: &[ResolvedMode]) -> Vec<fvr_core::Band> {
+    let mut bands = Vec::new();
+    for b in modes.iter().flat_map(ResolvedMode::bands) {
+        if !bands.contains(&b) {
+            bands.push(b);
+        }
+    }
+    bands
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// X-ray, contours (even l to 4) and shading (l to 2): the density, then the contour
+    /// bands, then shading's odd l = 1 bands, none twice.
+    #[test]
+    fn the_bands_of_several_modes_are_their_union() {
+        let modes: Vec<ResolvedMode> = [ModeKind::Xray, ModeKind::Contour, ModeKind::Shaded]
+            .into_iter()
+            .map(|k| ModeRequest::new(k).resolve().unwrap())
+            .collect();
+        let all = bands_of(&modes);
+        for m in &modes {
+            assert!(
+                m.bands().iter().all(|b| all.contains(b)),
+                "{:?}",
+                m.request.kind
+            );
+        }
+        let mut dedup = all.clone();
+        dedup.dedup();
+        assert_eq!(dedup.len(), all.len());
+        assert_eq!(all.len(), 1 + 15 + 3, "{all:?}");
+        assert_eq!(all[0], fvr_core::Band::Density);
+        assert_eq!(bands_of(&modes[1..2]), modes[1].bands());
+    }
+}
