@@ -663,9 +663,13 @@ fn a_single_view_decodes_only_the_bricks_it_touches() {
         .collect();
     let (decodes, bricks) = (numbers[1], numbers[2]);
     assert!(decodes > 0 && 2 * decodes < bricks, "a thin slab: {line}");
-    // Two views load the store whole; the first is the same view.
+    // More than fvr::LAZY_VIEWS views load the store whole; the first is the same view.
     let views = dir.join("views.txt");
-    std::fs::write(&views, "0,0,-1\n0,1,0\n").unwrap();
+    let mut list = String::from("0,0,-1\n");
+    for i in 0..fvr::LAZY_VIEWS {
+        list.push_str(&format!("{},1,0.5\n", i as f64 * 0.3));
+    }
+    std::fs::write(&views, list).unwrap();
     let whole = dir.join("whole.exr");
     let o = run_ok(
         &[

@@ -76,9 +76,12 @@ pub struct SpectraOptions {
 }
 
 /// Views up to which a store is read lazily (see [`SpectraOptions::views`]). Measured
-/// (BENCHMARKS.md, "First view from a warm cache"): one view of a store decodes a thin slab
-/// of bricks instead of all of them.
-pub const LAZY_VIEWS: usize = 1;
+/// (BENCHMARKS.md, "First view from a warm cache"): one view of a 3.4 GB contour store takes
+/// 0.98 s lazily against 7.2 s loaded whole; turntables of 2, 4 and 8 views 0.35, 1.3 and
+/// 2.6 s against 3.4–7.2, 2.7–3.1 and 2.9–4.5 s; 16 views tie (3.3–4.2 s against 3.3–4.4 s)
+/// and 32 and 64 views are faster loaded whole (4.2–5.3 s against 5.6–6.1 s, 5.2 s against
+/// 8.8–9.5 s).
+pub const LAZY_VIEWS: usize = 8;
 
 impl SpectraOptions {
     /// How a store is read for these options.
