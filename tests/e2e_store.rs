@@ -217,8 +217,9 @@ fn a_store_renders_directly_and_damage_is_an_error() {
     );
     assert!(!c.exists());
     // One corrupt brick (a byte flipped in brick 0, which holds the DC row every view reads):
-    // exit code 1, the store and the brick named, no image — through the brick cache and
-    // decoded whole.
+    // exit code 1, the store and the brick named, no image — through a tiny brick cache and
+    // a large one (a single view reads lazily whatever the memory; a store decoded whole on
+    // opening meets the damage in a_corrupt_cached_store_is_quarantined_and_prepared_again).
     let bad = dir.join("bad.fvrs");
     run_ok(&["prepare", s(&vol), "--brick", "2x2", "-o", s(&bad), "-q"]);
     let at = fvr_store::SpectrumStore::open(&bad)
@@ -258,6 +259,9 @@ fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
     phantom(&vol, "gaussians", &["--size", "20", "--seed", "4"]);
     let store = dir.join("g.fvrs");
     run_ok(&["prepare", s(&vol), "--modes", "xray", "-o", s(&store)]);
+    // More views than are read lazily, so that the second render loads the store whole.
+    let n = fvr::LAZY_VIEWS + 1;
+    let count = n.to_string();
     let mapped = dir.join("m.exr");
     let o = run_ok(&[
         "render",
@@ -265,12 +269,12 @@ fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
         "-o",
         s(&mapped),
         "--turntable",
-        "5",
+        &count,
         "--memory",
         "64KiB",
     ]);
     assert!(
-        stderr(&o).contains("5 views in batches of up to")
+        stderr(&o).contains(&format!("{n} views in batches of up to"))
             && stderr(&o).contains("one pass over the store"),
         "{}",
         stderr(&o)
@@ -289,9 +293,9 @@ fn a_turntable_through_a_small_cache_matches_the_store_in_memory() {
     let (decodes, bricks) = (numbers[1], numbers[2]);
     assert!(decodes <= bricks && bricks > 4, "{line}");
     let loaded = dir.join("l.exr");
-    let o = run_ok(&["render", s(&store), "-o", s(&loaded), "--turntable", "5"]);
+    let o = run_ok(&["render", s(&store), "-o", s(&loaded), "--turntable", &count]);
     assert!(!stderr(&o).contains("one pass"), "{}", stderr(&o));
-    for f in 0..5 {
+    for f in 0..n {
         let name = |p: &std::path::Path| {
             p.with_file_name(format!(
                 "{}.{f:04}.exr",
@@ -451,12 +455,15 @@ fn a_corrupt_cached_store_is_quarantined_and_prepared_again() {
         let o = fvr().env("FVR_CACHE", &cache).args(args).output().unwrap();
         (o.status.code(), stderr(&o))
     };
+    // More views than are read lazily: with 1 GiB the store is decoded whole on opening.
+    let n = fvr::LAZY_VIEWS + 1;
+    let count = n.to_string();
     let render = |extra: &[&str]| {
-        let mut args = vec!["render", s(&vol), "-o", s(&out), "--turntable", "2"];
+        let mut args = vec!["render", s(&vol), "-o", s(&out), "--turntable", &count];
         args.extend_from_slice(extra);
         let (code, log) = cached(&args);
         assert_eq!(code, Some(0), "{log}");
-        let frames: Vec<Vec<f32>> = (0..2)
+        let frames: Vec<Vec<f32>> = (0..n)
             .map(|i| fvr_exr::read_exr(&fvr::frame_path(&out, i)).unwrap().0.data)
             .collect();
         (log, frames)
