@@ -88,6 +88,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let tmp = std::env::temp_dir().join(format!("fvr-bench-{}", std::process::id()));
     std::fs::create_dir_all(&tmp)?;
     let (mut slice, mut ifft, mut write, mut err_sum) = (0.0, 0.0, 0.0, 0.0);
+    let mut slab = [0.0f64; 2];
     // Nominal work of the views (fvr::view_flops): the slicer's direct sum and the FFT.
     let (mut slice_flops, mut ifft_flops) = (0.0, 0.0);
     let width = spec.meta().kernel.width();
@@ -99,6 +100,8 @@ pub fn run(a: BenchArgs) -> Result<()> {
     fvr::render_views(&spec, &resolved, &views, &grid, 0, true, |f| {
         slice += f.slice_seconds;
         ifft += f.ifft_seconds;
+        slab[0] += f.slab_seconds[0];
+        slab[1] += f.slab_seconds[1];
         if let fvr::Method::Fourier {
             period: [mx, my], ..
         } = f.attributes.method
@@ -130,6 +133,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         peak,
         views: views.len(),
         slice,
+        slab,
         ifft,
         write,
         prepare_s,
@@ -147,6 +151,8 @@ struct Timing {
     ifft_flops: f64,
     peak: fvr::MachinePeak,
     slice: f64,
+    /// Of `slice`: planning and combining the slab (fvr_render::Rendered::slab_seconds).
+    slab: [f64; 2],
     ifft: f64,
     write: f64,
     prepare_s: f64,
@@ -200,11 +206,15 @@ fn report(
             "fps": 1000.0 / ms_per_view,
             "rel_l2": rel_err,
             "share": {"slice": share(slice), "ifft": share(ifft), "write": share(write)},
+            "slab_plan_ms": t.slab[0] * 1e3 / n,
+            "slab_combine_ms": t.slab[1] * 1e3 / n,
+            "sample_ms": (slice - t.slab[0] - t.slab[1]) * 1e3 / n,
             "slice_gflops_nominal": slice_gflops,
             "ifft_gflops_nominal": ifft_gflops,
             "peak_gflops": t.peak.gflops,
             "peak_copy_gbs": t.peak.copy_gbs,
             "peak_isa": t.peak.isa,
+            "slicer_isa": fvr_render::Isa::selected().name(),
         });
         println!("{}", serde_json::to_string(&out)?);
     } else {
@@ -229,8 +239,19 @@ fn report(
             rel_err.map(|e| format!("; rel L2 vs closed form {e:.2e}")).unwrap_or_default()
         );
         println!(
-            "  share of view time: slice {:.0} %, inverse FFT {:.0} %, write {:.0} %; nominal rates: slice {:.1} GFLOP/s (direct sum of {} taps × {} bands), inverse FFT {:.1} GFLOP/s; this machine: {:.0} GFLOP/s f32 FMA ({}, {} threads), {:.1} GB/s copy (read + write)",
+            "  share of view time: slice {:.0} %{} [{}], inverse FFT {:.0} %, write {:.0} %; nominal rates: slice {:.1} GFLOP/s (direct sum of {} taps × {} bands), inverse FFT {:.1} GFLOP/s; this machine: {:.0} GFLOP/s f32 FMA ({}, {} threads), {:.1} GB/s copy (read + write)",
             100.0 * share(slice),
+            if t.slab[0] + t.slab[1] > 0.0 {
+                format!(
+                    " (slab plan {:.0} %, slab combine {:.0} %, sampling {:.0} %)",
+                    100.0 * share(t.slab[0]),
+                    100.0 * share(t.slab[1]),
+                    100.0 * share(slice - t.slab[0] - t.slab[1])
+                )
+            } else {
+                String::new()
+            },
+            fvr_render::Isa::selected(),
             100.0 * share(ifft),
             100.0 * share(write),
             slice_gflops,

@@ -7,11 +7,15 @@
 //! output's pixel size, cropped to W×H (see [`image_fft_sizes`] for how Mx, My are chosen).
 
 mod batch;
+pub mod isa;
+mod lanes;
+pub mod peak;
 mod sampler;
 mod slab;
 pub use batch::BATCH_BYTES_PER_SAMPLE;
 /// The modes live beside the band rules in `fvr-sh` ([`fvr_sh::mode`]).
 pub use fvr_sh::{mode, RenderMode, ShWindow};
+pub use isa::Isa;
 pub use sampler::KernelTable;
 use sampler::Sampler;
 use slab::{Slab, SlabScratch};
@@ -89,6 +93,10 @@ pub struct Rendered {
     pub data: Vec<f32>,
     /// Seconds spent sampling the slice (interpolation and band weighting).
     pub slice_seconds: f64,
+    /// Of `slice_seconds`, the seconds spent planning and combining the bands over the
+    /// slice's slab ([`slab`]; zero when the bands were read tap by tap): the rest is the
+    /// sampling itself.
+    pub slab_seconds: [f64; 2],
     /// Seconds spent in the inverse 2D FFT and the crop.
     pub ifft_seconds: f64,
     /// The image FFT sizes (Mx, My): the image is the periodic band-limited reconstruction of
@@ -297,6 +305,8 @@ impl<'a> SliceParams<'a> {
 /// Work goes in tiles of TILE_A columns × TILE_B rows: neighbouring samples of the plane share
 /// most of their kernel taps, so a tile's taps stay in cache while it is sampled, whatever the
 /// view's orientation relative to the stored rows.
+///
+/// The tiles run the widest instruction set `isa` names ([`isa`]).
 fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
     table: &KernelTable,
@@ -304,33 +314,96 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
     slab: Option<Slab>,
     sp: &SliceParams,
     slice: &mut [Complex32],
+    isa: Isa,
 ) {
     let my = sp.my;
     slice
         .par_chunks_mut(TILE_A * my)
         .enumerate()
         .for_each(|(group, cols)| {
-            let mut sampler = match slab {
-                Some(slab) => Sampler::<S, W>::over_slab(src, table, slab, sp.model),
-                None => Sampler::<S, W>::new(src, table, weights, sp.model),
-            };
-            let a0 = group * TILE_A;
-            let ncols = cols.len() / my;
-            let col_phases: Vec<Complex32> = (a0..a0 + ncols).map(|a| sp.col_phase(a)).collect();
-            for b0 in (0..my).step_by(TILE_B) {
-                let b1 = (b0 + TILE_B).min(my);
-                for (t, &col_phase) in col_phases.iter().enumerate() {
-                    sp.column_samples(a0 + t, col_phase, b0..b1, |k, b, factor| {
-                        sampler.plan(k, t * my + b, factor, cols)
-                    });
-                }
-            }
-            sampler.finish(cols);
+            isa::run_as!(
+                isa,
+                fill_tile,
+                fill_tile_avx2,
+                fill_tile_avx512,
+                <S, W>,
+                (src, table, weights, slab, sp, group, cols)
+            )
         });
 }
 
+/// Samples tile column group `group` (slice columns TILE_A·group.., `cols`) of [`fill_slice`].
+/// `L` must be available ([`lanes::Lanes`]).
+#[inline(always)]
+fn fill_tile<S: SpectrumSource + ?Sized, const W: usize, L: lanes::Lanes>(
+    src: &S,
+    table: &KernelTable,
+    weights: &[f32],
+    slab: Option<Slab>,
+    sp: &SliceParams,
+    group: usize,
+    cols: &mut [Complex32],
+) {
+    let my = sp.my;
+    let mut sampler = match slab {
+        Some(slab) => Sampler::<S, W, L>::over_slab(src, table, slab, sp.model),
+        None => Sampler::<S, W, L>::new(src, table, weights, sp.model),
+    };
+    let a0 = group * TILE_A;
+    let ncols = cols.len() / my;
+    let col_phases: Vec<Complex32> = (a0..a0 + ncols).map(|a| sp.col_phase(a)).collect();
+    for b0 in (0..my).step_by(TILE_B) {
+        let b1 = (b0 + TILE_B).min(my);
+        for (t, &col_phase) in col_phases.iter().enumerate() {
+            sp.column_samples(
+                a0 + t,
+                col_phase,
+                b0..b1,
+                // Inlined into the instruction-set wrappers: out of line, the closure would
+                // run the baseline instruction set.
+                #[inline(always)]
+                |k, b, factor| sampler.plan(k, t * my + b, factor, cols),
+            );
+        }
+    }
+    sampler.finish(cols);
+}
+
+/// [`fill_tile`] compiled for AVX2 + FMA (see [`isa`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fill_tile_avx2<S: SpectrumSource + ?Sized, const W: usize>(
+    src: &S,
+    table: &KernelTable,
+    weights: &[f32],
+    slab: Option<Slab>,
+    sp: &SliceParams,
+    group: usize,
+    cols: &mut [Complex32],
+) {
+    fill_tile::<S, W, lanes::Avx2>(src, table, weights, slab, sp, group, cols)
+}
+
+/// [`fill_tile`] compiled for AVX-512 (see [`isa`]).
+#[cfg(all(target_arch = "x86_64", fvr_avx512))]
+#[clippy::msrv = "1.89"]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn fill_tile_avx512<S: SpectrumSource + ?Sized, const W: usize>(
+    src: &S,
+    table: &KernelTable,
+    weights: &[f32],
+    slab: Option<Slab>,
+    sp: &SliceParams,
+    group: usize,
+    cols: &mut [Complex32],
+) {
+    fill_tile::<S, W, lanes::Avx512>(src, table, weights, slab, sp, group, cols)
+}
+
 /// [`fill_slice`] by the bands combined over the slice's slab first ([`slab`]): for a
-/// multi-band source held in one slice (`data`, its [`SpectrumSource::contiguous`]).
+/// multi-band source held in one slice (`data`, its [`SpectrumSource::contiguous`]). Returns
+/// the seconds spent planning and combining the slab.
+#[allow(clippy::too_many_arguments)]
 fn fill_slice_slab<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
     data: &[Complex32],
@@ -339,9 +412,11 @@ fn fill_slice_slab<S: SpectrumSource + ?Sized, const W: usize>(
     sp: &SliceParams,
     slice: &mut [Complex32],
     scratch: &mut SlabScratch,
-) {
-    let slab = scratch.build::<S, W>(src, data, table, weights, sp);
-    fill_slice::<S, W>(src, table, weights, Some(slab), sp, slice);
+    isa: Isa,
+) -> [f64; 2] {
+    let (slab, seconds) = scratch.build::<S, W>(src, data, table, weights, sp, isa);
+    fill_slice::<S, W>(src, table, weights, Some(slab), sp, slice, isa);
+    seconds
 }
 
 /// Kernels narrower than this read a multi-band spectrum tap by tap even in memory: with
@@ -391,6 +466,8 @@ pub struct Projector {
     model: VoxelModel,
     /// The slab buffers, kept from view to view (a view finding them in use takes fresh ones).
     slab: Mutex<SlabScratch>,
+    /// The instruction set of the hot loops ([`isa`]).
+    isa: Isa,
 }
 
 impl Default for Projector {
@@ -424,7 +501,22 @@ impl Projector {
             plans: Mutex::default(),
             model,
             slab: Mutex::default(),
+            isa: Isa::selected(),
         }
+    }
+
+    /// The same projector with its hot loops run in `isa`, or None where this CPU (or this
+    /// build) cannot run it. For comparisons: the default, [`Isa::selected`], is the widest.
+    pub fn with_isa(mut self, isa: Isa) -> Option<Self> {
+        isa.available().then(|| {
+            self.isa = isa;
+            self
+        })
+    }
+
+    /// The instruction set its hot loops run.
+    pub fn isa(&self) -> Isa {
+        self.isa
     }
 
     /// The voxel model it renders.
@@ -553,6 +645,7 @@ impl Projector {
             BandPath::PerTap => false,
         };
         let slab_data = src.contiguous().filter(|_| slab && weights.len() > 1);
+        let mut slab_seconds = [0.0; 2];
         match slab_data {
             Some(data) => {
                 let mut own = None;
@@ -561,17 +654,20 @@ impl Projector {
                     Ok(kept) => kept,
                     Err(_) => own.insert(SlabScratch::default()),
                 };
-                by_kernel_width!(
+                slab_seconds = by_kernel_width!(
                     meta.kernel.width(),
-                    fill_slice_slab::<S>(src, data, &table, weights, &sp, &mut slice, scratch)
+                    fill_slice_slab::<S>(
+                        src, data, &table, weights, &sp, &mut slice, scratch, self.isa
+                    )
                 );
             }
             None => by_kernel_width!(
                 meta.kernel.width(),
-                fill_slice::<S>(src, &table, weights, None, &sp, &mut slice)
+                fill_slice::<S>(src, &table, weights, None, &sp, &mut slice, self.isa)
             ),
         }
-        let image = self.finish(slice, &sp, grid, started.elapsed().as_secs_f64());
+        let mut image = self.finish(slice, &sp, grid, started.elapsed().as_secs_f64());
+        image.slab_seconds = slab_seconds;
         (image, slab_data.is_some())
     }
 
@@ -590,6 +686,7 @@ impl Projector {
             height: grid.height,
             data,
             slice_seconds,
+            slab_seconds: [0.0; 2],
             ifft_seconds: started.elapsed().as_secs_f64(),
             period: [sp.mx, sp.my],
         }

@@ -10,6 +10,7 @@
 //! compile-time trip count (unrolled, no bounds checks, weights in registers); `render`
 //! dispatches once per view on the kernel's width.
 
+use crate::lanes::Lanes;
 use crate::slab::Slab;
 use fvr_core::VoxelModel;
 use fvr_spectrum::{Kernel, SpectrumSource};
@@ -160,7 +161,10 @@ impl<const W: usize> Planned<W> {
 
 /// Samples a spectrum with its kernel of width `W` through a look-ahead window (see the module
 /// docs).
-pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
+///
+/// One-band reads from memory (X-ray, a combined slab) sum their taps with `L`'s instruction
+/// set ([`crate::lanes`]); a `Sampler<_, _, L>` may only be made where `L` is available.
+pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize, L: Lanes> {
     src: &'a S,
     /// The source's samples when it holds them in one slice, or a view's combined slab.
     data: Option<&'a [Complex32]>,
@@ -186,9 +190,10 @@ pub(crate) struct Sampler<'a, S: SpectrumSource + ?Sized, const W: usize> {
     /// Samples planned so far.
     planned: usize,
     acc: Vec<f32>,
+    lanes: std::marker::PhantomData<L>,
 }
 
-impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
+impl<'a, S: SpectrumSource + ?Sized, const W: usize, L: Lanes> Sampler<'a, S, W, L> {
     pub(crate) fn new(
         src: &'a S,
         table: &'a KernelTable,
@@ -216,6 +221,7 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
             ring: [Planned::EMPTY; LOOKAHEAD],
             planned: 0,
             acc: vec![0.0; 2 * m.band_count()],
+            lanes: std::marker::PhantomData,
         }
     }
 
@@ -322,7 +328,10 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize> Sampler<'a, S, W> {
     fn read(&mut self, n: usize, out: &mut [Complex32]) {
         let s = &self.ring[n];
         let n1 = self.n1 as usize;
-        let mut v = if self.weights.len() == 1 {
+        let mut v = if let (1, Some(data)) = (self.weights.len(), self.data) {
+            // SAFETY: a sampler is only made where `L` is available (the type's docs).
+            unsafe { L::sample::<W>(data, &s.row, &s.wx, &s.wy, &s.wz) * self.weights[0] }
+        } else if self.weights.len() == 1 {
             read_one(self.src, self.data, n1, s) * self.weights[0]
         } else {
             read_bands(self.src, self.data, n1, s, self.weights, &mut self.acc)
@@ -364,7 +373,9 @@ fn with_tap_row<S: SpectrumSource + ?Sized, const W: usize, R>(
 /// instructions than with a dot product per row. For linear's two taps the dot product per
 /// row is 4 % fewer (callgrind, five 128³ views).
 pub(crate) struct OneBandSum<const W: usize> {
-    cols: [[f32; 2]; W],
+    /// S_x as interleaved (re, im) floats, 2W of them used (W ≤ 16): one flat run, so a
+    /// row's multiply-add is a few whole vectors at the build's width, not one per complex.
+    cols: [f32; 32],
     v: Complex32,
 }
 
@@ -372,7 +383,7 @@ impl<const W: usize> OneBandSum<W> {
     #[inline(always)]
     pub(crate) fn new() -> Self {
         OneBandSum {
-            cols: [[0.0; 2]; W],
+            cols: [0.0; 32],
             v: Complex32::new(0.0, 0.0),
         }
     }
@@ -387,9 +398,9 @@ impl<const W: usize> OneBandSum<W> {
             }
             self.v += r * wyz;
         } else {
-            for (c, tap) in self.cols.iter_mut().zip(taps) {
-                c[0] += tap.re * wyz;
-                c[1] += tap.im * wyz;
+            let f = &as_floats(&taps[..W])[..2 * W];
+            for (c, &x) in self.cols[..2 * W].iter_mut().zip(f) {
+                *c += x * wyz;
             }
         }
     }
@@ -401,7 +412,7 @@ impl<const W: usize> OneBandSum<W> {
             return self.v;
         }
         let mut v = Complex32::new(0.0, 0.0);
-        for (c, &w) in self.cols.iter().zip(wx) {
+        for (c, &w) in self.cols[..2 * W].chunks_exact(2).zip(wx) {
             v.re += c[0] * w;
             v.im += c[1] * w;
         }

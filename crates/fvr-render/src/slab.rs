@@ -35,6 +35,8 @@
 //! `SliceParams::column_samples`) and [`KernelTable::first_tap`], the first tap
 //! [`KernelTable::weights`] gives.
 
+use crate::isa::{run_as, Isa};
+use crate::lanes::Lanes;
 use crate::sampler::{as_floats, grid_position, wrap, KernelTable};
 use crate::SliceParams;
 use fvr_spectrum::SpectrumSource;
@@ -77,7 +79,7 @@ const UNTOUCHED: u32 = u32::MAX;
 
 impl SlabScratch {
     /// Plans, combines and returns the slab of the view `sp` of `data` (the source's contiguous
-    /// samples) with band weights `weights`.
+    /// samples) with band weights `weights`, and the seconds each of the two passes took.
     pub(crate) fn build<S: SpectrumSource + ?Sized, const W: usize>(
         &mut self,
         src: &S,
@@ -85,13 +87,17 @@ impl SlabScratch {
         table: &KernelTable,
         weights: &[f32],
         sp: &SliceParams,
-    ) -> Slab<'_> {
+        isa: Isa,
+    ) -> (Slab<'_>, [f64; 2]) {
+        let started = std::time::Instant::now();
         self.plan::<S, W>(src, table, sp);
-        self.combine(src, data, weights);
-        Slab {
+        let planned = started.elapsed().as_secs_f64();
+        self.combine(src, data, weights, isa);
+        let slab = Slab {
             values: &self.values,
             base: &self.base,
-        }
+        };
+        (slab, [planned, started.elapsed().as_secs_f64() - planned])
     }
 
     /// Pass 1: the touched column range [lo, hi) of every stored row (see the module docs).
@@ -155,6 +161,7 @@ impl SlabScratch {
         src: &S,
         data: &[Complex32],
         weights: &[f32],
+        isa: Isa,
     ) {
         let meta = src.meta();
         let [_, n1, n2] = meta.padded;
@@ -185,66 +192,106 @@ impl SlabScratch {
         }
         let (lo, hi) = (&self.lo, &self.hi);
         planes.into_par_iter().for_each(|(z, plane)| {
-            let run_of = |r: usize| {
-                let (l, h) = (lo[r] as usize, hi[r] as usize);
-                (r * row_stride + l * bands, h.saturating_sub(l) * bands)
-            };
             let rows = z * n1..(z + 1) * n1;
-            // The rows of a plane are 16 KB and more apart, and a touched run is short (~W
-            // columns of all bands), too short for the hardware prefetcher to get going:
-            // hint each row's run ROWS_AHEAD rows before combining it.
-            for r in rows.clone().take(ROWS_AHEAD) {
-                let (start, len) = run_of(r);
-                if len > 0 {
-                    fvr_spectrum::prefetch_run(data, start, len);
-                }
-            }
-            let mut out = 0;
-            for r in rows.clone() {
-                if rows.contains(&(r + ROWS_AHEAD)) {
-                    let (start, len) = run_of(r + ROWS_AHEAD);
-                    if len > 0 {
-                        fvr_spectrum::prefetch_run(data, start, len);
-                    }
-                }
-                let (l, h) = (lo[r] as usize, hi[r] as usize);
-                if h <= l {
-                    continue;
-                }
-                let start = r * row_stride + l * bands;
-                let run = &data[start..start + (h - l) * bands];
-                for (c, point) in plane[out..out + h - l]
-                    .iter_mut()
-                    .zip(run.chunks_exact(bands))
-                {
-                    *c = combine_point(as_floats(point), &wd);
-                }
-                out += h - l;
-            }
+            run_as!(
+                isa,
+                combine_plane,
+                combine_plane_avx2,
+                combine_plane_avx512,
+                <>,
+                (data, lo, hi, rows, bands, row_stride, &wd, plane)
+            )
         });
     }
 }
 
-/// Σ_b w_b·G_b of one grid point: `f` the bands' (re, im) floats, `wd` the weights duplicated
-/// per float. Eight independent lanes (re and im of four bands) instead of one dependent sum
-/// each for re and im, so the multiply-adds vectorise and pipeline.
+/// Combines the touched rows `rows` (one z plane) of `data` into `plane` (see
+/// [`SlabScratch::combine`]): `lo`/`hi` the rows' column ranges, `wd` the band weights
+/// duplicated per float.
+/// `L` must be available ([`crate::lanes::Lanes`]).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn combine_point(f: &[f32], wd: &[f32]) -> Complex32 {
-    let mut acc = [0.0f32; 8];
-    let mut fc = f.chunks_exact(8);
-    let mut wc = wd.chunks_exact(8);
-    for (x, w) in (&mut fc).zip(&mut wc) {
-        for ((a, x), w) in acc.iter_mut().zip(x).zip(w) {
-            *a += x * w;
+fn combine_plane<L: Lanes>(
+    data: &[Complex32],
+    lo: &[u32],
+    hi: &[u32],
+    rows: std::ops::Range<usize>,
+    bands: usize,
+    row_stride: usize,
+    wd: &[f32],
+    plane: &mut [Complex32],
+) {
+    let run_of = |r: usize| {
+        let (l, h) = (lo[r] as usize, hi[r] as usize);
+        (r * row_stride + l * bands, h.saturating_sub(l) * bands)
+    };
+    // The rows of a plane are 16 KB and more apart, and a touched run is short (~W
+    // columns of all bands), too short for the hardware prefetcher to get going:
+    // hint each row's run ROWS_AHEAD rows before combining it.
+    for r in rows.clone().take(ROWS_AHEAD) {
+        let (start, len) = run_of(r);
+        if len > 0 {
+            fvr_spectrum::prefetch_run(data, start, len);
         }
     }
-    for ((a, x), w) in acc.iter_mut().zip(fc.remainder()).zip(wc.remainder()) {
-        *a += x * w;
+    let mut out = 0;
+    for r in rows.clone() {
+        if rows.contains(&(r + ROWS_AHEAD)) {
+            let (start, len) = run_of(r + ROWS_AHEAD);
+            if len > 0 {
+                fvr_spectrum::prefetch_run(data, start, len);
+            }
+        }
+        let (l, h) = (lo[r] as usize, hi[r] as usize);
+        if h <= l {
+            continue;
+        }
+        let start = r * row_stride + l * bands;
+        let run = &data[start..start + (h - l) * bands];
+        for (c, point) in plane[out..out + h - l]
+            .iter_mut()
+            .zip(run.chunks_exact(bands))
+        {
+            // SAFETY: `combine_plane::<L>` runs only where `L` is available (its docs).
+            *c = unsafe { L::combine(as_floats(point), wd) };
+        }
+        out += h - l;
     }
-    Complex32::new(
-        (acc[0] + acc[2]) + (acc[4] + acc[6]),
-        (acc[1] + acc[3]) + (acc[5] + acc[7]),
-    )
+}
+
+/// [`combine_plane`] compiled for AVX2 + FMA ([`crate::isa`]).
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn combine_plane_avx2(
+    data: &[Complex32],
+    lo: &[u32],
+    hi: &[u32],
+    rows: std::ops::Range<usize>,
+    bands: usize,
+    row_stride: usize,
+    wd: &[f32],
+    plane: &mut [Complex32],
+) {
+    combine_plane::<crate::lanes::Avx2>(data, lo, hi, rows, bands, row_stride, wd, plane)
+}
+
+/// [`combine_plane`] compiled for AVX-512 ([`crate::isa`]).
+#[cfg(all(target_arch = "x86_64", fvr_avx512))]
+#[clippy::msrv = "1.89"]
+#[allow(clippy::too_many_arguments)]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn combine_plane_avx512(
+    data: &[Complex32],
+    lo: &[u32],
+    hi: &[u32],
+    rows: std::ops::Range<usize>,
+    bands: usize,
+    row_stride: usize,
+    wd: &[f32],
+    plane: &mut [Complex32],
+) {
+    combine_plane::<crate::lanes::Avx512>(data, lo, hi, rows, bands, row_stride, wd, plane)
 }
 
 /// Makes `v` `len` copies of `value`, reusing its allocation.
@@ -394,6 +441,47 @@ mod tests {
             }
         }
         assert_eq!(checked, 6 * 4 * 4 * 2 * 3 * 2);
+    }
+
+    /// Every instruction set this CPU runs renders the portable build's images within 1e-6
+    /// (relative L2), one band (X-ray) and several (contours), for kernels from linear to the
+    /// widest, through the slab and tap by tap.
+    #[test]
+    fn every_instruction_set_renders_the_portable_images() {
+        use crate::Isa;
+        let mut rng = Rng::new(17);
+        let grid = ImageGrid::new(27, 22, 0.8).unwrap();
+        let basis = ViewBasis::new([0.4, -1.0, 0.7], None).unwrap();
+        let portable = Projector::new().with_isa(Isa::Portable).unwrap();
+        let mut checked = 0;
+        for kernel in [
+            Kernel::Linear,
+            Kernel::Cubic,
+            Kernel::exp_semicircle(5, 1.5),
+            Kernel::exp_semicircle(8, 1.5),
+            Kernel::exp_semicircle(13, 2.0),
+        ] {
+            for bands in [1, 6, 15] {
+                let spec = random_spectrum([12, 9, 10], [24, 18, 20], kernel, bands, &mut rng);
+                let weights: Vec<f32> = (0..bands).map(|_| rng.range_f32(-1.0, 1.0)).collect();
+                for path in [BandPath::Slab, BandPath::PerTap] {
+                    let (want, _) = portable.render_by(&spec, &weights, &basis, &grid, path);
+                    for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+                        let projector = Projector::new().with_isa(isa).unwrap();
+                        assert_eq!(projector.isa(), isa);
+                        let (got, _) = projector.render_by(&spec, &weights, &basis, &grid, path);
+                        let err = rel_l2(&got.data, &want.data);
+                        assert!(err < 1e-6, "{isa} {kernel} {bands} bands {path:?}: {err:e}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked >= 5 * 3 * 2, "{checked}");
+        // Sets this CPU does not run are refused, not run.
+        for isa in Isa::ALL.into_iter().filter(|i| !i.available()) {
+            assert!(Projector::new().with_isa(isa).is_none(), "{isa}");
+        }
     }
 
     /// One band (X-ray) and several views of one projector (the kept buffers reused across

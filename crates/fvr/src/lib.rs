@@ -55,7 +55,6 @@ mod error;
 mod input;
 mod mode;
 mod ops;
-mod peak;
 mod quality;
 mod reference;
 mod render;
@@ -69,10 +68,10 @@ pub use degree::{
     DEFAULT_CONTOUR_TOLERANCE, DEFAULT_K, DEFAULT_PAD, DEFAULT_SHADED_LMAX, MAX_K, MAX_RENDER_LMAX,
 };
 pub use error::{Error, Result};
+pub use fvr_render::peak::{measure_peak, view_flops, MachinePeak};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
 pub use mode::{bands_of, ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
 pub use ops::{Crop, VolumeOps, HU_PROVENANCE};
-pub use peak::{measure_peak, view_flops, MachinePeak};
 pub use quality::{
     fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest, Quality, Setting,
     COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,

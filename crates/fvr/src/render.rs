@@ -24,6 +24,9 @@ pub struct Frame {
     /// Seconds sampling the slice and in the inverse FFT.
     pub slice_seconds: f64,
     pub ifft_seconds: f64,
+    /// Of `slice_seconds`, planning and combining the bands over the slab (see
+    /// `fvr_render::Rendered::slab_seconds`).
+    pub slab_seconds: [f64; 2],
 }
 
 impl Frame {
@@ -354,6 +357,7 @@ pub fn render_layered(
                     },
                     slice_seconds: img.slice_seconds,
                     ifft_seconds: img.ifft_seconds,
+                    slab_seconds: img.slab_seconds,
                 };
                 check_finite(&format!("view {index}"), &frame.image)?;
                 frames.push(frame);

@@ -1,0 +1,130 @@
+//! The instruction sets the slicer's hot loops are compiled for, chosen at run time.
+//!
+//! The workspace builds for the x86-64 baseline (SSE2, no FMA) so that one binary runs
+//! everywhere. The loops that dominate a view — sampling a tile of the slice and combining
+//! the bands over the slab — are compiled a second and a third time, with AVX2 + FMA and with
+//! AVX-512 (when built by Rust ≥ 1.89, whose AVX-512 target features they need: `build.rs`),
+//! and each view runs the widest the CPU reports. The portable build stays the reference: the
+//! wider ones sum in another order and fuse multiply-adds, within 1e-6 relative of it (tests).
+//! Other architectures run the portable build (what their baseline vectorises; NEON is part
+//! of aarch64's).
+
+use std::sync::OnceLock;
+
+/// An instruction set a hot loop can run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Isa {
+    /// The build target's baseline (x86-64: SSE2 without FMA).
+    Portable,
+    /// AVX2 with fused multiply-add.
+    Avx2Fma,
+    /// AVX-512F (and AVX2, FMA).
+    Avx512,
+}
+
+impl Isa {
+    pub const ALL: [Isa; 3] = [Isa::Portable, Isa::Avx2Fma, Isa::Avx512];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Portable => "portable",
+            Isa::Avx2Fma => "avx2+fma",
+            Isa::Avx512 => "avx512f",
+        }
+    }
+
+    /// Parses a name of [`Isa::name`] (also `avx2`, `avx512`).
+    pub fn parse(s: &str) -> Option<Isa> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "portable" | "scalar" => Some(Isa::Portable),
+            "avx2" | "avx2+fma" => Some(Isa::Avx2Fma),
+            "avx512" | "avx512f" => Some(Isa::Avx512),
+            _ => None,
+        }
+    }
+
+    /// Whether this CPU runs it and this build has it.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Portable => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2Fma => {
+                std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+            }
+            #[cfg(all(target_arch = "x86_64", fvr_avx512))]
+            Isa::Avx512 => std::is_x86_feature_detected!("avx512f") && Isa::Avx2Fma.available(),
+            #[allow(unreachable_patterns)]
+            _ => false,
+        }
+    }
+
+    /// The widest set this CPU runs and this build has.
+    pub fn best() -> Isa {
+        static BEST: OnceLock<Isa> = OnceLock::new();
+        *BEST.get_or_init(|| {
+            Isa::ALL
+                .into_iter()
+                .rev()
+                .find(|i| i.available())
+                .unwrap_or(Isa::Portable)
+        })
+    }
+
+    /// What the slicer runs by default: [`Isa::best`], or the narrower set named by the
+    /// environment variable `FVR_ISA` (`portable`, `avx2`, `avx512`) for comparisons; a name
+    /// this CPU cannot run, or an unknown one, leaves the best (a wider set than the CPU has
+    /// is never run).
+    pub fn selected() -> Isa {
+        static SELECTED: OnceLock<Isa> = OnceLock::new();
+        *SELECTED.get_or_init(|| {
+            std::env::var("FVR_ISA")
+                .ok()
+                .and_then(|v| Isa::parse(&v))
+                .filter(|i| i.available())
+                .unwrap_or_else(Isa::best)
+        })
+    }
+}
+
+impl std::fmt::Display for Isa {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Runs `$body::<generics…, L>(args)`, an `#[inline(always)]` function generic over the
+/// [`crate::lanes::Lanes`] `L` it sums with, compiled for `$isa`: `$body::<…, Portable>`
+/// directly, or through `$avx2` and `$avx512`, wrappers of the other generics that carry the
+/// target features (`#[target_feature(enable = "avx2,fma")]`, and `"avx512f,avx2,fma"` under
+/// `cfg(fvr_avx512)`) and only call `$body::<…, Avx2>` or `$body::<…, Avx512>`. `$isa`
+/// must be [`Isa::available`].
+macro_rules! run_as {
+    ($isa:expr, $body:ident, $avx2:ident, $avx512:ident, <$($g:ty),*>, ($($arg:expr),* $(,)?)) => {
+        match $isa {
+            // SAFETY: the caller's `$isa` is available: this CPU runs the wrapper's features.
+            #[cfg(all(target_arch = "x86_64", fvr_avx512))]
+            $crate::isa::Isa::Avx512 => unsafe { $avx512::<$($g),*>($($arg),*) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            $crate::isa::Isa::Avx2Fma => unsafe { $avx2::<$($g),*>($($arg),*) },
+            _ => $body::<$($g,)* $crate::lanes::Portable>($($arg),*),
+        }
+    };
+}
+pub(crate) use run_as;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_the_best_is_available() {
+        for i in Isa::ALL {
+            assert_eq!(Isa::parse(i.name()), Some(i));
+        }
+        assert_eq!(Isa::parse("neon"), None);
+        assert!(Isa::best().available());
+        assert!(Isa::selected() <= Isa::best());
+        assert!(Isa::Portable.available());
+    }
+}
