@@ -62,6 +62,20 @@ rm -rf target/wheels/fvr-python
 FVR_BIN="$PWD/target/release/fvr" "$VENV/bin/python3" -m pytest -q -p no:cacheprovider crates/fvr-python/tests
 # The small core crates once more without --release, so debug_assert! and overflow checks run.
 cargo test -p fvr-core -p fvr-geometry
+# MPI (README: "Past one machine: MPI"): Open MPI, and libclang for the bindings' build,
+# installed by apt as root (CI); where they are present the MPI build of fvr
+# (`--features mpi`, into target/release/fvr) is linted and tests/e2e_mpi.rs runs
+# `mpirun --oversubscribe --allow-run-as-root -n 2` on it; elsewhere those tests skip.
+if ! command -v mpirun >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "installing libopenmpi-dev openmpi-bin libclang-dev (apt)" >&2
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libopenmpi-dev openmpi-bin libclang-dev
+fi
+if command -v mpirun >/dev/null && command -v mpicc >/dev/null; then
+    cargo clippy -p fvr-cli -p fvr-mpi --all-targets --release --features fvr-cli/mpi,fvr-mpi/mpi -- -D warnings
+    FVR_REQUIRE_MPI=1 cargo test --release -p fvr-cli --features mpi --test e2e_mpi
+else
+    echo "mpirun or the MPI headers not installed (not root): the MPI build and tests are skipped" >&2
+fi
 # The speed/accuracy harness, quick: every named setting within its bound on phantoms, white
 # noise and real scans, against exact images computed without fvr's code (tools/accuracy.py).
 python3 tools/accuracy.py --quick --fvr target/release/fvr

@@ -410,17 +410,7 @@ impl OutputArgs {
     /// refusing a name with the wrong extension and, before anything is rendered, stale
     /// frames of the same name (removed with --overwrite, saying so).
     pub fn sequence(&self, count: usize, sequence: bool, quiet: bool) -> Result<fvr::Sequence> {
-        check_output_path(&self.output)?;
-        if let Some(png) = &self.png {
-            check_output_path(png)?;
-        }
-        let seq = fvr::Sequence::new(
-            &self.output,
-            self.png.as_deref(),
-            self.start_frame,
-            count,
-            sequence,
-        )?;
+        let seq = self.sequence_unchecked(count, sequence)?;
         let removed = seq.clear_stale(self.overwrite)?;
         if !removed.is_empty() && !quiet {
             eprintln!(
@@ -431,6 +421,22 @@ impl OutputArgs {
             );
         }
         Ok(seq)
+    }
+
+    /// [`OutputArgs::sequence`] without looking for stale frames (a rank of a shared render
+    /// other than the first, which removes them).
+    pub fn sequence_unchecked(&self, count: usize, sequence: bool) -> Result<fvr::Sequence> {
+        check_output_path(&self.output)?;
+        if let Some(png) = &self.png {
+            check_output_path(png)?;
+        }
+        Ok(fvr::Sequence::new(
+            &self.output,
+            self.png.as_deref(),
+            self.start_frame,
+            count,
+            sequence,
+        )?)
     }
 
     /// How frames become EXR files, with the provenance each header states.

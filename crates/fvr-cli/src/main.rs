@@ -8,6 +8,8 @@ mod common;
 mod demo;
 mod info;
 mod ingest;
+#[cfg(feature = "mpi")]
+mod mpi;
 mod phantom;
 mod prepare;
 mod render;
@@ -15,10 +17,19 @@ mod render;
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
+/// `fvr --version`: the version and the optional features built in (the MPI tests look for
+/// `features: mpi`).
+const LONG_VERSION: &str = if cfg!(feature = "mpi") {
+    concat!(env!("CARGO_PKG_VERSION"), "\nfeatures: mpi")
+} else {
+    concat!(env!("CARGO_PKG_VERSION"), "\nfeatures: none")
+};
+
 #[derive(Parser)]
 #[command(
     name = "fvr",
     version,
+    long_version = LONG_VERSION,
     about = "Fourier volume rendering: X-ray-like projections and contours of CT/MRI volumes"
 )]
 struct Cli {
@@ -71,7 +82,7 @@ fn main() -> ExitCode {
     fvr_store::set_lock_wait_hook(Some(|w| eprintln!("fvr: {w}")));
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Render(a) => render::run_render(a),
+        Command::Render(a) => render_command(a),
         Command::Reference(a) => render::run_reference(a),
         Command::Phantom(a) => phantom::run(a),
         Command::Demo(a) => demo::run(a),
@@ -79,7 +90,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Info(a) => info::run(a),
-        Command::Prepare(a) => prepare::run(a),
+        Command::Prepare(a) => prepare_command(a),
         Command::Cache(a) => cache::run(a),
     };
     match result {
@@ -91,10 +102,28 @@ fn main() -> ExitCode {
     }
 }
 
+/// `fvr prepare`, shared by the ranks when an MPI launcher started this process.
+fn prepare_command(a: prepare::PrepareArgs) -> anyhow::Result<()> {
+    #[cfg(feature = "mpi")]
+    if fvr_mpi::launched_by_mpi() {
+        return mpi::prepare(a);
+    }
+    prepare::run(a)
+}
+
+/// `fvr render`, shared by the ranks when an MPI launcher started this process.
+fn render_command(a: render::RenderArgs) -> anyhow::Result<()> {
+    #[cfg(feature = "mpi")]
+    if fvr_mpi::launched_by_mpi() {
+        return mpi::render(a);
+    }
+    render::run_render(a)
+}
+
 /// The error and its causes joined by ": ", each cause left out when the text so far already
 /// says it (errors such as `VolumeError::Io` print their source themselves and also return it
 /// as the source, which `{:#}` would print twice).
-fn error_chain(e: &anyhow::Error) -> String {
+pub(crate) fn error_chain(e: &anyhow::Error) -> String {
     let mut text = e.to_string();
     for cause in e.chain().skip(1) {
         let c = cause.to_string();

@@ -130,14 +130,36 @@ fn log_origin(s: &Spectra, say: &dyn Fn(String)) {
     }
 }
 
+/// One process's part of a render shared by several (the ranks of an MPI job, all given the
+/// same arguments): its views, and how the processes agree that every one is ready.
+pub struct Share<'a> {
+    pub rank: usize,
+    pub ranks: usize,
+    /// Every rank's setup result before any frame is written (an empty message: ready).
+    pub agree: &'a dyn Fn(Result<()>) -> Result<()>,
+}
+
 pub fn run_render(a: RenderArgs) -> Result<()> {
+    run_render_shared(a, None)
+}
+
+/// [`run_render`], or with `share` one rank's contiguous run of the views
+/// (`fvr_mpi::view_share`), each frame numbered and written as the whole sequence's.
+pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()> {
+    if let Some(s) = share {
+        a.quiet |= s.rank > 0;
+    }
     let choice = a.accuracy.resolve(a.quiet)?;
     let single = a.view.basis()?;
     let batch = a.batch.views()?;
     let modes = a.mode.resolve_all(a.quiet)?;
     let count = batch.as_ref().map_or(1, Vec::len);
-    let frames = a.out.sequence(count, batch.is_some(), a.quiet)?;
-    let preview = a.out.preview()?;
+    // Only the first rank removes stale frames (the others write none of them).
+    let frames = match share {
+        Some(s) if s.rank > 0 => a.out.sequence_unchecked(count, batch.is_some()),
+        _ => a.out.sequence(count, batch.is_some(), a.quiet),
+    };
+    let mut preview = a.out.preview()?;
     let memory = match &a.memory {
         Some(m) => size_arg("--memory", m)?,
         None => fvr_store::default_memory(),
@@ -149,7 +171,22 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             eprintln!("fvr: {m}");
         }
     };
-    let input = fvr::open_with(&a.input, &a.read.input_options())?;
+    let input = fvr::open_with(&a.input, &a.read.input_options());
+    let ready = match (share, &input, &frames) {
+        (Some(_), Ok(i), Ok(_)) if !matches!(i, fvr::Input::Store { .. }) => Err(anyhow::anyhow!(
+            "{}: under mpirun, render reads a prepared .fvrs store (make one with `mpirun … \
+             fvr prepare INPUT -o STORE`); a volume would be prepared by every rank",
+            a.input.display()
+        )),
+        (_, Err(e), _) => Err(anyhow::anyhow!("{e}")),
+        (_, _, Err(e)) => Err(anyhow::anyhow!("{e:#}")),
+        _ => Ok(()),
+    };
+    match share {
+        Some(s) => (s.agree)(ready)?,
+        None => ready?,
+    }
+    let (input, frames) = (input?, frames?);
     crate::common::print_input_notes(&a.input, &input, a.quiet);
     clock.lap(&match &input {
         fvr::Input::Fvol { .. } => format!(
@@ -259,6 +296,39 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
             views.len()
         ));
     }
+    let part = match share {
+        Some(s) => fvr_share(views.len(), s),
+        None => 0..views.len(),
+    };
+    if let Some(s) = share {
+        say(format!(
+            "{} ranks render the {} views, about {} each (rank 0: views {:?})",
+            s.ranks,
+            views.len(),
+            views.len().div_ceil(s.ranks),
+            part
+        ));
+        // The previews of a sequence share the first frame's window: a rank without it
+        // renders that view too, for its window only.
+        if part.start > 0
+            && a.out.png.is_some()
+            && a.out.preview_window == fvr::PreviewWindow::First
+        {
+            fvr::render_layered_part(
+                &spectra,
+                &modes,
+                &views,
+                0..1,
+                &grid,
+                batch_memory,
+                sequence,
+                |f| {
+                    preview.map_for(&f[0].image);
+                    Ok(false)
+                },
+            )?;
+        }
+    }
     let mut provenance = spectra.provenance();
     provenance.input = Some(a.input.display().to_string());
     provenance.value_ops = input.value_provenance();
@@ -271,9 +341,18 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
         say("rendering the views again".into());
     };
     let stats = spectra.render_healing(&input, healed, |s| {
-        fvr::render_layered(s, &modes, &views, &grid, batch_memory, sequence, |f| {
-            Ok(tx.send(f).is_ok()) // the writer stopped on an error, reported below
-        })
+        fvr::render_layered_part(
+            s,
+            &modes,
+            &views,
+            part.clone(),
+            &grid,
+            batch_memory,
+            sequence,
+            |f| {
+                Ok(tx.send(f).is_ok()) // the writer stopped on an error, reported below
+            },
+        )
     });
     drop(tx);
     let write_s = writer
@@ -282,6 +361,17 @@ pub fn run_render(a: RenderArgs) -> Result<()> {
     let stats = stats?;
     log_render(&stats, &grid, write_s, &spectra, &mut clock, &say);
     Ok(())
+}
+
+/// The views of `count` rank `s.rank` renders.
+#[cfg(feature = "mpi")]
+fn fvr_share(count: usize, s: &Share) -> std::ops::Range<usize> {
+    fvr_mpi::view_share(count, s.ranks, s.rank)
+}
+
+#[cfg(not(feature = "mpi"))]
+fn fvr_share(count: usize, _: &Share) -> std::ops::Range<usize> {
+    0..count
 }
 
 /// Frames are written on their own thread while the next ones render, so EXR compression

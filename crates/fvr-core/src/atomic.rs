@@ -193,8 +193,20 @@ where
         .map_err(|e| fail(path, "write", e.into_error()))?;
     file.sync_all().map_err(|e| fail(path, "sync", e))?;
     drop(file);
-    fs::rename(&tmp, path).map_err(|e| fail(path, "rename into place", e))?;
+    rename_into_place(&tmp, path)?;
     guard.0 = None;
+    Ok(value)
+}
+
+/// The last step of [`write_atomically`], for writers that fill a [`temp_name`] file
+/// themselves (several processes writing parts of one file): renames the complete, fsynced
+/// `tmp` over `path` and fsyncs the directory so the rename is durable.
+pub fn rename_into_place(tmp: &Path, path: &Path) -> Result<(), AtomicWriteError> {
+    fs::rename(tmp, path).map_err(|source| AtomicWriteError {
+        path: path.to_path_buf(),
+        what: "rename into place",
+        source,
+    })?;
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
@@ -203,7 +215,7 @@ where
     if let Ok(d) = File::open(dir) {
         let _ = d.sync_all();
     }
-    Ok(value)
+    Ok(())
 }
 
 #[cfg(test)]

@@ -60,6 +60,10 @@ pub enum StoreError {
     /// From the in-core transform.
     #[error(transparent)]
     Spectrum(#[from] fvr_spectrum::SpectrumError),
+    /// A rank of a distributed prepare failed (or could not be told apart from one that did):
+    /// the message names the ranks and what each reported.
+    #[error("{0}")]
+    Distributed(String),
     /// A working buffer of the out-of-core transform that this machine cannot give (the
     /// buffers are sized by the memory budget).
     #[error("{0}; give a smaller `--memory` budget")]

@@ -50,6 +50,7 @@ mod brick;
 mod bytes;
 mod cache;
 mod cachedir;
+mod dist;
 mod error;
 mod format;
 mod ooc;
@@ -70,6 +71,10 @@ pub use cachedir::{
     GcPolicy, GcReason, GcReport, LockWait, LockWaitHook, Lookup, Quarantined, Removed, Reuse,
     DEFAULT_GC_MAX_BYTES, DEFAULT_GC_MAX_UNUSED, LOCK_PREFIX, QUARANTINE_PREFIX, STALE_TEMP_AGE,
     STORE_EXT,
+};
+pub use dist::{
+    prepare_distributed, thread_communicators, Communicator, DistPlan, DistReport, PhaseSeconds,
+    ThreadCommunicator,
 };
 pub use error::{Result, StoreError};
 pub use format::{

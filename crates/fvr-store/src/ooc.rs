@@ -175,7 +175,7 @@ impl OocPlan {
 }
 
 /// The columns kx whose mirrored values fill halo columns (see [`halo_source`]).
-fn mirror_columns(n0: usize, halo: usize, row_len: usize) -> Vec<usize> {
+pub(crate) fn mirror_columns(n0: usize, halo: usize, row_len: usize) -> Vec<usize> {
     let mut v: Vec<usize> = (0..row_len)
         .filter_map(|c| match halo_source(n0, halo, c) {
             (kx, true) => Some(kx),
@@ -328,13 +328,7 @@ where
     let clock = Instant::now();
     let fft_z = FftPlanner::<f32>::new().plan_fft_forward(n2);
     let grid = crate::BrickGrid::new(n1, n2, plan.brick[0], plan.brick[1], plan.row_len * nb);
-    let halo_tab: Vec<(usize, bool)> = (0..plan.row_len)
-        .map(|c| halo_source(n0, plan.halo, c))
-        .collect();
-    let mut mirror_index = vec![usize::MAX; hx];
-    for (mi, &c) in mcols.iter().enumerate() {
-        mirror_index[c] = mi;
-    }
+    let (halo_tab, mirror_index) = halo_tables(n0, plan.halo, plan.row_len, mcols);
     let gz_of: Vec<usize> = (0..nz).map(|k| layout.grid_index(2, k)).collect();
     let padding: Vec<usize> = (0..n2)
         .filter(|&g| layout.voxel_index(2, g).is_none())
@@ -404,26 +398,18 @@ where
             }
         }
         stats.temp_read += (nz * nb * yn * (hx + m)) as u64 * C32;
-        // FFT along z of every [gz][col] plane, in tiles of columns gathered contiguous.
-        let fft = |v: &mut [Complex32], cols: usize| {
-            if cols == 0 {
-                return;
-            }
-            v.par_chunks_mut(n2 * cols).for_each_init(
-                || {
-                    (
-                        vec![ZERO; Z_TILE * n2],
-                        vec![ZERO; fft_z.get_inplace_scratch_len()],
-                    )
-                },
-                |(tile, scratch), p| {
-                    fvr_spectrum::fft_columns(p, cols, n2, fft_z.as_ref(), tile, scratch);
-                },
-            );
+        fft_pencils(a, hx, n2, fft_z.as_ref());
+        fft_pencils(mb, m, n2, fft_z.as_ref());
+        let pencils = Pencils {
+            a,
+            mb,
+            y0,
+            yn,
+            n2,
+            hx,
+            m,
+            bands: nb,
         };
-        fft(a, hx);
-        fft(mb, m);
-        let (a, mb) = (&*a, &*mb);
 
         // The block's bricks, in index order (yb-major, so blocks follow each other).
         let bricks: Vec<usize> = (y0 / grid.by..y1.div_ceil(grid.by))
@@ -433,32 +419,7 @@ where
         for ids in bricks.chunks(inflight) {
             let encoded: Vec<E> = ids
                 .par_iter()
-                .map(|&id| {
-                    let (yr, zr) = grid.ranges(id);
-                    let mut v = vec![ZERO; grid.values(id)];
-                    let rv = plan.row_len * nb;
-                    let mut out_rows = v.chunks_exact_mut(rv);
-                    for kz in zr {
-                        let mz = (n2 - kz) % n2;
-                        for ky in yr.clone() {
-                            let yl = ky - y0;
-                            let out = out_rows.next().expect("one row per (ky, kz)");
-                            for b in 0..nb {
-                                let p = (b * yn + yl) * n2;
-                                let row = &a[(p + kz) * hx..(p + kz + 1) * hx];
-                                let mrow = &mb[(p + mz) * m..(p + mz + 1) * m];
-                                for (c, &(src, mirrored)) in halo_tab.iter().enumerate() {
-                                    out[c * nb + b] = if mirrored {
-                                        mrow[mirror_index[src]].conj()
-                                    } else {
-                                        row[src]
-                                    };
-                                }
-                            }
-                        }
-                    }
-                    encode(id, &v)
-                })
+                .map(|&id| encode(id, &pencils.brick(&grid, id, &halo_tab, &mirror_index)))
                 .collect::<Result<_>>()?;
             for (&id, e) in ids.iter().zip(encoded) {
                 write(id, e)?;
@@ -467,4 +428,95 @@ where
     }
     stats.pass2_seconds = clock.elapsed().as_secs_f64();
     Ok(stats)
+}
+
+/// Where each stored column comes from ([`halo_source`]), and the position of each mirrored
+/// column kx in `mirror_cols` (`usize::MAX` for the others).
+pub(crate) fn halo_tables(
+    n0: usize,
+    halo: usize,
+    row_len: usize,
+    mirror_cols: &[usize],
+) -> (Vec<(usize, bool)>, Vec<usize>) {
+    let tab = (0..row_len).map(|c| halo_source(n0, halo, c)).collect();
+    let mut index = vec![usize::MAX; n0 / 2 + 1];
+    for (mi, &c) in mirror_cols.iter().enumerate() {
+        index[c] = mi;
+    }
+    (tab, index)
+}
+
+/// The FFT along z of every `[gz][col]` plane of `v` (planes of `n2 · cols` values), in
+/// tiles of columns gathered contiguous.
+pub(crate) fn fft_pencils(
+    v: &mut [Complex32],
+    cols: usize,
+    n2: usize,
+    fft_z: &dyn rustfft::Fft<f32>,
+) {
+    if cols == 0 {
+        return;
+    }
+    v.par_chunks_mut(n2 * cols).for_each_init(
+        || {
+            (
+                vec![ZERO; Z_TILE * n2],
+                vec![ZERO; fft_z.get_inplace_scratch_len()],
+            )
+        },
+        |(tile, scratch), p| {
+            fvr_spectrum::fft_columns(p, cols, n2, fft_z, tile, scratch);
+        },
+    );
+}
+
+/// A block of ky rows transformed along z: `a` holds every column kx < ⌊n0/2⌋ + 1 as
+/// `[band][yl][gz][kx]`, `mb` the mirrored rows' columns `[band][yl][gz][mi]` (row yl of `mb`
+/// is row (n1 − ky) mod n1 of the spectrum, ky = y0 + yl).
+pub(crate) struct Pencils<'a> {
+    pub a: &'a [Complex32],
+    pub mb: &'a [Complex32],
+    pub y0: usize,
+    pub yn: usize,
+    pub n2: usize,
+    pub hx: usize,
+    pub m: usize,
+    pub bands: usize,
+}
+
+impl Pencils<'_> {
+    /// The values of brick `id` (rows in brick order, halo columns included), which must lie
+    /// in the block's rows.
+    pub fn brick(
+        &self,
+        grid: &crate::BrickGrid,
+        id: usize,
+        halo_tab: &[(usize, bool)],
+        mirror_index: &[usize],
+    ) -> Vec<Complex32> {
+        let (yr, zr) = grid.ranges(id);
+        let (n2, hx, m, nb) = (self.n2, self.hx, self.m, self.bands);
+        let mut v = vec![ZERO; grid.values(id)];
+        let mut out_rows = v.chunks_exact_mut(halo_tab.len() * nb);
+        for kz in zr {
+            let mz = (n2 - kz) % n2;
+            for ky in yr.clone() {
+                let yl = ky - self.y0;
+                let out = out_rows.next().expect("one row per (ky, kz)");
+                for b in 0..nb {
+                    let p = (b * self.yn + yl) * n2;
+                    let row = &self.a[(p + kz) * hx..(p + kz + 1) * hx];
+                    let mrow = &self.mb[(p + mz) * m..(p + mz + 1) * m];
+                    for (c, &(src, mirrored)) in halo_tab.iter().enumerate() {
+                        out[c * nb + b] = if mirrored {
+                            mrow[mirror_index[src]].conj()
+                        } else {
+                            row[src]
+                        };
+                    }
+                }
+            }
+        }
+        v
+    }
 }

@@ -273,7 +273,7 @@ impl Input<'_> {
     }
 
     /// Bytes the input itself adds per voxel plane of a slab (the planes read from a file).
-    fn plane_bytes(&self) -> u64 {
+    pub(crate) fn plane_bytes(&self) -> u64 {
         match self {
             Input::Memory(_) => 0,
             Input::Fvol(f) => 4 * (f.header().dims[0] * f.header().dims[1]) as u64,
@@ -327,7 +327,7 @@ pub fn in_core_bytes(layout: &PaddedLayout, row_len: usize, bands: usize) -> u64
     rows * bands as u64 * ((n0 / 2 + 1) + row_len) as u64 * 8
 }
 
-fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
+pub(crate) fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
     let bad = |s: String| Err(StoreError::Invalid(s));
     if !opts.pad.is_finite() || opts.pad < 1.0 {
         return bad(format!("pad must be a number ≥ 1, got {}", opts.pad));
@@ -400,6 +400,22 @@ fn fill_combined(
         }
     }
     Ok(())
+}
+
+/// Planes `z` of the store's `bands` (canonical, [`validate`]d), band-major as [`Input::fill`]:
+/// the bands themselves, or the combined bands of a store shaped by its views.
+pub(crate) fn fill_planes(
+    input: &Input,
+    opts: &PrepareOptions,
+    bands: &[Band],
+    scale: ValueScale,
+    z: Range<usize>,
+    out: &mut [f32],
+) -> Result<()> {
+    match &opts.combination {
+        None => input.fill(&opts.gradient, scale, bands, z, out),
+        Some(c) => fill_combined(input, &opts.gradient, scale, c, z, out),
+    }
 }
 
 /// The scale the bands of `input` are filled with ([`fvr_sh::bands::value_scale_for`]): the
@@ -609,10 +625,7 @@ pub fn prepare_into<W: Write>(
     let kernel = opts.kernel.kernel(opts.pad);
     let op = opts.gradient;
     let scale = value_scale(input, opts)?;
-    let fill = |z: Range<usize>, o: &mut [f32]| match &opts.combination {
-        None => input.fill(&op, scale, &bands, z, o),
-        Some(c) => fill_combined(input, &op, scale, c, z, o),
-    };
+    let fill = |z: Range<usize>, o: &mut [f32]| fill_planes(input, opts, &bands, scale, z, o);
     match transform {
         Transform::InCore | Transform::Auto => {
             let spec = forward_bands(

@@ -79,13 +79,14 @@ pub use quality::{
 };
 pub use reference::{mode_field, reference_view};
 pub use render::{
-    batch_size, frame_path, nonzero_rect, render_layered, render_views, write_frames, DataWindow,
-    ExrOptions, Frame, RenderStats, COVERAGE_SAMPLES, DEFAULT_BATCH_MEMORY,
+    batch_size, frame_path, nonzero_rect, render_layered, render_layered_part, render_views,
+    write_frames, DataWindow, ExrOptions, Frame, RenderStats, COVERAGE_SAMPLES,
+    DEFAULT_BATCH_MEMORY,
 };
 pub use sequence::{FramePattern, Sequence, DEFAULT_FRAME_DIGITS, MAX_FRAME};
 pub use spectra::{
-    combination_for, image_grid, prepare, Cache, Origin, Prepared, Spectra, SpectraOptions,
-    StoreTarget, LAZY_VIEWS, VIEW_TOLERANCE,
+    combination_for, image_grid, prepare, prepare_distributed, Cache, Origin, Prepared, Spectra,
+    SpectraOptions, StoreTarget, LAZY_VIEWS, VIEW_TOLERANCE,
 };
 pub use values::{
     CtEvidence, HuMode, ValueFacts, ValueOptions, ValuePlan, HU_AIR, HU_AIR_RANGE, HU_INTERCEPT,

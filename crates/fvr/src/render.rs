@@ -272,9 +272,43 @@ pub fn render_layered(
     grid: &ImageGrid,
     batch_memory: u64,
     sequence: bool,
+    sink: impl FnMut(Vec<Frame>) -> Result<bool>,
+) -> Result<RenderStats> {
+    let all = 0..views.len();
+    render_layered_part(
+        spectra,
+        modes,
+        views,
+        all,
+        grid,
+        batch_memory,
+        sequence,
+        sink,
+    )
+}
+
+/// [`render_layered`] of the views `part` of the sequence `views` only (one process's share
+/// of a sequence rendered by several): each frame keeps its index and count in the whole
+/// sequence, and its pixels are those of the whole sequence's render (every view is
+/// rendered on its own, whatever the batches).
+#[allow(clippy::too_many_arguments)]
+pub fn render_layered_part(
+    spectra: &Spectra,
+    modes: &[ResolvedMode],
+    views: &[ViewBasis],
+    part: std::ops::Range<usize>,
+    grid: &ImageGrid,
+    batch_memory: u64,
+    sequence: bool,
     mut sink: impl FnMut(Vec<Frame>) -> Result<bool>,
 ) -> Result<RenderStats> {
-    let (Some(first), Some(mode)) = (views.first(), modes.first()) else {
+    let count = views.len();
+    let Some(mine) = views.get(part.clone()) else {
+        return Err(crate::error::invalid(format!(
+            "views {part:?} of a sequence of {count}"
+        )));
+    };
+    let (Some(first), Some(mode)) = (mine.first(), modes.first()) else {
         return Ok(RenderStats::default());
     };
     for m in modes {
@@ -297,13 +331,12 @@ pub fn render_layered(
     let extent: [f64; 3] = std::array::from_fn(|d| meta.dims[d] as f64 * meta.spacing[d]);
     let per_batch = (batch_size(spectra, first, grid, batch_memory) / modes.len()).max(1);
     let projector = Projector::with_voxel_model(voxel_model);
-    let count = views.len();
     let mut stats = RenderStats {
-        views: count,
+        views: mine.len(),
         batch: per_batch,
         ..Default::default()
     };
-    for (c, chunk) in views.chunks(per_batch).enumerate() {
+    for (c, chunk) in mine.chunks(per_batch).enumerate() {
         let mut requests = Vec::with_capacity(chunk.len() * modes.len());
         let mut render_modes = Vec::with_capacity(requests.capacity());
         for basis in chunk {
@@ -326,7 +359,7 @@ pub fn render_layered(
             .into_iter();
         let mut render_modes = render_modes.into_iter();
         for (j, basis) in chunk.iter().enumerate() {
-            let index = c * per_batch + j;
+            let index = part.start + c * per_batch + j;
             let mut frames = Vec::with_capacity(modes.len());
             for _ in modes {
                 let (img, (m, gradient)) = images

@@ -568,6 +568,35 @@ fn source_of(input: &Input) -> String {
     })
 }
 
+/// [`prepare`] into the file `out` by the ranks of `comm` together (each rank calls it with
+/// the same arguments; `out`'s directory must be shared by every rank): the slab-decomposed
+/// transform of [`fvr_store::prepare_distributed`], the manifest written by rank 0 only
+/// after every rank reported success. The store records the same source as [`prepare`]'s.
+pub fn prepare_distributed(
+    comm: &dyn fvr_store::Communicator,
+    input: &Input,
+    opts: &PrepareOptions,
+    out: &Path,
+) -> Result<fvr_store::DistReport> {
+    let opts = PrepareOptions {
+        source: opts.source.clone().or_else(|| Some(source_of(input))),
+        ..opts.clone()
+    };
+    let Some(source) = input.prepare_input() else {
+        return Err(invalid(format!(
+            "{}: is a spectrum store already",
+            input
+                .path()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default()
+        )));
+    };
+    let hash = source.content_hash();
+    Ok(fvr_store::prepare_distributed(
+        comm, &source, &opts, hash, out,
+    )?)
+}
+
 /// Prepares the store of `input` with `opts` at `target` (`fvr prepare`), recording its
 /// source and the time unless `opts` names a source already.
 pub fn prepare(input: &Input, opts: &PrepareOptions, target: &StoreTarget) -> Result<Prepared> {
