@@ -72,6 +72,12 @@ fn prepare_on(comm: &Mpi, mut a: PrepareArgs) -> Result<(), Failure> {
              sees (the cache of one machine is not shared)"
         ))
     })?;
+    if a.transform != fvr_store::Transform::Auto || a.temp_dir.is_some() {
+        return Err(Failure::Collective(anyhow!(
+            "--transform and --temp-dir do not apply under mpirun: the transform is \
+             slab-decomposed over the ranks, in their memory"
+        )));
+    }
     let opts = a.options().map_err(Failure::Collective)?;
     if !a.quiet {
         for mode in a.modes().map_err(Failure::Collective)? {
