@@ -50,6 +50,18 @@ else
     echo "oiiotool not installed (not root): the OpenImageIO checks are skipped" >&2
 fi
 
+# Xvfb, the X server without a screen that tests/e2e_view.rs runs `fvr view` under: installed
+# by apt as root (CI), required wherever it is present; elsewhere those tests skip, saying so.
+if ! command -v Xvfb >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "installing xvfb (apt)" >&2
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq xvfb
+fi
+if command -v Xvfb >/dev/null; then
+    export FVR_REQUIRE_XVFB=1
+else
+    echo "Xvfb not installed (not root): the viewer's window tests are skipped" >&2
+fi
+
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --release -- -D warnings
 cargo test --workspace --release

@@ -11,6 +11,7 @@ mod ingest;
 mod phantom;
 mod prepare;
 mod render;
+mod view;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -48,6 +49,8 @@ enum Command {
     Prepare(prepare::PrepareArgs),
     /// List, clear or trim the cache of prepared stores.
     Cache(cache::CacheArgs),
+    /// Turn a volume by hand in a window: draft frames while it moves, exact when still.
+    View(view::ViewCmdArgs),
 }
 
 /// Restores the default action of SIGPIPE, which Rust's runtime sets to "ignore": then
@@ -81,6 +84,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Prepare(a) => prepare::run(a),
         Command::Cache(a) => cache::run(a),
+        Command::View(a) => view::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -15,6 +15,7 @@ use std::fs::{self, File, OpenOptions};
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 /// Marker in every temporary name (what `fvr cache gc` looks for).
 pub const TEMP_MARKER: &str = ".tmp-";
@@ -141,12 +142,55 @@ pub fn remove_dead_temps(path: &Path) -> usize {
     removed
 }
 
-/// Removes the temporary file when dropped unless disarmed (so also on panic).
+/// The temporary files this process is writing now, and whether it has abandoned its writes
+/// ([`abandon_temps`]).
+struct Live {
+    temps: Vec<PathBuf>,
+    abandoned: bool,
+}
+
+static LIVE: Mutex<Live> = Mutex::new(Live {
+    temps: Vec::new(),
+    abandoned: false,
+});
+
+fn live() -> std::sync::MutexGuard<'static, Live> {
+    LIVE.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// For a process about to end while other threads may still be writing (a viewer window
+/// closed while a store is prepared): removes the temporary files of every write in progress
+/// and makes every later [`write_atomically`] of this process fail before it creates or
+/// renames anything, so no file is left half-written, under a temporary name or the final
+/// one. Returns how many temporary files it removed. A write whose rename happened before is
+/// complete and stays.
+pub fn abandon_temps() -> usize {
+    let mut l = live();
+    l.abandoned = true;
+    let n = l.temps.len();
+    for t in l.temps.drain(..) {
+        let _ = fs::remove_file(t);
+    }
+    n
+}
+
+fn abandoned(path: &Path) -> AtomicWriteError {
+    AtomicWriteError {
+        path: path.to_path_buf(),
+        what: "write while the process is ending",
+        source: std::io::Error::from(std::io::ErrorKind::Interrupted),
+    }
+}
+
+/// Removes the temporary file when dropped unless disarmed (so also on panic), and takes it
+/// off the list of live writes.
 struct TempGuard(Option<PathBuf>);
 
 impl Drop for TempGuard {
     fn drop(&mut self) {
         if let Some(p) = self.0.take() {
+            let mut l = live();
+            l.temps.retain(|t| t != &p);
             let _ = fs::remove_file(p);
         }
     }
@@ -179,11 +223,19 @@ where
     // What an earlier, killed writer of the same output left behind.
     remove_dead_temps(path);
     let tmp = temp_name(path);
-    let file = OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .open(&tmp)
-        .map_err(|e| fail(path, "create the temporary file", e))?;
+    let file = {
+        let mut l = live();
+        if l.abandoned {
+            return Err(abandoned(path).into());
+        }
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .map_err(|e| fail(path, "create the temporary file", e))?;
+        l.temps.push(tmp.clone());
+        file
+    };
     let mut guard = TempGuard(Some(tmp.clone()));
     let mut buf = BufWriter::with_capacity(1 << 20, file);
     let value = write(&mut buf)?;
@@ -193,8 +245,16 @@ where
         .map_err(|e| fail(path, "write", e.into_error()))?;
     file.sync_all().map_err(|e| fail(path, "sync", e))?;
     drop(file);
-    fs::rename(&tmp, path).map_err(|e| fail(path, "rename into place", e))?;
-    guard.0 = None;
+    {
+        // Under the lock: either the rename happens before an abandon, or never.
+        let mut l = live();
+        if l.abandoned {
+            return Err(abandoned(path).into());
+        }
+        fs::rename(&tmp, path).map_err(|e| fail(path, "rename into place", e))?;
+        l.temps.retain(|t| t != &tmp);
+        guard.0 = None;
+    }
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),

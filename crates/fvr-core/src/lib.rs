@@ -29,7 +29,8 @@ mod voxel_model;
 
 pub use alloc::{ensure_fits, physical_memory, try_buffer, try_filled, try_grow, OutOfMemory};
 pub use atomic::{
-    process_alive, remove_dead_temps, temp_pid, write_atomically, AtomicWriteError, TEMP_MARKER,
+    abandon_temps, process_alive, remove_dead_temps, temp_pid, write_atomically, AtomicWriteError,
+    TEMP_MARKER,
 };
 pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 pub use combination::{Combination, RANK_TOLERANCE};

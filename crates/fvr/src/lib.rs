@@ -74,8 +74,8 @@ pub use mode::{bands_of, ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODE
 pub use ops::{Crop, VolumeOps, HU_PROVENANCE};
 pub use peak::{measure_peak, view_flops, MachinePeak};
 pub use quality::{
-    fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest, Quality, Setting,
-    COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,
+    f16_setting_of, fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest,
+    Quality, Setting, COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,
 };
 pub use reference::{mode_field, reference_view};
 pub use render::{
