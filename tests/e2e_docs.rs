@@ -65,7 +65,15 @@ fn every_subcommand_that_reads_a_volume_names_every_input_format() {
         "raw",
         ".fvol",
     ];
-    for sub in ["render", "reference", "bench", "prepare", "ingest", "info"] {
+    for sub in [
+        "render",
+        "reference",
+        "bench",
+        "prepare",
+        "ingest",
+        "info",
+        "view",
+    ] {
         let o = run_ok(&[sub, "--help"]);
         let help = String::from_utf8_lossy(&o.stdout);
         for f in formats {
@@ -74,7 +82,7 @@ fn every_subcommand_that_reads_a_volume_names_every_input_format() {
                 "`fvr {sub} --help` does not name {f}:\n{help}"
             );
         }
-        if matches!(sub, "render" | "info") {
+        if matches!(sub, "render" | "info" | "view") {
             assert!(
                 help.contains(".fvrs"),
                 "`fvr {sub} --help` does not name .fvrs"

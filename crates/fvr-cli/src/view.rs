@@ -54,6 +54,10 @@ pub struct ViewCmdArgs {
     /// Milliseconds the view must stay unchanged before the still frame is rendered.
     #[arg(long, default_value_t = 40)]
     pub settle_ms: u64,
+    /// The render time a draft frame is held to, in ms: a draft predicted slower is rendered
+    /// at a coarser pixel (2×, 3×, … the framebuffer's), from the measured times.
+    #[arg(long, default_value_t = fvr_view::schedule::DEFAULT_DRAFT_BUDGET_MS)]
+    pub draft_budget_ms: f64,
     /// Window pixels per framebuffer pixel: 1, 2 or 4 (default: 2 for framebuffers under 400
     /// pixels, else 1).
     #[arg(long)]
@@ -233,6 +237,10 @@ pub fn run(a: ViewCmdArgs) -> Result<()> {
     options.memory = memory;
     options.save_dir = a.save_dir.clone();
     options.settle = Duration::from_millis(a.settle_ms);
+    if !(a.draft_budget_ms.is_finite() && a.draft_budget_ms > 0.0) {
+        bail!("--draft-budget-ms must be a positive number of milliseconds");
+    }
+    options.draft_budget_ms = a.draft_budget_ms;
     let mut session = Session::start(input, state, options);
     let mut fb = vec![0u32; w * h];
     let started = Instant::now();
