@@ -73,8 +73,8 @@ pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
 pub use mode::{bands_of, ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
 pub use ops::{Crop, VolumeOps, HU_PROVENANCE};
 pub use quality::{
-    fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest, Quality, Setting,
-    COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,
+    f16_setting_of, fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest,
+    Quality, Setting, COST_TIE, MAX_INTEGRAL_ERROR, SETTINGS,
 };
 pub use reference::{mode_field, reference_view};
 pub use render::{
