@@ -105,20 +105,27 @@ def gantry_views_file(angles, tmpdir):
     return path
 
 
-def fvr_bench(fvr, path, interp, views_file):
-    out = subprocess.run([fvr, "bench", path, "--interp", interp, "--views-file", views_file,
-                          "--json"], check=True, capture_output=True, text=True).stdout
+def fvr_bench(fvr, path, interp, views_file, extra=()):
+    """`fvr bench --json` of the views file with `--interp interp` (None: the CLI's default)
+    and the further arguments `extra` (e.g. `--quality draft`); the JSON object."""
+    out = subprocess.run([fvr, "bench", path, *(["--interp", interp] if interp else []),
+                          *extra, "--views-file", views_file, "--json"],
+                         check=True, capture_output=True, text=True).stdout
     return json.loads([l for l in out.splitlines() if l.strip()][-1])
 
 
-def fvr_render(fvr, path, theta_deg, width, interp, tmpdir):
+def fvr_render(fvr, path, theta_deg, width, interp, tmpdir, extra=()):
+    """`fvr render` of gantry angle θ with `--interp interp` (None: the CLI's default) and the
+    further arguments `extra` (e.g. `--quality draft`); the EXR's Y channel as float64."""
     import OpenEXR
 
     t = math.radians(theta_deg)
     d = f"{-math.sin(t):.17g},0,{-math.cos(t):.17g}"
-    exr = os.path.join(tmpdir, f"v_{theta_deg:g}_{interp.replace(':', '')}.exr")
+    tag = "_".join([str(interp)] + list(extra)).replace(":", "").replace("-", "")
+    exr = os.path.join(tmpdir, f"v_{theta_deg:g}_{tag}.exr")
     subprocess.run([fvr, "render", path, "-o", exr, "--dir", d, "--up", "0,1,0",
-                    "--size", str(width), "--interp", interp, "-q"], check=True)
+                    "--size", str(width), *(["--interp", interp] if interp else []),
+                    *extra, "-q"], check=True)
     with OpenEXR.File(exr) as f:
         return np.array(f.channels()["Y"].pixels, dtype=np.float64)
 
