@@ -54,6 +54,9 @@ class Input:
         """What was done to the values on reading (CT in HU converted, ...)."""
     def array(self) -> Union[npt.NDArray[np.float32], None]:
         """The samples, float32 (nz, ny, nx) in LPS (a copy); None unless in memory."""
+    @property
+    def shares_array(self) -> bool:
+        """Whether the volume reads a numpy array's buffer without a copy (see Volume)."""
 
 class Volume(Input):
     """A volume in memory, in LPS.
@@ -64,9 +67,11 @@ class Volume(Input):
     direction of index axis c (None: identity); ``origin`` is checked and recorded but places
     nothing (fvr centres volumes on the origin). Flipped or permuted axes are reordered into
     LPS and oblique ones resampled, as the file readers do. Values are used as given (no
-    Hounsfield conversion). A C-contiguous float32 array is copied once (the library owns its
-    samples); other dtypes or strides are converted in that same single copy. NaN or ±Inf
-    samples raise ValueError.
+    Hounsfield conversion). A C-contiguous, aligned float32 array with the identity (or no)
+    direction is not copied: the volume reads the array's buffer and keeps a reference to it,
+    so do not write to the array while fvr uses the volume (``shares_array`` says whether it
+    does). Other dtypes, strides or directions are converted in one copy. NaN or ±Inf samples
+    raise ValueError.
     """
 
     def __init__(

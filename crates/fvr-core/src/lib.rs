@@ -37,7 +37,7 @@ pub use combination::{Combination, RANK_TOLERANCE};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
 pub use value_scale::ValueScale;
 pub use vec::{cross, dot, norm, Vec3};
-pub use volume::{InvalidVolume, NonFinite, SampleStats, Volume};
+pub use volume::{InvalidVolume, NonFinite, SampleStats, SharedSamples, Volume};
 pub use voxel_model::{sinc, VoxelModel};
 
 /// Lowercase hex of bytes (content hashes in names and logs).

@@ -145,12 +145,56 @@ impl SampleStats {
     }
 }
 
+/// Samples held by another owner that keeps them alive and unchanged for as long as it
+/// lives (a numpy array the Python binding references), shared by a [`Volume`] without a
+/// copy ([`Volume::from_shared`]).
+pub trait SharedSamples: Send + Sync {
+    /// The samples, x fastest.
+    fn samples(&self) -> &[f32];
+}
+
+/// A volume's samples: its own, or shared with their owner.
+#[derive(Clone)]
+enum Samples {
+    Owned(Vec<f32>),
+    Shared(std::sync::Arc<dyn SharedSamples>),
+}
+
+impl Samples {
+    fn as_slice(&self) -> &[f32] {
+        match self {
+            Samples::Owned(v) => v,
+            Samples::Shared(s) => s.samples(),
+        }
+    }
+}
+
 /// A dense scalar volume in the coordinate contract of `formats/geometry.md`.
-#[derive(Clone, Debug, PartialEq)]
+///
+/// It owns its samples, or shares them with another owner ([`Volume::from_shared`]): then
+/// the first mutable access ([`Volume::data_mut`], [`Volume::into_data`]) copies them.
+#[derive(Clone)]
 pub struct Volume {
     dims: [usize; 3],
     spacing: [f64; 3],
-    data: Vec<f32>,
+    data: Samples,
+}
+
+impl std::fmt::Debug for Volume {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Volume")
+            .field("dims", &self.dims)
+            .field("spacing", &self.spacing)
+            .field("shared", &self.is_shared())
+            .field("data", &self.data())
+            .finish()
+    }
+}
+
+impl PartialEq for Volume {
+    fn eq(&self, other: &Self) -> bool {
+        self.dims == other.dims && self.spacing == other.spacing && self.data() == other.data()
+    }
 }
 
 impl Volume {
@@ -159,6 +203,42 @@ impl Volume {
     /// Fails when a dimension is zero, when `data.len()` is not the product of the dims, or when
     /// a spacing is not finite and positive.
     pub fn new(dims: [usize; 3], spacing: [f64; 3], data: Vec<f32>) -> Result<Self, InvalidVolume> {
+        Self::check(dims, spacing, data.len())?;
+        Ok(Volume {
+            dims,
+            spacing,
+            data: Samples::Owned(data),
+        })
+    }
+
+    /// A volume over samples shared with their owner, without a copy: as [`Volume::new`] for
+    /// `samples.samples()`. The owner must not change them while the volume lives.
+    pub fn from_shared(
+        dims: [usize; 3],
+        spacing: [f64; 3],
+        samples: std::sync::Arc<dyn SharedSamples>,
+    ) -> Result<Self, InvalidVolume> {
+        Self::check(dims, spacing, samples.samples().len())?;
+        Ok(Volume {
+            dims,
+            spacing,
+            data: Samples::Shared(samples),
+        })
+    }
+
+    /// The same samples (owned or shared, not copied) with the voxel spacing `spacing`.
+    pub fn with_spacing(mut self, spacing: [f64; 3]) -> Result<Self, InvalidVolume> {
+        Self::check(self.dims, spacing, self.data().len())?;
+        self.spacing = spacing;
+        Ok(self)
+    }
+
+    /// Whether the samples are shared with another owner (not yet copied).
+    pub fn is_shared(&self) -> bool {
+        matches!(self.data, Samples::Shared(_))
+    }
+
+    fn check(dims: [usize; 3], spacing: [f64; 3], len: usize) -> Result<(), InvalidVolume> {
         if dims.contains(&0) {
             return Err(InvalidVolume(format!(
                 "volume dimensions must be positive, got {}x{}x{}",
@@ -169,14 +249,10 @@ impl Volume {
             .iter()
             .try_fold(1usize, |acc, &d| acc.checked_mul(d))
             .ok_or_else(|| InvalidVolume("volume dimensions overflow".into()))?;
-        if n != data.len() {
+        if n != len {
             return Err(InvalidVolume(format!(
                 "volume of {}x{}x{} needs {} samples, got {}",
-                dims[0],
-                dims[1],
-                dims[2],
-                n,
-                data.len()
+                dims[0], dims[1], dims[2], n, len
             )));
         }
         if spacing.iter().any(|s| !s.is_finite() || *s <= 0.0) {
@@ -185,11 +261,7 @@ impl Volume {
                 spacing
             )));
         }
-        Ok(Volume {
-            dims,
-            spacing,
-            data,
-        })
+        Ok(())
     }
 
     /// Builds a volume by evaluating `f(i, j, k)` at every voxel.
@@ -221,17 +293,26 @@ impl Volume {
 
     /// The samples, x fastest.
     pub fn data(&self) -> &[f32] {
-        &self.data
+        self.data.as_slice()
     }
 
-    /// Mutable access to the samples, x fastest.
+    /// Mutable access to the samples, x fastest (shared samples are copied first).
     pub fn data_mut(&mut self) -> &mut [f32] {
-        &mut self.data
+        if let Samples::Shared(s) = &self.data {
+            self.data = Samples::Owned(s.samples().to_vec());
+        }
+        match &mut self.data {
+            Samples::Owned(v) => v,
+            Samples::Shared(_) => unreachable!("copied above"),
+        }
     }
 
-    /// Consumes the volume and returns its samples.
+    /// Consumes the volume and returns its samples (a copy of shared ones).
     pub fn into_data(self) -> Vec<f32> {
-        self.data
+        match self.data {
+            Samples::Owned(v) => v,
+            Samples::Shared(s) => s.samples().to_vec(),
+        }
     }
 
     /// Linear index of voxel (i, j, k).
@@ -243,7 +324,7 @@ impl Volume {
     /// Sample at voxel (i, j, k).
     #[inline]
     pub fn get(&self, i: usize, j: usize, k: usize) -> f32 {
-        self.data[self.index(i, j, k)]
+        self.data()[self.index(i, j, k)]
     }
 
     /// World position of the centre of voxel (i, j, k): `(i − (Nx−1)/2)·sx` and likewise.
@@ -261,17 +342,17 @@ impl Volume {
 
     /// ∫ρ over the volume, with ρ the sum of voxel samples times the voxel volume (f64 sum).
     pub fn integral(&self) -> f64 {
-        self.data.iter().map(|&v| v as f64).sum::<f64>() * self.voxel_volume()
+        self.data().iter().map(|&v| v as f64).sum::<f64>() * self.voxel_volume()
     }
 
     /// Its NaN and ±Inf samples, if any ([`NonFinite::census`]).
     pub fn non_finite(&self) -> Option<NonFinite> {
-        NonFinite::census(&self.data, 0)
+        NonFinite::census(self.data(), 0)
     }
 
     /// Smallest and largest sample (NaN samples are skipped; see [`SampleStats`]).
     pub fn value_range(&self) -> (f32, f32) {
-        let s = SampleStats::of(&self.data);
+        let s = SampleStats::of(self.data());
         (s.min, s.max)
     }
 
@@ -283,7 +364,43 @@ impl Volume {
 
 #[cfg(test)]
 mod tests {
-    use super::{NonFinite, Volume};
+    use super::{NonFinite, SharedSamples, Volume};
+
+    struct Owner(Vec<f32>);
+    impl SharedSamples for Owner {
+        fn samples(&self) -> &[f32] {
+            &self.0
+        }
+    }
+
+    /// A shared volume reads its owner's samples in place, equals the owned volume of the same
+    /// samples, is checked as `new` checks, and copies on the first mutable access only.
+    #[test]
+    fn shared_samples_are_read_in_place_and_copied_on_write() {
+        let owner = std::sync::Arc::new(Owner((0..24).map(|i| i as f32).collect()));
+        let ptr = owner.0.as_ptr();
+        let mut v = Volume::from_shared([2, 3, 4], [1.0, 0.5, 2.0], owner.clone()).unwrap();
+        assert!(v.is_shared());
+        assert_eq!(v.data().as_ptr(), ptr, "no copy");
+        let owned = Volume::new([2, 3, 4], [1.0, 0.5, 2.0], owner.0.clone()).unwrap();
+        assert_eq!(v, owned);
+        assert_eq!(v.get(1, 2, 3), 23.0);
+        assert_eq!(v.clone().into_data(), owner.0);
+        let respaced = v.clone().with_spacing([3.0; 3]).unwrap();
+        assert_eq!(
+            (respaced.data().as_ptr(), respaced.spacing()),
+            (ptr, [3.0; 3])
+        );
+        v.data_mut()[0] = -1.0;
+        assert!(!v.is_shared());
+        assert_eq!(
+            (v.data()[0], owner.0[0]),
+            (-1.0, 0.0),
+            "the owner's samples untouched"
+        );
+        assert!(Volume::from_shared([5, 5, 1], [1.0; 3], owner.clone()).is_err());
+        assert!(Volume::from_shared([2, 3, 4], [0.0, 1.0, 1.0], owner).is_err());
+    }
 
     #[test]
     fn stats_gathered_in_chunks_equal_stats_of_the_whole() {

@@ -172,6 +172,12 @@ impl Input {
         Ok(Some(a.into_pyarray(py)))
     }
 
+    /// Whether the volume reads a numpy array's buffer without a copy (see `fvr.Volume`).
+    #[getter]
+    fn shares_array(&self) -> bool {
+        self.inner.volume().is_some_and(|v| v.is_shared())
+    }
+
     fn __repr__(&self) -> String {
         let d = self.inner.dims();
         let s = self.inner.spacing();
@@ -209,11 +215,36 @@ impl Input {
 /// recorded but places nothing: fvr centres every volume on the origin.
 ///
 /// The samples are used as they are (no Hounsfield conversion; `fvr.open` applies the CLI's
-/// value rules to files). A C-contiguous float32 array is copied once into the library's
-/// volume with no conversion (the library owns its samples); any other dtype or layout is
-/// converted in that same one copy. NaN or ±Inf samples are refused.
+/// value rules to files). A C-contiguous, aligned float32 array with the identity (or no)
+/// direction is not copied: the volume reads the array's own buffer and keeps a reference to
+/// it, so do not write to the array while fvr uses the volume (`Volume.shares_array` says
+/// whether it does). Any other dtype, layout or direction is converted in one copy (flipped
+/// or permuted axes are reordered, oblique ones resampled). NaN or ±Inf samples are refused.
 #[pyclass(extends = Input, frozen, module = "fvr")]
 pub struct Volume;
+
+/// The samples of a C-contiguous, aligned float32 numpy array, shared with the library's
+/// volume without a copy: the reference keeps the array, and so its buffer, alive.
+struct NumpySamples {
+    ptr: *const f32,
+    len: usize,
+    _array: Py<PyArray3<f32>>,
+}
+
+// SAFETY: the buffer `ptr` points into stays allocated while `_array` references its array
+// (numpy frees or reallocates a buffer only when no other reference exists), and fvr only
+// reads it. Python code writing the array while fvr uses it changes what fvr reads, as with
+// any array shared without a copy (`fvr.Volume`'s docs say so).
+unsafe impl Send for NumpySamples {}
+// SAFETY: as above: shared reads only.
+unsafe impl Sync for NumpySamples {}
+
+impl fvr_core::SharedSamples for NumpySamples {
+    fn samples(&self) -> &[f32] {
+        // SAFETY: `len` aligned f32 values at `ptr`, alive as long as `self` (see above).
+        unsafe { std::slice::from_raw_parts(self.ptr, self.len) }
+    }
+}
 
 #[pymethods]
 impl Volume {
@@ -263,11 +294,21 @@ impl Volume {
         };
         let shape = arr.shape();
         let dims = [shape[2], shape[1], shape[0]];
-        let data: Vec<f32> = match arr.as_slice() {
-            Ok(s) if arr.is_c_contiguous() => s.to_vec(),
-            // Iterated in logical (z, y, x) order whatever the strides.
-            _ => arr.as_array().iter().copied().collect(),
+        let shared = match arr.as_slice() {
+            Ok(s) if arr.is_c_contiguous() && s.as_ptr().align_offset(4) == 0 => {
+                Some(std::sync::Arc::new(NumpySamples {
+                    ptr: s.as_ptr(),
+                    len: s.len(),
+                    _array: arr.as_unbound().clone_ref(py),
+                })
+                    as std::sync::Arc<dyn fvr_core::SharedSamples>)
+            }
+            _ => None,
         };
+        // Iterated in logical (z, y, x) order whatever the strides.
+        let copied: Option<Vec<f32>> = shared
+            .is_none()
+            .then(|| arr.as_array().iter().copied().collect());
         drop(arr);
         let volume = py
             .detach(|| -> Result<fvr::Volume, fvr_volume::VolumeError> {
@@ -276,8 +317,11 @@ impl Volume {
                 let index_to_world =
                     std::array::from_fn(|r| std::array::from_fn(|c| direction[r][c] * spacing[c]));
                 let mut scan = fvr_volume::Scan {
-                    volume: fvr::Volume::new(dims, spacing, data)
-                        .map_err(|e| fvr_volume::VolumeError::format(&file, e.to_string()))?,
+                    volume: match (shared, copied) {
+                        (Some(shared), _) => fvr::Volume::from_shared(dims, spacing, shared),
+                        (None, data) => fvr::Volume::new(dims, spacing, data.unwrap_or_default()),
+                    }
+                    .map_err(|e| fvr_volume::VolumeError::format(&file, e.to_string()))?,
                     scalar_type: fvr_volume::ScalarType::F32,
                     type_name: "float32".into(),
                     index_to_world,

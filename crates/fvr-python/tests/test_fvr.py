@@ -216,6 +216,28 @@ def test_arrays_of_other_layouts_and_types_give_the_same_volume():
     assert np.array_equal(fvr.Volume(a.tolist(), (1, 1, 1)).array(), a)
 
 
+def test_a_c_contiguous_float32_array_is_shared_not_copied():
+    rng = np.random.default_rng(2)
+    a = rng.random((20, 18, 16)).astype(np.float32)
+    shared = fvr.Volume(a, (1.0, 0.9, 1.2))
+    assert shared.shares_array
+    # The other layouts, types and directions are converted in one copy.
+    copied = fvr.Volume(np.asfortranarray(a), (1.0, 0.9, 1.2))
+    assert not copied.shares_array
+    # Another dtype is converted once, by numpy, into an array the volume then shares.
+    assert fvr.Volume(a.astype(np.float64), (1, 1, 1)).shares_array
+    assert not fvr.Volume(a, (1, 1, 1), direction=(-1, 0, 0, 0, 1, 0, 0, 0, 1)).shares_array
+    # The same projection either way, and the array's reference keeps the buffer alive.
+    want = fvr.prepare(copied, cache=False).render((0.3, -1.0, 0.4))
+    spectra = fvr.prepare(shared, cache=False)
+    del shared
+    got = spectra.render((0.3, -1.0, 0.4))
+    assert np.array_equal(got, want)
+    vol = fvr.Volume(a, (1.0, 0.9, 1.2))
+    del a
+    assert np.array_equal(fvr.prepare(vol, cache=False).render((0.3, -1.0, 0.4)), want)
+
+
 # --- errors ---------------------------------------------------------------------------
 
 

@@ -486,9 +486,11 @@ impl Scan {
     pub fn into_lps(self) -> Result<Volume, VolumeError> {
         let map = self.lps_mapping()?;
         if map.source_axis == [0, 1, 2] && map.flipped == [false; 3] {
-            let dims = self.volume.dims();
+            // The samples as they are: no copy (of shared ones either).
             let path = self.path().to_path_buf();
-            return Volume::new(dims, map.spacing, self.volume.into_data())
+            return self
+                .volume
+                .with_spacing(map.spacing)
                 .map_err(|e| VolumeError::format(path, e.to_string()));
         }
         reorder(self.path(), &self.volume, &map)
