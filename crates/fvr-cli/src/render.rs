@@ -311,6 +311,7 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
         // The previews of a sequence share the first frame's window: a rank without it
         // renders that view too, for its window only.
         if part.start > 0
+            && !part.is_empty()
             && a.out.png.is_some()
             && a.out.preview_window == fvr::PreviewWindow::First
         {
