@@ -34,6 +34,9 @@
 //! temporary file, whose writer (rank 0's process id) is then dead, so `fvr cache gc` or the
 //! next write of the same output removes it.
 //!
+//! A `.fvol` input is checked before any transform: each rank computes the CRC-32 of its
+//! share of the file's bytes and every rank checks their combination against the footer.
+//!
 //! Memory: each rank holds its slab's transformed planes and its rows' pencils at once (about
 //! 2/R of the single-process in-core transform), checked against the budget before any work
 //! ([`DistPlan::new`]); a rank that would need more is refused with the size it needs.
@@ -402,12 +405,35 @@ pub fn prepare_distributed(
         let mut manifest =
             manifest_for(input, opts, content_hash, plan.brick, Transform::OutOfCore)?;
         manifest.transform = "distributed".into();
-        if let (0, Input::Fvol(f)) = (rank, input) {
-            f.verify()?;
-        }
         Ok((bands, plan, manifest))
     };
-    let (bands, plan, manifest) = agree(comm, "planning", setup(), &[])?.0;
+    // A `.fvol`'s checksum: each rank reads its share of the file, the shares' CRCs combined.
+    let planned = setup().and_then(|p| match input {
+        Input::Fvol(f) => {
+            let part = f.body_part(rank, ranks);
+            let crc = f.body_crc(part.clone())?;
+            let mut b = crc.to_le_bytes().to_vec();
+            b.extend_from_slice(&(part.end - part.start).to_le_bytes());
+            Ok((p, b))
+        }
+        Input::Memory(_) => Ok((p, Vec::new())),
+    });
+    let extra = planned.as_ref().map(|p| p.1.clone()).unwrap_or_default();
+    let (((bands, plan, manifest), _), crcs) = agree(comm, "planning", planned, &extra)?;
+    if let Input::Fvol(f) = input {
+        let parts: Vec<(u32, u64)> = crcs
+            .iter()
+            .map(|b| {
+                (
+                    u32::from_le_bytes(b[..4].try_into().expect("4 bytes")),
+                    u64::from_le_bytes(b[4..12].try_into().expect("8 bytes")),
+                )
+            })
+            .collect();
+        // The same verdict on every rank (the same bytes): an error every rank returns.
+        f.verify_parts(&parts)
+            .map_err(|e| StoreError::Distributed(format!("distributed prepare refused: {e}")))?;
+    }
     let create = || -> Result<PathBuf> {
         let tmp = fvr_core::atomic::temp_name(output);
         fvr_core::remove_dead_temps(output);

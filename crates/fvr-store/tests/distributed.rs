@@ -149,3 +149,71 @@ fn a_budget_too_small_for_a_rank_fails_everywhere_and_writes_nothing() {
     }
     assert!(tmp.listing().is_empty(), "{:?}", tmp.listing());
 }
+
+/// From a `.fvol` each rank reads its planes and checksums its share of the file: the store
+/// equals the single-process one from the same file; a flipped sample byte is refused by
+/// every rank before anything is written.
+#[test]
+fn a_streamed_fvol_is_checked_in_shares_and_gives_the_same_store() {
+    let tmp = TempDir::new("dist-fvol");
+    let vol = volume([10, 9, 11], [1.0; 3], 3);
+    let path = tmp.join("v.fvol");
+    fvr_volume::fvol::write(&path, &vol, &Default::default()).unwrap();
+    let opts = PrepareOptions {
+        bands: [vec![Band::Density], sh_bands(2)].concat(),
+        brick: [2, 3],
+        memory: 1 << 30,
+        transform: Transform::OutOfCore,
+        ..Default::default()
+    };
+    let reader = fvr_volume::fvol::FvolReader::open(&path).unwrap();
+    let hash = reader.header().content_hash;
+    let single =
+        fvr_store::prepare_into(&Input::Fvol(&reader), &opts, hash, tmp.path(), Vec::new())
+            .unwrap()
+            .out;
+    let prepare = |out: &Path| -> Vec<Result<DistReport>> {
+        let comms = thread_communicators(3);
+        let reader = &reader;
+        std::thread::scope(|s| {
+            let h: Vec<_> = comms
+                .iter()
+                .map(|c| {
+                    let opts = &opts;
+                    s.spawn(move || prepare_distributed(c, &Input::Fvol(reader), opts, hash, out))
+                })
+                .collect();
+            h.into_iter().map(|h| h.join().unwrap()).collect()
+        })
+    };
+    let out = tmp.join("d.fvrs");
+    for r in prepare(&out) {
+        r.unwrap();
+    }
+    assert_eq!(
+        bricks_and_index(&std::fs::read(&out).unwrap()),
+        bricks_and_index(&single)
+    );
+    let mut b = std::fs::read(&path).unwrap();
+    let at = b.len() - 300;
+    b[at] ^= 0x10;
+    std::fs::write(&path, &b).unwrap();
+    let reader = fvr_volume::fvol::FvolReader::open(&path).unwrap();
+    let bad = tmp.join("bad.fvrs");
+    let comms = thread_communicators(3);
+    let results: Vec<Result<DistReport>> = std::thread::scope(|s| {
+        let h: Vec<_> = comms
+            .iter()
+            .map(|c| {
+                let (reader, opts, bad) = (&reader, &opts, &bad);
+                s.spawn(move || prepare_distributed(c, &Input::Fvol(reader), opts, hash, bad))
+            })
+            .collect();
+        h.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for r in results {
+        let e = r.unwrap_err().to_string();
+        assert!(e.contains("checksum mismatch"), "{e}");
+    }
+    assert!(!bad.exists());
+}

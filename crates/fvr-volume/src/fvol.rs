@@ -529,16 +529,51 @@ impl FvolReader {
     /// with a small buffer.
     pub fn verify(&self) -> Result<(), VolumeError> {
         let body = self.body_len();
+        let crc = self.body_crc(0..body)?;
+        check_footer(&self.path, &self.footer()?, body, crc)
+    }
+
+    /// The bytes of the checksummed body (header and samples) that share `part` of `parts`
+    /// covers: consecutive, together the whole body ([`verify_parts`](Self::verify_parts)).
+    pub fn body_part(&self, part: usize, parts: usize) -> std::ops::Range<u64> {
+        let (body, parts) = (self.body_len() as u128, parts.max(1) as u128);
+        let at = |i: usize| (body * i as u128 / parts) as u64;
+        at(part)..at(part + 1)
+    }
+
+    /// The CRC-32 of the body bytes `range`, read sequentially with a small buffer (one
+    /// process's share of [`verify`](Self::verify) when several check one file).
+    pub fn body_crc(&self, range: std::ops::Range<u64>) -> Result<u32, VolumeError> {
         let mut crc = crc32fast::Hasher::new();
-        let mut buf = vec![0u8; (body as usize).min(4 << 20)];
-        let step = Step::begin("verifying volume store", body);
-        let mut at = 0;
-        while at < body {
-            let n = (body - at).min(buf.len() as u64) as usize;
+        let len = range.end.saturating_sub(range.start);
+        let mut buf = vec![0u8; (len as usize).min(4 << 20)];
+        let step = Step::begin("verifying volume store", len);
+        let mut at = range.start;
+        while at < range.end {
+            let n = (range.end - at).min(buf.len() as u64) as usize;
             self.read_at(&mut buf[..n], at)?;
             crc.update(&buf[..n]);
             step.advance(n as u64);
             at += n as u64;
+        }
+        Ok(crc.finalize())
+    }
+
+    /// [`verify`](Self::verify) from the CRC-32s of consecutive parts of the body, in order,
+    /// each with its length (as [`body_crc`](Self::body_crc) of [`body_part`](Self::body_part)
+    /// gives them): they must cover the body, and their combination match the footer.
+    pub fn verify_parts(&self, parts: &[(u32, u64)]) -> Result<(), VolumeError> {
+        let body = self.body_len();
+        let total: u64 = parts.iter().map(|p| p.1).sum();
+        if total != body {
+            return Err(VolumeError::Invalid(format!(
+                "{}: checksummed parts of {total} bytes do not cover the body of {body}",
+                self.path.display()
+            )));
+        }
+        let mut crc = crc32fast::Hasher::new();
+        for &(c, len) in parts {
+            crc.combine(&crc32fast::Hasher::new_with_initial_len(c, len));
         }
         check_footer(&self.path, &self.footer()?, body, crc.finalize())
     }

@@ -234,3 +234,39 @@ fn the_streaming_reader_reads_planes_and_checks_the_footer_on_open() {
     let e = fvol::FvolReader::open(&path).unwrap_err().to_string();
     assert!(e.contains("v.fvol") && e.contains("footer"), "{e}");
 }
+
+/// The body checksum checked in parts (as the ranks of a distributed prepare do): any split
+/// into consecutive parts verifies a good file, a flipped sample byte fails whichever part
+/// holds it, and parts that do not cover the body are refused.
+#[test]
+fn the_body_checksum_verifies_in_parts() {
+    let t = TempDir::new("fvol-parts");
+    let vol = Volume::from_fn([7, 5, 9], [1.0; 3], |i, j, k| (i * j + k) as f32).unwrap();
+    let path = t.join("v.fvol");
+    fvol::write(&path, &vol, &StoreInfo::default()).unwrap();
+    let crcs = |r: &fvol::FvolReader, n: usize| -> Vec<(u32, u64)> {
+        (0..n)
+            .map(|i| {
+                let p = r.body_part(i, n);
+                (r.body_crc(p.clone()).unwrap(), p.end - p.start)
+            })
+            .collect()
+    };
+    let r = fvol::FvolReader::open(&path).unwrap();
+    for n in [1, 2, 3, 7, 5000] {
+        r.verify_parts(&crcs(&r, n)).unwrap();
+    }
+    let mut short = crcs(&r, 3);
+    short.pop();
+    let e = r.verify_parts(&short).unwrap_err().to_string();
+    assert!(e.contains("do not cover"), "{e}");
+    let mut b = std::fs::read(&path).unwrap();
+    let len = b.len();
+    b[len - 200] ^= 1; // a sample byte
+    std::fs::write(&path, &b).unwrap();
+    let r = fvol::FvolReader::open(&path).unwrap();
+    for n in [1, 2, 3] {
+        let e = r.verify_parts(&crcs(&r, n)).unwrap_err().to_string();
+        assert!(e.contains("checksum mismatch"), "{e}");
+    }
+}
