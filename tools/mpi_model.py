@@ -51,13 +51,15 @@ def model(n, bands, nodes, a):
     exchange_bytes = bands * n * n0 * (hx + m) * 8
     a2a = exchange_bytes * (nodes - 1) / nodes ** 2 / (a.net * 1e9)
     a2a += bands * nodes * a.latency_us * 1e-6  # R messages per node per band
-    # I/O: the store written once (f32, uncompressed), the input read once, at the smaller of
-    # the nodes' client bandwidth and the filesystem's aggregate.
+    # I/O: the store written once (f32, uncompressed), the input read twice (each rank's
+    # share of the .fvol checksum, then its planes), at the smaller of the nodes' client
+    # bandwidth and the filesystem's aggregate.
     store = bands * n0 * n0 * row_len * 8
     io_bw = min(nodes * a.client, a.fs) * 1e9
-    io = (store + 4 * n ** 3) / io_bw
-    # Serial: rank 0 checksums the whole .fvol once before the ranks start.
-    serial = 4 * n ** 3 / (a.client * 1e9)
+    io = (store + 2 * 4 * n ** 3) / io_bw
+    # Serial: rank 0's index, manifest and footer (B x 24 bytes) and the rename: negligible.
+    bricks = (n0 // 8) * (n0 // 8)
+    serial = (24 * bricks) / (a.client * 1e9)
     # Memory per rank: its slab's transformed planes + its rows' pencils + one band's
     # exchange buffers (fvr's DistPlan estimate, less the small terms).
     slab = bands * (n / nodes) * n0 * (hx + m) * 8 + bands * n * n * (n / nodes) * 4
