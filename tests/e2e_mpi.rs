@@ -39,10 +39,20 @@ macro_rules! require_mpi {
     };
 }
 
+/// `mpirun --oversubscribe --allow-run-as-root`, without Open MPI's single-copy shared
+/// memory (cross-memory attach needs ptrace rights that containers often deny; the tests
+/// must not depend on them).
+fn mpirun_command() -> Command {
+    let mut c = Command::new("mpirun");
+    c.args(["--oversubscribe", "--allow-run-as-root"])
+        .env("OMPI_MCA_btl_vader_single_copy_mechanism", "none");
+    c
+}
+
 /// `mpirun -n RANKS fvr ARGS…` in `dir`, with extra environment.
 fn mpirun(ranks: usize, dir: &Path, args: &[&str], env: &[(&str, &str)]) -> Output {
-    let mut c = Command::new("mpirun");
-    c.args(["--oversubscribe", "--allow-run-as-root", "-n"])
+    let mut c = mpirun_command();
+    c.arg("-n")
         .arg(ranks.to_string())
         .arg(env!("CARGO_BIN_EXE_fvr"))
         .args(args)
@@ -304,8 +314,8 @@ fn a_rank_that_dies_or_fails_mid_prepare_leaves_no_trusted_store() {
     // kill -9 of rank 1 once rank 0 has begun the store file (a 96³ volume, so the ranks are
     // still transforming): the job fails naming rank 1, and no store is left.
     phantom(&d.join("w.nrrd"), "gaussians", &["--size", "96"]);
-    let job = Command::new("mpirun")
-        .args(["--oversubscribe", "--allow-run-as-root", "-n", "2"])
+    let job = mpirun_command()
+        .args(["-n", "2"])
         .arg(env!("CARGO_BIN_EXE_fvr"))
         .args([&["prepare", "w.nrrd", "-o", "k.fvrs"][..], &BANDS].concat())
         .current_dir(&d)
