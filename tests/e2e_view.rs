@@ -227,8 +227,8 @@ fn closing_the_window_mid_prepare_leaves_no_partial_store() {
     let cache = dir.join("cache");
     std::fs::create_dir_all(&cache).unwrap();
     let replay = dir.join("close.txt");
-    // Half a second after the window opens: the 128³ contour store takes seconds to prepare.
-    std::fs::write(&replay, "500 close\n").unwrap();
+    // 1.5 s after the window opens: the 128³ contour draft store takes ~5 s to prepare.
+    std::fs::write(&replay, "1500 close\n").unwrap();
     let out = fvr()
         .args([
             "view",
@@ -244,7 +244,10 @@ fn closing_the_window_mid_prepare_leaves_no_partial_store() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    assert!(err.contains("closed while preparing"), "{err}");
+    assert!(
+        err.contains("closed while preparing: 1 unfinished store file(s) removed"),
+        "{err}"
+    );
     let left: Vec<String> = std::fs::read_dir(&cache)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

@@ -310,16 +310,17 @@ pub fn run(a: ViewCmdArgs) -> Result<()> {
         fvr_view::session::write_screenshot(path, &fb, w, h)?;
     }
     let failure = session.failure().map(str::to_string);
-    let prepared = !session.preparing();
     eprintln!(
         "fvr: {} frames shown, {} render requests dropped (replaced before a worker took them)",
         session.frames(),
         session.dropped()
     );
-    if !prepared {
-        eprintln!("fvr: closed while preparing: the unfinished store is removed");
+    if let Some(n) = session.close(true) {
+        eprintln!(
+            "fvr: closed while preparing: {n} unfinished store file(s) removed, nothing left \
+             half-written"
+        );
     }
-    session.close(true);
     match failure {
         Some(e) => bail!("{e}"),
         None => Ok(()),

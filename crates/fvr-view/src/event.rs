@@ -382,7 +382,8 @@ impl Replay {
         v
     }
 
-    /// The events due at `elapsed_ms`, removed from the replay's front.
+    /// The events due at `elapsed_ms` from `cursor` on (the index of the next event to
+    /// feed), advancing it past them.
     pub fn due(&mut self, cursor: &mut usize, elapsed_ms: f64) -> Vec<Event> {
         let mut out = Vec::new();
         while let Some((t, e)) = self.events.get(*cursor) {

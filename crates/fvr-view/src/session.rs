@@ -114,7 +114,7 @@ enum Job {
     Obtain {
         kind: ModeKind,
         quality: Quality,
-        bands: Vec<fvr::Band>,
+        mode: Box<ResolvedMode>,
     },
     Save {
         frame: Box<FrameLog>,
@@ -135,6 +135,11 @@ pub enum Note {
     Saved {
         exr: PathBuf,
         command: String,
+    },
+    /// The stores of a mode cannot be had (a store given as the input without its bands).
+    Unavailable {
+        kind: ModeKind,
+        error: String,
     },
     Failed(String),
 }
@@ -159,7 +164,7 @@ struct Rendered {
 }
 
 /// The image on screen and what it is.
-pub struct Shown {
+pub struct OnScreen {
     pub image: fvr::Image,
     pub log: FrameLog,
     /// Framebuffer pixels per image pixel (the draft scale).
@@ -196,7 +201,7 @@ pub struct Session {
     results_tx: Sender<Rendered>,
     workers: Vec<JoinHandle<()>>,
     background: Option<JoinHandle<()>>,
-    shown: Option<Shown>,
+    shown: Option<OnScreen>,
     frames: u64,
     saves: u32,
     /// Saves asked for and not yet reported.
@@ -308,7 +313,7 @@ impl Session {
     }
 
     /// What is on screen.
-    pub fn shown(&self) -> Option<&Shown> {
+    pub fn shown(&self) -> Option<&OnScreen> {
         self.shown.as_ref()
     }
 
@@ -324,7 +329,7 @@ impl Session {
                     let _ = self.jobs.send(Job::Obtain {
                         kind,
                         quality,
-                        bands: mode.bands(),
+                        mode: Box::new(mode),
                     });
                 }
                 Err(e) => self.failed = Some(e.to_string()),
@@ -406,6 +411,26 @@ impl Session {
                     self.saves_pending = self.saves_pending.saturating_sub(1);
                     tick.saved.push((exr, command));
                 }
+                // A mode whose stores cannot be had: back to the mode on screen, or, before
+                // the first frame, the end.
+                Note::Unavailable { kind, error } => match &self.shown {
+                    Some(on) if on.log.mode != kind => {
+                        tick.messages.push(format!(
+                            "error: {error}; back to {} mode",
+                            on.log.mode.name()
+                        ));
+                        self.asked.retain(|(k, _)| *k != kind);
+                        if self.state.mode == kind {
+                            self.state.mode = on.log.mode;
+                            self.scheduler.changed(now);
+                        }
+                    }
+                    _ => {
+                        tick.messages.push(format!("error: {error}"));
+                        self.failed = Some(error);
+                        self.quit = true;
+                    }
+                },
                 Note::Failed(e) => {
                     tick.messages.push(format!("error: {e}"));
                     self.failed = Some(e);
@@ -486,7 +511,7 @@ impl Session {
                 self.draft_times.push(shown_at);
             }
             self.frames += 1;
-            self.shown = Some(Shown {
+            self.shown = Some(OnScreen {
                 image: frame.image,
                 log: log.clone(),
                 scale: r.request.scale,
@@ -581,7 +606,9 @@ impl Session {
     /// for: its temporary file is removed and its write refused ([`fvr_core::abandon_temps`]),
     /// so closing the window mid-prepare leaves no partial store (the process then ends the
     /// thread); without, it is waited for.
-    pub fn close(mut self, abandon: bool) {
+    ///
+    /// Returns how many unfinished files were removed (None: nothing was abandoned).
+    pub fn close(mut self, abandon: bool) -> Option<usize> {
         self.draft_box.close();
         self.still_box.close();
         let (tx, _) = channel();
@@ -594,11 +621,11 @@ impl Session {
         if let Some(b) = self.background.take() {
             // The background thread ends after its job: a prepare still running is abandoned.
             if abandon && !b.is_finished() {
-                fvr_core::abandon_temps();
-            } else {
-                let _ = b.join();
+                return Some(fvr_core::abandon_temps());
             }
+            let _ = b.join();
         }
+        None
     }
 }
 
@@ -652,16 +679,21 @@ fn background(
             Job::Obtain {
                 kind,
                 quality,
-                bands,
+                mode,
             } => {
+                let bands = mode.bands();
                 let _ = notes.send(Note::Say(format!(
                     "obtaining the {} store of {} mode ({} bands)…",
                     quality,
                     kind.name(),
                     bands.len()
                 )));
+                // A store given as the input is read as it is: refused here when it lacks the
+                // mode's bands, not frame by frame.
+                let basis = fvr::NamedView::Ap.basis();
                 let obtained = spectra_options(quality, None, options.memory, &options.cache, None)
-                    .and_then(|o| Spectra::obtain(&input, &bands, &o));
+                    .and_then(|o| Spectra::obtain(&input, &bands, &o))
+                    .and_then(|s| s.check_serves(&mode.for_view(&basis), &basis).map(|()| s));
                 match obtained {
                     Ok(s) => {
                         for q in s.quarantined() {
@@ -674,7 +706,10 @@ fn background(
                             spectra: Arc::new(s),
                         }
                     }
-                    Err(e) => Note::Failed(format!("{}: {e}", options.input_name)),
+                    Err(e) => Note::Unavailable {
+                        kind,
+                        error: format!("{}: {e}", options.input_name),
+                    },
                 }
             }
             Job::Save { frame, mode, out } => {

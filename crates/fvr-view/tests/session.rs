@@ -187,3 +187,49 @@ fn switching_modes_obtains_their_stores_in_the_background() {
     );
     s.close(false);
 }
+
+#[test]
+fn a_mode_the_input_store_cannot_serve_falls_back_to_the_mode_on_screen() {
+    let dir = TempDir::new("view-store-input");
+    let volume = fvr_phantom::shepp_logan([40; 3], [1.0; 3]).unwrap();
+    let store = dir.join("xray.fvrs");
+    let exact = fvr::AccuracyRequest::Quality(fvr::Quality::Exact)
+        .resolve()
+        .unwrap();
+    let opts = fvr_store::PrepareOptions {
+        pad: exact.pad,
+        kernel: exact.kernel,
+        bands: vec![fvr::Band::Density],
+        ..Default::default()
+    };
+    fvr::prepare(
+        &fvr::Input::from_volume(volume),
+        &opts,
+        &fvr::StoreTarget::File(store.clone()),
+    )
+    .unwrap();
+    let input = fvr::open(&store).unwrap();
+    let mut o = SessionOptions::new("xray.fvrs");
+    o.cache = fvr::Cache::Dir(dir.join("cache"));
+    let mut s = Session::start(input, state(ModeKind::Xray, 71), o);
+    run_until(&mut s, |f| f.tier == Tier::Still);
+    s.input(
+        &Event::Key(fvr_view::Key::Mode(ModeKind::Contour)),
+        Instant::now(),
+    );
+    let t0 = Instant::now();
+    let mut said = Vec::new();
+    while s.state.mode == ModeKind::Contour && t0.elapsed() < Duration::from_secs(60) {
+        said.extend(s.tick(Instant::now(), Duration::from_millis(5)).messages);
+    }
+    assert_eq!(s.state.mode, ModeKind::Xray, "{said:?}");
+    assert!(!s.quit() && s.failure().is_none());
+    assert!(
+        said.iter()
+            .any(|m| m.contains("xray.fvrs") && m.ends_with("back to xray mode")),
+        "{said:?}"
+    );
+    let f = run_until(&mut s, |f| f.tier == Tier::Still);
+    assert_eq!(f.last().unwrap().mode, ModeKind::Xray);
+    s.close(false);
+}
