@@ -336,6 +336,44 @@ mod tests {
         v
     }
 
+    /// Abandoning is for the rest of a process's life, so the test runs itself in a child
+    /// process: a finished write stays, the write in progress leaves no file under either
+    /// name, and every later write is refused before it creates one.
+    #[test]
+    fn abandoned_writes_leave_no_file() {
+        let write = |p: &Path, during: &dyn Fn()| -> Result<(), AtomicWriteError> {
+            write_atomically(p, |w| {
+                w.write_all(b"half").unwrap();
+                during();
+                Ok(())
+            })
+        };
+        let Some(dir) = std::env::var_os("FVR_ABANDON_CHILD") else {
+            let d = scratch("abandon");
+            let out = std::process::Command::new(std::env::current_exe().unwrap())
+                .args(["--exact", "atomic::tests::abandoned_writes_leave_no_file"])
+                .env("FVR_ABANDON_CHILD", &d)
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stdout)
+            );
+            assert!(String::from_utf8_lossy(&out.stdout).contains("1 passed"));
+            assert_eq!(listing(&d), ["done.bin"]);
+            return;
+        };
+        let d = PathBuf::from(dir);
+        write(&d.join("done.bin"), &|| ()).unwrap();
+        // Another thread's abandon while this write is in progress.
+        let e = write(&d.join("partial.bin"), &|| assert_eq!(abandon_temps(), 1)).unwrap_err();
+        assert_eq!(e.what, "write while the process is ending");
+        let e = write(&d.join("later.bin"), &|| panic!("never started")).unwrap_err();
+        assert_eq!(e.path, d.join("later.bin"));
+        assert_eq!(listing(&d), ["done.bin"]);
+    }
+
     #[test]
     fn names_are_hidden_unique_siblings() {
         let a = temp_name(Path::new("/a/b/out.fvrs"));
