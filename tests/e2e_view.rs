@@ -39,9 +39,14 @@ fn xvfb() -> Option<Xvfb> {
         eprintln!("SKIPPED: Xvfb is not installed (Debian: apt install xvfb): fvr view untested");
         return None;
     }
-    // A display number of this process's own (a lock file in /tmp/.X11-unix marks one in use).
-    for n in 0..50 {
-        let num = 100 + (std::process::id() % 500) as usize * 7 % 800 + n;
+    // A display number of this test's own: the tests of this binary run in parallel, so each
+    // takes the next number of a counter (from a base of this process's), skips numbers whose
+    // lock file exists, and keeps a server only if it is still running once its socket is
+    // there (an Xvfb that found its display taken exits, while the socket is another's).
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let base = 100 + (std::process::id() as usize % 100) * 8;
+    for _ in 0..50 {
+        let num = base + NEXT.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
         if Path::new(&format!("/tmp/.X{num}-lock")).exists() {
             continue;
         }
@@ -54,10 +59,14 @@ fn xvfb() -> Option<Xvfb> {
             .expect("Xvfb starts");
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(10) {
-            if Path::new(&format!("/tmp/.X11-unix/X{num}")).exists() {
-                return Some(Xvfb { child, display });
-            }
             if let Ok(Some(_)) = child.try_wait() {
+                break;
+            }
+            if Path::new(&format!("/tmp/.X11-unix/X{num}")).exists() {
+                std::thread::sleep(Duration::from_millis(200));
+                if let Ok(None) = child.try_wait() {
+                    return Some(Xvfb { child, display });
+                }
                 break;
             }
             std::thread::sleep(Duration::from_millis(50));
@@ -342,4 +351,100 @@ fn screenshots_of_the_phantom_and_the_ct_chest() {
         );
         assert!(shot.exists());
     }
+}
+
+/// Runs `xdotool ARGS…` on `display` (its stderr, which warns about the missing window
+/// manager, dropped).
+fn xdotool(x: &Xvfb, args: &[&str]) -> String {
+    let o = Command::new("xdotool")
+        .args(args)
+        .env("DISPLAY", &x.display)
+        .stderr(Stdio::null())
+        .output()
+        .expect("xdotool runs");
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// The window's own events, not a replay: xdotool drags with the real pointer (XTest) and
+/// types `q`; the log shows drafts, then the exact frame, and the viewer quits cleanly.
+#[test]
+fn a_drag_with_the_x_pointer_turns_the_volume_and_q_quits() {
+    let Some(x) = xvfb() else { return };
+    if Command::new("xdotool").arg("version").output().is_err() {
+        assert!(
+            std::env::var_os("FVR_REQUIRE_XDOTOOL").is_none(),
+            "FVR_REQUIRE_XDOTOOL is set but xdotool is not installed"
+        );
+        eprintln!("SKIPPED: xdotool is not installed (Debian: apt install xdotool): the window's own input is untested");
+        return;
+    }
+    let dir = scratch("e2e-view-xdotool");
+    let input = demo_phantom(&dir);
+    let log = dir.join("log.txt");
+    let mut child = fvr()
+        .args(["view", s(&input), "--mode", "contour", "--log"])
+        .env("DISPLAY", &x.display)
+        .current_dir(&dir)
+        .stdout(std::fs::File::create(&log).unwrap())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let wait_for = |what: &dyn Fn(&str) -> bool| {
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(120) {
+            if what(&std::fs::read_to_string(&log).unwrap_or_default()) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!(
+            "timed out:\n{}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
+    };
+    wait_for(&|l| l.contains("tier=still"));
+    let window = xdotool(&x, &["search", "--name", "fvr view"]);
+    let window = window
+        .lines()
+        .next()
+        .expect("the viewer's window")
+        .to_string();
+    xdotool(&x, &["mousemove", "--window", &window, "100", "200"]);
+    xdotool(&x, &["mousedown", "1"]);
+    for i in 1..=20 {
+        let px = (100 + 8 * i).to_string();
+        xdotool(&x, &["mousemove", "--window", &window, &px, "200"]);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    xdotool(&x, &["mouseup", "1"]);
+    wait_for(&|l| {
+        let frames: Vec<&str> = l.lines().filter(|l| l.starts_with("frame=")).collect();
+        frames.len() > 2 && frames.last().is_some_and(|f| f.contains("tier=still"))
+    });
+    xdotool(&x, &["key", "--window", &window, "q"]);
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        if t0.elapsed() > Duration::from_secs(30) {
+            let _ = child.kill();
+            panic!("q did not quit the viewer");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success());
+    let text = std::fs::read_to_string(&log).unwrap();
+    let frames: Vec<&str> = text.lines().filter(|l| l.starts_with("frame=")).collect();
+    let drafts: Vec<&&str> = frames
+        .iter()
+        .filter(|l| field(l, "tier") == "draft")
+        .collect();
+    assert!(!drafts.is_empty(), "{text}");
+    assert_ne!(
+        field(frames[0], "dir"),
+        field(frames[frames.len() - 1], "dir"),
+        "the drag turned the view"
+    );
+    assert_eq!(field(frames[frames.len() - 1], "quality"), "exact");
 }

@@ -52,9 +52,14 @@ fi
 
 # Xvfb, the X server without a screen that tests/e2e_view.rs runs `fvr view` under: installed
 # by apt as root (CI), required wherever it is present; elsewhere those tests skip, saying so.
-if ! command -v Xvfb >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    echo "installing xvfb (apt)" >&2
-    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq xvfb
+# xdotool drives the window's own pointer and keys there.
+if ! { command -v Xvfb && command -v xdotool; } >/dev/null && [ "$(id -u)" = 0 ] \
+    && command -v apt-get >/dev/null; then
+    echo "installing xvfb and xdotool (apt)" >&2
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq xvfb xdotool
+fi
+if command -v xdotool >/dev/null; then
+    export FVR_REQUIRE_XDOTOOL=1
 fi
 if command -v Xvfb >/dev/null; then
     export FVR_REQUIRE_XVFB=1

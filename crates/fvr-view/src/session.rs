@@ -11,6 +11,7 @@ use crate::view::ViewState;
 use fvr::{Frame, ModeKind, Quality, ResolvedMode, Spectra, SpectraOptions};
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -201,6 +202,8 @@ pub struct Session {
     results_tx: Sender<Rendered>,
     workers: Vec<JoinHandle<()>>,
     background: Option<JoinHandle<()>>,
+    /// Jobs sent to the background thread and not finished.
+    outstanding: Arc<AtomicUsize>,
     shown: Option<OnScreen>,
     frames: u64,
     saves: u32,
@@ -233,7 +236,11 @@ impl Session {
         let (jobs, job_rx) = channel::<Job>();
         let (note_tx, notes) = channel::<Note>();
         let bg_options = options.clone();
-        let background = std::thread::spawn(move || background(input, bg_options, job_rx, note_tx));
+        let outstanding = Arc::new(AtomicUsize::new(0));
+        let bg_outstanding = outstanding.clone();
+        let background = std::thread::spawn(move || {
+            background(input, bg_options, job_rx, note_tx, &bg_outstanding)
+        });
         let (results_tx, results) = channel();
         let draft_box = Arc::new(Mailbox::new());
         let still_box = Arc::new(Mailbox::new());
@@ -260,6 +267,7 @@ impl Session {
             results_tx,
             workers,
             background: Some(background),
+            outstanding,
             shown: None,
             frames: 0,
             saves: 0,
@@ -326,6 +334,7 @@ impl Session {
             }
             match resolved(&self.state, &self.options.base_mode, kind) {
                 Ok(mode) => {
+                    self.outstanding.fetch_add(1, Ordering::SeqCst);
                     let _ = self.jobs.send(Job::Obtain {
                         kind,
                         quality,
@@ -382,6 +391,7 @@ impl Session {
             .options
             .save_dir
             .join(format!("view-{:04}.exr", self.saves));
+        self.outstanding.fetch_add(1, Ordering::SeqCst);
         let _ = self.jobs.send(Job::Save {
             frame: Box::new(log),
             mode,
@@ -619,8 +629,8 @@ impl Session {
         let (tx, _) = channel();
         drop(std::mem::replace(&mut self.jobs, tx));
         if let Some(b) = self.background.take() {
-            // The background thread ends after its job: a prepare still running is abandoned.
-            if abandon && !b.is_finished() {
+            // The background thread ends after its jobs: a prepare still running is abandoned.
+            if abandon && self.outstanding.load(Ordering::SeqCst) > 0 {
                 return Some(fvr_core::abandon_temps());
             }
             let _ = b.join();
@@ -673,6 +683,7 @@ fn background(
     options: SessionOptions,
     jobs: Receiver<Job>,
     notes: Sender<Note>,
+    outstanding: &AtomicUsize,
 ) {
     for job in jobs {
         let note = match job {
@@ -719,6 +730,7 @@ fn background(
                 }
             }
         };
+        outstanding.fetch_sub(1, Ordering::SeqCst);
         if notes.send(note).is_err() {
             return;
         }
