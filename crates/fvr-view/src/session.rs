@@ -371,11 +371,17 @@ impl Session {
             return;
         };
         let mut log = shown.log.clone();
-        // The current view at the still setting and the framebuffer's grid.
+        // The current view, mode and parameters at the still setting and the framebuffer's
+        // grid (the state may be ahead of the frame on screen).
+        let st = &self.state;
         log.tier = Tier::Still;
         log.quality = self.options.still;
-        log.dir = self.state.dir;
-        log.up = self.state.up;
+        log.mode = st.mode;
+        log.k = (st.mode == ModeKind::Contour).then_some(st.k);
+        log.lmax = st.degree().map(|d| d.shown);
+        log.light = st.light.filter(|_| st.mode == ModeKind::Shaded);
+        log.dir = st.dir;
+        log.up = st.up;
         let g = self.state.grid(1);
         (log.width, log.height, log.pixel, log.scale) = (g.width, g.height, g.pixel, 1);
         let mode = match self.state.mode_request(&self.options.base_mode).resolve() {
