@@ -9,11 +9,12 @@ drag, their render times and pixel scales, and the time from the last input to t
 
 Without --input, the 128³ Shepp–Logan phantom (`fvr phantom shepp-logan --size 128`) is
 written to a temporary folder. The store cache is a temporary folder too, prepared once by the
-first run (its frames are not counted before the replay's `ready`).
+first run (its frames are not counted before the replay's `ready`); both are removed at the end.
 """
 
 import argparse
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -102,6 +103,7 @@ def main():
                   f"{dropped[-1].removeprefix('fvr: ') if dropped else ''}")
     finally:
         xvfb.kill()
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 if __name__ == "__main__":
