@@ -11,6 +11,7 @@ use crate::view::ViewState;
 use fvr::{Frame, ModeKind, Quality, ResolvedMode, Spectra, SpectraOptions};
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -114,7 +115,7 @@ enum Job {
     Obtain {
         kind: ModeKind,
         quality: Quality,
-        bands: Vec<fvr::Band>,
+        mode: Box<ResolvedMode>,
     },
     Save {
         frame: Box<FrameLog>,
@@ -135,6 +136,11 @@ pub enum Note {
     Saved {
         exr: PathBuf,
         command: String,
+    },
+    /// The stores of a mode cannot be had (a store given as the input without its bands).
+    Unavailable {
+        kind: ModeKind,
+        error: String,
     },
     Failed(String),
 }
@@ -159,7 +165,7 @@ struct Rendered {
 }
 
 /// The image on screen and what it is.
-pub struct Shown {
+pub struct OnScreen {
     pub image: fvr::Image,
     pub log: FrameLog,
     /// Framebuffer pixels per image pixel (the draft scale).
@@ -196,7 +202,9 @@ pub struct Session {
     results_tx: Sender<Rendered>,
     workers: Vec<JoinHandle<()>>,
     background: Option<JoinHandle<()>>,
-    shown: Option<Shown>,
+    /// Jobs sent to the background thread and not finished.
+    outstanding: Arc<AtomicUsize>,
+    shown: Option<OnScreen>,
     frames: u64,
     saves: u32,
     /// Saves asked for and not yet reported.
@@ -228,7 +236,11 @@ impl Session {
         let (jobs, job_rx) = channel::<Job>();
         let (note_tx, notes) = channel::<Note>();
         let bg_options = options.clone();
-        let background = std::thread::spawn(move || background(input, bg_options, job_rx, note_tx));
+        let outstanding = Arc::new(AtomicUsize::new(0));
+        let bg_outstanding = outstanding.clone();
+        let background = std::thread::spawn(move || {
+            background(input, bg_options, job_rx, note_tx, &bg_outstanding)
+        });
         let (results_tx, results) = channel();
         let draft_box = Arc::new(Mailbox::new());
         let still_box = Arc::new(Mailbox::new());
@@ -255,6 +267,7 @@ impl Session {
             results_tx,
             workers,
             background: Some(background),
+            outstanding,
             shown: None,
             frames: 0,
             saves: 0,
@@ -308,7 +321,7 @@ impl Session {
     }
 
     /// What is on screen.
-    pub fn shown(&self) -> Option<&Shown> {
+    pub fn shown(&self) -> Option<&OnScreen> {
         self.shown.as_ref()
     }
 
@@ -321,10 +334,11 @@ impl Session {
             }
             match resolved(&self.state, &self.options.base_mode, kind) {
                 Ok(mode) => {
+                    self.outstanding.fetch_add(1, Ordering::SeqCst);
                     let _ = self.jobs.send(Job::Obtain {
                         kind,
                         quality,
-                        bands: mode.bands(),
+                        mode: Box::new(mode),
                     });
                 }
                 Err(e) => self.failed = Some(e.to_string()),
@@ -357,11 +371,17 @@ impl Session {
             return;
         };
         let mut log = shown.log.clone();
-        // The current view at the still setting and the framebuffer's grid.
+        // The current view, mode and parameters at the still setting and the framebuffer's
+        // grid (the state may be ahead of the frame on screen).
+        let st = &self.state;
         log.tier = Tier::Still;
         log.quality = self.options.still;
-        log.dir = self.state.dir;
-        log.up = self.state.up;
+        log.mode = st.mode;
+        log.k = (st.mode == ModeKind::Contour).then_some(st.k);
+        log.lmax = st.degree().map(|d| d.shown);
+        log.light = st.light.filter(|_| st.mode == ModeKind::Shaded);
+        log.dir = st.dir;
+        log.up = st.up;
         let g = self.state.grid(1);
         (log.width, log.height, log.pixel, log.scale) = (g.width, g.height, g.pixel, 1);
         let mode = match self.state.mode_request(&self.options.base_mode).resolve() {
@@ -377,6 +397,7 @@ impl Session {
             .options
             .save_dir
             .join(format!("view-{:04}.exr", self.saves));
+        self.outstanding.fetch_add(1, Ordering::SeqCst);
         let _ = self.jobs.send(Job::Save {
             frame: Box::new(log),
             mode,
@@ -406,6 +427,26 @@ impl Session {
                     self.saves_pending = self.saves_pending.saturating_sub(1);
                     tick.saved.push((exr, command));
                 }
+                // A mode whose stores cannot be had: back to the mode on screen, or, before
+                // the first frame, the end.
+                Note::Unavailable { kind, error } => match &self.shown {
+                    Some(on) if on.log.mode != kind => {
+                        tick.messages.push(format!(
+                            "error: {error}; back to {} mode",
+                            on.log.mode.name()
+                        ));
+                        self.asked.retain(|(k, _)| *k != kind);
+                        if self.state.mode == kind {
+                            self.state.mode = on.log.mode;
+                            self.scheduler.changed(now);
+                        }
+                    }
+                    _ => {
+                        tick.messages.push(format!("error: {error}"));
+                        self.failed = Some(error);
+                        self.quit = true;
+                    }
+                },
                 Note::Failed(e) => {
                     tick.messages.push(format!("error: {e}"));
                     self.failed = Some(e);
@@ -486,7 +527,7 @@ impl Session {
                 self.draft_times.push(shown_at);
             }
             self.frames += 1;
-            self.shown = Some(Shown {
+            self.shown = Some(OnScreen {
                 image: frame.image,
                 log: log.clone(),
                 scale: r.request.scale,
@@ -581,7 +622,9 @@ impl Session {
     /// for: its temporary file is removed and its write refused ([`fvr_core::abandon_temps`]),
     /// so closing the window mid-prepare leaves no partial store (the process then ends the
     /// thread); without, it is waited for.
-    pub fn close(mut self, abandon: bool) {
+    ///
+    /// Returns how many unfinished files were removed (None: nothing was abandoned).
+    pub fn close(mut self, abandon: bool) -> Option<usize> {
         self.draft_box.close();
         self.still_box.close();
         let (tx, _) = channel();
@@ -592,13 +635,13 @@ impl Session {
         let (tx, _) = channel();
         drop(std::mem::replace(&mut self.jobs, tx));
         if let Some(b) = self.background.take() {
-            // The background thread ends after its job: a prepare still running is abandoned.
-            if abandon && !b.is_finished() {
-                fvr_core::abandon_temps();
-            } else {
-                let _ = b.join();
+            // The background thread ends after its jobs: a prepare still running is abandoned.
+            if abandon && self.outstanding.load(Ordering::SeqCst) > 0 {
+                return Some(fvr_core::abandon_temps());
             }
+            let _ = b.join();
         }
+        None
     }
 }
 
@@ -646,22 +689,28 @@ fn background(
     options: SessionOptions,
     jobs: Receiver<Job>,
     notes: Sender<Note>,
+    outstanding: &AtomicUsize,
 ) {
     for job in jobs {
         let note = match job {
             Job::Obtain {
                 kind,
                 quality,
-                bands,
+                mode,
             } => {
+                let bands = mode.bands();
                 let _ = notes.send(Note::Say(format!(
                     "obtaining the {} store of {} mode ({} bands)…",
                     quality,
                     kind.name(),
                     bands.len()
                 )));
+                // A store given as the input is read as it is: refused here when it lacks the
+                // mode's bands, not frame by frame.
+                let basis = fvr::NamedView::Ap.basis();
                 let obtained = spectra_options(quality, None, options.memory, &options.cache, None)
-                    .and_then(|o| Spectra::obtain(&input, &bands, &o));
+                    .and_then(|o| Spectra::obtain(&input, &bands, &o))
+                    .and_then(|s| s.check_serves(&mode.for_view(&basis), &basis).map(|()| s));
                 match obtained {
                     Ok(s) => {
                         for q in s.quarantined() {
@@ -674,7 +723,10 @@ fn background(
                             spectra: Arc::new(s),
                         }
                     }
-                    Err(e) => Note::Failed(format!("{}: {e}", options.input_name)),
+                    Err(e) => Note::Unavailable {
+                        kind,
+                        error: format!("{}: {e}", options.input_name),
+                    },
                 }
             }
             Job::Save { frame, mode, out } => {
@@ -684,6 +736,7 @@ fn background(
                 }
             }
         };
+        outstanding.fetch_sub(1, Ordering::SeqCst);
         if notes.send(note).is_err() {
             return;
         }
