@@ -90,6 +90,17 @@ fn combine_portable(f: &[f32], wd: &[f32]) -> Complex32 {
     )
 }
 
+/// The column weights duplicated per (re, im) float, padded with zeros to 32 floats (W ≤ 16).
+#[inline(always)]
+fn duplicated<const W: usize>(wx: &[f32; W]) -> [f32; 32] {
+    let mut wd = [0.0f32; 32];
+    for (x, &w) in wx.iter().enumerate() {
+        wd[2 * x] = w;
+        wd[2 * x + 1] = w;
+    }
+    wd
+}
+
 /// AVX2 with FMA: 8-float registers.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
@@ -155,11 +166,7 @@ impl Lanes for Avx2 {
                 }
             }
         }
-        let mut wd = [0.0f32; 32];
-        for (x, &w) in wx.iter().enumerate() {
-            wd[2 * x] = w;
-            wd[2 * x + 1] = w;
-        }
+        let wd = duplicated(wx);
         let mut total = _mm256_setzero_ps();
         for (c, a) in acc.iter().enumerate().take(full + (tail > 0) as usize) {
             // SAFETY: 8·c + 8 ≤ 32 floats of `wd` (2W ≤ 32).
@@ -271,11 +278,7 @@ impl Lanes for Avx512 {
                 }
             }
         }
-        let mut wd = [0.0f32; 32];
-        for (x, &w) in wx.iter().enumerate() {
-            wd[2 * x] = w;
-            wd[2 * x + 1] = w;
-        }
+        let wd = duplicated(wx);
         // SAFETY: `wd` holds 32 floats.
         let mut total = _mm512_mul_ps(a0, unsafe { _mm512_loadu_ps(wd.as_ptr()) });
         if n > 16 {
