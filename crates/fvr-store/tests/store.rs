@@ -33,7 +33,15 @@ fn render<S: SpectrumSource>(
     g: &ImageGrid,
 ) -> Vec<f32> {
     let w = mode.weights(basis, &s.meta().bands).unwrap();
-    Projector::new().render(s, &w, basis, g).unwrap().data
+    // The portable sums: a store read through its brick cache (row by row) and a spectrum in
+    // memory then add every tap in the same order, so equal values give equal pixels (the
+    // SIMD sums of in-memory spectra agree within 1e-6, fvr-render's tests).
+    Projector::new()
+        .with_isa(fvr_render::Isa::Portable)
+        .expect("the portable build runs everywhere")
+        .render(s, &w, basis, g)
+        .unwrap()
+        .data
 }
 
 fn opts(bands: Vec<Band>) -> PrepareOptions {
