@@ -3,7 +3,8 @@
 //! rank 0 reports, and how an error ends the job.
 //!
 //! An error every rank has (agreed collectively) is printed once, by rank 0, and every rank
-//! exits with status 1 after finalising MPI. An error only one rank knows (its input cannot
+//! exits with status 1 after a barrier (so no rank exits before rank 0 has said it) and
+//! finalising MPI. An error only one rank knows (its input cannot
 //! be read, a frame cannot be written) is printed naming the rank, and that rank aborts the
 //! job (`MPI_Abort`), since the others may be waiting for it in a collective.
 
@@ -38,9 +39,13 @@ fn end(comm: Mpi, r: Result<(), Failure>) -> Result<()> {
     match r {
         Ok(()) => Ok(()),
         Err(Failure::Collective(e)) => {
+            // Rank 0 says it before any rank exits: a rank that exits non-zero first makes
+            // mpirun end the others, rank 0 with its message unsaid (and, in a prepare, its
+            // temporary file not yet removed: the library has removed it by now).
             if comm.rank() == 0 {
-                return Err(e);
+                eprintln!("fvr: error: {}", crate::error_chain(&e));
             }
+            comm.barrier();
             drop(comm);
             std::process::exit(1)
         }

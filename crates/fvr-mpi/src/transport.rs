@@ -31,6 +31,11 @@ impl Mpi {
     pub fn abort(&self, code: i32) -> ! {
         self.world.abort(code)
     }
+
+    /// Waits until every rank has reached this call.
+    pub fn barrier(&self) {
+        self.world.barrier()
+    }
 }
 
 /// Counts as MPI's `int`, or an error naming the block that is too large for one message.
