@@ -743,3 +743,72 @@ fn the_cache_holds_f16_stores_where_the_bound_allows() {
     assert_eq!(precisions.len(), 2, "{precisions:?}");
     assert!(precisions.contains(&"f16".to_string()) && precisions.contains(&"f32".to_string()));
 }
+
+/// Off a terminal, `prepare` reports each stage of the transform as plain lines (here one at
+/// every report: `FVR_PROGRESS_INTERVAL=0`), in order, each ending with "done"; a short
+/// prepare at the default interval prints none, and `--quiet` none at all.
+#[test]
+fn prepare_reports_its_stages_in_plain_lines_off_a_terminal() {
+    let dir = scratch("e2e-store-progress");
+    let vol = dir.join("g.nrrd");
+    gaussians_nrrd(&vol, "20x18x16", 3);
+    let prepare = |extra: &[&str], interval: Option<&str>| {
+        let out = dir.join("p.fvrs");
+        let _ = std::fs::remove_file(&out);
+        let mut c = fvr();
+        c.args([
+            "prepare",
+            s(&vol),
+            "-o",
+            s(&out),
+            "--modes",
+            "contour",
+            "--lmax",
+            "4",
+        ])
+        .args(extra);
+        if let Some(i) = interval {
+            c.env("FVR_PROGRESS_INTERVAL", i);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        stderr(&o)
+    };
+    let in_order = |e: &str, stages: &[&str]| {
+        let mut at = 0;
+        for st in stages {
+            let pct = format!("fvr: {st}: 100 %");
+            let done = format!("fvr: {st}: done in ");
+            let p = e[at..].find(&pct).map(|i| i + at);
+            let d = e[at..].find(&done).map(|i| i + at);
+            match (p, d) {
+                (Some(p), Some(d)) if p < d => at = d,
+                _ => panic!("stage {st:?} not reported in order:\n{e}"),
+            }
+        }
+    };
+    let e = prepare(&["--transform", "in-core"], Some("0"));
+    in_order(
+        &e,
+        &[
+            "transform 1/2: x, y FFTs of 15 band(s)",
+            "transform 2/2: z FFTs of 15 band(s)",
+            "encoding and writing bricks",
+        ],
+    );
+    let e = prepare(&["--transform", "out-of-core"], Some("0"));
+    in_order(
+        &e,
+        &[
+            "out-of-core pass 1/2: x, y FFTs of 15 band(s)",
+            "out-of-core pass 2/2: z FFTs and bricks of 15 band(s)",
+        ],
+    );
+    let e = prepare(&["--transform", "in-core"], None);
+    assert!(
+        !e.contains("transform 1/2") && !e.contains("done in"),
+        "{e}"
+    );
+    let e = prepare(&["--transform", "in-core", "--quiet"], Some("0"));
+    assert!(!e.contains("transform 1/2"), "{e}");
+}

@@ -7,13 +7,13 @@
 
 use crate::common::check_output_path;
 use crate::common::INPUT_FORMATS;
+use crate::progress::Bars;
 use anyhow::{bail, Context, Result};
 use fvr::{Crop, VolumeOps};
 use fvr_volume::fvol::{self, StoreInfo};
-use fvr_volume::{Endian, LpsPlacement, OpenOptions, Progress, ScalarType, Scan};
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use fvr_volume::{Endian, LpsPlacement, OpenOptions, ScalarType, Scan};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 #[derive(clap::Args)]
 #[command(after_help = format!("Inputs: {INPUT_FORMATS}."))]
@@ -61,61 +61,6 @@ pub struct IngestArgs {
     /// No progress bars or messages (errors and warnings are still printed).
     #[arg(short, long)]
     pub quiet: bool,
-}
-
-/// Progress bars on stderr (hidden when quiet, or when stderr is not a terminal: indicatif's
-/// stderr target draws nothing then).
-pub struct Bars {
-    quiet: bool,
-    bar: Mutex<Option<ProgressBar>>,
-}
-
-impl Bars {
-    pub fn new(quiet: bool) -> Arc<Bars> {
-        Arc::new(Bars {
-            quiet,
-            bar: Mutex::new(None),
-        })
-    }
-}
-
-impl Progress for Bars {
-    fn begin(&self, what: &str, total: u64) {
-        let target = if self.quiet {
-            ProgressDrawTarget::hidden()
-        } else {
-            ProgressDrawTarget::stderr()
-        };
-        let bar = ProgressBar::with_draw_target(Some(total), target);
-        if let Ok(style) = ProgressStyle::with_template(
-            "fvr: {msg:32} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}",
-        ) {
-            bar.set_style(style.progress_chars("=> "));
-        }
-        bar.set_message(what.to_string());
-        if let Ok(mut b) = self.bar.lock() {
-            if let Some(old) = b.take() {
-                old.finish_and_clear();
-            }
-            *b = Some(bar);
-        }
-    }
-
-    fn advance(&self, n: u64) {
-        if let Ok(b) = self.bar.lock() {
-            if let Some(bar) = b.as_ref() {
-                bar.inc(n);
-            }
-        }
-    }
-
-    fn end(&self) {
-        if let Ok(mut b) = self.bar.lock() {
-            if let Some(bar) = b.take() {
-                bar.finish_and_clear();
-            }
-        }
-    }
 }
 
 fn parse_list<T: std::str::FromStr>(s: &str, flag: &str, what: &str) -> Result<[T; 3]> {

@@ -12,6 +12,7 @@ mod ingest;
 mod mpi;
 mod phantom;
 mod prepare;
+mod progress;
 mod render;
 mod view;
 

@@ -214,7 +214,10 @@ pub fn run(a: PrepareArgs) -> Result<()> {
         check_output_path(o)?;
     }
     let start = Instant::now();
-    let source = fvr::open_with(&a.input, &a.read.input_options())?;
+    let bars = crate::progress::Bars::new(a.quiet);
+    let mut read = a.read.input_options();
+    read.volume.progress = Some(bars.clone());
+    let source = fvr::open_with(&a.input, &read)?;
     crate::common::print_input_notes(&a.input, &source, a.quiet);
     let d = source.dims();
     let voxels = (d[0] * d[1] * d[2]) as u64;
@@ -237,7 +240,7 @@ pub fn run(a: PrepareArgs) -> Result<()> {
             force: a.force,
         },
     };
-    let done = fvr::prepare(&source, &opts, &target)?;
+    let done = fvr_volume::with_progress(bars, || fvr::prepare(&source, &opts, &target))?;
     done.quarantined
         .iter()
         .for_each(crate::render::warn_quarantined);

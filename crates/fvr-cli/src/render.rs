@@ -171,7 +171,10 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
             eprintln!("fvr: {m}");
         }
     };
-    let input = fvr::open_with(&a.input, &a.read.input_options());
+    let bars = crate::progress::Bars::new(a.quiet);
+    let mut read = a.read.input_options();
+    read.volume.progress = Some(bars.clone());
+    let input = fvr::open_with(&a.input, &read);
     let ready = match (share, &input, &frames) {
         (Some(_), Ok(i), Ok(_)) if !matches!(i, fvr::Input::Store { .. }) => Err(anyhow::anyhow!(
             "{}: under mpirun, render reads a prepared .fvrs store (make one with `mpirun … \
@@ -251,7 +254,9 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
         views: Some(views.len()),
         precision: choice.precision(None)?,
     };
-    let mut spectra = Spectra::obtain(&input, &fvr::bands_of(&modes), &opts)?;
+    let mut spectra = fvr_volume::with_progress(bars, || {
+        Spectra::obtain(&input, &fvr::bands_of(&modes), &opts)
+    })?;
     spectra.quarantined().iter().for_each(warn_quarantined);
     log_origin(&spectra, &say);
     for mode in &modes {

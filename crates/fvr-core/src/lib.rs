@@ -11,6 +11,7 @@
 //! - [`atomic`]: the one atomic file writer (hidden unique temporary name, fsync of file and
 //!   directory, removal on every error path and on panic).
 //! - [`content_hash`]: the one content hash of a volume (the identity of a prepared store).
+//! - [`Progress`]: how long steps report their progress to whoever shows it.
 //! - [`ValueScale`]: the power-of-two scale of voxel values whose transform would overflow
 //!   f32.
 //! - [`VoxelModel`]: the continuous function the voxel samples stand for (band-limited or
@@ -22,6 +23,7 @@ mod band;
 mod combination;
 mod hash;
 pub mod le;
+pub mod progress;
 pub mod value_scale;
 pub mod vec;
 mod volume;
@@ -35,6 +37,7 @@ pub use atomic::{
 pub use band::{canonical_bands, sh_band, Band, DEPTH_CUE_BANDS};
 pub use combination::{Combination, RANK_TOLERANCE};
 pub use hash::{content_hash, ContentHasher, HASH_DOMAIN};
+pub use progress::{NoProgress, Progress};
 pub use value_scale::ValueScale;
 pub use vec::{cross, dot, norm, Vec3};
 pub use volume::{InvalidVolume, NonFinite, SampleStats, SharedSamples, Volume};

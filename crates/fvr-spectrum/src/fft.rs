@@ -3,6 +3,7 @@
 //! band-interleaved half spectrum with its halo.
 
 use crate::{Band, Deapodization, HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
+use fvr_core::Progress;
 use rayon::prelude::*;
 use realfft::{RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex32;
@@ -109,6 +110,35 @@ where
     F: Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
     E: From<SpectrumError> + Send,
 {
+    forward_bands_with_progress(
+        dims,
+        spacing,
+        pad,
+        kernel,
+        deapodization,
+        bands,
+        fill_plane,
+        &fvr_core::NoProgress,
+    )
+}
+
+/// [`forward_bands`], reporting its two stages to `progress`: the x and y transforms of every
+/// voxel plane (in planes, from several threads), then the z transforms (in bands).
+#[allow(clippy::too_many_arguments)]
+pub fn forward_bands_with_progress<F, E>(
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    pad: f64,
+    kernel: Kernel,
+    deapodization: Deapodization,
+    bands: &[Band],
+    fill_plane: F,
+    progress: &(dyn Progress + Sync),
+) -> Result<HalfSpectrum, E>
+where
+    F: Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
+    E: From<SpectrumError> + Send,
+{
     let layout = PaddedLayout::new(dims, pad)?;
     let meta = SpectrumMeta {
         dims,
@@ -121,14 +151,33 @@ where
         value_scale: fvr_core::ValueScale::ONE,
     };
     let [_, n1, n2] = layout.padded;
-    let mut halves = transform_planes(&layout, kernel, deapodization, bands.len(), fill_plane)?;
+    progress.begin(
+        &format!("transform 1/2: x, y FFTs of {} band(s)", bands.len()),
+        dims[2] as u64,
+    );
+    let planes = transform_planes(
+        &layout,
+        kernel,
+        deapodization,
+        bands.len(),
+        fill_plane,
+        progress,
+    );
+    progress.end();
+    let mut halves = planes?;
     let total = meta.row_len() * bands.len() * n1 * n2;
     let mut out = crate::alloc::zeroed_spectrum(total, "the spectrum")?;
+    progress.begin(
+        &format!("transform 2/2: z FFTs of {} band(s)", bands.len()),
+        bands.len() as u64,
+    );
     for (band, half) in halves.iter_mut().enumerate() {
         fft_along_z(&layout, half);
         pack_band(&meta, half, band, &mut out);
         *half = Vec::new(); // free as we go: peak memory is the halves plus the output
+        progress.advance(1);
     }
+    progress.end();
     Ok(HalfSpectrum::from_parts(meta, out))
 }
 
@@ -247,6 +296,7 @@ fn transform_planes<E: Send + From<SpectrumError>>(
     rule: Deapodization,
     bands: usize,
     fill_plane: impl Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
+    progress: &(dyn Progress + Sync),
 ) -> Result<Vec<Vec<Complex32>>, E> {
     let [nx, ny, _] = layout.dims;
     let n2 = layout.padded[2];
@@ -294,6 +344,7 @@ fn transform_planes<E: Send + From<SpectrumError>>(
                 let vb = &voxels[band * nx * ny..(band + 1) * nx * ny];
                 plan.transform(k, vb, plane, &mut scratch);
             }
+            progress.advance(1);
             Ok::<(), E>(())
         })?;
     Ok(halves)

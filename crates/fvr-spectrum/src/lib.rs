@@ -18,8 +18,8 @@ pub mod fft;
 pub mod kernel;
 
 pub use fft::{
-    fast_size, fft_columns, forward_bands, halo_source, PaddedLayout, PlaneScratch, PlaneTransform,
-    COLUMN_TILE,
+    fast_size, fft_columns, forward_bands, forward_bands_with_progress, halo_source, PaddedLayout,
+    PlaneScratch, PlaneTransform, COLUMN_TILE,
 };
 pub use kernel::{Deapodization, Kernel, KernelChoice, DEFAULT_KERNEL};
 use rustfft::num_complex::Complex32;

@@ -290,6 +290,10 @@ where
         ZERO,
         "the mirrored columns",
     )?;
+    let step = fvr_volume::progress::Step::begin(
+        &format!("out-of-core pass 1/2: x, y FFTs of {nb} band(s)"),
+        (nz * nb) as u64,
+    );
     for z0 in (0..nz).step_by(plan.slab) {
         let z1 = (z0 + plan.slab).min(nz);
         let zs = z1 - z0;
@@ -307,6 +311,7 @@ where
                     let (zl, b) = (i / nb, i % nb);
                     let start = b * nxy * zs + zl * nxy;
                     pt.transform(z0 + zl, &vox[start..start + nxy], o, s);
+                    step.advance(1);
                     for gy in 0..n1 {
                         for (mi, &c) in mcols.iter().enumerate() {
                             sd[gy * m + mi] = o[gy * hx + c];
@@ -321,6 +326,7 @@ where
             stats.temp_written += side.len() as u64 * C32;
         }
     }
+    drop(step);
     drop((vox, out, side));
     stats.pass1_seconds = clock.elapsed().as_secs_f64();
 
@@ -345,6 +351,10 @@ where
         ZERO,
         "the mirrored z-transform block",
     )?;
+    let step = fvr_volume::progress::Step::begin(
+        &format!("out-of-core pass 2/2: z FFTs and bricks of {nb} band(s)"),
+        grid.count() as u64,
+    );
     for y0 in (0..n1).step_by(br) {
         let y1 = (y0 + br).min(n1);
         let yn = y1 - y0;
@@ -424,8 +434,10 @@ where
             for (&id, e) in ids.iter().zip(encoded) {
                 write(id, e)?;
             }
+            step.advance(ids.len() as u64);
         }
     }
+    drop(step);
     stats.pass2_seconds = clock.elapsed().as_secs_f64();
     Ok(stats)
 }

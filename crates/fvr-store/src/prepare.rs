@@ -6,10 +6,11 @@ use crate::error::{Result, StoreError};
 use crate::format::{version_for, Codec, KernelSpec, Manifest, Precision};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
 use crate::writer::{write_atomically, write_spectrum, StoreWriter};
+use fvr_core::NoProgress;
 use fvr_core::{Combination, ValueScale};
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{
-    forward_bands, Band, Deapodization, KernelChoice, PaddedLayout, DEFAULT_KERNEL,
+    forward_bands_with_progress, Band, Deapodization, KernelChoice, PaddedLayout, DEFAULT_KERNEL,
 };
 use fvr_volume::fvol::FvolReader;
 use fvr_volume::Volume;
@@ -606,7 +607,8 @@ pub struct Built<W> {
 }
 
 /// Builds a store into any writer (an in-memory `Vec<u8>` in tests). `temp_dir` holds the
-/// out-of-core transform's temporary files.
+/// out-of-core transform's temporary files. The stages (the transform's passes, the bricks'
+/// encoding) report to the progress installed by [`fvr_volume::with_progress`], if any.
 pub fn prepare_into<W: Write>(
     input: &Input,
     opts: &PrepareOptions,
@@ -628,7 +630,8 @@ pub fn prepare_into<W: Write>(
     let fill = |z: Range<usize>, o: &mut [f32]| fill_planes(input, opts, &bands, scale, z, o);
     match transform {
         Transform::InCore | Transform::Auto => {
-            let spec = forward_bands(
+            let progress = fvr_volume::progress::current();
+            let spec = forward_bands_with_progress(
                 dims,
                 input.spacing(),
                 opts.pad,
@@ -636,6 +639,7 @@ pub fn prepare_into<W: Write>(
                 opts.deapodization,
                 &bands,
                 |k, o| fill(k..k + 1, o),
+                progress.as_deref().map_or(&NoProgress, |p| p),
             )?
             .with_value_scale(scale);
             let manifest = manifest_scaled(

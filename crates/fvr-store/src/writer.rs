@@ -151,6 +151,7 @@ pub fn write_spectrum<W: Write>(w: &mut StoreWriter<W>, spec: &HalfSpectrum) -> 
     let grid = w.grid().clone();
     let chunk = 4 * rayon::current_num_threads().max(1);
     let all: Vec<usize> = (0..grid.count()).collect();
+    let step = fvr_volume::progress::Step::begin("encoding and writing bricks", all.len() as u64);
     for ids in all.chunks(chunk) {
         let encoded: Vec<EncodedBrick> = ids
             .par_iter()
@@ -159,6 +160,7 @@ pub fn write_spectrum<W: Write>(w: &mut StoreWriter<W>, spec: &HalfSpectrum) -> 
         for (&b, e) in ids.iter().zip(&encoded) {
             w.write_brick(b, e)?;
         }
+        step.advance(ids.len() as u64);
     }
     Ok(())
 }

@@ -226,7 +226,7 @@ pub use error::VolumeError;
 pub use fvr_core::NonFinite;
 /// The volume type of every stage; it lives in `fvr-core` so math crates need no readers.
 pub use fvr_core::Volume;
-pub use progress::{NoProgress, Progress};
+pub use progress::{with_progress, NoProgress, Progress};
 pub use raw::{read_raw, write_raw};
 pub use resample::{LpsPlacement, Resampling};
 pub use sample::{Endian, ScalarType};

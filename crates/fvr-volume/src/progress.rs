@@ -1,4 +1,5 @@
-//! Progress reporting for long steps (reading large files, resampling, downsampling).
+//! Progress reporting of the readers (reading large files, resampling, downsampling), over
+//! [`fvr_core::Progress`].
 //!
 //! The library never draws anything: it calls a [`Progress`] the caller supplies (the CLI's
 //! progress bars). Steps that take an explicit `&dyn Progress` report to it; the readers, which
@@ -9,27 +10,7 @@
 use std::cell::RefCell;
 use std::sync::Arc;
 
-/// Receives progress reports. Every method has an empty default, so an implementation only
-/// overrides what it shows.
-pub trait Progress {
-    /// A step named `what` starts; `total` is its amount of work (bytes, voxels, slices — the
-    /// unit is the step's), 0 if unknown.
-    fn begin(&self, what: &str, total: u64) {
-        let _ = (what, total);
-    }
-    /// `n` more units of the current step are done.
-    fn advance(&self, n: u64) {
-        let _ = n;
-    }
-    /// The current step is over.
-    fn end(&self) {}
-}
-
-/// A [`Progress`] that ignores everything.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct NoProgress;
-
-impl Progress for NoProgress {}
+pub use fvr_core::progress::{NoProgress, Progress};
 
 thread_local! {
     static CURRENT: RefCell<Option<Arc<dyn Progress + Send + Sync>>> = const { RefCell::new(None) };
@@ -57,15 +38,15 @@ pub(crate) fn scoped<T>(p: Option<Arc<dyn Progress + Send + Sync>>, f: impl FnOn
 }
 
 /// The thread's current progress, if any.
-pub(crate) fn current() -> Option<Arc<dyn Progress + Send + Sync>> {
+pub fn current() -> Option<Arc<dyn Progress + Send + Sync>> {
     CURRENT.with(|c| c.borrow().clone())
 }
 
 /// Reports to the current progress (if any) for the lifetime of the value.
-pub(crate) struct Step(Option<Arc<dyn Progress + Send + Sync>>);
+pub struct Step(Option<Arc<dyn Progress + Send + Sync>>);
 
 impl Step {
-    pub(crate) fn begin(what: &str, total: u64) -> Step {
+    pub fn begin(what: &str, total: u64) -> Step {
         let p = current();
         if let Some(p) = &p {
             p.begin(what, total);
@@ -73,7 +54,7 @@ impl Step {
         Step(p)
     }
 
-    pub(crate) fn advance(&self, n: u64) {
+    pub fn advance(&self, n: u64) {
         if let Some(p) = &self.0 {
             p.advance(n);
         }
