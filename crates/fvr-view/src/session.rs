@@ -188,6 +188,8 @@ pub struct Tick {
 /// A running viewer (see the module docs).
 pub struct Session {
     pub state: ViewState,
+    /// The stage of the store being prepared (the title shows it).
+    stage: Arc<StageProgress>,
     pub options: SessionOptions,
     pointer: Pointer,
     scheduler: Scheduler,
@@ -238,8 +240,17 @@ impl Session {
         let bg_options = options.clone();
         let outstanding = Arc::new(AtomicUsize::new(0));
         let bg_outstanding = outstanding.clone();
+        let stage = Arc::new(StageProgress::default());
+        let bg_stage = stage.clone();
         let background = std::thread::spawn(move || {
-            background(input, bg_options, job_rx, note_tx, &bg_outstanding)
+            background(
+                input,
+                bg_options,
+                job_rx,
+                note_tx,
+                &bg_outstanding,
+                bg_stage,
+            )
         });
         let (results_tx, results) = channel();
         let draft_box = Arc::new(Mailbox::new());
@@ -252,6 +263,7 @@ impl Session {
             })
             .collect();
         let mut s = Session {
+            stage,
             scheduler: Scheduler::new(options.settle, options.draft_budget_ms),
             state,
             options,
@@ -579,7 +591,10 @@ impl Session {
             None => t.push_str(" — no frame yet"),
         }
         if self.preparing() {
-            t.push_str(" — preparing the store…");
+            match self.stage.text() {
+                Some(st) => t.push_str(&format!(" — preparing the store: {st}")),
+                None => t.push_str(" — preparing the store…"),
+            }
         }
         t
     }
@@ -683,6 +698,46 @@ fn worker(jobs: &Mailbox<RenderJob>, results: &Sender<Rendered>) {
     }
 }
 
+/// The stage of a store being prepared, as the title shows it: what the library reports
+/// through [`fvr::Progress`] on the background thread, read by the window's thread.
+#[derive(Default)]
+pub struct StageProgress(std::sync::Mutex<Option<(String, u64, u64)>>);
+
+impl StageProgress {
+    /// "WHAT 45 %" (or "WHAT" when its total is unknown) while a step runs.
+    pub fn text(&self) -> Option<String> {
+        let g = self.0.lock().ok()?;
+        let (what, total, done) = g.as_ref()?;
+        Some(match total {
+            0 => what.clone(),
+            t => format!(
+                "{what} {:.0} %",
+                100.0 * (*done as f64 / *t as f64).min(1.0)
+            ),
+        })
+    }
+}
+
+impl fvr::Progress for StageProgress {
+    fn begin(&self, what: &str, total: u64) {
+        if let Ok(mut g) = self.0.lock() {
+            *g = Some((what.to_string(), total, 0));
+        }
+    }
+    fn advance(&self, n: u64) {
+        if let Ok(mut g) = self.0.lock() {
+            if let Some(s) = g.as_mut() {
+                s.2 += n;
+            }
+        }
+    }
+    fn end(&self) {
+        if let Ok(mut g) = self.0.lock() {
+            *g = None;
+        }
+    }
+}
+
 /// The background thread: obtains stores and saves views, one job at a time.
 fn background(
     input: fvr::Input,
@@ -690,6 +745,7 @@ fn background(
     jobs: Receiver<Job>,
     notes: Sender<Note>,
     outstanding: &AtomicUsize,
+    stage: Arc<StageProgress>,
 ) {
     for job in jobs {
         let note = match job {
@@ -709,7 +765,9 @@ fn background(
                 // mode's bands, not frame by frame.
                 let basis = fvr::NamedView::Ap.basis();
                 let obtained = spectra_options(quality, None, options.memory, &options.cache, None)
-                    .and_then(|o| Spectra::obtain(&input, &bands, &o))
+                    .and_then(|o| {
+                        fvr::with_progress(stage.clone(), || Spectra::obtain(&input, &bands, &o))
+                    })
                     .and_then(|s| s.check_serves(&mode.for_view(&basis), &basis).map(|()| s));
                 match obtained {
                     Ok(s) => {
@@ -843,4 +901,28 @@ pub fn write_screenshot(path: &Path, fb: &[u32], width: usize, height: usize) ->
             })
     })
     .map_err(|e| fvr::Error::Invalid(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::StageProgress;
+    use fvr::Progress;
+
+    #[test]
+    fn the_stage_shown_follows_the_reports() {
+        let p = StageProgress::default();
+        assert_eq!(p.text(), None);
+        p.begin("transform 1/2: x, y FFTs of 15 band(s)", 8);
+        p.advance(2);
+        assert_eq!(
+            p.text().as_deref(),
+            Some("transform 1/2: x, y FFTs of 15 band(s) 25 %")
+        );
+        p.advance(10);
+        assert!(p.text().unwrap().ends_with(" 100 %"));
+        p.begin("syncing", 0);
+        assert_eq!(p.text().as_deref(), Some("syncing"));
+        p.end();
+        assert_eq!(p.text(), None);
+    }
 }

@@ -92,10 +92,13 @@ pub use values::{
     HU_MIN_MAXIMUM,
 };
 
-pub use fvr_core::{Band, Combination, Vec3, Volume, VoxelModel};
+pub use fvr_core::{Band, Combination, NoProgress, Progress, Vec3, Volume, VoxelModel};
 pub use fvr_exr::{Compression, Image, PreviewOptions, PreviewWindow, SequencePreview};
 pub use fvr_geometry::{parse_views, turntable, ImageGrid, ImageSize, NamedView, ViewBasis};
 pub use fvr_render::RenderMode;
 pub use fvr_sh::{GradientOperator, ShWindow};
 pub use fvr_spectrum::{Deapodization, KernelChoice, DEFAULT_KERNEL};
 pub use fvr_store::Quarantined;
+/// Runs a closure with a progress receiver for the reads and prepares inside it (see
+/// [`fvr_volume::progress`]).
+pub use fvr_volume::with_progress;
