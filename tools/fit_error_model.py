@@ -113,13 +113,15 @@ def main():
     cost = costs(a.quality)
     order = lambda k: (["linear", "cubic"].index(k[0]) if k[0] in ("linear", "cubic")
                        else 2 + int(k[0].split(":")[1]), k[1])
-    for k in sorted(cost, key=order):
+    # Every measured cell: one the table lacks gets its cost from tools/bench_settings.py
+    # (printed as UNMEASURED until then, which does not compile).
+    for k in sorted(set(cost) | set(err), key=order):
         if k not in err:
             continue
         kern = {"linear": "KernelChoice::Linear", "cubic": "KernelChoice::Cubic"}.get(
             k[0], f"es({k[0][3:]})")
-        print(f"    Setting {{ kernel: {kern}, pad: {k[1]:.1f}, predicted_error: {up(2 * err[k])}, "
-              f"predicted_integral: {up(2 * integral[k])}, relative_cost: {cost[k]} }},")
+        print(f"    Setting {{ kernel: {kern}, pad: {k[1]!r}, predicted_error: {up(2 * err[k])}, "
+              f"predicted_integral: {up(2 * integral[k])}, relative_cost: {cost.get(k, 'UNMEASURED')} }},")
     print()
     head = ("| kernel | pad | largest rel L2 | X-ray | contour | shaded | on scans | on phantoms and noise "
             "| largest integral error |")
@@ -146,8 +148,8 @@ def main():
         for k in sorted(f16, key=order):
             kern = {"linear": "KernelChoice::Linear", "cubic": "KernelChoice::Cubic"}.get(
                 k[0], f"es({k[0][3:]})")
-            print(f"    Setting {{ kernel: {kern}, pad: {k[1]:.1f}, predicted_error: {up(2 * f16[k][0])}, "
-                  f"predicted_integral: {up(2 * f16[k][2])}, relative_cost: {cost[k]} }},")
+            print(f"    Setting {{ kernel: {kern}, pad: {k[1]!r}, predicted_error: {up(2 * f16[k][0])}, "
+                  f"predicted_integral: {up(2 * f16[k][2])}, relative_cost: {cost.get(k, 'UNMEASURED')} }},")
         print()
         print("| kernel | pad | f16 store: largest rel L2 | of it, the half precision | largest integral error |")
         print("|---|---|---|---|---|")
