@@ -250,7 +250,9 @@ FULL = [(k, p) for k in ["linear", "cubic", "es:3", "es:4", "es:5", "es:6", "es:
         for p in [1.25, 1.5, 2.0, 3.0]]
 QUICK = [(k, p) for k in ["linear", "es:4", "es:7"] for p in [1.5, 2.0]]
 # The cells the named settings choose (draft, balanced, exact), also measured with f16 stores.
-NAMED_CELLS = [("es:5", 1.5), ("es:7", 1.5), ("es:8", 1.5)]
+NAMED_CELLS = [("es:5", 1.5), ("es:6", 1.5), ("es:7", 1.5), ("es:8", 1.5)]
+# (es:6 pad 1.5 is balanced since the quiet re-measurement of the costs, 2026-12-23; es:7 pad
+# 1.5 is what --max-error 5e-4 … 1e-4 choose.)
 # (Before the slab slicer's costs and the all-mode fit of 2026-12-16 they were es:4 pad 1.5,
 # es:5 pad 2 and es:7 pad 2, where docs/accuracy-harness.csv measured the f16 stores and the
 # Sobel, Gaussian and shading modes; `--named-cells` measures the cells above in every mode,

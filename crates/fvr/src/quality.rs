@@ -215,12 +215,21 @@ fn entry(table: &'static [Setting], kernel: KernelChoice, pad: f64) -> Option<&'
 
 /// Costs within this factor of the cheapest are a tie: the measured slice times of one cell
 /// vary by up to ~1.5× from run to run on a shared host (BENCHMARKS.md), so among them the
-/// smaller pad wins (its store is (pad/pad')³ smaller and prepares as much faster).
+/// smaller store wins ([`store_size`]: it reads and caches in less, and a smaller pad also
+/// prepares faster).
 pub const COST_TIE: f64 = 1.5;
+
+/// The relative size of the store a setting prepares under `bound`: pad³ times the bytes of a
+/// sample, 4 with f16 samples (where their measurement, [`F16_SETTINGS`], admits the bound,
+/// as [`AccuracyChoice::precision`] then writes them), else 8.
+pub fn store_size(s: &Setting, bound: f64) -> f64 {
+    let f16 = f16_setting_of(s.kernel, s.pad).is_some_and(|h| h.admits(bound));
+    s.pad.powi(3) * if f16 { 4.0 } else { 8.0 }
+}
 
 /// The fastest measured setting predicted within `bound` whose image integral stays within
 /// [`MAX_INTEGRAL_ERROR`]: the cheapest, or among settings within [`COST_TIE`] of it the one
-/// with the smallest pad.
+/// with the smallest store ([`store_size`]; then the cheaper).
 pub fn fastest_within(bound: f64) -> Result<&'static Setting> {
     if !(bound.is_finite() && bound > 0.0) {
         return Err(invalid(format!(
@@ -236,8 +245,8 @@ pub fn fastest_within(bound: f64) -> Result<&'static Setting> {
         .into_iter()
         .filter(|s| s.relative_cost <= COST_TIE * cheapest)
         .min_by(|a, b| {
-            (a.pad, a.relative_cost)
-                .partial_cmp(&(b.pad, b.relative_cost))
+            (store_size(a, bound), a.relative_cost)
+                .partial_cmp(&(store_size(b, bound), b.relative_cost))
                 .expect("finite pads and costs")
         })
         .ok_or_else(|| {
@@ -356,38 +365,43 @@ const fn es(width: usize) -> KernelChoice {
 }
 
 /// The measured settings (see the module docs): predicted errors are twice the largest
-/// measured by `tools/accuracy.py` (fitted by `tools/fit_error_model.py`, rounded up); costs are the slice time per view relative to linear at
-/// pad 2, contour L = 4 at 128³ (`fvr bench`, BENCHMARKS.md "Named settings"). Every cell is
-/// measured in X-ray and contours (central differences, `docs/accuracy-harness.csv`); the
-/// named qualities' cells (es:5, es:7, es:8 at pad 1.5) also with Sobel and Gaussian
-/// gradients and in shaded mode (`docs/accuracy-named-cells.csv`), their rows the larger of
-/// the two fits.
+/// measured by `tools/accuracy.py` (fitted by `tools/fit_error_model.py`, rounded up); costs
+/// are the slice time per view relative to linear at pad 2, contour L = 4 at 128³ (`fvr
+/// bench` on a quiet machine, 2026-12-23: BENCHMARKS.md "Re-measured on a quiet machine after
+/// the SIMD sums"). Every cell is measured in X-ray and contours (central differences,
+/// `docs/accuracy-harness.csv`); the named qualities' cells (es:5, es:6, es:7, es:8 at pad
+/// 1.5) also with Sobel and Gaussian gradients and in shaded mode
+/// (`docs/accuracy-named-cells.csv`, `docs/accuracy-es6-pad15.csv`), their rows the larger of
+/// the two fits; the pad-1.25 cells (es:5, es:6) in every mode only
+/// (`docs/accuracy-pad125.csv`).
 #[rustfmt::skip]
 pub const SETTINGS: &[Setting] = &[
-    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-01, predicted_integral: 1.1e-01, relative_cost: 0.8 },
+    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-01, predicted_integral: 1.1e-01, relative_cost: 1.0 },
     Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 4.3e-01, predicted_integral: 5.4e-02, relative_cost: 1.0 },
-    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 2.0e-01, predicted_integral: 3.3e-02, relative_cost: 0.96 },
-    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 1.1e-01, predicted_integral: 1.6e-02, relative_cost: 1.52 },
-    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 2.4e-02, predicted_integral: 2.3e-03, relative_cost: 1.92 },
-    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 3.4e-03, predicted_integral: 5.3e-04, relative_cost: 2.87 },
-    Setting { kernel: es(3), pad: 1.5, predicted_error: 8.7e-02, predicted_integral: 1.1e-02, relative_cost: 1.34 },
-    Setting { kernel: es(3), pad: 2.0, predicted_error: 3.9e-02, predicted_integral: 2.6e-03, relative_cost: 1.81 },
-    Setting { kernel: es(3), pad: 3.0, predicted_error: 2.2e-02, predicted_integral: 2.0e-03, relative_cost: 2.53 },
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 2.5e-03, relative_cost: 1.52 },
-    Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-03, predicted_integral: 1.6e-04, relative_cost: 2.24 },
-    Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-03, predicted_integral: 6.1e-05, relative_cost: 3.21 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.5e-03, predicted_integral: 1.8e-04, relative_cost: 1.52 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 5.2e-04, predicted_integral: 3.4e-05, relative_cost: 2.07 },
-    Setting { kernel: es(5), pad: 3.0, predicted_error: 1.1e-04, predicted_integral: 8.8e-06, relative_cost: 3.32 },
-    Setting { kernel: es(6), pad: 1.5, predicted_error: 3.0e-04, predicted_integral: 1.3e-05, relative_cost: 2.41 },
-    Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-05, predicted_integral: 2.3e-06, relative_cost: 3.04 },
-    Setting { kernel: es(6), pad: 3.0, predicted_error: 7.9e-06, predicted_integral: 1.3e-06, relative_cost: 4.35 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 7.4e-05, predicted_integral: 4.5e-06, relative_cost: 2.4 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 6.9e-06, predicted_integral: 1.9e-06, relative_cost: 3.57 },
-    Setting { kernel: es(7), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.7e-06, relative_cost: 4.78 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-06, predicted_integral: 1.5e-06, relative_cost: 3.47 },
-    Setting { kernel: es(8), pad: 2.0, predicted_error: 5.4e-06, predicted_integral: 2.3e-06, relative_cost: 3.96 },
-    Setting { kernel: es(8), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.8e-06, relative_cost: 6.33 },
+    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 2.0e-01, predicted_integral: 3.3e-02, relative_cost: 1.62 },
+    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 1.1e-01, predicted_integral: 1.6e-02, relative_cost: 1.81 },
+    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 2.4e-02, predicted_integral: 2.3e-03, relative_cost: 2.48 },
+    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 3.4e-03, predicted_integral: 5.3e-04, relative_cost: 4.35 },
+    Setting { kernel: es(3), pad: 1.5, predicted_error: 8.7e-02, predicted_integral: 1.1e-02, relative_cost: 1.55 },
+    Setting { kernel: es(3), pad: 2.0, predicted_error: 3.9e-02, predicted_integral: 2.6e-03, relative_cost: 1.86 },
+    Setting { kernel: es(3), pad: 3.0, predicted_error: 2.2e-02, predicted_integral: 2.0e-03, relative_cost: 3.44 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 2.5e-03, relative_cost: 1.86 },
+    Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-03, predicted_integral: 1.6e-04, relative_cost: 2.77 },
+    Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-03, predicted_integral: 6.1e-05, relative_cost: 4.67 },
+    Setting { kernel: es(5), pad: 1.25, predicted_error: 2.4e-02, predicted_integral: 6.2e-04, relative_cost: 2.13 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.5e-03, predicted_integral: 1.8e-04, relative_cost: 2.36 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 5.2e-04, predicted_integral: 3.4e-05, relative_cost: 2.83 },
+    Setting { kernel: es(5), pad: 3.0, predicted_error: 1.1e-04, predicted_integral: 8.8e-06, relative_cost: 4.4 },
+    Setting { kernel: es(6), pad: 1.25, predicted_error: 5.4e-03, predicted_integral: 1.2e-04, relative_cost: 2.35 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 5.3e-04, predicted_integral: 1.4e-05, relative_cost: 2.49 },
+    Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-05, predicted_integral: 2.3e-06, relative_cost: 3.63 },
+    Setting { kernel: es(6), pad: 3.0, predicted_error: 7.9e-06, predicted_integral: 1.3e-06, relative_cost: 5.46 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 7.4e-05, predicted_integral: 4.5e-06, relative_cost: 3.144 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 6.9e-06, predicted_integral: 1.9e-06, relative_cost: 3.8 },
+    Setting { kernel: es(7), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.7e-06, relative_cost: 7.38 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-06, predicted_integral: 1.5e-06, relative_cost: 4.59 },
+    Setting { kernel: es(8), pad: 2.0, predicted_error: 5.4e-06, predicted_integral: 2.3e-06, relative_cost: 4.22 },
+    Setting { kernel: es(8), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.8e-06, relative_cost: 8.19 },
 ];
 
 /// The settings of the named qualities with f16 store samples, measured by
@@ -395,15 +409,19 @@ pub const SETTINGS: &[Setting] = &[
 /// volume and view against the exact image; BENCHMARKS.md "f16 stores"): predicted errors are twice
 /// the largest measured (the kernel's error included), costs as for f32. The named qualities'
 /// cells at pad 1.5 are measured in every mode and gradient operator
-/// (`docs/accuracy-named-cells.csv`): of them only draft's (es:5) keeps its bound with f16.
+/// (`docs/accuracy-named-cells.csv`, `docs/accuracy-es6-pad15.csv`; the pad-1.25 cells in
+/// `docs/accuracy-pad125.csv`): of them only draft's (es:5 pad 1.5) keeps its bound with f16.
 #[rustfmt::skip]
 pub const F16_SETTINGS: &[Setting] = &[
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 3.0e-03, relative_cost: 1.52 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.6e-03, predicted_integral: 7.6e-04, relative_cost: 1.52 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 6.2e-04, predicted_integral: 4.7e-04, relative_cost: 2.07 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.8e-03, predicted_integral: 1.1e-03, relative_cost: 2.4 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 4.8e-04, predicted_integral: 5.6e-04, relative_cost: 3.57 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-03, predicted_integral: 1.1e-03, relative_cost: 3.47 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 3.0e-03, relative_cost: 1.86 },
+    Setting { kernel: es(5), pad: 1.25, predicted_error: 2.5e-02, predicted_integral: 4.5e-03, relative_cost: 2.13 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.6e-03, predicted_integral: 7.6e-04, relative_cost: 2.36 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 6.2e-04, predicted_integral: 4.7e-04, relative_cost: 2.83 },
+    Setting { kernel: es(6), pad: 1.25, predicted_error: 2.1e-02, predicted_integral: 3.6e-03, relative_cost: 2.35 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 2.2e-03, predicted_integral: 1.2e-03, relative_cost: 2.49 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.8e-03, predicted_integral: 1.1e-03, relative_cost: 3.144 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 4.8e-04, predicted_integral: 5.6e-04, relative_cost: 3.8 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-03, predicted_integral: 1.1e-03, relative_cost: 4.59 },
 ];
 
 #[cfg(test)]
@@ -428,7 +446,7 @@ mod tests {
     }
 
     /// Each bound picks within [`COST_TIE`] of the cheapest eligible setting, and no eligible
-    /// setting in that tie has a smaller pad.
+    /// setting in that tie has a smaller store.
     #[test]
     fn a_bound_picks_the_cheapest_setting_within_it() {
         for e in [1e-1, 2e-2, 5e-3, 1e-3, 1e-4, 1e-5, min_error()] {
@@ -442,7 +460,10 @@ mod tests {
             assert!(s.relative_cost <= COST_TIE * cheapest, "{e}: {s:?}");
             for t in eligible {
                 if t.relative_cost <= COST_TIE * cheapest {
-                    assert!(t.pad >= s.pad, "{e}: {t:?} ties {s:?} with a smaller pad");
+                    assert!(
+                        store_size(t, e) >= store_size(s, e),
+                        "{e}: {t:?} ties {s:?} with a smaller store"
+                    );
                 }
             }
         }
