@@ -101,7 +101,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("fvr: error: {}", error_chain(&e));
+            print_error(&e);
             ExitCode::FAILURE
         }
     }
@@ -123,6 +123,11 @@ fn render_command(a: render::RenderArgs) -> anyhow::Result<()> {
         return mpi::render(a);
     }
     render::run_render(a)
+}
+
+/// How an error ends the process: "fvr: error: " and its chain ([`error_chain`]) on stderr.
+pub(crate) fn print_error(e: &anyhow::Error) {
+    eprintln!("fvr: error: {}", error_chain(e));
 }
 
 /// The error and its causes joined by ": ", each cause left out when the text so far already

@@ -43,7 +43,7 @@ fn end(comm: Mpi, r: Result<(), Failure>) -> Result<()> {
             // mpirun end the others, rank 0 with its message unsaid (and, in a prepare, its
             // temporary file not yet removed: the library has removed it by now).
             if comm.rank() == 0 {
-                eprintln!("fvr: error: {}", crate::error_chain(&e));
+                crate::print_error(&e);
             }
             comm.barrier();
             drop(comm);

@@ -6,8 +6,7 @@ use crate::error::{Result, StoreError};
 use crate::format::{version_for, Codec, KernelSpec, Manifest, Precision};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
 use crate::writer::{write_atomically, write_spectrum, StoreWriter};
-use fvr_core::NoProgress;
-use fvr_core::{Combination, ValueScale};
+use fvr_core::{Combination, NoProgress, ValueScale};
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{
     forward_bands_with_progress, Band, Deapodization, KernelChoice, PaddedLayout, DEFAULT_KERNEL,
