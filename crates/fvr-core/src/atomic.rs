@@ -196,13 +196,78 @@ impl Drop for TempGuard {
     }
 }
 
+/// The temporary file of [`write_atomically`]: writes pass straight through, and on Linux
+/// every [`WRITEBACK_CHUNK`] bytes written start the disk's writeback of that range
+/// (`sync_file_range(SYNC_FILE_RANGE_WRITE)`, which does not wait for it), so the disk works
+/// while the rest of a large file is computed instead of all of it at the final fsync. The
+/// fsync remains what makes the file durable.
+pub struct Writeback {
+    file: File,
+    /// Bytes written, and the first byte whose writeback has not been started.
+    written: u64,
+    started: u64,
+}
+
+/// Bytes between writeback starts (a few per second at disk speed).
+pub const WRITEBACK_CHUNK: u64 = 32 << 20;
+
+impl Writeback {
+    fn new(file: File) -> Self {
+        Writeback {
+            file,
+            written: 0,
+            started: 0,
+        }
+    }
+
+    /// The file being written.
+    pub fn get_ref(&self) -> &File {
+        &self.file
+    }
+
+    #[cfg(target_os = "linux")]
+    fn start_writeback(&mut self) {
+        use std::os::fd::AsRawFd;
+        let len = self.written - self.started;
+        if let (Ok(off), Ok(n)) = (i64::try_from(self.started), i64::try_from(len)) {
+            // SAFETY: the descriptor is the open file's; the call only schedules writeback of
+            // pages already written. Its failure only loses the overlap: the fsync at the end
+            // still reports any error of the data itself.
+            unsafe {
+                libc::sync_file_range(self.file.as_raw_fd(), off, n, libc::SYNC_FILE_RANGE_WRITE);
+            }
+        }
+        self.started = self.written;
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    fn start_writeback(&mut self) {
+        self.started = self.written;
+    }
+}
+
+impl Write for Writeback {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.written += n as u64;
+        if self.written - self.started >= WRITEBACK_CHUNK {
+            self.start_writeback();
+        }
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
 /// Creates `path` atomically: `write` fills a buffered temporary file beside it, which is
 /// flushed, fsynced and renamed over `path` only if `write` succeeded; then the directory is
 /// fsynced. On error (the closure's, or the writer's own as [`AtomicWriteError`] converted
 /// into `E`) or panic, `path` is untouched and the temporary file is gone.
 pub fn write_atomically<T, E>(
     path: &Path,
-    write: impl FnOnce(&mut BufWriter<File>) -> Result<T, E>,
+    write: impl FnOnce(&mut BufWriter<Writeback>) -> Result<T, E>,
 ) -> Result<T, E>
 where
     E: From<AtomicWriteError>,
@@ -237,12 +302,13 @@ where
         file
     };
     let mut guard = TempGuard(Some(tmp.clone()));
-    let mut buf = BufWriter::with_capacity(1 << 20, file);
+    let mut buf = BufWriter::with_capacity(1 << 20, Writeback::new(file));
     let value = write(&mut buf)?;
     buf.flush().map_err(|e| fail(path, "write", e))?;
     let file = buf
         .into_inner()
-        .map_err(|e| fail(path, "write", e.into_error()))?;
+        .map_err(|e| fail(path, "write", e.into_error()))?
+        .file;
     file.sync_all().map_err(|e| fail(path, "sync", e))?;
     drop(file);
     {
@@ -316,6 +382,33 @@ mod tests {
     /// The kill(pid, 0) probe other Unix systems use: this process and a live child alive, a
     /// reaped child gone, pid 0 and pids beyond pid_t not told.
     #[cfg(unix)]
+    /// A file larger than several writeback chunks, written in uneven pieces, reads back
+    /// byte for byte (the writeback starts only schedule what was written).
+    #[test]
+    fn a_file_past_several_writeback_chunks_is_written_whole() {
+        let d = scratch("writeback");
+        let out = d.join("big.bin");
+        let len = (3 * super::WRITEBACK_CHUNK + 12_345) as usize;
+        let data: Vec<u8> = (0..len).map(|i| (i * 31 % 251) as u8).collect();
+        let started = write_atomically::<_, AtomicWriteError>(&out, |w| {
+            for piece in data.chunks(3_000_017) {
+                w.write_all(piece).unwrap();
+            }
+            w.flush().unwrap();
+            Ok((w.get_ref().written, w.get_ref().started))
+        })
+        .unwrap();
+        // Two starts, and what followed the last one is less than a chunk.
+        let (written, started) = started;
+        assert_eq!(written, len as u64);
+        assert!(started >= 2 * super::WRITEBACK_CHUNK, "{started}");
+        assert!(
+            written - started < super::WRITEBACK_CHUNK,
+            "{written} {started}"
+        );
+        assert_eq!(fs::read(&out).unwrap(), data);
+    }
+
     #[test]
     fn the_signal_probe_tells_live_from_dead_processes() {
         use super::signal_probe;

@@ -27,6 +27,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .expect("usage: rustfft_3d P [REPS]");
     let reps: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(3);
+    check_against_direct_dft(12);
     let h = p / 2 + 1;
     // A deterministic input whose centre octant holds data (the padded volume's shape).
     let mut input = vec![0f32; p * p * p];
@@ -59,6 +60,38 @@ fn main() {
         times[times.len() / 2],
         out[0].re
     );
+}
+
+/// The transform of a small volume against a direct DFT in f64: the yardstick is a real FFT.
+fn check_against_direct_dft(p: usize) {
+    let h = p / 2 + 1;
+    let input: Vec<f32> = (0..p * p * p)
+        .map(|i| ((i * 37 + 11) % 23) as f32 / 23.0 - 0.4)
+        .collect();
+    let mut out = vec![Complex32::new(0.0, 0.0); h * p * p];
+    transform(&input, &mut out, p);
+    let tau = 2.0 * std::f64::consts::PI / p as f64;
+    let mut worst = 0f64;
+    for kz in 0..p {
+        for ky in 0..p {
+            for kx in 0..h {
+                let (mut re, mut im) = (0f64, 0f64);
+                for (i, &v) in input.iter().enumerate() {
+                    let (x, y, z) = (i % p, (i / p) % p, i / (p * p));
+                    let a = -tau * ((kx * x + ky * y + kz * z) % p) as f64;
+                    re += v as f64 * a.cos();
+                    im += v as f64 * a.sin();
+                }
+                let got = out[(kz * p + ky) * h + kx];
+                worst = worst.max((got.re as f64 - re).hypot(got.im as f64 - im));
+            }
+        }
+    }
+    assert!(
+        worst < 1e-3,
+        "the yardstick's FFT is off by {worst:e} from the DFT"
+    );
+    println!("check: {p}³ against a direct DFT, largest difference {worst:.1e}");
 }
 
 fn transform(input: &[f32], out: &mut [Complex32], p: usize) {

@@ -145,24 +145,49 @@ pub fn brick_values(spec: &HalfSpectrum, grid: &BrickGrid, brick: usize) -> Vec<
     v
 }
 
-/// Writes all bricks of an in-memory spectrum (encoded in parallel, written in index order).
+/// Writes all bricks of an in-memory spectrum: encoded in parallel, written in index order.
+///
+/// Encoding the next chunk of bricks overlaps writing this one: a producer thread encodes
+/// chunks on the rayon pool and hands them over in order through a channel two chunks deep,
+/// while this thread writes (the file's bytes are those of encoding and writing in turn).
 pub fn write_spectrum<W: Write>(w: &mut StoreWriter<W>, spec: &HalfSpectrum) -> Result<()> {
     let enc = w.encoding();
     let grid = w.grid().clone();
+    let count = grid.count();
     let chunk = 4 * rayon::current_num_threads().max(1);
-    let all: Vec<usize> = (0..grid.count()).collect();
-    let step = fvr_volume::progress::Step::begin("encoding and writing bricks", all.len() as u64);
-    for ids in all.chunks(chunk) {
-        let encoded: Vec<EncodedBrick> = ids
-            .par_iter()
-            .map(|&b| encode_brick(&brick_values(spec, &grid, b), &enc))
-            .collect::<Result<_>>()?;
-        for (&b, e) in ids.iter().zip(&encoded) {
-            w.write_brick(b, e)?;
+    let step = fvr_volume::progress::Step::begin("encoding and writing bricks", count as u64);
+    std::thread::scope(|s| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Vec<EncodedBrick>>>(2);
+        let grid = &grid;
+        s.spawn(move || {
+            for start in (0..count).step_by(chunk) {
+                let encoded: Result<Vec<EncodedBrick>> = (start..(start + chunk).min(count))
+                    .into_par_iter()
+                    .map(|b| encode_brick(&brick_values(spec, grid, b), &enc))
+                    .collect();
+                let failed = encoded.is_err();
+                // A closed channel: the writer failed and returned; stop encoding.
+                if tx.send(encoded).is_err() || failed {
+                    return;
+                }
+            }
+        });
+        let mut next = 0;
+        for encoded in rx {
+            let encoded = encoded?;
+            for e in &encoded {
+                w.write_brick(next, e)?;
+                next += 1;
+            }
+            step.advance(encoded.len() as u64);
         }
-        step.advance(ids.len() as u64);
-    }
-    Ok(())
+        if next != count {
+            return Err(StoreError::Invalid(format!(
+                "{next} of {count} bricks were encoded"
+            )));
+        }
+        Ok(())
+    })
 }
 
 pub use fvr_core::atomic::{temp_name, write_atomically, TEMP_MARKER};

@@ -474,3 +474,51 @@ fn combined_bands_are_combinations_of_their_sources() {
         assert!(matches!(err, StoreError::Invalid(_)), "{err}");
     }
 }
+
+/// `write_spectrum` encodes the next chunk of bricks while it writes this one: the bytes are
+/// still those of the store written in order, and a writer that fails part-way is an error
+/// (the encoding thread stops), not a hang or a short file reported as written.
+#[test]
+fn the_pipelined_brick_writer_writes_in_order_and_stops_on_a_failing_writer() {
+    let tmp = fvr_testkit::TempDir::new("pipelined-writer");
+    let vol = volume([20, 18, 16], [1.0, 0.9, 1.2], 5);
+    let opts = PrepareOptions {
+        bands: sh_bands(2),
+        brick: [2, 2],
+        ..Default::default()
+    };
+    let bytes = store_bytes(&vol, &opts, tmp.path());
+    let store = open_bytes(bytes.clone(), 1 << 20);
+    let spec = store.load().unwrap();
+    let manifest = store.manifest().clone();
+    let mut w = fvr_store::StoreWriter::new(Vec::new(), manifest.clone()).unwrap();
+    fvr_store::write_spectrum(&mut w, &spec).unwrap();
+    assert_eq!(w.finish().unwrap(), bytes, "the rewritten store differs");
+
+    /// Accepts `left` bytes, then fails every write.
+    struct Failing {
+        left: usize,
+    }
+    impl std::io::Write for Failing {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            if self.left == 0 {
+                return Err(std::io::Error::other("disk full"));
+            }
+            let n = b.len().min(self.left);
+            self.left -= n;
+            Ok(n)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+    let mut w = fvr_store::StoreWriter::new(
+        Failing {
+            left: bytes.len() / 3,
+        },
+        manifest,
+    )
+    .unwrap();
+    let err = fvr_store::write_spectrum(&mut w, &spec).unwrap_err();
+    assert!(err.to_string().contains("disk full"), "{err}");
+}
