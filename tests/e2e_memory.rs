@@ -5,17 +5,10 @@
 
 mod common;
 
-use std::io::Write;
-
-/// Peak resident set of the largest child waited for so far, in bytes (Linux reports KiB).
 #[cfg(target_os = "linux")]
-fn children_peak_rss() -> u64 {
-    // SAFETY: getrusage writes one `rusage` into the zeroed struct it is given.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) };
-    assert_eq!(rc, 0, "getrusage failed");
-    u.ru_maxrss as u64 * 1024
-}
+use common::children_peak_rss;
+
+use std::io::Write;
 
 /// A gzip NRRD of `n`³ uchar zeros: a few hundred KiB on disk, `4·n³` bytes as f32.
 fn zeros_nrrd(path: &std::path::Path, n: usize) {

@@ -6,18 +6,12 @@
 
 mod common;
 
+#[cfg(target_os = "linux")]
+use common::children_peak_rss;
+
 /// What the process itself adds to the transform's buffers: code, the allocator, the input
 /// volume (3 MiB here), the brick writer's buffers.
 const CONSTANT: u64 = 64 << 20;
-
-#[cfg(target_os = "linux")]
-fn children_peak_rss() -> u64 {
-    // SAFETY: getrusage writes one `rusage` into the zeroed struct it is given.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) };
-    assert_eq!(rc, 0, "getrusage failed");
-    u.ru_maxrss as u64 * 1024
-}
 
 #[cfg(target_os = "linux")]
 #[test]

@@ -232,11 +232,14 @@ fn a_replayed_drag_drafts_then_shows_the_exact_frame_and_saves_what_render_write
 fn closing_the_window_mid_prepare_leaves_no_partial_store() {
     let Some(x) = xvfb() else { return };
     let dir = scratch("e2e-view-close");
-    let input = demo_phantom(&dir);
+    // 192³: its contour draft store takes ~4 s to prepare here (the 128³ demo's ~1.3 s in
+    // core is too close to the close below).
+    let input = dir.join("sl192.nrrd");
+    phantom(&input, "shepp-logan", &["--size", "192"]);
     let cache = dir.join("cache");
     std::fs::create_dir_all(&cache).unwrap();
     let replay = dir.join("close.txt");
-    // 1.5 s after the window opens: the 128³ contour draft store takes ~5 s to prepare.
+    // 1.5 s after the window opens, mid-prepare.
     std::fs::write(&replay, "1500 close\n").unwrap();
     let out = fvr()
         .args([

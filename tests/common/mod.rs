@@ -94,3 +94,14 @@ pub fn openexr_available() -> bool {
     }
     available
 }
+
+/// Peak resident set of the largest child waited for so far, in bytes (Linux reports KiB).
+/// A test reading it must be alone in its binary: any other child would disturb it.
+#[cfg(target_os = "linux")]
+pub fn children_peak_rss() -> u64 {
+    // SAFETY: getrusage writes one `rusage` into the zeroed struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) };
+    assert_eq!(rc, 0, "getrusage failed");
+    u.ru_maxrss as u64 * 1024
+}

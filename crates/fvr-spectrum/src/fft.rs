@@ -86,7 +86,8 @@ impl PaddedLayout {
 /// A raw pointer that may be shared between rayon tasks which write disjoint elements.
 #[derive(Clone, Copy)]
 struct SharedMut(*mut Complex32);
-// SAFETY: only used by `fft_along_z`, whose tasks touch pairwise disjoint index sets.
+// SAFETY: only used by `z_pass_into` and `fill_halos`, whose tasks write pairwise disjoint
+// index sets and read none that another task writes.
 unsafe impl Send for SharedMut {}
 unsafe impl Sync for SharedMut {}
 
@@ -164,19 +165,16 @@ where
         progress,
     );
     progress.end();
-    let mut halves = planes?;
+    let halves = planes?;
     let total = meta.row_len() * bands.len() * n1 * n2;
     let mut out = crate::alloc::zeroed_spectrum(total, "the spectrum")?;
     progress.begin(
         &format!("transform 2/2: z FFTs of {} band(s)", bands.len()),
-        bands.len() as u64,
+        n1 as u64,
     );
-    for (band, half) in halves.iter_mut().enumerate() {
-        fft_along_z(&layout, half);
-        pack_band(&meta, half, band, &mut out);
-        *half = Vec::new(); // free as we go: peak memory is the halves plus the output
-        progress.advance(1);
-    }
+    z_pass_into(&meta, &halves, &mut out, progress);
+    drop(halves);
+    fill_halos(&meta, &mut out);
     progress.end();
     Ok(HalfSpectrum::from_parts(meta, out))
 }
@@ -288,8 +286,9 @@ pub fn halo_source(n0: usize, halo: usize, c: usize) -> (usize, bool) {
     }
 }
 
-/// Pass 1 for all bands: per padded z-plane, fill, deapodize, r2c along x and c2c along y.
-/// Returns one `[z][y][x]` array with ⌊n0/2⌋+1 columns per band.
+/// Pass 1 for all bands: per voxel z-plane, fill, deapodize, r2c along x and c2c along y.
+/// Returns per band one `[k][y][x]` array of the volume's nz planes (voxel plane k; the other
+/// padded planes are zero and not stored) with ⌊n0/2⌋+1 columns.
 fn transform_planes<E: Send + From<SpectrumError>>(
     layout: &PaddedLayout,
     kernel: Kernel,
@@ -319,24 +318,22 @@ fn transform_planes<E: Send + From<SpectrumError>>(
             .into());
         }
     }
+    let nz = layout.dims[2];
     let mut halves: Vec<Vec<Complex32>> = (0..bands)
-        .map(|_| crate::alloc::zeroed_spectrum(plane_len * n2, "a band's plane transforms"))
+        .map(|_| crate::alloc::zeroed_spectrum(plane_len * nz, "a band's plane transforms"))
         .collect::<Result<_, _>>()?;
-    // One list of plane slices per z, holding that plane of every band.
+    // One list of plane slices per voxel plane k, holding that plane of every band.
     let mut per_plane: Vec<Vec<&mut [Complex32]>> =
-        (0..n2).map(|_| Vec::with_capacity(bands)).collect();
+        (0..nz).map(|_| Vec::with_capacity(bands)).collect();
     for half in halves.iter_mut() {
-        for (gz, plane) in half.chunks_mut(plane_len).enumerate() {
-            per_plane[gz].push(plane);
+        for (k, plane) in half.chunks_mut(plane_len).enumerate() {
+            per_plane[k].push(plane);
         }
     }
     per_plane
         .into_par_iter()
         .enumerate()
-        .try_for_each(|(gz, mut planes)| {
-            let Some(k) = layout.voxel_index(2, gz) else {
-                return Ok(());
-            };
+        .try_for_each(|(k, mut planes)| {
             let mut voxels = vec![0.0f32; bands * nx * ny];
             fill_plane(k, &mut voxels)?;
             let mut scratch = plan.scratch();
@@ -350,13 +347,28 @@ fn transform_planes<E: Send + From<SpectrumError>>(
     Ok(halves)
 }
 
-/// Pass 2: in-place c2c FFT along z of one band, over tiles of x columns, one y at a time.
-fn fft_along_z(layout: &PaddedLayout, half: &mut [Complex32]) {
-    let [n0, n1, n2] = layout.padded;
+/// Pass 2 of every band, straight into the interleaved output: per (y, tile of x columns),
+/// each band's z columns are gathered from its compact planes (zero where the padded plane
+/// holds no voxels), c2c transformed along z, and written into the band's slot of the rows
+/// (z, y), columns x + halo. The halo columns are left to [`fill_halos`].
+fn z_pass_into(
+    meta: &SpectrumMeta,
+    halves: &[Vec<Complex32>],
+    out: &mut [Complex32],
+    progress: &(dyn Progress + Sync),
+) {
+    let [n0, n1, n2] = meta.padded;
+    let layout = PaddedLayout {
+        dims: meta.dims,
+        padded: meta.padded,
+    };
     let hx = n0 / 2 + 1;
+    let (h, row_len, bands) = (meta.halo(), meta.row_len(), halves.len());
+    let zmap: Vec<Option<usize>> = (0..n2).map(|gz| layout.voxel_index(2, gz)).collect();
     let fft_z = FftPlanner::<f32>::new().plan_fft_forward(n2);
-    let ptr = SharedMut(half.as_mut_ptr());
+    let ptr = SharedMut(out.as_mut_ptr());
     let tiles = hx.div_ceil(TILE);
+    let done = std::sync::atomic::AtomicUsize::new(0);
     (0..n1 * tiles).into_par_iter().for_each_init(
         || {
             (
@@ -368,31 +380,79 @@ fn fft_along_z(layout: &PaddedLayout, half: &mut [Complex32]) {
             let y = task / tiles;
             let x0 = (task % tiles) * TILE;
             let w = TILE.min(hx - x0);
-            let p = ptr;
-            // SAFETY: task (y, x0) reads and writes exactly the elements
-            // (z·n1 + y)·hx + x0 + t for t < w and all z < n2, all inside `half`; distinct
-            // tasks differ in y or in the x range, so no element is touched by two tasks, and
-            // `half` is borrowed mutably for the whole loop.
-            unsafe {
-                for z in 0..n2 {
-                    let base = (z * n1 + y) * hx + x0;
-                    for t in 0..w {
-                        buf[t * n2 + z] = *p.0.add(base + t);
+            for (band, half) in halves.iter().enumerate() {
+                for (z, k) in zmap.iter().enumerate() {
+                    match k {
+                        Some(k) => {
+                            let row = &half[(k * n1 + y) * hx + x0..][..w];
+                            for (t, v) in row.iter().enumerate() {
+                                buf[t * n2 + z] = *v;
+                            }
+                        }
+                        None => {
+                            for t in 0..w {
+                                buf[t * n2 + z] = Complex32::new(0.0, 0.0);
+                            }
+                        }
+                    }
+                }
+                fft_z.process_with_scratch(&mut buf[..w * n2], scratch);
+                let p = ptr;
+                // SAFETY: task (y, x0) writes only the elements of rows (z, y), z < n2, at
+                // columns x0 + h .. x0 + w + h (< row_len), all inside `out`; distinct tasks
+                // differ in y or in the column range, so no element is written by two tasks,
+                // and `out` is borrowed mutably for the whole loop.
+                unsafe {
+                    for z in 0..n2 {
+                        let base = ((z * n1 + y) * row_len + x0 + h) * bands + band;
+                        for t in 0..w {
+                            *p.0.add(base + t * bands) = buf[t * n2 + z];
+                        }
                     }
                 }
             }
-            fft_z.process_with_scratch(&mut buf[..w * n2], scratch);
-            // SAFETY: as above.
-            unsafe {
-                for z in 0..n2 {
-                    let base = (z * n1 + y) * hx + x0;
-                    for t in 0..w {
-                        *p.0.add(base + t) = buf[t * n2 + z];
-                    }
+            if x0 + w == hx {
+                let rows = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if rows % 8 == 7 {
+                    progress.advance(8);
                 }
             }
         },
     );
+    progress.advance((n1 % 8) as u64);
+}
+
+/// Fills the halo columns of every band of `out` (written by [`z_pass_into`] everywhere
+/// else) from Hermitian symmetry (F(−k) = conj F(k)) and periodicity ([`halo_source`]).
+fn fill_halos(meta: &SpectrumMeta, out: &mut [Complex32]) {
+    let [n0, n1, n2] = meta.padded;
+    let hx = n0 / 2 + 1;
+    let (h, row_len, bands) = (meta.halo(), meta.row_len(), meta.band_count());
+    let halo: Vec<usize> = (0..h).chain(h + hx..row_len).collect();
+    let ptr = SharedMut(out.as_mut_ptr());
+    (0..n2).into_par_iter().for_each(|gz| {
+        let p = ptr;
+        for gy in 0..n1 {
+            let row = (gz * n1 + gy) * row_len * bands;
+            let mirror = (((n2 - gz) % n2) * n1 + (n1 - gy) % n1) * row_len * bands;
+            for &c in &halo {
+                let (kx, conj) = halo_source(n0, h, c);
+                let src = if conj { mirror } else { row } + (kx + h) * bands;
+                let dst = row + c * bands;
+                for b in 0..bands {
+                    // SAFETY: every index is inside `out` (rows < n1·n2, columns < row_len);
+                    // the halo columns written here are never a source (halo_source returns
+                    // kx < hx, an interior column), and each task writes only its own plane
+                    // gz's halo columns, so no element is written by two tasks or read while
+                    // written.
+                    unsafe {
+                        let v = *p.0.add(src + b);
+                        *p.0.add(dst + b) = if conj { v.conj() } else { v };
+                    }
+                }
+            }
+        }
+    });
 }
 
 /// In-place c2c FFT along the slow axis of a `[row][column]` block of `n1` rows and `hx`
@@ -420,34 +480,6 @@ pub fn fft_columns(
             }
         }
     }
-}
-
-/// Copies one band into the interleaved output, filling the halo columns from Hermitian
-/// symmetry (F(−k) = conj F(k)) and periodicity.
-fn pack_band(meta: &SpectrumMeta, half: &[Complex32], band: usize, out: &mut [Complex32]) {
-    let [n0, n1, n2] = meta.padded;
-    let hx = n0 / 2 + 1;
-    let h = meta.halo();
-    let row_len = meta.row_len();
-    let bands = meta.band_count();
-    out.par_chunks_mut(row_len * bands * n1)
-        .enumerate()
-        .for_each(|(gz, plane)| {
-            for gy in 0..n1 {
-                let row = &mut plane[gy * row_len * bands..(gy + 1) * row_len * bands];
-                for c in 0..row_len {
-                    let v = match halo_source(n0, h, c) {
-                        (kx, false) => half[(gz * n1 + gy) * hx + kx],
-                        (kx, true) => {
-                            let my = (n1 - gy) % n1;
-                            let mz = (n2 - gz) % n2;
-                            half[(mz * n1 + my) * hx + kx].conj()
-                        }
-                    };
-                    row[c * bands + band] = v;
-                }
-            }
-        });
 }
 
 #[cfg(test)]

@@ -320,23 +320,17 @@ impl Input<'_> {
 pub use fvr_core::{canonical_bands, hex};
 
 /// Peak resident bytes of the in-core transform for `bands` bands
-/// ([`fvr_spectrum::forward_bands_with_progress`]).
-///
-/// Pass 1 leaves each band's half spectrum with only the volume's nz planes written (the
-/// others are zero pages of a fresh allocation, not resident); the z pass then fills one band
-/// at a time to all n2 planes, packs it into the interleaved output and frees it. The peak is
-/// at the first band's z pass: every band's nz planes, one band's other n2 − nz planes, and
-/// the whole output (interleaved, so touched entirely by the first band). The written planes
-/// are two runs per band (the volume is centred on plane 0, wrapping), each of which huge
-/// pages may round up by 2 MiB at both ends.
+/// ([`fvr_spectrum::forward_bands_with_progress`]): pass 1 keeps each band's nz planes (the
+/// volume's; the padding's planes are zero and not stored), the z pass writes every band into
+/// the interleaved output; both are held until it ends. Huge pages may round each band's
+/// planes and the output up by 2 MiB at each end.
 pub fn in_core_bytes(layout: &PaddedLayout, row_len: usize, bands: usize) -> u64 {
     const HUGE_PAGE: u64 = 2 << 20;
     let [n0, n1, n2] = layout.padded;
     let nz = layout.dims[2].min(n2) as u64;
     let plane = (n1 * (n0 / 2 + 1)) as u64;
-    let (bands, n2, rows) = (bands as u64, n2 as u64, (n1 * n2) as u64);
-    let halves = bands * nz * plane + (n2 - nz) * plane;
-    (halves + rows * bands * row_len as u64) * 8 + bands * 4 * HUGE_PAGE
+    let (bands, rows) = (bands as u64, (n1 * n2) as u64);
+    (bands * nz * plane + rows * bands * row_len as u64) * 8 + (bands + 1) * 2 * HUGE_PAGE
 }
 
 pub(crate) fn validate(opts: &PrepareOptions) -> Result<Vec<Band>> {
