@@ -301,3 +301,34 @@ fn a_turntable_gets_a_store_of_combined_bands() {
         assert!(err < 1e-5, "frame {i}: {err:e}");
     }
 }
+
+/// `fvr bench` reports the slab combine's achieved memory rate for a multi-band view (the
+/// bytes it moved over its time), and none where no slab ran (one X-ray band).
+#[test]
+fn bench_reports_the_slab_combines_memory_rate() {
+    let bench = |mode: &str| {
+        let out = run_ok(&[
+            "bench",
+            "--phantom",
+            "gaussians",
+            "--phantom-size",
+            "32",
+            "--mode",
+            mode,
+            "--lmax",
+            "2",
+            "--interp",
+            "es:7",
+            "--views",
+            "2",
+            "--json",
+        ]);
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let j = bench("contour");
+    let gbs = j["slab_combine_gbs"].as_f64().unwrap();
+    assert!(gbs.is_finite() && gbs > 0.0, "{j}");
+    assert!(j["slab_combine_ms"].as_f64().unwrap() > 0.0, "{j}");
+    let j = bench("xray");
+    assert!(j["slab_combine_gbs"].is_null(), "{j}");
+}

@@ -89,6 +89,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     std::fs::create_dir_all(&tmp)?;
     let (mut slice, mut ifft, mut write, mut err_sum) = (0.0, 0.0, 0.0, 0.0);
     let mut slab = [0.0f64; 2];
+    let mut slab_points = 0usize;
     // Nominal work of the views (fvr::view_flops): the slicer's direct sum and the FFT.
     let (mut slice_flops, mut ifft_flops) = (0.0, 0.0);
     let width = spec.meta().kernel.width();
@@ -102,6 +103,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         ifft += f.ifft_seconds;
         slab[0] += f.slab_seconds[0];
         slab[1] += f.slab_seconds[1];
+        slab_points += f.slab_points;
         if let fvr::Method::Fourier {
             period: [mx, my], ..
         } = f.attributes.method
@@ -134,6 +136,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         views: views.len(),
         slice,
         slab,
+        slab_bytes: slab_points as f64 * (bands + 1) as f64 * 8.0,
         ifft,
         write,
         prepare_s,
@@ -153,6 +156,9 @@ struct Timing {
     slice: f64,
     /// Of `slice`: planning and combining the slab (fvr_render::Rendered::slab_seconds).
     slab: [f64; 2],
+    /// Bytes the slab combine moved over all views: per combined grid point, one complex f32
+    /// read per band and one written.
+    slab_bytes: f64,
     ifft: f64,
     write: f64,
     prepare_s: f64,
@@ -179,6 +185,9 @@ fn report(
     let share = |x: f64| if total > 0.0 { x / total } else { 0.0 };
     let slice_gflops = t.slice_flops / slice.max(1e-12) / 1e9;
     let ifft_gflops = t.ifft_flops / ifft.max(1e-12) / 1e9;
+    // The combine's achieved memory rate (what it reads and writes, against the copy loop's
+    // read + write rate): the slab's one memory-bound pass.
+    let combine_gbs = (t.slab[1] > 0.0).then(|| t.slab_bytes / t.slab[1] / 1e9);
     if a.json {
         let out = serde_json::json!({
             "input": a.input.as_ref().map(|p| p.display().to_string()),
@@ -208,6 +217,7 @@ fn report(
             "share": {"slice": share(slice), "ifft": share(ifft), "write": share(write)},
             "slab_plan_ms": t.slab[0] * 1e3 / n,
             "slab_combine_ms": t.slab[1] * 1e3 / n,
+            "slab_combine_gbs": combine_gbs,
             "sample_ms": (slice - t.slab[0] - t.slab[1]) * 1e3 / n,
             "slice_gflops_nominal": slice_gflops,
             "ifft_gflops_nominal": ifft_gflops,
@@ -243,9 +253,10 @@ fn report(
             100.0 * share(slice),
             if t.slab[0] + t.slab[1] > 0.0 {
                 format!(
-                    " (slab plan {:.0} %, slab combine {:.0} %, sampling {:.0} %)",
+                    " (slab plan {:.0} %, slab combine {:.0} % at {:.1} GB/s, sampling {:.0} %)",
                     100.0 * share(t.slab[0]),
                     100.0 * share(t.slab[1]),
+                    combine_gbs.unwrap_or(0.0),
                     100.0 * share(slice - t.slab[0] - t.slab[1])
                 )
             } else {

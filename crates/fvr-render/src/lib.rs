@@ -97,6 +97,9 @@ pub struct Rendered {
     /// slice's slab ([`slab`]; zero when the bands were read tap by tap): the rest is the
     /// sampling itself.
     pub slab_seconds: [f64; 2],
+    /// Stored grid points the slab combined (each read once per band and written once as one
+    /// complex value; zero when the bands were read tap by tap): the combine's memory traffic.
+    pub slab_points: usize,
     /// Seconds spent in the inverse 2D FFT and the crop.
     pub ifft_seconds: f64,
     /// The image FFT sizes (Mx, My): the image is the periodic band-limited reconstruction of
@@ -413,10 +416,11 @@ fn fill_slice_slab<S: SpectrumSource + ?Sized, const W: usize>(
     slice: &mut [Complex32],
     scratch: &mut SlabScratch,
     isa: Isa,
-) -> [f64; 2] {
+) -> ([f64; 2], usize) {
     let (slab, seconds) = scratch.build::<S, W>(src, data, table, weights, sp, isa);
+    let points = slab.values.len();
     fill_slice::<S, W>(src, table, weights, Some(slab), sp, slice, isa);
-    seconds
+    (seconds, points)
 }
 
 /// Kernels narrower than this read a multi-band spectrum tap by tap even in memory: with
@@ -645,7 +649,7 @@ impl Projector {
             BandPath::PerTap => false,
         };
         let slab_data = src.contiguous().filter(|_| slab && weights.len() > 1);
-        let mut slab_seconds = [0.0; 2];
+        let (mut slab_seconds, mut slab_points) = ([0.0; 2], 0);
         match slab_data {
             Some(data) => {
                 let mut own = None;
@@ -654,7 +658,7 @@ impl Projector {
                     Ok(kept) => kept,
                     Err(_) => own.insert(SlabScratch::default()),
                 };
-                slab_seconds = by_kernel_width!(
+                (slab_seconds, slab_points) = by_kernel_width!(
                     meta.kernel.width(),
                     fill_slice_slab::<S>(
                         src, data, &table, weights, &sp, &mut slice, scratch, self.isa
@@ -668,6 +672,7 @@ impl Projector {
         }
         let mut image = self.finish(slice, &sp, grid, started.elapsed().as_secs_f64());
         image.slab_seconds = slab_seconds;
+        image.slab_points = slab_points;
         (image, slab_data.is_some())
     }
 
@@ -687,6 +692,7 @@ impl Projector {
             data,
             slice_seconds,
             slab_seconds: [0.0; 2],
+            slab_points: 0,
             ifft_seconds: started.elapsed().as_secs_f64(),
             period: [sp.mx, sp.my],
         }

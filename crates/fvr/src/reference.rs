@@ -82,5 +82,6 @@ pub fn reference_view(
         slice_seconds: 0.0,
         ifft_seconds: 0.0,
         slab_seconds: [0.0; 2],
+        slab_points: 0,
     })
 }

@@ -27,6 +27,8 @@ pub struct Frame {
     /// Of `slice_seconds`, planning and combining the bands over the slab (see
     /// `fvr_render::Rendered::slab_seconds`).
     pub slab_seconds: [f64; 2],
+    /// Grid points the slab combined (`fvr_render::Rendered::slab_points`).
+    pub slab_points: usize,
 }
 
 impl Frame {
@@ -391,6 +393,7 @@ pub fn render_layered_part(
                     slice_seconds: img.slice_seconds,
                     ifft_seconds: img.ifft_seconds,
                     slab_seconds: img.slab_seconds,
+                    slab_points: img.slab_points,
                 };
                 check_finite(&format!("view {index}"), &frame.image)?;
                 frames.push(frame);
