@@ -257,14 +257,20 @@ def main():
             ratios = [r["rtk_ms"] / r["fvr"][interp]["ms_per_view"] for r in rounds]
             summary[key + "_speedup"] = med(ratios)
             summary[key + "_speedup_range"] = [min(ratios), max(ratios)]
+            # Break-even for a new volume: the fewest views N with prepare + N fvr views
+            # ≤ N RTK views (None where fvr's view is not faster).
+            gain = summary["rtk_ms"] - summary[key + "_ms"]
+            summary[key + "_break_even"] = (math.ceil(summary[key + "_prepare_s"] * 1e3 / gain)
+                                            if gain > 0 else None)
         record["sizes"].append({"n": n, "width": width, "summary": summary, "rounds": rounds,
                                 "agreement": agree, "image": rounds[0]["fvr"]["linear"]["image"],
                                 "padded": rounds[0]["fvr"]["linear"]["padded"]})
     record["load_end"] = loadavg()
 
     md = ["| volume | detector / image | RTK Joseph ms/view | fvr linear ms/view | fvr es:7 ms/view | "
-          "fvr linear speed-up (range) | fvr es:7 speed-up (range) | fvr prepare (linear / es:7) |",
-          "|---|---|---|---|---|---|---|---|"]
+          "fvr linear speed-up (range) | fvr es:7 speed-up (range) | fvr prepare (linear / es:7) | "
+          "break-even views (linear / es:7) |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for s in record["sizes"]:
         m = s["summary"]
         lr, er = m["linear_speedup_range"], m["es7_speedup_range"]
@@ -272,11 +278,14 @@ def main():
                   f"{m['linear_ms']:.2f} | {m['es7_ms']:.2f} | "
                   f"{m['linear_speedup']:.1f}× ({lr[0]:.1f}–{lr[1]:.1f}) | "
                   f"{m['es7_speedup']:.2f}× ({er[0]:.2f}–{er[1]:.2f}) | "
-                  f"{m['linear_prepare_s']:.2f} s / {m['es7_prepare_s']:.2f} s |")
+                  f"{m['linear_prepare_s']:.2f} s / {m['es7_prepare_s']:.2f} s | "
+                  f"{m['linear_break_even'] or '–'} / {m['es7_break_even'] or '–'} |")
     md += ["", f"Medians over {a.rounds} rounds; each round: RTK median of {a.rtk_views} views "
                f"(after one warm-up view at the start), then `fvr bench` with {a.fvr_views} views "
                "at gantry angles of the same geometry, RTK's among them (after its warm-up view), "
-               "for each kernel; speed-up = RTK / fvr per round."]
+               "for each kernel; speed-up = RTK / fvr per round; break-even = the fewest views N "
+               "for which fvr's prepare (in memory) + N fvr views take no longer than N RTK views "
+               "(medians)."]
     md += ["", "| volume | gantry θ | rel. L2 fvr es:7 vs RTK | rel. L2 fvr linear vs RTK | "
                "Σ fvr es:7 / Σ RTK | Σ fvr linear / Σ RTK |", "|---|---|---|---|---|---|"]
     for s in record["sizes"]:

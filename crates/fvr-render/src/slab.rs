@@ -178,7 +178,9 @@ impl SlabScratch {
             next += hi.saturating_sub(lo) as usize;
         }
         self.plane_start.push(next);
-        self.values.clear();
+        // Not cleared first: the planes below write every one of the `next` values (each
+        // touched row its h − lo), so the last view's values are only overwritten, and the
+        // serial zero fill (~10 % of the combine at 128³, BENCHMARKS.md) is saved.
         self.values.resize(next, Complex32::new(0.0, 0.0));
         // The weights duplicated per float (w0, w0, w1, w1, …) against the bands' (re, im).
         let wd: Vec<f32> = weights.iter().flat_map(|&w| [w, w]).collect();
