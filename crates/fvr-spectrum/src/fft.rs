@@ -172,7 +172,7 @@ where
         &format!("transform 2/2: z FFTs of {} band(s)", bands.len()),
         n1 as u64,
     );
-    z_pass_into(&meta, &halves, &mut out, progress);
+    z_pass_into(&layout, &meta, &halves, &mut out, progress);
     drop(halves);
     fill_halos(&meta, &mut out);
     progress.end();
@@ -352,16 +352,13 @@ fn transform_planes<E: Send + From<SpectrumError>>(
 /// holds no voxels), c2c transformed along z, and written into the band's slot of the rows
 /// (z, y), columns x + halo. The halo columns are left to [`fill_halos`].
 fn z_pass_into(
+    layout: &PaddedLayout,
     meta: &SpectrumMeta,
     halves: &[Vec<Complex32>],
     out: &mut [Complex32],
     progress: &(dyn Progress + Sync),
 ) {
-    let [n0, n1, n2] = meta.padded;
-    let layout = PaddedLayout {
-        dims: meta.dims,
-        padded: meta.padded,
-    };
+    let [n0, n1, n2] = layout.padded;
     let hx = n0 / 2 + 1;
     let (h, row_len, bands) = (meta.halo(), meta.row_len(), halves.len());
     let zmap: Vec<Option<usize>> = (0..n2).map(|gz| layout.voxel_index(2, gz)).collect();
