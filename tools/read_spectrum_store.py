@@ -134,6 +134,14 @@ def parse_manifest(b):
     # 1970); earlier versions imply "" and 0.
     m["source"] = r.string() if m["format_version"] >= 4 else ""
     m["created_unix"] = r.varint() if m["format_version"] >= 4 else 0
+    # Version 5 appended the band groups (a sequence of band counts, at least two summing to
+    # the band count); earlier versions imply one group of every band.
+    if m["format_version"] >= 5:
+        m["groups"] = [r.varint() for _ in range(r.varint())]
+        assert len(m["groups"]) >= 2 and min(m["groups"]) >= 1, f"groups {m['groups']}"
+        assert sum(m["groups"]) == len(m["bands"]), "groups do not sum to the band count"
+    else:
+        m["groups"] = [len(m["bands"])]
     assert r.pos == len(b), f"manifest has {len(b) - r.pos} trailing bytes"
     return m
 
@@ -146,7 +154,7 @@ def open_store(path):
     b = open(path, "rb").read()
     assert b[:8] == MAGIC, "bad header magic"
     version, flags = struct.unpack_from("<II", b, 8)
-    assert version in (1, 2, 3, 4), f"version {version}"
+    assert version in (1, 2, 3, 4, 5), f"version {version}"
     f = b[-64:]
     assert f[56:64] == MAGIC, "footer magic missing (truncated?)"
     index_off, count, man_off, man_len, index_crc, man_crc, fversion = struct.unpack_from(
@@ -166,7 +174,8 @@ def open_store(path):
     n0, n1, n2 = m["padded"]
     by, bz = m["brick"]
     assert by > 0 and bz > 0, "zero brick extent"
-    assert count == -(-n1 // by) * -(-n2 // bz), f"{count} index entries"
+    tiles = -(-n1 // by) * -(-n2 // bz)
+    assert count == tiles * len(m["groups"]), f"{count} index entries"
     assert m["halo"] == halo_of(m["kernel"]), "halo disagrees with the kernel"
     assert m["row_len"] == n0 // 2 + 1 + 2 * m["halo"], "row_len disagrees with the kernel"
     return b, m, entries
@@ -177,7 +186,8 @@ def unshuffle(raw, size):
     return np.frombuffer(raw, np.uint8).reshape(size, n).T.copy().tobytes()
 
 
-def decode_brick(b, m, entry, n_values):
+def decode_brick(b, m, entry, n_values, nb):
+    """The n_values complex samples of a brick of nb interleaved bands (its group's)."""
     off, stored_len, raw_len, c = entry
     stored = b[off:off + stored_len]
     assert crc(stored) == c, "brick CRC"
@@ -188,7 +198,6 @@ def decode_brick(b, m, entry, n_values):
 
         raw = zstandard.ZstdDecompressor().decompress(stored, max_output_size=raw_len)
     assert len(raw) == raw_len
-    nb = len(m["bands"])
     if m["precision"] == "f32":
         vals = unshuffle(raw, 4) if m["shuffle"] else raw
         v = np.frombuffer(vals, "<f4").astype(np.float64)
@@ -210,14 +219,19 @@ def rows(b, m, entries):
     nb = len(m["bands"])
     row_len = m["row_len"]
     nbz = -(-n2 // bz)
+    groups = m["groups"]
+    first = [sum(groups[:g]) for g in range(len(groups))]
     out = np.zeros((n2, n1, row_len, nb), np.complex128)
     for i, e in enumerate(entries):
-        yb, zb = divmod(i, nbz)
+        # Brick i is tile t of band group g (i = t * G + g).
+        t, g = divmod(i, len(groups))
+        yb, zb = divmod(t, nbz)
         y0, z0 = yb * by, zb * bz
         ys, zs = range(y0, min(y0 + by, n1)), range(z0, min(z0 + bz, n2))
-        z = decode_brick(b, m, e, len(ys) * len(zs) * row_len * nb)
-        z = z.reshape(len(zs), len(ys), row_len, nb)
-        out[z0:z0 + len(zs), y0:y0 + len(ys)] = z
+        ng = groups[g]
+        z = decode_brick(b, m, e, len(ys) * len(zs) * row_len * ng, ng)
+        z = z.reshape(len(zs), len(ys), row_len, ng)
+        out[z0:z0 + len(zs), y0:y0 + len(ys), :, first[g]:first[g] + ng] = z
     return out
 
 

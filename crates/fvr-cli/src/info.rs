@@ -245,6 +245,7 @@ fn spectrum_info(path: &Path) -> Result<Fields> {
         "deapodization" => m.deapodization,
         "value_exponent" => m.value_exponent,
         "bands" => m.bands.len(),
+        "band_groups" => m.group_ranges().iter().map(|r| r.len()).collect::<Vec<_>>(),
         "bands_summary" => crate::cache::bands_summary(&bands),
         "gradient" => m.gradient,
         "precision" => m.precision.to_string(),

@@ -428,8 +428,17 @@ fn log_render(
     ));
     if let Some(store) = spectra.store().and_then(|s| s.store()) {
         let c = store.cache_stats();
+        let groups = store.groups().count();
+        let read = if store.selected_groups().len() < groups {
+            format!(
+                ", of band group(s) {:?} of the store's {groups}",
+                store.selected_groups()
+            )
+        } else {
+            String::new()
+        };
         say(format!(
-            "brick cache of {} MiB: {} decodes of {} bricks ({} MiB decoded)",
+            "brick cache of {} MiB: {} decodes of {} bricks{read} ({} MiB decoded)",
             c.budget_bytes >> 20,
             c.decodes,
             store.grid().count(),

@@ -99,6 +99,98 @@ impl BrickGrid {
     }
 }
 
+/// The brick sets of a store: its band groups (`formats/spectrum.md`, "Band groups"). The
+/// rows are tiled by a [`BrickGrid`]; tile t of group g, holding that group's bands of the
+/// tile's rows, is brick `t · G + g` of the index (G groups). A store without groups has one
+/// group of every band, and its brick t is tile t.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BandGroups {
+    ranges: Vec<std::ops::Range<usize>>,
+}
+
+impl BandGroups {
+    /// The groups a manifest records.
+    pub fn of(m: &crate::format::Manifest) -> Self {
+        BandGroups {
+            ranges: m.group_ranges(),
+        }
+    }
+
+    /// Number of groups (brick sets).
+    pub fn count(&self) -> usize {
+        self.ranges.len()
+    }
+
+    /// The bands of group `g` (indices in storage order).
+    pub fn range(&self, g: usize) -> std::ops::Range<usize> {
+        self.ranges[g].clone()
+    }
+
+    /// Index of the brick of tile `tile` in group `g`.
+    #[inline]
+    pub fn brick(&self, tile: usize, g: usize) -> usize {
+        tile * self.ranges.len() + g
+    }
+
+    /// (tile, group) of brick `brick`.
+    #[inline]
+    pub fn tile_and_group(&self, brick: usize) -> (usize, usize) {
+        (brick / self.ranges.len(), brick % self.ranges.len())
+    }
+
+    /// The groups holding any of `bands` (indices), in order.
+    pub fn holding(&self, bands: &[usize]) -> Vec<usize> {
+        (0..self.count())
+            .filter(|&g| bands.iter().any(|b| self.ranges[g].contains(b)))
+            .collect()
+    }
+
+    /// How group `g`'s bricks are encoded, `enc` being the store's (of every band).
+    pub fn encoding(&self, enc: &Encoding, g: usize) -> Encoding {
+        Encoding {
+            bands: self.ranges[g].len(),
+            ..*enc
+        }
+    }
+}
+
+/// The values of the bands `bands` (a range of the `all` interleaved bands) of interleaved
+/// values, interleaved in turn.
+pub fn band_values(
+    values: &[Complex32],
+    all: usize,
+    bands: std::ops::Range<usize>,
+) -> Vec<Complex32> {
+    if bands == (0..all) {
+        return values.to_vec();
+    }
+    let mut out = Vec::with_capacity(values.len() / all * bands.len());
+    for column in values.chunks_exact(all) {
+        out.extend_from_slice(&column[bands.clone()]);
+    }
+    out
+}
+
+/// Encodes one tile's values (its rows in brick order, every band of the store interleaved,
+/// `enc` the store's encoding) as one brick per band group, in group order.
+pub fn encode_tile(
+    values: &[Complex32],
+    groups: &BandGroups,
+    enc: &Encoding,
+) -> Result<Vec<EncodedBrick>> {
+    if groups.count() == 1 {
+        return Ok(vec![encode_brick(values, enc)?]);
+    }
+    (0..groups.count())
+        .map(|g| {
+            encode_brick(
+                &band_values(values, enc.bands, groups.range(g)),
+                &groups.encoding(enc, g),
+            )
+        })
+        .collect()
+}
+
 /// How brick samples are turned into stored bytes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Encoding {

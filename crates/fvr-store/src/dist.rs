@@ -41,7 +41,7 @@
 //! 2/R of the single-process in-core transform), checked against the budget before any work
 //! ([`DistPlan::new`]); a rank that would need more is refused with the size it needs.
 
-use crate::brick::{encode_brick, BrickGrid, EncodedBrick};
+use crate::brick::{encode_tile, BandGroups, BrickGrid, EncodedBrick};
 use crate::error::{Result, StoreError};
 use crate::format::{
     encode_header, Codec, Footer, IndexEntry, Manifest, Precision, BRICK_ALIGN, HEADER_LEN,
@@ -323,13 +323,17 @@ fn agree<T>(
     Ok((local?, extras))
 }
 
-/// The byte offset of every brick's slot, and the end of the last slot.
+/// The byte offset of every brick's slot (in index order: tile by tile, each tile's band
+/// groups in turn), and the end of the last slot.
 fn slots(grid: &BrickGrid, m: &Manifest) -> (Vec<u64>, u64) {
-    let bands = m.bands.len() as u64;
+    let groups = BandGroups::of(m);
+    let all = m.bands.len();
     let mut at = HEADER_LEN as u64;
-    let offsets = (0..grid.count())
+    let offsets = (0..grid.count() * groups.count())
         .map(|id| {
-            let values = grid.values(id) as u64;
+            let (tile, g) = groups.tile_and_group(id);
+            let bands = groups.range(g).len() as u64;
+            let values = (grid.values(tile) / all) as u64 * bands;
             let raw = match m.precision {
                 Precision::F32 => 8 * values,
                 Precision::F16 => 4 * bands + 4 * values,
@@ -585,6 +589,7 @@ pub fn prepare_distributed(
     let grid = BrickGrid::new(n1, n2, plan.brick[0], plan.brick[1], plan.row_len * nb);
     let (offsets, _) = slots(&grid, &manifest);
     let enc = crate::writer::encoding_of(&manifest);
+    let groups = BandGroups::of(&manifest);
     let mut entries: Vec<(usize, IndexEntry)> = Vec::new();
     let mut write = |secs: &mut PhaseSeconds,
                      entries: &mut Vec<(usize, IndexEntry)>|
@@ -616,13 +621,23 @@ pub fn prepare_distributed(
         let inflight = 2 * rayon::current_num_threads().max(1);
         for chunk in ids.chunks(inflight) {
             let clock = Instant::now();
-            let encoded: Vec<EncodedBrick> = chunk
+            let groups = &groups;
+            let encoded: Vec<(usize, EncodedBrick)> = chunk
                 .par_iter()
-                .map(|&id| encode_brick(&p.brick(&grid, id, &halo_tab, &mirror_index), &enc))
-                .collect::<Result<_>>()?;
+                .map(|&t| encode_tile(&p.brick(&grid, t, &halo_tab, &mirror_index), groups, &enc))
+                .collect::<Result<Vec<Vec<EncodedBrick>>>>()?
+                .into_iter()
+                .zip(chunk)
+                .flat_map(|(bricks, &t)| {
+                    bricks
+                        .into_iter()
+                        .enumerate()
+                        .map(move |(g, e)| (groups.brick(t, g), e))
+                })
+                .collect();
             secs.encode += clock.elapsed().as_secs_f64();
             let clock = Instant::now();
-            for (&id, e) in chunk.iter().zip(encoded) {
+            for (id, e) in encoded {
                 let slot_end = offsets.get(id + 1).copied();
                 let offset = offsets[id];
                 if slot_end.is_some_and(|end| offset + e.bytes.len() as u64 > end) {
@@ -667,7 +682,7 @@ pub fn prepare_distributed(
     // Step 4: rank 0 writes the index, manifest and footer and renames the file.
     let mut finish = || -> Result<u64> {
         let clock = Instant::now();
-        let mut index: Vec<Option<IndexEntry>> = vec![None; grid.count()];
+        let mut index: Vec<Option<IndexEntry>> = vec![None; grid.count() * groups.count()];
         for r in &reports {
             for e in r[56..].chunks_exact(8 + INDEX_ENTRY_LEN) {
                 let id = u64::from_le_bytes(e[..8].try_into().expect("8 bytes")) as usize;

@@ -11,17 +11,38 @@ pub const MAGIC: [u8; 8] = *b"FVRSPEC\0";
 /// version that holds what it records ([`version_for`]): version 2 for an ordinary volume
 /// prepared without provenance, 3 when its values are scaled ([`Manifest::value_exponent`]),
 /// 4 when it records where it came from and when it was made ([`Manifest::source`],
-/// [`Manifest::created_unix`]) — what `fvr` records for every store it prepares.
-pub const FORMAT_VERSION: u32 = 4;
+/// [`Manifest::created_unix`]) — what `fvr` records for every store it prepares —, and 5
+/// when its bands are split into several brick sets ([`Manifest::groups`]).
+pub const FORMAT_VERSION: u32 = 5;
 
-/// The version a store of values scaled by 2^−`exponent`, with provenance or without, is
-/// written in (see [`FORMAT_VERSION`]).
-pub fn version_for(exponent: u32, provenance: bool) -> u32 {
-    match (provenance, exponent) {
-        (true, _) => 4,
-        (false, 0) => 2,
-        (false, _) => 3,
+/// The version a store of values scaled by 2^−`exponent`, with provenance or without, its
+/// bands in one brick set or in several (`grouped`), is written in (see [`FORMAT_VERSION`]).
+pub fn version_for(exponent: u32, provenance: bool, grouped: bool) -> u32 {
+    match (grouped, provenance, exponent) {
+        (true, _, _) => 5,
+        (false, true, _) => 4,
+        (false, false, 0) => 2,
+        (false, false, _) => 3,
     }
+}
+
+/// The band groups a store of `bands` (in storage order) is written with: each run of bands
+/// of one kind (the density; the SH bands; the moments; combined bands) its own brick set,
+/// so a request for one kind reads only its bricks. Empty (one brick set, as before version
+/// 5) when the bands are all of one kind.
+pub fn band_groups(bands: &[Band]) -> Vec<u32> {
+    let kind = |b: &Band| std::mem::discriminant(b);
+    let mut groups: Vec<u32> = Vec::new();
+    for (i, b) in bands.iter().enumerate() {
+        match groups.last_mut() {
+            Some(n) if kind(&bands[i - 1]) == kind(b) => *n += 1,
+            _ => groups.push(1),
+        }
+    }
+    if groups.len() < 2 {
+        groups.clear();
+    }
+    groups
 }
 /// Bytes of the header: magic, version, flags.
 pub const HEADER_LEN: usize = 16;
@@ -197,6 +218,10 @@ pub struct Manifest {
     /// When the store was made, seconds since 1970-01-01 UTC; 0 when unknown. New in
     /// version 4; earlier manifests imply 0.
     pub created_unix: u64,
+    /// The band groups: how many consecutive bands (in storage order) each brick set holds,
+    /// at least two groups summing to the band count; empty for one brick set of every band
+    /// ([`band_groups`]). New in version 5; earlier manifests imply empty.
+    pub groups: Vec<u32>,
 }
 
 /// The manifest fields that version 2 appended, as a version-1 manifest implies them:
@@ -219,6 +244,13 @@ fn version2_tail() -> Vec<u8> {
 fn version3_tail() -> Vec<u8> {
     bincode::serde::encode_to_vec(("", 0u64), bincode::config::standard())
         .expect("a string and an integer always serialise")
+}
+
+/// The manifest field that version 5 appended, as earlier manifests imply it: bincode's
+/// encoding of no groups (an empty sequence).
+fn version4_tail() -> Vec<u8> {
+    bincode::serde::encode_to_vec(Vec::<u32>::new(), bincode::config::standard())
+        .expect("a sequence always serialises")
 }
 
 impl Manifest {
@@ -291,6 +323,25 @@ impl Manifest {
         if self.brick.contains(&0) {
             return Err(corrupt("zero brick extent".into()));
         }
+        let grouped = !self.groups.is_empty();
+        if grouped != (self.format_version >= 5) {
+            return Err(corrupt(format!(
+                "{} band groups in a version {} manifest",
+                self.groups.len(),
+                self.format_version
+            )));
+        }
+        if grouped {
+            let total = self.groups.iter().map(|&g| g as u64).sum::<u64>();
+            if self.groups.len() < 2 || self.groups.contains(&0) || total != meta.bands.len() as u64
+            {
+                return Err(corrupt(format!(
+                    "band groups {:?} do not split the {} bands into at least two",
+                    self.groups,
+                    meta.bands.len()
+                )));
+            }
+        }
         let sane = |v: u64| (1..=1 << 20).contains(&v);
         if !self.padded.iter().chain(&self.dims).all(|&v| sane(v)) {
             return Err(corrupt(format!(
@@ -306,12 +357,35 @@ impl Manifest {
         !self.source.is_empty() || self.created_unix != 0
     }
 
-    /// Bytes of the manifest as stored: a version-3 manifest ends before
+    /// The bands of each brick set, as ranges of band indices in storage order: one range of
+    /// every band for a store without [groups](Manifest::groups).
+    pub fn group_ranges(&self) -> Vec<std::ops::Range<usize>> {
+        if self.groups.is_empty() {
+            return std::iter::once(0..self.bands.len()).collect();
+        }
+        let mut at = 0;
+        self.groups
+            .iter()
+            .map(|&n| {
+                let r = at..at + n as usize;
+                at = r.end;
+                r
+            })
+            .collect()
+    }
+
+    /// Bytes of the manifest as stored: a version-4 manifest ends before
+    /// [`Manifest::groups`], which version 5 appended, a version-3 one also before
     /// [`Manifest::source`], which version 4 appended, and a version-2 one (no value scale)
     /// also before [`Manifest::value_exponent`], which version 3 appended.
     pub fn encode(&self) -> Vec<u8> {
         let mut b = bincode::serde::encode_to_vec(self, bincode::config::standard())
             .expect("a manifest always serialises");
+        if self.format_version < 5 && self.groups.is_empty() {
+            let tail = version4_tail();
+            debug_assert!(b.ends_with(&tail));
+            b.truncate(b.len() - tail.len());
+        }
         if self.format_version < 4 && !self.has_provenance() {
             let tail = version3_tail();
             debug_assert!(b.ends_with(&tail));
@@ -327,21 +401,33 @@ impl Manifest {
 
     /// Decodes stored manifest bytes, of any version (a version-1 manifest is a version-2
     /// one without the fields version 2 appended, which it implies — see
-    /// [`Manifest::deapodization`] —, a version-2 one lacks [`Manifest::value_exponent`] and
-    /// a version-3 one [`Manifest::source`] and [`Manifest::created_unix`]).
+    /// [`Manifest::deapodization`] —, a version-2 one lacks [`Manifest::value_exponent`], a
+    /// version-3 one [`Manifest::source`] and [`Manifest::created_unix`], and a version-4
+    /// one [`Manifest::groups`]).
     pub fn decode(bytes: &[u8], file: &str) -> Result<Self> {
         let upgraded;
         let bytes = match bytes.first() {
             Some(&1) => {
-                upgraded = [bytes, &version1_tail(), &version2_tail(), &version3_tail()].concat();
+                upgraded = [
+                    bytes,
+                    &version1_tail(),
+                    &version2_tail(),
+                    &version3_tail(),
+                    &version4_tail(),
+                ]
+                .concat();
                 &upgraded[..]
             }
             Some(&2) => {
-                upgraded = [bytes, &version2_tail(), &version3_tail()].concat();
+                upgraded = [bytes, &version2_tail(), &version3_tail(), &version4_tail()].concat();
                 &upgraded[..]
             }
             Some(&3) => {
-                upgraded = [bytes, &version3_tail()].concat();
+                upgraded = [bytes, &version3_tail(), &version4_tail()].concat();
+                &upgraded[..]
+            }
+            Some(&4) => {
+                upgraded = [bytes, &version4_tail()].concat();
                 &upgraded[..]
             }
             _ => bytes,

@@ -13,7 +13,10 @@
 //!   [`fvr_spectrum::SpectrumSource`], so `fvr_render::Projector::render` renders it
 //!   directly; [`SpectrumStore::load`] decodes a whole store into a
 //!   [`fvr_spectrum::HalfSpectrum`], and [`Spectrum::open`] picks one of the two by a memory
-//!   budget.
+//!   budget. A store of several kinds of band (the density and the SH bands of
+//!   `--modes xray,contour`) keeps each kind in its own brick set (band groups, format
+//!   version 5: [`BandGroups`]); [`SpectrumStore::open_selecting`] and [`Spectrum::open_for`]
+//!   read only the groups a request needs.
 //! * The cache directory: [`cache_dir`], [`find_in_cache`] (exact or superset match),
 //!   [`prepare_cached`], [`list_cache`], [`clear_cache`], [`gc_cache`]. A cached store that
 //!   fails its checks is [quarantined](quarantine) (moved to a hidden name) by the lookup
@@ -61,7 +64,8 @@ mod spectrum;
 mod writer;
 
 pub use brick::{
-    decode_brick, encode_brick, shuffle, unshuffle, BrickGrid, EncodedBrick, Encoding,
+    band_values, decode_brick, encode_brick, encode_tile, shuffle, unshuffle, BandGroups,
+    BrickGrid, EncodedBrick, Encoding,
 };
 pub use cache::{BrickCache, BrickData, CacheStats};
 pub use cachedir::{
@@ -78,8 +82,8 @@ pub use dist::{
 };
 pub use error::{Result, StoreError};
 pub use format::{
-    BandSpec, Codec, Footer, IndexEntry, KernelSpec, Manifest, Precision, BRICK_ALIGN, FOOTER_LEN,
-    FORMAT_VERSION, HEADER_LEN, INDEX_ENTRY_LEN, MAGIC,
+    band_groups, BandSpec, Codec, Footer, IndexEntry, KernelSpec, Manifest, Precision, BRICK_ALIGN,
+    FOOTER_LEN, FORMAT_VERSION, HEADER_LEN, INDEX_ENTRY_LEN, MAGIC,
 };
 pub use ooc::{forward_out_of_core, OocPlan, OocStats};
 pub use prepare::{

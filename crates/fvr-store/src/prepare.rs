@@ -1,9 +1,9 @@
 //! Preparing a store from a volume: band generation, in-core or out-of-core transform, brick
 //! encoding, atomic write.
 
-use crate::brick::encode_brick;
+use crate::brick::encode_tile;
 use crate::error::{Result, StoreError};
-use crate::format::{version_for, Codec, KernelSpec, Manifest, Precision};
+use crate::format::{band_groups, version_for, Codec, KernelSpec, Manifest, Precision};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
 use crate::writer::{write_atomically, write_spectrum, StoreWriter};
 use fvr_core::{Combination, NoProgress, ValueScale};
@@ -478,7 +478,12 @@ fn manifest_scaled(
     let kernel = opts.kernel.kernel(opts.pad);
     let halo = kernel.halo();
     Ok(Manifest {
-        format_version: version_for(scale.exponent(), opts.source.is_some()),
+        format_version: version_for(
+            scale.exponent(),
+            opts.source.is_some(),
+            !band_groups(&bands).is_empty(),
+        ),
+        groups: band_groups(&bands),
         value_exponent: scale.exponent(),
         source: opts.source.clone().unwrap_or_default(),
         // A clock before 1970 records "unknown" (0), never a panic.
@@ -690,14 +695,15 @@ pub fn prepare_into<W: Write>(
             )?;
             let mut w = StoreWriter::new(out, manifest.clone())?;
             let enc = w.encoding();
+            let groups = w.groups().clone();
             let stats = forward_out_of_core(
                 &plan,
                 kernel,
                 opts.deapodization,
                 fill,
                 temp_dir,
-                |_, v| encode_brick(v, &enc),
-                |id, e| w.write_brick(id, &e),
+                |_, v| encode_tile(v, &groups, &enc),
+                |tile, e| w.write_tile(tile, &e),
             )?;
             Ok(Built {
                 out: w.finish()?,

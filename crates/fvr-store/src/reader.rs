@@ -1,13 +1,13 @@
 //! Opening a store and reading rows through the brick cache.
 
-use crate::brick::{decode_brick, BrickGrid, Encoding};
+use crate::brick::{decode_brick, BandGroups, BrickGrid, Encoding};
 use crate::cache::{BrickCache, BrickData, CacheStats};
 use crate::error::{Result, StoreError};
 use crate::format::{
     decode_header, Footer, IndexEntry, Manifest, FOOTER_LEN, HEADER_LEN, INDEX_ENTRY_LEN,
 };
 use crate::source::{ByteSource, MemSource, MmapSource};
-use fvr_spectrum::{HalfSpectrum, SpectrumMeta, SpectrumSource};
+use fvr_spectrum::{Band, HalfSpectrum, SpectrumMeta, SpectrumSource};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
 use std::cell::RefCell;
@@ -22,6 +22,11 @@ pub const DEFAULT_CACHE_BYTES: usize = 1 << 30;
 /// A spectrum store opened for reading: memory-mapped (or in memory), bricks decoded on first
 /// use into a bounded cache.
 ///
+/// A store whose bands are split into band groups (format version 5) is read for a selection
+/// of its groups ([`open_selecting`](Self::open_selecting)): its [`meta`](SpectrumSource::meta)
+/// lists the selected groups' bands, and only their bricks are read. The rows are tiled as
+/// [`grid`](Self::grid) says; the cache holds one decoded tile of the selected bands each.
+///
 /// Implements [`SpectrumSource`], so `fvr_render::Projector::render(&store, …)` renders it
 /// directly. `row` cannot return an error: a brick that fails its checksum or does not decode
 /// yields rows of NaN (never plausible-looking wrong values) and records the error, which
@@ -30,13 +35,19 @@ pub struct SpectrumStore {
     source: Box<dyn ByteSource>,
     name: String,
     manifest: Manifest,
+    /// The selected bands' layout.
     meta: SpectrumMeta,
     index: Vec<IndexEntry>,
+    /// The tiling of the rows, values per row those of the selected bands.
     grid: BrickGrid,
+    /// The store's band groups, and those read (in order).
+    groups: BandGroups,
+    selected: Vec<usize>,
+    /// The store's encoding (of every band).
     encoding: Encoding,
     cache: BrickCache,
-    /// Bricks that failed to decode, with the reason (sticky: they are cached as NaN).
-    failed: Mutex<BTreeMap<usize, String>>,
+    /// Tiles that failed to decode: the brick and the reason (sticky: cached as NaN).
+    failed: Mutex<BTreeMap<usize, (usize, String)>>,
     any_failed: AtomicBool,
     id: u64,
 }
@@ -86,6 +97,12 @@ impl SpectrumStore {
 
     /// Maps and opens a store file; at most about `cache_bytes` of decoded bricks are held.
     pub fn open_with_cache(path: &Path, cache_bytes: usize) -> Result<Self> {
+        Self::open_selecting(path, cache_bytes, None)
+    }
+
+    /// [`open_with_cache`](Self::open_with_cache), reading only the band groups that hold
+    /// any of `bands` (every group when None, or when the store holds none of them).
+    pub fn open_selecting(path: &Path, cache_bytes: usize, bands: Option<&[Band]>) -> Result<Self> {
         let len = std::fs::metadata(path)
             .map_err(|e| StoreError::io(path, e))?
             .len();
@@ -98,7 +115,7 @@ impl SpectrumStore {
                 what: format!("{len} bytes is shorter than a header and a footer"),
             });
         }
-        Self::from_source(Box::new(MmapSource::open(path)?), cache_bytes)
+        Self::from_source_selecting(Box::new(MmapSource::open(path)?), cache_bytes, bands)
     }
 
     /// Opens a store held in memory.
@@ -109,10 +126,34 @@ impl SpectrumStore {
     /// Opens a store from any byte source: checks magic, versions, footer, index and
     /// manifest checksums, and that every brick lies inside the file.
     pub fn from_source(source: Box<dyn ByteSource>, cache_bytes: usize) -> Result<Self> {
+        Self::from_source_selecting(source, cache_bytes, None)
+    }
+
+    /// [`from_source`](Self::from_source), reading only the band groups that hold any of
+    /// `bands` (every group when None, or when the store holds none of them).
+    pub fn from_source_selecting(
+        source: Box<dyn ByteSource>,
+        cache_bytes: usize,
+        bands: Option<&[Band]>,
+    ) -> Result<Self> {
         let name = source.name();
         let bytes = source.bytes();
         let (manifest, index) = parse(bytes, &name)?;
-        let meta = manifest.meta(&name)?;
+        let mut meta = manifest.meta(&name)?;
+        let groups = BandGroups::of(&manifest);
+        let wanted: Vec<usize> = bands
+            .unwrap_or(&[])
+            .iter()
+            .filter_map(|b| meta.bands.iter().position(|h| h == b))
+            .collect();
+        let mut selected = groups.holding(&wanted);
+        if bands.is_none() || selected.is_empty() {
+            selected = (0..groups.count()).collect();
+        }
+        meta.bands = selected
+            .iter()
+            .flat_map(|&g| meta.bands[groups.range(g)].to_vec())
+            .collect();
         let grid = BrickGrid::new(
             meta.padded[1],
             meta.padded[2],
@@ -124,22 +165,17 @@ impl SpectrumStore {
             file: name.clone(),
             what,
         };
-        if grid.count() != index.len() {
+        if grid.count() * groups.count() != index.len() {
             return Err(corrupt(format!(
                 "{} index entries for {} bricks",
                 index.len(),
-                grid.count()
+                grid.count() * groups.count()
             )));
         }
-        let encoding = Encoding {
-            precision: manifest.precision,
-            shuffle: manifest.shuffle,
-            codec: manifest.codec,
-            bands: meta.band_count(),
-        };
+        let encoding = crate::writer::encoding_of(&manifest);
         // At least a few of the largest bricks, or rows would be decoded again at every tap.
         let floor = 4 * grid.max_values() * std::mem::size_of::<Complex32>();
-        let cache = BrickCache::new(index.len(), cache_bytes.max(floor));
+        let cache = BrickCache::new(grid.count(), cache_bytes.max(floor));
         Ok(SpectrumStore {
             source,
             name,
@@ -147,6 +183,8 @@ impl SpectrumStore {
             meta,
             index,
             grid,
+            groups,
+            selected,
             encoding,
             cache,
             failed: Mutex::new(BTreeMap::new()),
@@ -173,9 +211,25 @@ impl SpectrumStore {
             .map(|e| e.offset..e.offset + e.stored_len as u64)
     }
 
-    /// The brick tiling.
+    /// The tiling of the rows (values per row: those of the selected bands). Without band
+    /// groups a tile is a brick.
     pub fn grid(&self) -> &BrickGrid {
         &self.grid
+    }
+
+    /// The store's band groups.
+    pub fn groups(&self) -> &BandGroups {
+        &self.groups
+    }
+
+    /// The band groups read, in order (their bands are [`meta`](SpectrumSource::meta)'s).
+    pub fn selected_groups(&self) -> &[usize] {
+        &self.selected
+    }
+
+    /// Bricks in the file (tiles × band groups).
+    pub fn brick_count(&self) -> usize {
+        self.index.len()
     }
 
     /// Cache counters (e.g. how many bricks were decoded).
@@ -196,7 +250,7 @@ impl SpectrumStore {
     }
 
     fn brick_error(&self, brick: usize, what: String) -> StoreError {
-        let (y, z) = self.grid.ranges(brick);
+        let (y, z) = self.grid.ranges(self.groups.tile_and_group(brick).0);
         StoreError::CorruptBrick {
             file: self.name.clone(),
             brick,
@@ -208,53 +262,78 @@ impl SpectrumStore {
         }
     }
 
-    /// Decodes brick `brick` from the source, bypassing the cache.
+    /// Decodes brick `brick` of the file (the values of its band group) from the source,
+    /// bypassing the cache.
     pub fn decode(&self, brick: usize) -> Result<Vec<Complex32>> {
         let e = &self.index[brick];
+        let (tile, g) = self.groups.tile_and_group(brick);
         self.source
             .prefetch(e.offset as usize, e.stored_len as usize);
         let stored =
             &self.source.bytes()[e.offset as usize..e.offset as usize + e.stored_len as usize];
-        decode_brick(stored, e, self.grid.values(brick), &self.encoding)
+        let values = self.grid.rows(tile) * self.meta.row_len() * self.groups.range(g).len();
+        decode_brick(stored, e, values, &self.groups.encoding(&self.encoding, g))
             .map_err(|what| self.brick_error(brick, what))
     }
 
-    /// Brick `brick` through the cache, and the reason if it failed to decode (it is then
-    /// all NaN).
-    fn fetch(&self, brick: usize) -> (BrickData, Option<String>) {
-        let data = self.cache.get_or_load(brick, || match self.decode(brick) {
-            Ok(v) => v.into(),
-            Err(e) => {
-                let what = match e {
-                    StoreError::CorruptBrick { what, .. } => what,
-                    other => other.to_string(),
-                };
-                self.failed
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .insert(brick, what);
-                self.any_failed.store(true, Relaxed);
-                vec![Complex32::new(f32::NAN, f32::NAN); self.grid.values(brick)].into()
+    /// Decodes tile `tile` of the selected bands (the bricks of each selected group,
+    /// interleaved band by band), bypassing the cache.
+    pub fn decode_tile(&self, tile: usize) -> Result<Vec<Complex32>> {
+        if let [g] = self.selected[..] {
+            return self.decode(self.groups.brick(tile, g));
+        }
+        let all = self.meta.band_count();
+        let mut out = vec![Complex32::new(0.0, 0.0); self.grid.values(tile)];
+        let mut first = 0;
+        for &g in &self.selected {
+            let n = self.groups.range(g).len();
+            let part = self.decode(self.groups.brick(tile, g))?;
+            for (dst, src) in out.chunks_exact_mut(all).zip(part.chunks_exact(n)) {
+                dst[first..first + n].copy_from_slice(src);
             }
-        });
+            first += n;
+        }
+        Ok(out)
+    }
+
+    /// Tile `tile` through the cache, and the failed brick with the reason if it failed to
+    /// decode (it is then all NaN).
+    fn fetch(&self, tile: usize) -> (BrickData, Option<(usize, String)>) {
+        let data = self
+            .cache
+            .get_or_load(tile, || match self.decode_tile(tile) {
+                Ok(v) => v.into(),
+                Err(e) => {
+                    let failure = match e {
+                        StoreError::CorruptBrick { brick, what, .. } => (brick, what),
+                        other => (self.groups.brick(tile, self.selected[0]), other.to_string()),
+                    };
+                    self.failed
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .insert(tile, failure);
+                    self.any_failed.store(true, Relaxed);
+                    vec![Complex32::new(f32::NAN, f32::NAN); self.grid.values(tile)].into()
+                }
+            });
         if self.any_failed.load(Relaxed) {
-            if let Some(what) = self
+            if let Some(failure) = self
                 .failed
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
-                .get(&brick)
+                .get(&tile)
             {
-                return (data, Some(what.clone()));
+                return (data, Some(failure.clone()));
             }
         }
         (data, None)
     }
 
-    /// Brick `brick`, through the cache.
-    pub fn brick(&self, brick: usize) -> Result<BrickData> {
-        match self.fetch(brick) {
+    /// Tile `tile` of the selected bands, through the cache.
+    pub fn tile(&self, tile: usize) -> Result<BrickData> {
+        match self.fetch(tile) {
             (d, None) => Ok(d),
-            (_, Some(what)) => Err(self.brick_error(brick, what)),
+            (_, Some((brick, what))) => Err(self.brick_error(brick, what)),
         }
     }
 
@@ -265,27 +344,31 @@ impl SpectrumStore {
             return Ok(());
         }
         let failed = self.failed.lock().unwrap_or_else(|p| p.into_inner());
-        match failed.iter().next() {
-            Some((&b, what)) => Err(self.brick_error(b, what.clone())),
+        match failed.values().next() {
+            Some((brick, what)) => Err(self.brick_error(*brick, what.clone())),
             None => Ok(()),
         }
     }
 
-    /// Decodes and checks every brick (in parallel, bypassing the cache).
+    /// Decodes and checks every brick of the file, of every band group (in parallel,
+    /// bypassing the cache).
     pub fn verify(&self) -> Result<()> {
         (0..self.index.len())
             .into_par_iter()
             .try_for_each(|b| self.decode(b).map(|_| ()))
     }
 
-    /// The whole store as an in-memory half spectrum (the fast path when it fits in RAM:
-    /// rows are then plain slices).
+    /// The whole store (its selected bands) as an in-memory half spectrum (the fast path when
+    /// it fits in RAM: rows are then plain slices).
     pub fn load(&self) -> Result<HalfSpectrum> {
         let row_values = self.grid.row_values;
         let [_, n1, n2] = self.meta.padded;
         let mut data = vec![Complex32::new(0.0, 0.0); row_values * n1 * n2];
-        // All of it is read: let the kernel read ahead over the whole file.
-        self.source.prefetch(0, self.source.bytes().len());
+        // All of it is read: let the kernel read ahead over the whole file (each brick is
+        // prefetched as it is decoded when only some band groups are read).
+        if self.selected.len() == self.groups.count() {
+            self.source.prefetch(0, self.source.bytes().len());
+        }
         // Split the output by kz planes and decode brick columns of one zb at a time.
         let plane = row_values * n1;
         let bz = self.grid.bz;
@@ -294,7 +377,7 @@ impl SpectrumStore {
             .try_for_each(|(zb, chunk)| -> Result<()> {
                 for yb in 0..self.grid.nby() {
                     let b = self.grid.index(yb, zb);
-                    let vals = self.decode(b)?;
+                    let vals = self.decode_tile(b)?;
                     let (yr, zr) = self.grid.ranges(b);
                     for (lz, _kz) in zr.clone().enumerate() {
                         for (ly, ky) in yr.clone().enumerate() {

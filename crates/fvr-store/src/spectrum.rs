@@ -5,7 +5,7 @@ use crate::cache::BrickData;
 use crate::error::Result;
 use crate::format::Manifest;
 use crate::reader::{RowRef, SpectrumStore};
-use fvr_spectrum::{HalfSpectrum, SpectrumMeta, SpectrumSource};
+use fvr_spectrum::{Band, HalfSpectrum, SpectrumMeta, SpectrumSource};
 use rustfft::num_complex::Complex32;
 use std::path::Path;
 
@@ -76,8 +76,16 @@ impl Spectrum {
 
     /// [`open`](Self::open), read as `load` asks.
     pub fn open_with(path: &Path, memory: u64, load: Load) -> Result<Self> {
+        Self::open_for(path, memory, load, None)
+    }
+
+    /// [`open_with`](Self::open_with), reading only the band groups of the store that hold
+    /// any of `bands` ([`SpectrumStore::open_selecting`]; every band when None): an X-ray
+    /// view of a store of X-ray and contour bands decodes (and loads whole, when it fits)
+    /// only the density's bricks.
+    pub fn open_for(path: &Path, memory: u64, load: Load, bands: Option<&[Band]>) -> Result<Self> {
         let cache = usize::try_from(memory).unwrap_or(usize::MAX);
-        let store = SpectrumStore::open_with_cache(path, cache)?;
+        let store = SpectrumStore::open_selecting(path, cache, bands)?;
         if load == Load::Auto && store.decoded_bytes() <= memory {
             Ok(Spectrum {
                 manifest: store.manifest().clone(),

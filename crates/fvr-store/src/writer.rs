@@ -1,7 +1,7 @@
 //! Writing stores: the sequential writer, bricks from an in-memory spectrum, and the
 //! temporary-name-then-rename discipline that makes a finished file the only trusted one.
 
-use crate::brick::{encode_brick, BrickGrid, EncodedBrick, Encoding};
+use crate::brick::{encode_tile, BandGroups, BrickGrid, EncodedBrick, Encoding};
 use crate::error::{Result, StoreError};
 use crate::format::{
     encode_header, version_for, Footer, IndexEntry, Manifest, BRICK_ALIGN, HEADER_LEN,
@@ -17,6 +17,7 @@ pub struct StoreWriter<W: Write> {
     pos: u64,
     manifest: Manifest,
     grid: BrickGrid,
+    groups: BandGroups,
     index: Vec<Option<IndexEntry>>,
 }
 
@@ -24,13 +25,17 @@ impl<W: Write> StoreWriter<W> {
     /// Writes the header. `manifest` must describe the bricks that follow.
     pub fn new(mut out: W, manifest: Manifest) -> Result<Self> {
         let meta = manifest.meta("(new store)")?;
-        if manifest.format_version
-            != version_for(manifest.value_exponent, manifest.has_provenance())
-        {
+        let version = version_for(
+            manifest.value_exponent,
+            manifest.has_provenance(),
+            !manifest.groups.is_empty(),
+        );
+        if manifest.format_version != version {
             return Err(StoreError::Invalid(format!(
-                "a store of value exponent {} is written in version {}, not {}",
+                "a store of value exponent {} and {} band group(s) is written in version \
+                 {version}, not {}",
                 manifest.value_exponent,
-                version_for(manifest.value_exponent, manifest.has_provenance()),
+                manifest.groups.len().max(1),
                 manifest.format_version
             )));
         }
@@ -49,18 +54,40 @@ impl<W: Write> StoreWriter<W> {
         }
         out.write_all(&encode_header(manifest.format_version))
             .map_err(StoreError::unnamed_io)?;
+        let groups = BandGroups::of(&manifest);
         Ok(StoreWriter {
             out,
             pos: HEADER_LEN as u64,
-            index: vec![None; grid.count()],
+            index: vec![None; grid.count() * groups.count()],
             manifest,
             grid,
+            groups,
         })
     }
 
-    /// The brick tiling.
+    /// The tiling of the rows (every band's values per tile; see [`groups`](Self::groups)).
     pub fn grid(&self) -> &BrickGrid {
         &self.grid
+    }
+
+    /// The band groups: tile t of group g is brick [`BandGroups::brick`]`(t, g)`.
+    pub fn groups(&self) -> &BandGroups {
+        &self.groups
+    }
+
+    /// Appends the bricks of tile `tile`, one per band group ([`encode_tile`]).
+    pub fn write_tile(&mut self, tile: usize, bricks: &[EncodedBrick]) -> Result<()> {
+        if bricks.len() != self.groups.count() {
+            return Err(StoreError::Invalid(format!(
+                "{} bricks for a tile of {} band groups",
+                bricks.len(),
+                self.groups.count()
+            )));
+        }
+        for (g, e) in bricks.iter().enumerate() {
+            self.write_brick(self.groups.brick(tile, g), e)?;
+        }
+        Ok(())
     }
 
     /// How bricks must be encoded for this store.
@@ -74,7 +101,7 @@ impl<W: Write> StoreWriter<W> {
         Ok(())
     }
 
-    /// Appends brick `brick` (any order; each exactly once).
+    /// Appends brick `brick` of the index (any order; each exactly once).
     pub fn write_brick(&mut self, brick: usize, enc: &EncodedBrick) -> Result<()> {
         if self.index.get(brick).is_none_or(|e| e.is_some()) {
             return Err(StoreError::Invalid(format!(
@@ -145,7 +172,8 @@ pub fn brick_values(spec: &HalfSpectrum, grid: &BrickGrid, brick: usize) -> Vec<
     v
 }
 
-/// Writes all bricks of an in-memory spectrum: encoded in parallel, written in index order.
+/// Writes all bricks of an in-memory spectrum: encoded in parallel, written in index order
+/// (tile by tile, each tile's band groups in turn).
 ///
 /// Encoding the next chunk of bricks overlaps writing this one: a producer thread encodes
 /// chunks on the rayon pool and hands them over in order through a channel two chunks deep,
@@ -153,17 +181,18 @@ pub fn brick_values(spec: &HalfSpectrum, grid: &BrickGrid, brick: usize) -> Vec<
 pub fn write_spectrum<W: Write>(w: &mut StoreWriter<W>, spec: &HalfSpectrum) -> Result<()> {
     let enc = w.encoding();
     let grid = w.grid().clone();
+    let groups = w.groups().clone();
     let count = grid.count();
     let chunk = 4 * rayon::current_num_threads().max(1);
     let step = fvr_volume::progress::Step::begin("encoding and writing bricks", count as u64);
     std::thread::scope(|s| {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Vec<EncodedBrick>>>(2);
-        let grid = &grid;
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<Vec<Vec<EncodedBrick>>>>(2);
+        let (grid, groups) = (&grid, &groups);
         s.spawn(move || {
             for start in (0..count).step_by(chunk) {
-                let encoded: Result<Vec<EncodedBrick>> = (start..(start + chunk).min(count))
+                let encoded: Result<Vec<Vec<EncodedBrick>>> = (start..(start + chunk).min(count))
                     .into_par_iter()
-                    .map(|b| encode_brick(&brick_values(spec, grid, b), &enc))
+                    .map(|t| encode_tile(&brick_values(spec, grid, t), groups, &enc))
                     .collect();
                 let failed = encoded.is_err();
                 // A closed channel: the writer failed and returned; stop encoding.
@@ -176,7 +205,7 @@ pub fn write_spectrum<W: Write>(w: &mut StoreWriter<W>, spec: &HalfSpectrum) -> 
         for encoded in rx {
             let encoded = encoded?;
             for e in &encoded {
-                w.write_brick(next, e)?;
+                w.write_tile(next, e)?;
                 next += 1;
             }
             step.advance(encoded.len() as u64);

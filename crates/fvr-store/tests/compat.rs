@@ -29,10 +29,15 @@ fn bands() -> Vec<Band> {
 }
 
 /// (file, format version, options) of the committed stores. Version 1 divided the voxels by
-/// ψ̂ (continuous deapodization); version 2 records the rule and writes the discrete one.
+/// ψ̂ (continuous deapodization); version 2 records the rule and writes the discrete one;
+/// version 5 keeps the density and the SH bands in two band groups (brick sets).
 fn cases() -> Vec<(String, u32, PrepareOptions)> {
     let mut out = Vec::new();
-    for (version, deapodization) in [(1, Deapodization::Continuous), (2, Deapodization::Discrete)] {
+    for (version, deapodization) in [
+        (1, Deapodization::Continuous),
+        (2, Deapodization::Discrete),
+        (5, Deapodization::Discrete),
+    ] {
         let base = PrepareOptions {
             pad: 1.25,
             bands: bands(),
@@ -186,8 +191,8 @@ fn committed_v4_store_records_its_source() {
     let unit = fresh_store(&vol, &plain, "plain");
     assert_eq!(
         unit.manifest().format_version,
-        2,
-        "no provenance: version 2"
+        5,
+        "no provenance, but the density and SH bands in two groups: version 5"
     );
     assert!(unit.manifest().source.is_empty() && unit.manifest().created_unix == 0);
     let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
@@ -205,17 +210,30 @@ fn committed_v4_store_records_its_source() {
     assert!(err < 1e-6, "{name}: {err:e}");
     let fresh = fresh_store(&vol, &opts, "fresh");
     let f = fresh.manifest();
-    assert_eq!((f.format_version, f.source.as_str()), (4, V4_SOURCE));
+    assert_eq!((f.format_version, f.source.as_str()), (5, V4_SOURCE));
     assert!(f.created_unix + 60 >= now && f.created_unix <= now + 60);
+    // One kind of band: no groups, so version 4 with provenance and 2 without.
+    let density = |source: Option<String>| {
+        fresh_store(
+            &vol,
+            &PrepareOptions {
+                bands: vec![Band::Density],
+                source,
+                ..opts.clone()
+            },
+            "density",
+        )
+        .manifest()
+        .clone()
+    };
+    let (d4, d2) = (density(Some(V4_SOURCE.into())), density(None));
+    assert_eq!((d4.format_version, d2.format_version), (4, 2));
+    assert!(d4.groups.is_empty() && d2.groups.is_empty());
+    assert_eq!(f.groups, vec![1, 2]);
     // A manifest round-trips through its bytes in every version it can be written in.
-    for version in [2, 4] {
-        let m = if version == 4 {
-            f.clone()
-        } else {
-            unit.manifest().clone()
-        };
+    for m in [d2, d4, unit.manifest().clone(), f.clone()] {
         let back = fvr_store::Manifest::decode(&m.encode(), "m").unwrap();
-        assert_eq!(back, m, "version {version}");
+        assert_eq!(back, m, "version {}", m.format_version);
     }
 }
 
@@ -269,8 +287,8 @@ fn committed_scaled_store_still_opens_and_renders() {
     let unit = fresh_store(&compat_volume(), &opts, "unit");
     assert_eq!(
         unit.manifest().format_version,
-        2,
-        "unscaled stores stay version 2"
+        5,
+        "unscaled stores are not version 3 (5: the density and SH bands are grouped)"
     );
     assert_eq!(unit.manifest().value_exponent, 0);
     let basis = ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
@@ -446,5 +464,91 @@ fn committed_stores_still_open_and_render() {
             Precision::F16 => 1e-2,
         };
         assert!(err < tol, "{name}: image differs by {err:e}");
+    }
+}
+
+/// The committed version-5 stores keep the density and the SH bands in two band groups
+/// (brick sets): a reader of one group decodes only that group's bricks — a damaged brick of
+/// the other group goes unnoticed by it and is reported by a reader of that group — and its
+/// samples are those of the whole store's bands, bit for bit.
+#[test]
+fn committed_v5_store_reads_one_band_group() {
+    for name in ["v5-f32.fvrs", "v5-f16-shuffle-zstd1.fvrs"] {
+        let path = data(name);
+        let whole = SpectrumStore::open(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(whole.manifest().groups, vec![1, 2], "{name}");
+        assert_eq!(whole.brick_count(), 2 * whole.grid().count(), "{name}");
+        assert_eq!(whole.selected_groups(), &[0, 1]);
+        let all = whole.meta().band_count();
+        let [_, n1, n2] = whole.meta().padded;
+        // Damage the SH bricks of tile 1 in a copy of the file.
+        let mut bytes = std::fs::read(&path).unwrap();
+        let sh_brick = whole.groups().brick(1, 1);
+        let at = whole.brick_bytes(sh_brick).unwrap();
+        bytes[(at.start + at.end) as usize / 2] ^= 0x40;
+        let dir = fvr_testkit::TempDir::new("v5-damaged");
+        let damaged = dir.path().join(name);
+        std::fs::write(&damaged, &bytes).unwrap();
+        for (want, group, range) in [
+            (vec![Band::Density], 0, 0..1),
+            (
+                vec![Band::Sh { l: 2, m: 1 }, Band::Sh { l: 0, m: 0 }],
+                1,
+                1..3,
+            ),
+        ] {
+            let part = SpectrumStore::open_selecting(&path, 1 << 24, Some(&want)).unwrap();
+            assert_eq!(part.selected_groups(), &[group], "{name}");
+            assert_eq!(part.meta().bands, bands()[range.clone()].to_vec());
+            let n = range.len();
+            for kz in 0..n2 {
+                for ky in 0..n1 {
+                    let (p, w) = (part.row(ky, kz), whole.row(ky, kz));
+                    assert_eq!(p.len() * all, w.len() * n);
+                    for (c, col) in p.chunks_exact(n).enumerate() {
+                        for (b, v) in col.iter().enumerate() {
+                            let u = w[c * all + range.start + b];
+                            assert!(
+                                v.re.to_bits() == u.re.to_bits()
+                                    && v.im.to_bits() == u.im.to_bits(),
+                                "{name}: row ({ky}, {kz}) column {c} band {b}"
+                            );
+                        }
+                    }
+                }
+            }
+            let tiles = part.grid().count() as u64;
+            assert_eq!(part.cache_stats().decodes, tiles, "{name}");
+            let values = (n1 * n2 * part.meta().row_len() * n) as u64;
+            assert_eq!(part.cache_stats().decoded_bytes, values * 8, "{name}");
+            part.check().unwrap();
+            // The damaged copy: only the reader of the SH group meets the damage.
+            let hurt = SpectrumStore::open_selecting(&damaged, 1 << 24, Some(&want)).unwrap();
+            let result = hurt.load().map(|_| ());
+            match group {
+                0 => result.unwrap_or_else(|e| panic!("{name}: the density group read {e}")),
+                _ => {
+                    let e = result
+                        .expect_err("the damaged SH brick is found")
+                        .to_string();
+                    assert!(e.contains(&format!("brick {sh_brick}")), "{name}: {e}");
+                }
+            }
+        }
+        // Loaded whole, a selection holds only its bands.
+        let spec = fvr_store::Spectrum::open_for(
+            &path,
+            1 << 30,
+            fvr_store::Load::Auto,
+            Some(&[Band::Density]),
+        )
+        .unwrap();
+        assert!(spec.in_memory());
+        assert_eq!(spec.meta().bands, vec![Band::Density]);
+        assert_eq!(
+            spec.manifest().bands,
+            bands(),
+            "the manifest is the store's"
+        );
     }
 }

@@ -443,7 +443,8 @@ fn python_reader_checks_the_committed_stores() {
     assert!(
         names.iter().any(|p| p.ends_with("v2-combined.fvrs"))
             && names.iter().any(|p| p.ends_with("v3-scaled-f32.fvrs"))
-            && names.iter().any(|p| p.ends_with("v4-source-f32.fvrs")),
+            && names.iter().any(|p| p.ends_with("v4-source-f32.fvrs"))
+            && names.iter().any(|p| p.ends_with("v5-f32.fvrs")),
         "{names:?}"
     );
     for path in names {

@@ -224,7 +224,9 @@ fn open_cached(
     loop {
         let cached = fvr_store::prepare_in_cache(&recipe.dir, &prep, &recipe.options, reuse)?;
         quarantined.extend(cached.quarantined);
-        match Spectrum::open_with(&cached.path, recipe.memory, recipe.load) {
+        // Only the band groups the request needs (a combined store's X-ray band alone).
+        let bands = Some(&recipe.options.bands[..]);
+        match Spectrum::open_for(&cached.path, recipe.memory, recipe.load, bands) {
             Ok(s) => {
                 let origin = match cached.built {
                     None => Origin::Reused(cached.path),
@@ -255,7 +257,7 @@ impl Spectra {
         let gradient = opts.gradient.unwrap_or(GradientOperator::Central);
         if let Input::Store { path, manifest } = input {
             check_store_input(path, manifest, bands, opts)?;
-            let s = Spectrum::open_with(path, opts.memory, opts.load())?;
+            let s = Spectrum::open_for(path, opts.memory, opts.load(), Some(bands))?;
             return Ok(Spectra {
                 gradient: store_gradient(s.manifest()),
                 body: Body::Store(Box::new(s)),
