@@ -82,7 +82,8 @@ pub struct RenderArgs {
     #[arg(long)]
     pub general_store: bool,
     /// Memory for spectra in bytes (suffixes KiB, MiB, GiB): a store that fits is decoded
-    /// into memory, a larger one is read through a brick cache of this size; preparing a new
+    /// into memory, a larger one is read through a brick cache of this size (its mapped pages
+    /// released as they are decoded, so the process's peak stays near this); preparing a new
     /// store stays within it (out of core when needed). Default: a quarter of RAM.
     #[arg(long)]
     pub memory: Option<String>,

@@ -272,8 +272,13 @@ impl SpectrumStore {
         let stored =
             &self.source.bytes()[e.offset as usize..e.offset as usize + e.stored_len as usize];
         let values = self.grid.rows(tile) * self.meta.row_len() * self.groups.range(g).len();
-        decode_brick(stored, e, values, &self.groups.encoding(&self.encoding, g))
-            .map_err(|what| self.brick_error(brick, what))
+        let decoded = decode_brick(stored, e, values, &self.groups.encoding(&self.encoding, g))
+            .map_err(|what| self.brick_error(brick, what));
+        // Its decoded values are what is kept (in the cache, or in a loaded spectrum): its
+        // mapped pages leave the process (and the budget) now.
+        self.source
+            .release(e.offset as usize, e.stored_len as usize);
+        decoded
     }
 
     /// Decodes tile `tile` of the selected bands (the bricks of each selected group,

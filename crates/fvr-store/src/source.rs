@@ -12,6 +12,13 @@ pub trait ByteSource: Send + Sync {
     /// Hints that bytes `offset..offset + len` will be read soon (a memory map starts reading
     /// them from disk in one request instead of page fault by page fault).
     fn prefetch(&self, _offset: usize, _len: usize) {}
+    /// Says that bytes `offset..offset + len` were read and are not needed again soon: a
+    /// memory map drops its pages of them from the process (the kernel's page cache keeps
+    /// them, so a later read is a minor fault, not a disk read). Decoded bricks are held in
+    /// the brick cache, within its budget; without this their mapped bytes would stay
+    /// resident beside them and a render of a store larger than `--memory` would peak at the
+    /// budget plus every brick it read.
+    fn release(&self, _offset: usize, _len: usize) {}
 }
 
 /// A store file mapped read-only into memory: bricks are paged in on first touch and dropped
@@ -38,7 +45,7 @@ impl MmapSource {
     }
 }
 
-/// The crate's only `unsafe`: mapping a store file.
+/// The crate's `unsafe` (with [`drop_pages`]): mapping a store file.
 ///
 /// # Safety
 ///
@@ -58,6 +65,26 @@ fn map_read_only(file: &std::fs::File) -> std::io::Result<memmap2::Mmap> {
     Ok(map)
 }
 
+/// `madvise(MADV_DONTNEED)` on the pages of `map` that overlap `offset..offset + len`.
+///
+/// # Safety
+///
+/// `MADV_DONTNEED` is an "unchecked" advice in memmap2 because on a private mapping it
+/// discards pages the process has modified, which would change bytes a reference still sees.
+/// This mapping is read-only (`memmap2::Mmap`, `PROT_READ`): no page of it was ever modified,
+/// so a dropped page reads back, on its next touch, exactly the file's bytes it held — the
+/// bytes any slice of the mapping sees do not change. (The file itself is never modified
+/// while mapped: see [`map_read_only`].)
+#[cfg(unix)]
+fn drop_pages(map: &memmap2::Mmap, offset: usize, len: usize) {
+    let len = len.min(map.len().saturating_sub(offset));
+    if len == 0 {
+        return;
+    }
+    // SAFETY: see the function's documentation above. A refusal changes nothing but memory.
+    let _ = unsafe { map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, offset, len) };
+}
+
 impl ByteSource for MmapSource {
     fn bytes(&self) -> &[u8] {
         &self.map
@@ -75,6 +102,13 @@ impl ByteSource for MmapSource {
             offset,
             len.min(self.map.len() - offset),
         );
+        #[cfg(not(unix))]
+        let _ = (offset, len);
+    }
+
+    fn release(&self, offset: usize, len: usize) {
+        #[cfg(unix)]
+        drop_pages(&self.map, offset, len);
         #[cfg(not(unix))]
         let _ = (offset, len);
     }
