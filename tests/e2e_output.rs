@@ -218,16 +218,11 @@ fn a_turntables_previews_share_one_window() {
     assert!(!o.status.success() && stderr(&o).contains("LO must be below HI"));
 }
 
-/// The raw little-endian float32 samples of an image (for tools/check_exr.py).
-fn write_raw(path: &Path, image: &fvr_exr::Image) {
-    let bytes: Vec<u8> = image.data.iter().flat_map(|v| v.to_le_bytes()).collect();
-    std::fs::write(path, bytes).unwrap();
-}
-
-/// `--mode xray,contour,shaded` writes one EXR whose layers `MODE.Y` are bit for bit the
-/// single-mode renders of the same store (and within f32 rounding those of each mode's own
-/// spectra, whose sums over bands group differently), with a coverage alpha, the standard
-/// camera and provenance; PyPI OpenEXR reads the same. On the CT chest of ../shared when
+/// `--mode xray,contour,shaded` writes one EXR whose layers `MODE.Y` are, within f32
+/// rounding, the single-mode renders of the same store (a single mode reads only its band
+/// group, formats/spectrum.md "Band groups", so its sums over bands group differently; so do
+/// each mode's own spectra), with a coverage alpha, the standard camera and provenance; PyPI
+/// OpenEXR reads the same. On the CT chest of ../shared when
 /// present, else a phantom.
 #[test]
 fn three_modes_render_into_one_layered_exr() {
@@ -304,12 +299,15 @@ fn three_modes_render_into_one_layered_exr() {
         assert!(o.status.success(), "{}", stderr(&o));
         let (img, attrs) = fvr_exr::read_exr(&single).unwrap();
         let layer = back.channel(&format!("{mode}.Y")).unwrap();
+        let peak = img.data.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let worst = img
+            .data
+            .iter()
+            .zip(&layer.data)
+            .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
         assert!(
-            img.data
-                .iter()
-                .map(|v| v.to_bits())
-                .eq(layer.data.iter().map(|v| v.to_bits())),
-            "layer {mode} differs from the single-mode render"
+            img.data.len() == layer.data.len() && worst <= 1e-6 * peak,
+            "layer {mode} differs from the single-mode render by {worst} of {peak}"
         );
         // From the mode's own spectra (its bands only): the same within f32 rounding.
         let own = dir.join(format!("{mode}-own.exr"));
@@ -329,8 +327,10 @@ fn three_modes_render_into_one_layered_exr() {
         assert!(img.data.iter().any(|v| *v != 0.0), "{mode} is not blank");
         let single_mode = attrs.iter().find(|a| a.0 == "fvrMode").unwrap();
         assert_eq!(single_mode.1, fvr_exr::AttrValue::Text(mode.into()));
+        // What the other readers must find in the layer, bit for bit: the layer's pixels.
         let raw = raws.join(format!("{mode}.f32"));
-        write_raw(&raw, &img);
+        let bytes: Vec<u8> = layer.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(&raw, bytes).unwrap();
         expect.push(format!("{mode}.Y={}", raw.display()));
     }
     // A cropped data window holds the same pixels inside the shadow.

@@ -392,6 +392,9 @@ fn info_describes_a_spectrum_store() {
     // Density and the 6 SH bands of degree ≤ 2 with a non-zero contour coefficient (l = 0, 2).
     assert_eq!(j["bands"], 7, "{j}");
     assert_eq!(j["bands_summary"], "density + 6 SH (L = 2)", "{j}");
+    // Two kinds of band, two band groups (brick sets): format version 5.
+    assert_eq!(j["band_groups"], serde_json::json!([1, 6]), "{j}");
+    assert_eq!(j["format_version"], 5, "{j}");
     assert!(j["codec"].as_str().unwrap().contains("zstd"), "{j}");
     assert_eq!(j["file_bytes"], std::fs::metadata(&store).unwrap().len());
     // The same volume identity as the .fvol it was prepared from.

@@ -237,7 +237,8 @@ impl SpectrumStore {
         self.cache.stats()
     }
 
-    /// Bytes of the whole spectrum once decoded (what [`load`](Self::load) allocates).
+    /// Bytes of the whole spectrum (its selected bands) once decoded (what
+    /// [`load`](Self::load) allocates).
     pub fn decoded_bytes(&self) -> u64 {
         (self.meta.row_len() * self.meta.band_count() * self.meta.padded[1] * self.meta.padded[2])
             as u64
