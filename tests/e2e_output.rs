@@ -290,6 +290,13 @@ fn three_modes_render_into_one_layered_exr() {
     let raws = dir.join("raw");
     std::fs::create_dir_all(&raws).unwrap();
     let mut expect = Vec::new();
+    // The largest difference of `b` from `a`, and the peak |a|.
+    let worst_of = |a: &[f32], b: &[f32]| {
+        assert_eq!(a.len(), b.len());
+        let peak = a.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let worst = a.iter().zip(b).fold(0f32, |m, (x, y)| m.max((x - y).abs()));
+        (worst, peak)
+    };
     for mode in ["xray", "contour", "shaded"] {
         let single = dir.join(format!("{mode}.exr"));
         let mut args = vec!["render", s(&store), "-q", "-o", s(&single)];
@@ -299,14 +306,9 @@ fn three_modes_render_into_one_layered_exr() {
         assert!(o.status.success(), "{}", stderr(&o));
         let (img, attrs) = fvr_exr::read_exr(&single).unwrap();
         let layer = back.channel(&format!("{mode}.Y")).unwrap();
-        let peak = img.data.iter().fold(0f32, |m, v| m.max(v.abs()));
-        let worst = img
-            .data
-            .iter()
-            .zip(&layer.data)
-            .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        let (worst, peak) = worst_of(&img.data, &layer.data);
         assert!(
-            img.data.len() == layer.data.len() && worst <= 1e-6 * peak,
+            worst <= 1e-6 * peak,
             "layer {mode} differs from the single-mode render by {worst} of {peak}"
         );
         // From the mode's own spectra (its bands only): the same within f32 rounding.
@@ -317,12 +319,7 @@ fn three_modes_render_into_one_layered_exr() {
         let o = run(&args);
         assert!(o.status.success(), "{}", stderr(&o));
         let (own, _) = fvr_exr::read_exr(&own).unwrap();
-        let peak = img.data.iter().fold(0f32, |m, v| m.max(v.abs()));
-        let worst = img
-            .data
-            .iter()
-            .zip(&own.data)
-            .fold(0f32, |m, (a, b)| m.max((a - b).abs()));
+        let (worst, peak) = worst_of(&img.data, &own.data);
         assert!(worst <= 1e-5 * peak, "{mode}: {worst} of {peak}");
         assert!(img.data.iter().any(|v| *v != 0.0), "{mode} is not blank");
         let single_mode = attrs.iter().find(|a| a.0 == "fvrMode").unwrap();
