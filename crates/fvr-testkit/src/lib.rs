@@ -1,7 +1,11 @@
 //! Dev-only helpers shared by the tests of every fvr crate (a dev-dependency only; nothing
 //! here is part of fvr's API): [`TempDir`], a seeded generator [`Rng`], the error norms the
 //! accuracy tests assert on ([`rel_l2`], [`max_abs_over_peak`]), and the shared-data lookup
-//! ([`shared_data`]).
+//! ([`shared_data`]), and a counting allocator for bounds on what a call allocates
+//! ([`CountingAlloc`], [`allocations`]).
+
+mod alloc;
+pub use alloc::{allocations, Allocations, CountingAlloc};
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -164,6 +168,13 @@ pub fn volume_from(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// This binary does not install the counting allocator: `allocations` refuses to count.
+    #[test]
+    #[should_panic(expected = "is not this test binary's #[global_allocator]")]
+    fn allocations_needs_the_counting_allocator() {
+        let _ = allocations(|| 1);
+    }
 
     #[test]
     fn helpers_behave() {

@@ -405,7 +405,7 @@ fn hostile_dicom_input() {
     let mut b = good.clone();
     b[px_at..px_at + 4].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
     let p = t.write("huge.dcm", &b);
-    let r = quick(std::time::Duration::from_secs(2), || open(&p));
+    let r = bounded(|| open(&p));
     expect_err(r, &p, "claims");
     // Truncated pixel data.
     let p = t.write("short.dcm", &good[..good.len() - 10]);
@@ -463,7 +463,7 @@ fn unknown_vrs_and_meaningless_rescale_fields_are_refused() {
     b[at + 4..at + 6].copy_from_slice(b"XX");
     b[at + 11] = 0xF0;
     let p = t.write("vr.dcm", &b);
-    let r = quick(std::time::Duration::from_secs(2), || open(&p));
+    let r = bounded(|| open(&p));
     expect_err(r, &p, "claims");
     for (m, c, field) in [
         (f64::NAN, 0.0, "RescaleSlope"),

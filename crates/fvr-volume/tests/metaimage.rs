@@ -2,8 +2,6 @@
 
 mod common;
 
-use std::time::Duration;
-
 use common::*;
 use fvr_volume::{metaimage, open, Endian, ScalarType, Space, Volume};
 
@@ -252,7 +250,7 @@ fn hostile_headers_are_format_errors() {
     let data = encode(ty, LE, &test_values(ty, 24));
     let case = |name: &str, h: String, body: &[u8], needle: &str| {
         let p = t.write(name, &cat(&[h.as_bytes(), body]));
-        expect_format(quick(Duration::from_secs(2), || open(&p)), &p, needle);
+        expect_format(bounded(|| open(&p)), &p, needle);
     };
     case(
         "short.mha",

@@ -2,8 +2,6 @@
 
 mod common;
 
-use std::time::Duration;
-
 use common::*;
 use fvr_volume::{nifti, open, Endian, ScalarType, Space, Volume};
 
@@ -349,7 +347,7 @@ fn hostile_headers_are_format_errors() {
     let good = Hdr::new([2, 3, 4], ty);
     let case = |name: &str, bytes: Vec<u8>, needle: &str| {
         let p = t.write(name, &bytes);
-        expect_format(quick(Duration::from_secs(2), || open(&p)), &p, needle);
+        expect_format(bounded(|| open(&p)), &p, needle);
     };
     let with = |f: &dyn Fn(&mut Hdr)| {
         let mut h = good.clone();

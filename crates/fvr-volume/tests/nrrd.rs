@@ -3,7 +3,6 @@
 mod common;
 
 use std::fs;
-use std::time::Duration;
 
 use common::*;
 use fvr_volume::{nrrd, Endian, ScalarType, Space, Volume, VolumeError};
@@ -350,11 +349,7 @@ fn detached_list_and_pattern_forms() {
         &format!("{base}data file: s%d.raw 0 1000000000 1\n"),
     );
     let p = t.write("i.nhdr", h.as_bytes());
-    expect_format(
-        quick(Duration::from_secs(1), || nrrd::read(&p)),
-        &p,
-        "files",
-    );
+    expect_format(bounded(|| nrrd::read(&p)), &p, "files");
 }
 
 #[test]
@@ -623,7 +618,7 @@ fn hostile_headers_are_format_errors() {
     let ok = "endian: little\nencoding: raw\n\n";
     let case = |name: &str, head: String, body: &[u8], needle: &str| {
         let p = t.write(name, &cat(&[head.as_bytes(), body]));
-        expect_format(quick(Duration::from_secs(2), || nrrd::read(&p)), &p, needle);
+        expect_format(bounded(|| nrrd::read(&p)), &p, needle);
     };
     // Sizes claiming more bytes than the file holds.
     case("short.nrrd", header("short", "4 3 3", ok), &data, "bytes");
@@ -973,11 +968,7 @@ fn oversized_header_is_refused() {
         h.push_str("# padding comment line without end\n");
     }
     let p = t.write("big.nrrd", h.as_bytes());
-    expect_format(
-        quick(Duration::from_secs(2), || nrrd::read(&p)),
-        &p,
-        "header is longer",
-    );
+    expect_format(bounded(|| nrrd::read(&p)), &p, "header is longer");
     // One enormous line.
     let p = t.write(
         "line.nrrd",

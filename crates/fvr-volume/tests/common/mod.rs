@@ -4,7 +4,6 @@
 
 use std::io::Write;
 use std::path::Path;
-use std::time::{Duration, Instant};
 
 use fvr_volume::{Endian, ScalarType, Scan, VolumeError};
 
@@ -120,12 +119,27 @@ pub fn expect_format<T: std::fmt::Debug>(r: Result<T, VolumeError>, file: &Path,
     }
 }
 
-/// Runs `f` and asserts it finished within `limit`.
+/// Every binary of these tests counts its allocations ([`bounded`]).
+#[global_allocator]
+static ALLOC: fvr_testkit::CountingAlloc = fvr_testkit::CountingAlloc;
+
+/// The most a reader may request at once, and in all, to refuse one of these small hostile
+/// files: a header's claimed size trusted would ask for gigabytes.
+const LARGEST_REQUEST: usize = 16 << 20;
+const TOTAL_REQUESTS: usize = 64 << 20;
+
+/// Runs `f` (a read of a small, hostile file) and asserts that its thread neither requested a
+/// large allocation nor many small ones: the header's claims were checked against the file
+/// before anything was sized by them.
 #[track_caller]
-pub fn quick<T>(limit: Duration, f: impl FnOnce() -> T) -> T {
-    let t = Instant::now();
-    let v = f();
-    assert!(t.elapsed() < limit, "took {:?}", t.elapsed());
+pub fn bounded<T>(f: impl FnOnce() -> T) -> T {
+    let (v, seen) = fvr_testkit::allocations(f);
+    assert!(
+        seen.largest <= LARGEST_REQUEST && seen.total <= TOTAL_REQUESTS,
+        "the read requested {} bytes at once, {} in all",
+        seen.largest,
+        seen.total
+    );
     v
 }
 
