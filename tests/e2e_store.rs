@@ -749,7 +749,8 @@ fn the_cache_holds_f16_stores_where_the_bound_allows() {
 
 /// Off a terminal, `prepare` reports each stage of the transform as plain lines (here one at
 /// every report: `FVR_PROGRESS_INTERVAL=0`), in order, each ending with "done"; a short
-/// prepare at the default interval prints none, and `--quiet` none at all.
+/// prepare at the default interval prints none, and `--quiet` none at all. A bad interval is
+/// refused.
 #[test]
 fn prepare_reports_its_stages_in_plain_lines_off_a_terminal() {
     let dir = scratch("e2e-store-progress");
@@ -813,5 +814,21 @@ fn prepare_reports_its_stages_in_plain_lines_off_a_terminal() {
         "{e}"
     );
     let e = prepare(&["--transform", "in-core", "--quiet"], Some("0"));
-    assert!(!e.contains("transform 1/2"), "{e}");
+    assert!(!e.contains("transform 1/2"), "{e}"); // An interval that is not a number of seconds is refused, naming the variable, and
+                                                  // nothing is written.
+    for bad in ["ten", "-1", "inf", "1e9"] {
+        let out = dir.join("bad.fvrs");
+        let o = fvr()
+            .args(["prepare", s(&vol), "-o", s(&out)])
+            .env("FVR_PROGRESS_INTERVAL", bad)
+            .output()
+            .unwrap();
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{bad}: {e}");
+        assert!(
+            e.contains("FVR_PROGRESS_INTERVAL") && e.contains(bad),
+            "{bad}: {e}"
+        );
+        assert!(!out.exists(), "{bad}");
+    }
 }

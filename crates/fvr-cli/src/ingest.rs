@@ -181,7 +181,7 @@ fn names(paths: &[PathBuf]) -> String {
 pub fn run(a: IngestArgs) -> Result<()> {
     check_output_path(&a.output)?;
     let ops = a.ops()?;
-    let bars = Bars::new(a.quiet);
+    let bars = Bars::new(a.quiet)?;
     let say = |m: String| {
         if !a.quiet {
             eprintln!("fvr: {m}");

@@ -214,7 +214,7 @@ pub fn run(a: PrepareArgs) -> Result<()> {
         check_output_path(o)?;
     }
     let start = Instant::now();
-    let bars = crate::progress::Bars::new(a.quiet);
+    let bars = crate::progress::Bars::new(a.quiet)?;
     let mut read = a.read.input_options();
     read.volume.progress = Some(bars.clone());
     let source = fvr::open_with(&a.input, &read)?;

@@ -4,7 +4,8 @@
 //! short step says nothing and a long one is never silent. Nothing with `--quiet`.
 //!
 //! `FVR_PROGRESS_INTERVAL=S` sets the plain lines' interval in seconds (0: a line at every
-//! report, what the tests use).
+//! report, what the tests use); a value that is not a number of seconds from 0 to a day is
+//! refused with an error naming it.
 
 use fvr_core::Progress;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -62,24 +63,39 @@ fn secs(s: f64) -> String {
     }
 }
 
-/// The plain lines' interval: `FVR_PROGRESS_INTERVAL` seconds, else the default.
-fn interval() -> Duration {
-    let s = std::env::var("FVR_PROGRESS_INTERVAL")
-        .ok()
-        .and_then(|v| v.trim().parse::<f64>().ok())
-        .filter(|s| s.is_finite() && *s >= 0.0)
-        .unwrap_or(DEFAULT_INTERVAL_SECS);
-    Duration::from_secs_f64(s)
+/// The plain lines' interval: `FVR_PROGRESS_INTERVAL` seconds, else the default; a value
+/// that is not a finite number of seconds ≥ 0 (or not Unicode) is refused, not ignored.
+fn interval() -> anyhow::Result<Duration> {
+    let value = match std::env::var("FVR_PROGRESS_INTERVAL") {
+        Err(std::env::VarError::NotPresent) => {
+            return Ok(Duration::from_secs_f64(DEFAULT_INTERVAL_SECS))
+        }
+        Err(std::env::VarError::NotUnicode(v)) => {
+            anyhow::bail!("FVR_PROGRESS_INTERVAL={v:?} is not a number of seconds")
+        }
+        Ok(v) => v,
+    };
+    match value.trim().parse::<f64>() {
+        Ok(s) if s.is_finite() && (0.0..=MAX_INTERVAL_SECS).contains(&s) => Ok(Duration::from_secs_f64(s)),
+        _ => anyhow::bail!(
+            "FVR_PROGRESS_INTERVAL={value:?} is not a number of seconds from 0 to {MAX_INTERVAL_SECS}"
+        ),
+    }
 }
 
+/// The longest interval accepted (a day): beyond it the plain lines would never come.
+const MAX_INTERVAL_SECS: f64 = 86_400.0;
+
 impl Bars {
-    pub fn new(quiet: bool) -> Arc<Bars> {
-        let plain = (!std::io::stderr().is_terminal()).then(interval);
-        Arc::new(Bars {
+    /// Fails on a bad `FVR_PROGRESS_INTERVAL` (see [`interval`]), on a terminal too.
+    pub fn new(quiet: bool) -> anyhow::Result<Arc<Bars>> {
+        let every = interval()?;
+        let plain = (!std::io::stderr().is_terminal()).then_some(every);
+        Ok(Arc::new(Bars {
             quiet,
             plain,
             state: Mutex::new(State::default()),
-        })
+        }))
     }
 
     fn finish(state: &mut State) {

@@ -172,7 +172,7 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
             eprintln!("fvr: {m}");
         }
     };
-    let bars = crate::progress::Bars::new(a.quiet);
+    let bars = crate::progress::Bars::new(a.quiet)?;
     let mut read = a.read.input_options();
     read.volume.progress = Some(bars.clone());
     let input = fvr::open_with(&a.input, &read);
