@@ -250,6 +250,18 @@ impl SpectrumStore {
         self.source.bytes().len() as u64
     }
 
+    /// Err unless `tile` is one of the store's tiles.
+    fn check_tile(&self, tile: usize) -> Result<()> {
+        if tile < self.grid.count() {
+            return Ok(());
+        }
+        Err(StoreError::Invalid(format!(
+            "{}: tile {tile} requested of a store of {} tiles",
+            self.name,
+            self.grid.count()
+        )))
+    }
+
     fn brick_error(&self, brick: usize, what: String) -> StoreError {
         let (y, z) = self.grid.ranges(self.groups.tile_and_group(brick).0);
         StoreError::CorruptBrick {
@@ -264,9 +276,16 @@ impl SpectrumStore {
     }
 
     /// Decodes brick `brick` of the file (the values of its band group) from the source,
-    /// bypassing the cache.
+    /// bypassing the cache. A brick number beyond [`brick_count`](Self::brick_count) is an
+    /// [`StoreError::Invalid`] error naming the file.
     pub fn decode(&self, brick: usize) -> Result<Vec<Complex32>> {
-        let e = &self.index[brick];
+        let Some(e) = self.index.get(brick) else {
+            return Err(StoreError::Invalid(format!(
+                "{}: brick {brick} requested of a store of {} bricks",
+                self.name,
+                self.index.len()
+            )));
+        };
         let (tile, g) = self.groups.tile_and_group(brick);
         self.source
             .prefetch(e.offset as usize, e.stored_len as usize);
@@ -283,8 +302,10 @@ impl SpectrumStore {
     }
 
     /// Decodes tile `tile` of the selected bands (the bricks of each selected group,
-    /// interleaved band by band), bypassing the cache.
+    /// interleaved band by band), bypassing the cache. A tile beyond the grid's is an
+    /// [`StoreError::Invalid`] error.
     pub fn decode_tile(&self, tile: usize) -> Result<Vec<Complex32>> {
+        self.check_tile(tile)?;
         if let [g] = self.selected[..] {
             return self.decode(self.groups.brick(tile, g));
         }
@@ -337,6 +358,7 @@ impl SpectrumStore {
 
     /// Tile `tile` of the selected bands, through the cache.
     pub fn tile(&self, tile: usize) -> Result<BrickData> {
+        self.check_tile(tile)?;
         match self.fetch(tile) {
             (d, None) => Ok(d),
             (_, Some((brick, what))) => Err(self.brick_error(brick, what)),

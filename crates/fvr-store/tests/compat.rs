@@ -479,6 +479,21 @@ fn committed_v5_store_reads_one_band_group() {
         assert_eq!(whole.manifest().groups, vec![1, 2], "{name}");
         assert_eq!(whole.brick_count(), 2 * whole.grid().count(), "{name}");
         assert_eq!(whole.selected_groups(), &[0, 1]);
+        // Bricks and tiles past the store's are errors naming the file, not panics.
+        let (bricks, tiles) = (whole.brick_count(), whole.grid().count());
+        let past = [
+            whole.decode(bricks).err(),
+            whole.decode_tile(tiles).err(),
+            whole.tile(tiles).err(),
+        ];
+        for e in past {
+            let e = e.expect("an error").to_string();
+            assert!(
+                e.contains(name) && e.contains("requested of a store"),
+                "{e}"
+            );
+        }
+        assert!(whole.decode(bricks - 1).is_ok() && whole.tile(tiles - 1).is_ok());
         let all = whole.meta().band_count();
         let [_, n1, n2] = whole.meta().padded;
         // Damage the SH bricks of tile 1 in a copy of the file.
