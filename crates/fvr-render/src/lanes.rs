@@ -38,6 +38,21 @@ pub(crate) trait Lanes: Copy + Send + Sync + 'static {
     /// # Safety
     /// See the trait.
     unsafe fn combine(f: &[f32], wd: &[f32]) -> Complex32;
+
+    /// [`combine`](Self::combine) of `out.len()` consecutive grid points: point p's bands
+    /// are the `wd.len()` floats at `f[p·wd.len()..]`. `f` holds at least the points' floats
+    /// and may run on past them (the sum may read there, weighted by zero).
+    ///
+    /// # Safety
+    /// See the trait.
+    #[inline(always)]
+    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
+        let n = wd.len();
+        for (p, c) in out.iter_mut().enumerate() {
+            // SAFETY: the caller's (the trait's).
+            *c = unsafe { Self::combine(&f[p * n..(p + 1) * n], wd) };
+        }
+    }
 }
 
 /// The build target's baseline (what its compiler vectorises by itself).
@@ -116,6 +131,89 @@ mod avx2 {
     pub(super) unsafe fn tail_mask(n: usize) -> __m256i {
         let lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
         _mm256_cmpgt_epi32(_mm256_set1_epi32(n as i32), lane)
+    }
+
+    /// The (Σ even lanes, Σ odd lanes) pairs of four vectors, as four complex values in order:
+    /// [`split_sum`] of each, with the shuffles shared.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn reduce4(a: __m256, b: __m256, c: __m256, d: __m256) -> __m256 {
+        // Per 128-bit half: [a_lo + a_hi | b_lo + b_hi], each (re, im, re, im).
+        let ab = _mm256_add_ps(
+            _mm256_permute2f128_ps::<0x20>(a, b),
+            _mm256_permute2f128_ps::<0x31>(a, b),
+        );
+        let cd = _mm256_add_ps(
+            _mm256_permute2f128_ps::<0x20>(c, d),
+            _mm256_permute2f128_ps::<0x31>(c, d),
+        );
+        // [a.re, a.im, c.re, c.im | b.re, b.im, d.re, d.im] ...
+        let r = _mm256_add_ps(
+            _mm256_shuffle_ps::<0x44>(ab, cd),
+            _mm256_shuffle_ps::<0xEE>(ab, cd),
+        );
+        // ... as 64-bit (complex) elements [a, c, b, d] → [a, b, c, d].
+        _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(r)))
+    }
+
+    /// Σ_j base[8j..8j + 8]·w[j], lane by lane.
+    ///
+    /// # Safety
+    /// 8·NV floats from `base` are readable.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn dot_weights<const NV: usize>(base: *const f32, w: &[__m256; NV]) -> __m256 {
+        let mut acc = [_mm256_setzero_ps(); 2];
+        for (j, w) in w.iter().enumerate() {
+            // SAFETY: 8·j + 8 ≤ 8·NV floats (the caller's).
+            let v = unsafe { _mm256_loadu_ps(base.add(8 * j)) };
+            acc[j % 2] = _mm256_fmadd_ps(v, *w, acc[j % 2]);
+        }
+        _mm256_add_ps(acc[0], acc[1])
+    }
+
+    /// [`super::Lanes::combine_run`] for points of at most 8·NV floats.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn combine_run<const NV: usize>(
+        f: &[f32],
+        wd: &[f32],
+        out: &mut [super::Complex32],
+    ) {
+        let n = wd.len();
+        let points = out.len();
+        assert!(n <= 8 * NV && f.len() >= points * n);
+        let mut padded = [0.0f32; 64];
+        padded[..n].copy_from_slice(wd);
+        // SAFETY: 8·NV ≤ 64 floats of `padded`.
+        let w: [__m256; NV] =
+            std::array::from_fn(|j| unsafe { _mm256_loadu_ps(padded.as_ptr().add(8 * j)) });
+        // Points whose 8·NV floats from their first lie within `f`: read with plain loads
+        // (the floats past a point's n are the next point's, or the run's tail, times 0).
+        let plain = if f.len() >= 8 * NV {
+            ((f.len() - 8 * NV) / n.max(1) + 1).min(points)
+        } else {
+            0
+        };
+        let fp = f.as_ptr();
+        // SAFETY: p < plain: floats p·n .. p·n + 8·NV lie within `f`.
+        let dot = |p: usize| unsafe { dot_weights(fp.add(p * n), &w) };
+        let quads = plain / 4;
+        let op = out.as_mut_ptr().cast::<f32>();
+        for q in 0..quads {
+            let p = 4 * q;
+            let r = reduce4(dot(p), dot(p + 1), dot(p + 2), dot(p + 3));
+            // SAFETY: points p..p + 4 < points are 8 floats of `out`.
+            unsafe { _mm256_storeu_ps(op.add(2 * p), r) };
+        }
+        for (p, c) in out.iter_mut().enumerate().take(plain).skip(4 * quads) {
+            let (re, im) = split_sum(dot(p));
+            *c = super::Complex32::new(re, im);
+        }
+        for (p, c) in out.iter_mut().enumerate().skip(plain) {
+            // SAFETY: the caller's.
+            *c = unsafe { <super::Avx2 as super::Lanes>::combine(&f[p * n..(p + 1) * n], wd) };
+        }
     }
 
     /// (Σ even lanes, Σ odd lanes): the re and im of interleaved complex sums.
@@ -215,6 +313,32 @@ impl Lanes for Avx2 {
         }
         let (re, im) = avx2::split_sum(_mm256_add_ps(acc[0], acc[1]));
         Complex32::new(re, im)
+    }
+
+    /// The weights in registers for the whole run, and four points reduced together
+    /// ([`avx2::reduce4`]) instead of one horizontal sum each.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
+        // SAFETY (all arms): the caller's.
+        unsafe {
+            match wd.len().div_ceil(8) {
+                1 => avx2::combine_run::<1>(f, wd, out),
+                2 => avx2::combine_run::<2>(f, wd, out),
+                3 => avx2::combine_run::<3>(f, wd, out),
+                4 => avx2::combine_run::<4>(f, wd, out),
+                5 => avx2::combine_run::<5>(f, wd, out),
+                6 => avx2::combine_run::<6>(f, wd, out),
+                7 => avx2::combine_run::<7>(f, wd, out),
+                8 => avx2::combine_run::<8>(f, wd, out),
+                _ => {
+                    let n = wd.len();
+                    for (p, c) in out.iter_mut().enumerate() {
+                        *c = Self::combine(&f[p * n..(p + 1) * n], wd);
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -389,5 +513,52 @@ mod tests {
             }
         }
         assert!(checked >= 16 + 9, "{checked}");
+    }
+
+    /// The run combine of every instruction set agrees with the portable combine of each
+    /// point, for band counts on both sides of every register boundary (and past the widest
+    /// unrolled run, 32 bands), runs of 0 to 9 points (quads and their remainders), and
+    /// data ending right after the run (the last points read with masked loads) or going on.
+    #[test]
+    fn run_combines_agree_with_the_portable_point_combine() {
+        let mut rng = Rng::new(23);
+        let mut checked = 0;
+        for bands in [1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 28, 31, 32, 33, 45] {
+            let wd: Vec<f32> = random(bands, &mut rng)
+                .iter()
+                .flat_map(|&w| [w, w])
+                .collect();
+            for points in 0..10 {
+                for extra in [0, 1, 2 * bands + 13] {
+                    let f = random(2 * bands * points + extra, &mut rng);
+                    let want: Vec<Complex32> = f
+                        .chunks_exact(2 * bands)
+                        .take(points)
+                        .map(|p| combine_portable(p, &wd))
+                        .collect();
+                    for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+                        let mut got = vec![Complex32::new(f32::NAN, 0.0); points];
+                        match isa {
+                            #[cfg(target_arch = "x86_64")]
+                            // SAFETY: available.
+                            Isa::Avx2Fma => unsafe { Avx2::combine_run(&f, &wd, &mut got) },
+                            #[cfg(all(target_arch = "x86_64", fvr_avx512))]
+                            // SAFETY: available.
+                            Isa::Avx512 => unsafe { Avx512::combine_run(&f, &wd, &mut got) },
+                            // SAFETY: Portable runs everywhere.
+                            _ => unsafe { Portable::combine_run(&f, &wd, &mut got) },
+                        }
+                        for (p, (g, w)) in got.iter().zip(&want).enumerate() {
+                            assert!(
+                                (g - w).norm() <= 1e-6 * 2.0 * bands as f32,
+                                "{isa} {bands} bands, point {p} of {points} (+{extra}): {g} {w}"
+                            );
+                        }
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked >= 16 * 10 * 3, "{checked}");
     }
 }

@@ -249,14 +249,12 @@ fn combine_plane<L: Lanes>(
             continue;
         }
         let start = r * row_stride + l * bands;
-        let run = &data[start..start + (h - l) * bands];
-        for (c, point) in plane[out..out + h - l]
-            .iter_mut()
-            .zip(run.chunks_exact(bands))
-        {
-            // SAFETY: `combine_plane::<L>` runs only where `L` is available (its docs).
-            *c = unsafe { L::combine(as_floats(point), wd) };
-        }
+        // The run's points and whatever follows them in `data` (which the sum may read,
+        // weighted by zero).
+        let run = as_floats(&data[start..]);
+        debug_assert!(run.len() >= (h - l) * bands * 2);
+        // SAFETY: `combine_plane::<L>` runs only where `L` is available (its docs).
+        unsafe { L::combine_run(run, wd, &mut plane[out..out + h - l]) };
         out += h - l;
     }
 }
