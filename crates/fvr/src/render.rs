@@ -307,6 +307,32 @@ pub fn render_layered_part(
     sequence: bool,
     mut sink: impl FnMut(Vec<Frame>) -> Result<bool>,
 ) -> Result<RenderStats> {
+    render_parts(
+        spectra,
+        modes,
+        views,
+        part,
+        grid,
+        batch_memory,
+        sequence,
+        &mut sink,
+    )
+}
+
+/// [`render_layered_part`] with the sink behind a reference: not generic, so the projector's
+/// code for both kinds of source is compiled once, here, and not again in every program (and
+/// test) that renders through this crate with a closure of its own.
+#[allow(clippy::too_many_arguments)]
+fn render_parts(
+    spectra: &Spectra,
+    modes: &[ResolvedMode],
+    views: &[ViewBasis],
+    part: std::ops::Range<usize>,
+    grid: &ImageGrid,
+    batch_memory: u64,
+    sequence: bool,
+    sink: &mut dyn FnMut(Vec<Frame>) -> Result<bool>,
+) -> Result<RenderStats> {
     let count = views.len();
     let Some(mine) = views.get(part.clone()) else {
         return Err(crate::error::invalid(format!(
