@@ -69,7 +69,11 @@ fi
 
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --release -- -D warnings
-cargo test --workspace --release
+# The libraries, binaries and tests, then the doc tests; not the examples (benchmarks run by
+# hand, see BENCHMARKS.md), which clippy above has already checked: each links a copy of
+# the projector and building them took ~4 of CI's minutes.
+cargo test --workspace --release --lib --bins --tests
+cargo test --workspace --release --doc
 # The Python module: a wheel built by maturin into this workspace's target dir with the
 # release profile (the library crates compiled above are reused), installed into the test
 # venv, and its pytest suite (against the CLI built above, bit for bit).
