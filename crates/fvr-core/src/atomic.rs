@@ -211,6 +211,9 @@ pub struct Writeback {
 /// Bytes between writeback starts (a few per second at disk speed).
 pub const WRITEBACK_CHUNK: u64 = 32 << 20;
 
+/// The progress step of the fsync that ends a large atomic write ([`write_atomically`]).
+pub const FLUSH_STEP: &str = "flushing to disk";
+
 impl Writeback {
     fn new(file: File) -> Self {
         Writeback {
@@ -223,6 +226,47 @@ impl Writeback {
     /// The file being written.
     pub fn get_ref(&self) -> &File {
         &self.file
+    }
+
+    /// Makes the file's bytes durable (fsync). A file of at least [`WRITEBACK_CHUNK`] bytes
+    /// reports it as the step [`FLUSH_STEP`] of the current progress
+    /// ([`crate::progress::Step`]), counted in bytes: on Linux it waits for the writeback a
+    /// chunk at a time (started while writing) before the fsync, so a wait of many seconds for
+    /// a slow disk shows how far it is; elsewhere the step ends with the fsync.
+    fn flush_to_disk(self) -> std::io::Result<()> {
+        if self.written < WRITEBACK_CHUNK {
+            return self.file.sync_all();
+        }
+        let step = crate::progress::Step::begin(FLUSH_STEP, self.written);
+        #[cfg(target_os = "linux")]
+        {
+            use std::os::fd::AsRawFd;
+            let mut off = 0;
+            while off < self.written {
+                let len = (self.written - off).min(WRITEBACK_CHUNK);
+                if let (Ok(o), Ok(n)) = (i64::try_from(off), i64::try_from(len)) {
+                    // SAFETY: the descriptor is the open file's; the call waits for the
+                    // writeback of pages already written. An error here is reported again by
+                    // the fsync below, which is what decides.
+                    unsafe {
+                        libc::sync_file_range(
+                            self.file.as_raw_fd(),
+                            o,
+                            n,
+                            libc::SYNC_FILE_RANGE_WAIT_BEFORE
+                                | libc::SYNC_FILE_RANGE_WRITE
+                                | libc::SYNC_FILE_RANGE_WAIT_AFTER,
+                        );
+                    }
+                }
+                step.advance(len);
+                off += len;
+            }
+        }
+        self.file.sync_all()?;
+        #[cfg(not(target_os = "linux"))]
+        step.advance(self.written);
+        Ok(())
     }
 
     #[cfg(target_os = "linux")]
@@ -305,12 +349,10 @@ where
     let mut buf = BufWriter::with_capacity(1 << 20, Writeback::new(file));
     let value = write(&mut buf)?;
     buf.flush().map_err(|e| fail(path, "write", e))?;
-    let file = buf
+    let written = buf
         .into_inner()
-        .map_err(|e| fail(path, "write", e.into_error()))?
-        .file;
-    file.sync_all().map_err(|e| fail(path, "sync", e))?;
-    drop(file);
+        .map_err(|e| fail(path, "write", e.into_error()))?;
+    written.flush_to_disk().map_err(|e| fail(path, "sync", e))?;
     {
         // Under the lock: either the rename happens before an abandon, or never.
         let mut l = live();
@@ -347,6 +389,77 @@ pub fn rename_into_place(tmp: &Path, path: &Path) -> Result<(), AtomicWriteError
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A large atomic write reports its fsync as the step FLUSH_STEP to the thread's current
+    /// progress, counted in bytes to the file's size; a small one reports nothing.
+    #[test]
+    fn a_large_writes_flush_to_disk_is_a_progress_step() {
+        use crate::progress::{with_progress, Progress};
+        use std::sync::{Arc, Mutex};
+        #[derive(Default)]
+        struct Record(Mutex<Vec<(String, u64)>>);
+        impl Progress for Record {
+            fn begin(&self, what: &str, total: u64) {
+                self.0
+                    .lock()
+                    .unwrap()
+                    .push((format!("begin {what}"), total));
+            }
+            fn advance(&self, n: u64) {
+                self.0.lock().unwrap().push(("advance".into(), n));
+            }
+            fn end(&self) {
+                self.0.lock().unwrap().push(("end".into(), 0));
+            }
+        }
+        let d = scratch("flush-step");
+        for (name, bytes) in [
+            ("small.bin", 1000u64),
+            ("large.bin", WRITEBACK_CHUNK * 2 + 12345),
+        ] {
+            let rec = Arc::new(Record::default());
+            let out = d.join(name);
+            with_progress(rec.clone(), || {
+                write_atomically(&out, |w| {
+                    let block = vec![7u8; 1 << 20];
+                    let mut left = bytes;
+                    while left > 0 {
+                        let n = left.min(block.len() as u64) as usize;
+                        w.write_all(&block[..n])
+                            .map_err(|source| AtomicWriteError {
+                                path: out.clone(),
+                                what: "write",
+                                source,
+                            })?;
+                        left -= n as u64;
+                    }
+                    Ok::<(), AtomicWriteError>(())
+                })
+            })
+            .unwrap();
+            assert_eq!(fs::metadata(&out).unwrap().len(), bytes);
+            let events = rec.0.lock().unwrap().clone();
+            if bytes < WRITEBACK_CHUNK {
+                assert!(events.is_empty(), "{events:?}");
+                continue;
+            }
+            assert_eq!(
+                events.first(),
+                Some(&(format!("begin {FLUSH_STEP}"), bytes))
+            );
+            assert_eq!(events.last(), Some(&("end".to_string(), 0)), "{events:?}");
+            let advanced: u64 = events
+                .iter()
+                .filter(|(e, _)| e == "advance")
+                .map(|(_, n)| n)
+                .sum();
+            assert_eq!(advanced, bytes, "{events:?}");
+            if cfg!(target_os = "linux") {
+                // A chunk at a time: three advances for two chunks and a bit.
+                assert_eq!(events.len(), 5, "{events:?}");
+            }
+        }
+    }
 
     #[test]
     fn a_killed_writers_temporary_file_is_removed_by_the_next_write_a_live_ones_kept() {
