@@ -6,7 +6,9 @@
 //!   with the tail masked, multiplied by the broadcast row weight wy·wz and accumulated with
 //!   fused multiply-adds; the column weights wx and the (re, im) split come once per sample.
 //! - [`Lanes::combine`]: Σ_b w_b·G_b of one grid point of B interleaved bands (2B floats),
-//!   the slab's combination.
+//!   the slab's combination; [`Lanes::combine_run`] the same for a row's run of consecutive
+//!   points (AVX2: the weights kept in registers, four points' (re, im) sums reduced
+//!   together).
 //!
 //! [`Portable`] is the reference: the wider sets add in another order and fuse the
 //! multiply-adds, within 1e-6 relative of it on whole images (tests).
