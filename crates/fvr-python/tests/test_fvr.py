@@ -302,7 +302,6 @@ def test_the_gil_is_released_while_views_render():
     rng = np.random.default_rng(3)
     spectra = fvr.prepare(fvr.Volume(rng.random((48, 48, 48), np.float32), (1, 1, 1)),
                           cache=False)
-    views = fvr.turntable(48)
     count, stop = [0], threading.Event()
 
     def spin():
@@ -313,16 +312,25 @@ def test_the_gil_is_released_while_views_render():
     t.start()
     try:
         time.sleep(0.05)
-        before = count[0]
-        start = time.perf_counter()
-        stack = spectra.render_views(views)
-        seconds = time.perf_counter() - start
-        during = count[0] - before
+        # One call long enough to tell, whatever this machine's speed: more views until the
+        # call lasts 50 ms (the measure is of one call: between calls Python releases the
+        # GIL anyway).
+        n = 48
+        for _ in range(6):
+            views = fvr.turntable(n)
+            before = count[0]
+            start = time.perf_counter()
+            stack = spectra.render_views(views)
+            seconds = time.perf_counter() - start
+            during = count[0] - before
+            if seconds > 0.05:
+                break
+            n *= 4
     finally:
         stop.set()
         t.join()
-    assert stack.shape[0] == 48
-    assert seconds > 0.05, seconds  # long enough to tell
+    assert stack.shape[0] == n
+    assert seconds > 0.05, (n, seconds)
     # With the GIL held for the whole call the other thread could not count at all.
     assert during > 10_000, (during, seconds)
 
