@@ -814,8 +814,9 @@ fn prepare_reports_its_stages_in_plain_lines_off_a_terminal() {
         "{e}"
     );
     let e = prepare(&["--transform", "in-core", "--quiet"], Some("0"));
-    assert!(!e.contains("transform 1/2"), "{e}"); // An interval that is not a number of seconds is refused, naming the variable, and
-                                                  // nothing is written.
+    assert!(!e.contains("transform 1/2"), "{e}");
+    // An interval that is not a number of seconds is refused, naming the variable, and
+    // nothing is written.
     for bad in ["ten", "-1", "inf", "1e9"] {
         let out = dir.join("bad.fvrs");
         let o = fvr()
