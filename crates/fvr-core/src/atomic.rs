@@ -240,25 +240,20 @@ impl Writeback {
         let step = crate::progress::Step::begin(FLUSH_STEP, self.written);
         #[cfg(target_os = "linux")]
         {
-            use std::os::fd::AsRawFd;
             let mut off = 0;
             while off < self.written {
                 let len = (self.written - off).min(WRITEBACK_CHUNK);
-                if let (Ok(o), Ok(n)) = (i64::try_from(off), i64::try_from(len)) {
-                    // SAFETY: the descriptor is the open file's; the call waits for the
-                    // writeback of pages already written. An error here is reported again by
-                    // the fsync below, which is what decides.
-                    unsafe {
-                        libc::sync_file_range(
-                            self.file.as_raw_fd(),
-                            o,
-                            n,
-                            libc::SYNC_FILE_RANGE_WAIT_BEFORE
-                                | libc::SYNC_FILE_RANGE_WRITE
-                                | libc::SYNC_FILE_RANGE_WAIT_AFTER,
-                        );
-                    }
-                }
+                // Its error is returned, not left to the fsync: a wait that reports a
+                // writeback error marks it seen for this open file, and the fsync after it
+                // would then succeed.
+                sync_range(
+                    &self.file,
+                    off,
+                    len,
+                    libc::SYNC_FILE_RANGE_WAIT_BEFORE
+                        | libc::SYNC_FILE_RANGE_WRITE
+                        | libc::SYNC_FILE_RANGE_WAIT_AFTER,
+                )?;
                 step.advance(len);
                 off += len;
             }
@@ -271,22 +266,36 @@ impl Writeback {
 
     #[cfg(target_os = "linux")]
     fn start_writeback(&mut self) {
-        use std::os::fd::AsRawFd;
-        let len = self.written - self.started;
-        if let (Ok(off), Ok(n)) = (i64::try_from(self.started), i64::try_from(len)) {
-            // SAFETY: the descriptor is the open file's; the call only schedules writeback of
-            // pages already written. Its failure only loses the overlap: the fsync at the end
-            // still reports any error of the data itself.
-            unsafe {
-                libc::sync_file_range(self.file.as_raw_fd(), off, n, libc::SYNC_FILE_RANGE_WRITE);
-            }
-        }
+        // Only schedules writeback of pages already written (no wait, so no error is
+        // consumed): its failure only loses the overlap, and the fsync at the end still
+        // reports any error of the data itself.
+        let _ = sync_range(
+            &self.file,
+            self.started,
+            self.written - self.started,
+            libc::SYNC_FILE_RANGE_WRITE,
+        );
         self.started = self.written;
     }
 
     #[cfg(not(target_os = "linux"))]
     fn start_writeback(&mut self) {
         self.started = self.written;
+    }
+}
+
+/// `sync_file_range(file, off, len, flags)`.
+#[cfg(target_os = "linux")]
+fn sync_range(file: &File, off: u64, len: u64, flags: libc::c_uint) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    let (Ok(off), Ok(len)) = (i64::try_from(off), i64::try_from(len)) else {
+        return Err(std::io::Error::from(std::io::ErrorKind::InvalidInput));
+    };
+    // SAFETY: the descriptor is the open file's; the call only starts or waits for the
+    // writeback of its pages, touching no memory of this process.
+    match unsafe { libc::sync_file_range(file.as_raw_fd(), off, len, flags) } {
+        0 => Ok(()),
+        _ => Err(std::io::Error::last_os_error()),
     }
 }
 
