@@ -14,6 +14,7 @@
 //! - [`Progress`]: how long steps report their progress to whoever shows it.
 //! - [`ValueScale`]: the power-of-two scale of voxel values whose transform would overflow
 //!   f32.
+//! - [`math`]: `floor` and `round` without libm calls, for the per-sample paths.
 //! - [`VoxelModel`]: the continuous function the voxel samples stand for (band-limited or
 //!   trilinear), whose projection every image is.
 
@@ -23,6 +24,7 @@ mod band;
 mod combination;
 mod hash;
 pub mod le;
+pub mod math;
 pub mod progress;
 pub mod value_scale;
 pub mod vec;

@@ -10,10 +10,16 @@
 //!   points (AVX2: the weights kept in registers, four points' (re, im) sums reduced
 //!   together).
 //!
+//! - [`Lanes::weights`]: a sample's kernel weights along one axis. The table's
+//!   ([`KernelTable::weights`]) by default; AVX2 and AVX-512 evaluate the
+//!   exponential-of-semicircle kernel directly, all W taps in one or two registers
+//!   ([`avx2::es_weights`]), instead of W scalar table lookups.
+//!
 //! [`Portable`] is the reference: the wider sets add in another order and fuse the
 //! multiply-adds, within 1e-6 relative of it on whole images (tests).
 
-use crate::sampler::{as_floats, OneBandSum};
+use crate::sampler::{as_floats, KernelTable, OneBandSum};
+use fvr_core::VoxelModel;
 use rustfft::num_complex::Complex32;
 
 /// The sums of one instruction set.
@@ -54,6 +60,36 @@ pub(crate) trait Lanes: Copy + Send + Sync + 'static {
             // SAFETY: the caller's (the trait's).
             *c = unsafe { Self::combine(&f[p * n..(p + 1) * n], wd) };
         }
+    }
+
+    /// The `W` weights of `table`'s kernel along each axis d for a sample at grid coordinates
+    /// `g`, into `w[d]`, and the first taps' grid indices, as [`KernelTable::weights`] gives
+    /// them (to its accuracy).
+    ///
+    /// # Safety
+    /// See the trait.
+    #[inline(always)]
+    unsafe fn weights<const W: usize>(
+        table: &KernelTable,
+        g: [f64; 3],
+        w: [&mut [f32; W]; 3],
+    ) -> [i64; 3] {
+        let [wx, wy, wz] = w;
+        [
+            table.weights::<W>(g[0], wx),
+            table.weights::<W>(g[1], wy),
+            table.weights::<W>(g[2], wz),
+        ]
+    }
+
+    /// [`VoxelModel::transform`] at κ (to f32 accuracy at least: the sampler multiplies
+    /// by it in f32).
+    ///
+    /// # Safety
+    /// See the trait.
+    #[inline(always)]
+    unsafe fn model_transform(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
+        model.transform(kappa)
     }
 }
 
@@ -218,6 +254,123 @@ mod avx2 {
         }
     }
 
+    /// e^x lane by lane for x ≤ 0: x = n·ln 2 + r with n the nearest integer to x·log₂e
+    /// (ln 2 split in two so that n·ln 2 is exact for |n| < 2^15), e^r by its Taylor series to
+    /// r⁷ (|r| ≤ ln 2 / 2: the remainder is below 6e-9 of e^r), times 2^n built in the
+    /// exponent bits. x is clamped at −87, so 2^n stays a normal float (e^−87 ≈ 1.6e-38).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn exp_nonpositive(x: __m256) -> __m256 {
+        const LN2_HI: f32 = 0.693_359_4; // 0x3F31_8000: 9 significant bits
+        const LN2_LO: f32 = -2.121_944_4e-4; // ln 2 − LN2_HI
+        let x = _mm256_max_ps(x, _mm256_set1_ps(-87.0));
+        let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(
+            _mm256_mul_ps(x, _mm256_set1_ps(std::f32::consts::LOG2_E)),
+        );
+        let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_HI), x);
+        let r = _mm256_fnmadd_ps(n, _mm256_set1_ps(LN2_LO), r);
+        // Σ r^k/k! for k ≤ 7, by Horner from the highest term.
+        let mut p = _mm256_set1_ps(1.0 / 5040.0);
+        for c in [
+            1.0 / 720.0,
+            1.0 / 120.0,
+            1.0 / 24.0,
+            1.0 / 6.0,
+            0.5,
+            1.0,
+            1.0,
+        ] {
+            p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(c));
+        }
+        let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(
+            _mm256_cvtps_epi32(n),
+            _mm256_set1_epi32(127),
+        ));
+        _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
+    }
+
+    /// The exponential-of-semicircle weights ψ(x_t) = exp(β·(√(1 − z²) − 1)), z = 2·x_t/W,
+    /// of the W taps along each axis of a sample `d` = g − first grid units past its first
+    /// taps (x_t = d − t; d in (W/2 − 1, W/2]), zero where |z| ≥ 1
+    /// ([`fvr_spectrum::Kernel::value`]).
+    ///
+    /// In f32, accurate to ~2e-7 of the peak (1) like the table (the tests): the taps are
+    /// placed from s = d − (W − 1)/2, |s| ≤ ½, so the offsets x_t = s + ((W − 1)/2 − t) carry
+    /// one rounding each; the exponent is computed as −β·z²/(1 + √(1 − z²)), which does not
+    /// cancel near the peak where √(1 − z²) − 1 would.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn es_weights<const W: usize>(d: [f64; 3], beta: f32, w: [&mut [f32; W]; 3]) {
+        let scale = _mm256_set1_ps(2.0 / W as f32);
+        let (one, zero) = (_mm256_set1_ps(1.0), _mm256_setzero_ps());
+        let minus_beta = _mm256_set1_ps(-beta);
+        let half = (W as f32 - 1.0) / 2.0;
+        // The three axes one after the other, independent: their latencies overlap.
+        for (d, w) in d.into_iter().zip(w) {
+            let s = _mm256_set1_ps((d - (W as f64 - 1.0) / 2.0) as f32);
+            let mut out = [0.0f32; 16];
+            for (c, chunk) in out.chunks_exact_mut(8).enumerate().take(W.div_ceil(8)) {
+                // (W − 1)/2 − t for the chunk's taps t: exact half-integers.
+                let offset = _mm256_sub_ps(
+                    _mm256_set1_ps(half - (8 * c) as f32),
+                    _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0),
+                );
+                let z = _mm256_mul_ps(_mm256_add_ps(s, offset), scale);
+                let z2 = _mm256_mul_ps(z, z);
+                let rest = _mm256_sub_ps(one, z2);
+                let inside = _mm256_cmp_ps::<_CMP_GT_OQ>(rest, zero);
+                let root = _mm256_sqrt_ps(_mm256_max_ps(rest, zero));
+                let x = _mm256_div_ps(_mm256_mul_ps(minus_beta, z2), _mm256_add_ps(one, root));
+                let v = _mm256_and_ps(exp_nonpositive(x), inside);
+                // SAFETY: `chunk` is 8 floats.
+                unsafe { _mm256_storeu_ps(chunk.as_mut_ptr(), v) };
+            }
+            w.copy_from_slice(&out[..W]);
+        }
+    }
+
+    /// Coefficients of sin(πr) = Σ_k a_k·r^(2k+1), a_k = (−1)^k·π^(2k+1)/(2k+1)!, k < 9:
+    /// for |r| ≤ ½ the first omitted term, (π/2)^19/19!, is below 5e-14.
+    const SIN_PI: [f64; 9] = {
+        let pi = std::f64::consts::PI;
+        let mut a = [0.0; 9];
+        a[0] = pi;
+        let mut k = 1;
+        while k < 9 {
+            a[k] = -a[k - 1] * pi * pi / ((2 * k) * (2 * k + 1)) as f64;
+            k += 1;
+        }
+        a
+    };
+
+    /// Π_d sinc²(κ_d) (the linear voxel model's transform, [`fvr_core::VoxelModel::transform`])
+    /// with the three axes in the lanes of one f64 register: κ = n + r with n the nearest
+    /// integer (exact), |sin(πκ)| = |sin(πr)| by its Taylor series to r^17, over πκ
+    /// (1 where κ = 0). Relative error below 1e-12 (the tests), against f32 samples.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn sinc3(kappa: [f64; 3]) -> f64 {
+        let k = _mm256_setr_pd(kappa[0], kappa[1], kappa[2], 0.0);
+        let n = _mm256_round_pd::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(k);
+        let r = _mm256_sub_pd(k, n);
+        let r2 = _mm256_mul_pd(r, r);
+        let mut p = _mm256_set1_pd(SIN_PI[8]);
+        for &a in SIN_PI[..8].iter().rev() {
+            p = _mm256_fmadd_pd(p, r2, _mm256_set1_pd(a));
+        }
+        // ±sin(πκ): the sign (−1)^n is squared away below.
+        let sin = _mm256_mul_pd(r, p);
+        let pik = _mm256_mul_pd(k, _mm256_set1_pd(std::f64::consts::PI));
+        let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(k, _mm256_setzero_pd());
+        let q = _mm256_div_pd(sin, _mm256_blendv_pd(pik, _mm256_set1_pd(1.0), zero));
+        let q = _mm256_blendv_pd(q, _mm256_set1_pd(1.0), zero);
+        let mut lanes = [0.0f64; 4];
+        // SAFETY: 4 doubles.
+        unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), q) };
+        let s = lanes[0] * lanes[1] * lanes[2];
+        s * s
+    }
+
     /// (Σ even lanes, Σ odd lanes): the re and im of interleaved complex sums.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
@@ -342,6 +495,58 @@ impl Lanes for Avx2 {
             }
         }
     }
+
+    /// The exponential of semicircle evaluated directly ([`avx2::es_weights`]); other kernels
+    /// by the table.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn weights<const W: usize>(
+        table: &KernelTable,
+        g: [f64; 3],
+        w: [&mut [f32; W]; 3],
+    ) -> [i64; 3] {
+        es_or_table::<W>(table, g, w)
+    }
+
+    /// The linear model's Π sinc² with the three axes in one register ([`avx2::sinc3`]).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn model_transform(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
+        match model {
+            VoxelModel::Linear => Some(avx2::sinc3(kappa)),
+            _ => model.transform(kappa),
+        }
+    }
+}
+
+/// [`Lanes::weights`] where AVX2 and FMA are available: the exponential of semicircle by
+/// [`avx2::es_weights`], other kernels by the table.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn es_or_table<const W: usize>(
+    table: &KernelTable,
+    g: [f64; 3],
+    w: [&mut [f32; W]; 3],
+) -> [i64; 3] {
+    match table.exp_semicircle_beta() {
+        Some(beta) => {
+            let first = [
+                table.first_tap::<W>(g[0]),
+                table.first_tap::<W>(g[1]),
+                table.first_tap::<W>(g[2]),
+            ];
+            let d = [
+                g[0] - first[0] as f64,
+                g[1] - first[1] as f64,
+                g[2] - first[2] as f64,
+            ];
+            avx2::es_weights::<W>(d, beta as f32, w);
+            first
+        }
+        // SAFETY: the table's weights are portable code.
+        None => unsafe { Portable::weights::<W>(table, g, w) },
+    }
 }
 
 /// AVX-512F: 16-float registers with masked loads.
@@ -438,6 +643,27 @@ impl Lanes for Avx512 {
         let (re, im) = avx512::split_sum(acc);
         Complex32::new(re, im)
     }
+
+    /// As [`Avx2`]'s (AVX-512 includes AVX2 and FMA).
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn weights<const W: usize>(
+        table: &KernelTable,
+        g: [f64; 3],
+        w: [&mut [f32; W]; 3],
+    ) -> [i64; 3] {
+        es_or_table::<W>(table, g, w)
+    }
+
+    /// As [`Avx2`]'s.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn model_transform(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
+        match model {
+            VoxelModel::Linear => Some(avx2::sinc3(kappa)),
+            _ => model.transform(kappa),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -515,6 +741,168 @@ mod tests {
             }
         }
         assert!(checked >= 16 + 9, "{checked}");
+    }
+
+    /// Every instruction set's voxel-model transform is [`VoxelModel::transform`] to 1e-12
+    /// relative (far below the f32 samples it weights), against sin(π·r) of the reduced
+    /// argument: over a range of κ wrapping several periods (the linear model reads beyond the
+    /// Nyquist box), at 0 and the integers (its zeros), and tiny κ.
+    #[test]
+    fn every_instruction_set_model_transform_is_the_model() {
+        let mut rng = Rng::new(9);
+        let mut kappas: Vec<[f64; 3]> = (0..20_000)
+            .map(|_| std::array::from_fn(|_| rng.range_f32(-3.0, 3.0) as f64 * 1.000_3))
+            .collect();
+        kappas.extend([
+            [0.0; 3],
+            [1.0, 0.0, 0.25],
+            [-2.0, 0.5, -0.5],
+            [1e-300, -1e-9, 0.499_999_999],
+            [0.5, 1.5, -2.5],
+            [7.0 + 1e-7, -0.0, 3.0],
+        ]);
+        let mut checked = 0;
+        // sin(πκ) = ±sin(π·(κ − n)): the reduction is exact, where π·κ would round (and
+        // sin(π·κ) lose relative digits near the integers ≠ 0).
+        let sinc2 = |k: f64| {
+            let r = k - k.round();
+            let sin = (std::f64::consts::PI * r).sin().abs();
+            if k == 0.0 {
+                1.0
+            } else {
+                (sin / (std::f64::consts::PI * k)).powi(2)
+            }
+        };
+        for model in VoxelModel::ALL {
+            for &kappa in &kappas {
+                let want = match model {
+                    VoxelModel::Linear => Some(kappa.iter().map(|&k| sinc2(k)).product()),
+                    _ => model.transform(kappa),
+                };
+                // The model's own transform to the rounding of π·κ.
+                if let (Some(a), Some(b)) = (model.transform(kappa), want) {
+                    assert!((a - b).abs() <= 1e-9 * b + 1e-30, "{model} {kappa:?}");
+                }
+                for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+                    let got = match isa {
+                        #[cfg(target_arch = "x86_64")]
+                        // SAFETY: available.
+                        Isa::Avx2Fma => unsafe { Avx2::model_transform(model, kappa) },
+                        #[cfg(all(target_arch = "x86_64", fvr_avx512))]
+                        // SAFETY: available.
+                        Isa::Avx512 => unsafe { Avx512::model_transform(model, kappa) },
+                        // SAFETY: Portable runs everywhere.
+                        _ => unsafe { Portable::model_transform(model, kappa) },
+                    };
+                    // Portable is the model's own transform, to the rounding of π·κ.
+                    let bound = if isa == Isa::Portable { 1e-9 } else { 1e-12 };
+                    match (got, want) {
+                        (Some(a), Some(b)) => assert!(
+                            (a - b).abs() <= bound * b.abs() + 1e-30,
+                            "{model} {kappa:?} {isa}: {a:e} against {b:e}"
+                        ),
+                        (a, b) => assert_eq!(a, b, "{model} {kappa:?} {isa}"),
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked >= 2 * kappas.len(), "{checked}");
+    }
+
+    /// Every instruction set's kernel weights are the kernel's, evaluated in f64
+    /// ([`fvr_spectrum::Kernel::value`]), with the table's first tap: the direct evaluation
+    /// to 2.5e-7 of the peak, the table to 1e-5 away from its last step (measured: below
+    /// 1.5e-7 from es:4 up, 7e-6 for es:2 and es:3 near the edge, where √(1 − z²) makes ψ''
+    /// large);
+    /// every width the exponential of semicircle takes, at pads 1 (β at its smallest) to 4, at
+    /// offsets spread over a grid interval and its end points, near grid index 0 and far from
+    /// it; the other kernels (the table's) alike.
+    #[test]
+    fn every_instruction_set_weights_are_the_kernel() {
+        use fvr_spectrum::Kernel;
+        let mut rng = Rng::new(5);
+        // Largest error of the table and of the direct evaluation.
+        let mut worst = [0.0f64; 2];
+        let mut checked = 0;
+        macro_rules! widths {
+            ($($w:literal)*) => {$({
+                const W: usize = $w;
+                let mut kernels: Vec<Kernel> = [1.0, 1.25, 1.5, 2.0, 3.0, 4.0]
+                    .map(|sigma| Kernel::exp_semicircle(W, sigma))
+                    .to_vec();
+                kernels.push(Kernel::kaiser_bessel(W, 2.0));
+                for kernel in kernels {
+                    let table = KernelTable::new(kernel);
+                    let peak = kernel.value(0.0);
+                    let mut gs: Vec<f64> = (0..=64).map(|i| i as f64 / 64.0).collect();
+                    gs.extend((0..200).map(|_| rng.range_f32(-300.0, 300.0) as f64));
+                    gs.extend([0.5 - 1e-12, 1e5 + 0.375, -1e5 - 0.625]);
+                    for g in gs {
+                        let mut want = [0.0f32; W];
+                        let first = table.weights::<W>(g, &mut want);
+                        for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
+                            // The same coordinate on every axis, and an unrelated one on y.
+                            let gs = [g, 0.371, g];
+                            let mut w = [[0.0f32; W]; 3];
+                            let [wx, wy, wz] = &mut w;
+                            let ws = [wx, wy, wz];
+                            let firsts = match isa {
+                                #[cfg(target_arch = "x86_64")]
+                                // SAFETY: available.
+                                Isa::Avx2Fma => unsafe { Avx2::weights::<W>(&table, gs, ws) },
+                                #[cfg(all(target_arch = "x86_64", fvr_avx512))]
+                                // SAFETY: available.
+                                Isa::Avx512 => unsafe { Avx512::weights::<W>(&table, gs, ws) },
+                                // SAFETY: Portable runs everywhere.
+                                _ => unsafe { Portable::weights::<W>(&table, gs, ws) },
+                            };
+                            assert_eq!(firsts[0], first, "{kernel} g {g} {isa}");
+                            assert_eq!(w[2], w[0], "{kernel} g {g} {isa}");
+                            let mut want_y = [0.0f32; W];
+                            let first_y = table.weights::<W>(0.371, &mut want_y);
+                            assert_eq!(firsts[1], first_y, "{kernel} {isa}");
+                            for (t, (&a, &b)) in w[1].iter().zip(&want_y).enumerate() {
+                                assert!((a - b).abs() <= 2e-7 * peak as f32, "{kernel} y {t} {isa}");
+                            }
+                            let w = w[0];
+                            let table_path = isa == Isa::Portable
+                                || !matches!(kernel, Kernel::ExpSemicircle { .. });
+                            let (bound, worst) = if table_path {
+                                (1e-5, &mut worst[0])
+                            } else {
+                                (2.5e-7, &mut worst[1])
+                            };
+                            for (t, &x) in w.iter().enumerate() {
+                                let x_t = g - (first + t as i64) as f64;
+                                let exact = kernel.value(x_t);
+                                // The kernel jumps by e^−β at the support's edge (0.05 for
+                                // es:2 at pad 1): the table's last step interpolates across
+                                // it, and an offset within f32 rounding of it may fall on
+                                // either side.
+                                let edge = if table_path { 1.0 / 4096.0 } else { 1e-6 };
+                                if (W as f64 / 2.0 - x_t.abs()).abs() < edge {
+                                    continue;
+                                }
+                                let err = (x as f64 - exact).abs() / peak;
+                                *worst = worst.max(err);
+                                assert!(
+                                    err <= bound,
+                                    "{kernel} g {g} tap {t} {isa}: {x} against {exact}"
+                                );
+                            }
+                            checked += 1;
+                        }
+                    }
+                }
+            })*};
+        }
+        widths!(2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+        assert!(checked >= 15 * 7 * 268, "{checked}");
+        eprintln!(
+            "largest weight error, of the peak: table {:.2e}, direct {:.2e}",
+            worst[0], worst[1]
+        );
     }
 
     /// The run combine of every instruction set agrees with the portable combine of each

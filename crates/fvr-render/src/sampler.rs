@@ -12,6 +12,7 @@
 
 use crate::lanes::Lanes;
 use crate::slab::Slab;
+use fvr_core::math::{floor_fast, round_fast};
 use fvr_core::VoxelModel;
 use fvr_spectrum::{Kernel, SpectrumSource};
 use rustfft::num_complex::Complex32;
@@ -26,8 +27,11 @@ pub(crate) fn as_floats(c: &[Complex32]) -> &[f32] {
 
 /// Kernel weights by table lookup: the Kaiser–Bessel and exponential-of-semicircle kernels
 /// cost a Bessel series or an exp and a sqrt per tap, which would dominate the slicer. ψ is
-/// tabulated at TABLE_STEPS points per grid unit and interpolated linearly: the error is
-/// below 1e-7 of the peak (h²/8·max|ψ''| with h = 1/4096), under f32 resolution.
+/// tabulated at TABLE_STEPS points per grid unit and interpolated linearly: the error,
+/// h²/8·max|ψ''| with h = 1/4096, is below 1.5e-7 of the peak for every kernel from width 4 up
+/// (measured, `every_instruction_set_weights_are_the_kernel`); es:2 and es:3, whose ψ'' grows
+/// large near the support's edge, reach 7e-6 there. The wide instruction sets evaluate the
+/// exponential of semicircle directly instead ([`crate::lanes::Lanes::weights`]).
 pub struct KernelTable {
     kernel: Kernel,
     values: Vec<f32>,
@@ -55,6 +59,16 @@ impl KernelTable {
             kernel,
             values,
             peak: kernel.value(0.0) as f32,
+        }
+    }
+
+    /// β of an exponential-of-semicircle kernel (evaluated directly by the wide instruction
+    /// sets, [`crate::lanes::Lanes::weights`]), None for the other kernels.
+    #[inline(always)]
+    pub(crate) fn exp_semicircle_beta(&self) -> Option<f64> {
+        match self.kernel {
+            Kernel::ExpSemicircle { beta, .. } => Some(beta),
+            _ => None,
         }
     }
 
@@ -104,16 +118,6 @@ impl KernelTable {
         }
         first
     }
-}
-
-/// ⌊x⌋ for |x| < 2^51 without a libm call or a saturating cast: adding 1.5·2^52 leaves the
-/// nearest integer to x in the low mantissa bits (the sum lies in [2^52, 2^53), where the
-/// spacing of doubles is 1), then one compare corrects rounding up to flooring.
-#[inline(always)]
-fn floor_fast(x: f64) -> i64 {
-    const SHIFT: f64 = 6_755_399_441_055_744.0; // 1.5·2^52
-    let nearest = (x + SHIFT).to_bits() as i64 - SHIFT.to_bits() as i64;
-    nearest - ((nearest as f64) > x) as i64
 }
 
 /// Samples planned ahead of the one being read (see `Sampler::plan`). Measured on
@@ -258,7 +262,10 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize, L: Lanes> Sampler<'a, S, W,
         factor: Complex32,
         out: &mut [Complex32],
     ) {
-        let Some((g, conj, weight)) = grid_coordinates(k, self.spacing, self.padded, self.model)
+        // SAFETY: a sampler is only made where `L` is available (the type's docs).
+        let transform = |model, kappa| unsafe { L::model_transform(model, kappa) };
+        let Some((g, conj, weight)) =
+            grid_coordinates_by(k, self.spacing, self.padded, self.model, transform)
         else {
             return;
         };
@@ -271,9 +278,8 @@ impl<'a, S: SpectrumSource + ?Sized, const W: usize, L: Lanes> Sampler<'a, S, W,
         s.slot = slot;
         s.factor = factor * weight;
         s.conj = conj;
-        let fx = self.table.weights(g[0], &mut s.wx);
-        let fy = self.table.weights(g[1], &mut s.wy);
-        let fz = self.table.weights(g[2], &mut s.wz);
+        // SAFETY: a sampler is only made where `L` is available (the type's docs).
+        let [fx, fy, fz] = unsafe { L::weights(self.table, g, [&mut s.wx, &mut s.wy, &mut s.wz]) };
         s.col = (fx + self.halo) as usize;
         // Periodic wrap of the y and z taps, once per sample rather than once per tap row.
         let ys: [usize; W] = wrap_run(fy, self.n1);
@@ -492,8 +498,21 @@ pub(crate) fn grid_coordinates(
     padded: [f64; 3],
     model: VoxelModel,
 ) -> Option<([f64; 3], bool, f32)> {
+    grid_coordinates_by(k, spacing, padded, model, VoxelModel::transform)
+}
+
+/// [`grid_coordinates`] with the model's transform computed by `transform` (an instruction
+/// set's, [`Lanes::model_transform`]).
+#[inline(always)]
+pub(crate) fn grid_coordinates_by(
+    k: [f64; 3],
+    spacing: [f64; 3],
+    padded: [f64; 3],
+    model: VoxelModel,
+    transform: impl FnOnce(VoxelModel, [f64; 3]) -> Option<f64>,
+) -> Option<([f64; 3], bool, f32)> {
     let kappa: [f64; 3] = std::array::from_fn(|d| k[d] * spacing[d]);
-    let weight = model.transform(kappa)?;
+    let weight = transform(model, kappa)?;
     let (g, conj) = stored_position(kappa, padded, model);
     Some((g, conj, weight as f32))
 }
@@ -522,7 +541,8 @@ fn stored_position(kappa: [f64; 3], padded: [f64; 3], model: VoxelModel) -> ([f6
     let mut g: [f64; 3] = std::array::from_fn(|d| {
         let wrapped = match model {
             VoxelModel::BandLimited => kappa[d],
-            VoxelModel::Linear => kappa[d] - kappa[d].round(),
+            // `round_fast`: f64::round is a libm call on the baseline target.
+            VoxelModel::Linear => kappa[d] - round_fast(kappa[d]) as f64,
         };
         wrapped * padded[d]
     });
@@ -573,31 +593,6 @@ mod tests {
                 let want: Vec<usize> = (0..9).map(|t| (first + t).rem_euclid(n) as usize).collect();
                 assert_eq!(got.to_vec(), want, "n {n} first {first}");
             }
-        }
-    }
-
-    #[test]
-    fn floor_fast_matches_floor() {
-        for x in [
-            -2.5,
-            -2.0,
-            -1e-9,
-            0.0,
-            1e-9,
-            0.5,
-            1.0,
-            3.999,
-            1e6 + 0.5,
-            -1e6 - 0.5,
-            2.5,
-            -0.5,
-            0.49999999999999994,
-            -0.49999999999999994,
-            1e15 + 0.25,
-            -1e15 - 0.75,
-            f64::EPSILON,
-        ] {
-            assert_eq!(super::floor_fast(x), x.floor() as i64, "{x}");
         }
     }
 
