@@ -512,10 +512,7 @@ impl Lanes for Avx2 {
     #[inline]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn model_transform(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
-        match model {
-            VoxelModel::Linear => Some(avx2::sinc3(kappa)),
-            _ => model.transform(kappa),
-        }
+        sinc3_or_model(model, kappa)
     }
 }
 
@@ -546,6 +543,18 @@ unsafe fn es_or_table<const W: usize>(
         }
         // SAFETY: the table's weights are portable code.
         None => unsafe { Portable::weights::<W>(table, g, w) },
+    }
+}
+
+/// [`Lanes::model_transform`] where AVX2 and FMA are available: the linear model by
+/// [`avx2::sinc3`], the band-limited one's box test as the model computes it.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn sinc3_or_model(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
+    match model {
+        VoxelModel::Linear => Some(avx2::sinc3(kappa)),
+        VoxelModel::BandLimited => model.transform(kappa),
     }
 }
 
@@ -659,10 +668,7 @@ impl Lanes for Avx512 {
     #[inline]
     #[target_feature(enable = "avx512f,avx2,fma")]
     unsafe fn model_transform(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
-        match model {
-            VoxelModel::Linear => Some(avx2::sinc3(kappa)),
-            _ => model.transform(kappa),
-        }
+        sinc3_or_model(model, kappa)
     }
 }
 
