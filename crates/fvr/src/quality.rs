@@ -367,8 +367,10 @@ const fn es(width: usize) -> KernelChoice {
 /// The measured settings (see the module docs): predicted errors are twice the largest
 /// measured by `tools/accuracy.py` (fitted by `tools/fit_error_model.py`, rounded up); costs
 /// are the slice time per view relative to linear at pad 2, contour L = 4 at 128³ (`fvr
-/// bench` on a quiet machine, 2026-12-23: BENCHMARKS.md "Re-measured on a quiet machine after
-/// the SIMD sums"). Every cell is measured in X-ray and contours (central differences,
+/// bench`, `tools/bench_settings.py --reps 3`, 2026-12-24 after the sampler's direct kernel
+/// weights: BENCHMARKS.md "Kernel weights and the linear model's transform in registers";
+/// before, 2026-12-23: "Re-measured on a quiet machine after the SIMD sums"). Every cell is
+/// measured in X-ray and contours (central differences,
 /// `docs/accuracy-harness.csv`); the named qualities' cells (es:5, es:6, es:7, es:8 at pad
 /// 1.5) also with Sobel and Gaussian gradients and in shaded mode
 /// (`docs/accuracy-named-cells.csv`, `docs/accuracy-es6-pad15.csv`), their rows the larger of
@@ -376,32 +378,32 @@ const fn es(width: usize) -> KernelChoice {
 /// (`docs/accuracy-pad125.csv`).
 #[rustfmt::skip]
 pub const SETTINGS: &[Setting] = &[
-    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-01, predicted_integral: 1.1e-01, relative_cost: 1.0 },
+    Setting { kernel: KernelChoice::Linear, pad: 1.5, predicted_error: 6.7e-01, predicted_integral: 1.1e-01, relative_cost: 0.93 },
     Setting { kernel: KernelChoice::Linear, pad: 2.0, predicted_error: 4.3e-01, predicted_integral: 5.4e-02, relative_cost: 1.0 },
-    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 2.0e-01, predicted_integral: 3.3e-02, relative_cost: 1.62 },
-    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 1.1e-01, predicted_integral: 1.6e-02, relative_cost: 1.81 },
-    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 2.4e-02, predicted_integral: 2.3e-03, relative_cost: 2.48 },
-    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 3.4e-03, predicted_integral: 5.3e-04, relative_cost: 4.35 },
-    Setting { kernel: es(3), pad: 1.5, predicted_error: 8.7e-02, predicted_integral: 1.1e-02, relative_cost: 1.55 },
-    Setting { kernel: es(3), pad: 2.0, predicted_error: 3.9e-02, predicted_integral: 2.6e-03, relative_cost: 1.86 },
-    Setting { kernel: es(3), pad: 3.0, predicted_error: 2.2e-02, predicted_integral: 2.0e-03, relative_cost: 3.44 },
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 2.5e-03, relative_cost: 1.86 },
-    Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-03, predicted_integral: 1.6e-04, relative_cost: 2.77 },
-    Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-03, predicted_integral: 6.1e-05, relative_cost: 4.67 },
-    Setting { kernel: es(5), pad: 1.25, predicted_error: 2.4e-02, predicted_integral: 6.2e-04, relative_cost: 2.13 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.5e-03, predicted_integral: 1.8e-04, relative_cost: 2.36 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 5.2e-04, predicted_integral: 3.4e-05, relative_cost: 2.83 },
-    Setting { kernel: es(5), pad: 3.0, predicted_error: 1.1e-04, predicted_integral: 8.8e-06, relative_cost: 4.4 },
-    Setting { kernel: es(6), pad: 1.25, predicted_error: 5.4e-03, predicted_integral: 1.2e-04, relative_cost: 2.35 },
-    Setting { kernel: es(6), pad: 1.5, predicted_error: 5.3e-04, predicted_integral: 1.4e-05, relative_cost: 2.49 },
-    Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-05, predicted_integral: 2.3e-06, relative_cost: 3.63 },
-    Setting { kernel: es(6), pad: 3.0, predicted_error: 7.9e-06, predicted_integral: 1.3e-06, relative_cost: 5.46 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 7.4e-05, predicted_integral: 4.5e-06, relative_cost: 3.144 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 6.9e-06, predicted_integral: 1.9e-06, relative_cost: 3.8 },
-    Setting { kernel: es(7), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.7e-06, relative_cost: 7.38 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-06, predicted_integral: 1.5e-06, relative_cost: 4.59 },
-    Setting { kernel: es(8), pad: 2.0, predicted_error: 5.4e-06, predicted_integral: 2.3e-06, relative_cost: 4.22 },
-    Setting { kernel: es(8), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.8e-06, relative_cost: 8.19 },
+    Setting { kernel: KernelChoice::Linear, pad: 3.0, predicted_error: 2.0e-01, predicted_integral: 3.3e-02, relative_cost: 1.34 },
+    Setting { kernel: KernelChoice::Cubic, pad: 1.5, predicted_error: 1.1e-01, predicted_integral: 1.6e-02, relative_cost: 1.75 },
+    Setting { kernel: KernelChoice::Cubic, pad: 2.0, predicted_error: 2.4e-02, predicted_integral: 2.3e-03, relative_cost: 2.47 },
+    Setting { kernel: KernelChoice::Cubic, pad: 3.0, predicted_error: 3.4e-03, predicted_integral: 5.3e-04, relative_cost: 3.36 },
+    Setting { kernel: es(3), pad: 1.5, predicted_error: 8.7e-02, predicted_integral: 1.1e-02, relative_cost: 1.27 },
+    Setting { kernel: es(3), pad: 2.0, predicted_error: 3.9e-02, predicted_integral: 2.6e-03, relative_cost: 1.92 },
+    Setting { kernel: es(3), pad: 3.0, predicted_error: 2.2e-02, predicted_integral: 2.0e-03, relative_cost: 2.57 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 2.5e-03, relative_cost: 1.35 },
+    Setting { kernel: es(4), pad: 2.0, predicted_error: 4.0e-03, predicted_integral: 1.6e-04, relative_cost: 2.08 },
+    Setting { kernel: es(4), pad: 3.0, predicted_error: 1.1e-03, predicted_integral: 6.1e-05, relative_cost: 3.3 },
+    Setting { kernel: es(5), pad: 1.25, predicted_error: 2.4e-02, predicted_integral: 6.2e-04, relative_cost: 1.4 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.5e-03, predicted_integral: 1.8e-04, relative_cost: 1.67 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 5.2e-04, predicted_integral: 3.4e-05, relative_cost: 2.48 },
+    Setting { kernel: es(5), pad: 3.0, predicted_error: 1.1e-04, predicted_integral: 8.8e-06, relative_cost: 3.76 },
+    Setting { kernel: es(6), pad: 1.25, predicted_error: 5.4e-03, predicted_integral: 1.2e-04, relative_cost: 1.63 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 5.3e-04, predicted_integral: 1.4e-05, relative_cost: 1.86 },
+    Setting { kernel: es(6), pad: 2.0, predicted_error: 3.7e-05, predicted_integral: 2.3e-06, relative_cost: 2.68 },
+    Setting { kernel: es(6), pad: 3.0, predicted_error: 7.9e-06, predicted_integral: 1.3e-06, relative_cost: 3.97 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 7.4e-05, predicted_integral: 4.5e-06, relative_cost: 2.17 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 6.9e-06, predicted_integral: 1.9e-06, relative_cost: 3.34 },
+    Setting { kernel: es(7), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.7e-06, relative_cost: 4.44 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-06, predicted_integral: 1.5e-06, relative_cost: 2.8 },
+    Setting { kernel: es(8), pad: 2.0, predicted_error: 5.4e-06, predicted_integral: 2.3e-06, relative_cost: 3.33 },
+    Setting { kernel: es(8), pad: 3.0, predicted_error: 5.4e-06, predicted_integral: 1.8e-06, relative_cost: 5.42 },
 ];
 
 /// The settings of the named qualities with f16 store samples, measured by
@@ -413,15 +415,15 @@ pub const SETTINGS: &[Setting] = &[
 /// `docs/accuracy-pad125.csv`): of them only draft's (es:5 pad 1.5) keeps its bound with f16.
 #[rustfmt::skip]
 pub const F16_SETTINGS: &[Setting] = &[
-    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 3.0e-03, relative_cost: 1.86 },
-    Setting { kernel: es(5), pad: 1.25, predicted_error: 2.5e-02, predicted_integral: 4.5e-03, relative_cost: 2.13 },
-    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.6e-03, predicted_integral: 7.6e-04, relative_cost: 2.36 },
-    Setting { kernel: es(5), pad: 2.0, predicted_error: 6.2e-04, predicted_integral: 4.7e-04, relative_cost: 2.83 },
-    Setting { kernel: es(6), pad: 1.25, predicted_error: 2.1e-02, predicted_integral: 3.6e-03, relative_cost: 2.35 },
-    Setting { kernel: es(6), pad: 1.5, predicted_error: 2.2e-03, predicted_integral: 1.2e-03, relative_cost: 2.49 },
-    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.8e-03, predicted_integral: 1.1e-03, relative_cost: 3.144 },
-    Setting { kernel: es(7), pad: 2.0, predicted_error: 4.8e-04, predicted_integral: 5.6e-04, relative_cost: 3.8 },
-    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-03, predicted_integral: 1.1e-03, relative_cost: 4.59 },
+    Setting { kernel: es(4), pad: 1.5, predicted_error: 3.0e-02, predicted_integral: 3.0e-03, relative_cost: 1.35 },
+    Setting { kernel: es(5), pad: 1.25, predicted_error: 2.5e-02, predicted_integral: 4.5e-03, relative_cost: 1.4 },
+    Setting { kernel: es(5), pad: 1.5, predicted_error: 3.6e-03, predicted_integral: 7.6e-04, relative_cost: 1.67 },
+    Setting { kernel: es(5), pad: 2.0, predicted_error: 6.2e-04, predicted_integral: 4.7e-04, relative_cost: 2.48 },
+    Setting { kernel: es(6), pad: 1.25, predicted_error: 2.1e-02, predicted_integral: 3.6e-03, relative_cost: 1.63 },
+    Setting { kernel: es(6), pad: 1.5, predicted_error: 2.2e-03, predicted_integral: 1.2e-03, relative_cost: 1.86 },
+    Setting { kernel: es(7), pad: 1.5, predicted_error: 3.8e-03, predicted_integral: 1.1e-03, relative_cost: 2.17 },
+    Setting { kernel: es(7), pad: 2.0, predicted_error: 4.8e-04, predicted_integral: 5.6e-04, relative_cost: 3.34 },
+    Setting { kernel: es(8), pad: 1.5, predicted_error: 7.3e-03, predicted_integral: 1.1e-03, relative_cost: 2.8 },
 ];
 
 #[cfg(test)]
