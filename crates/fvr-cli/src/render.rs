@@ -294,14 +294,6 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
         p[2],
         m.kernel
     ));
-    let per_batch =
-        (fvr::batch_size(&spectra, &views[0], &grid, batch_memory) / modes.len()).max(1);
-    if per_batch > 1 && views.len() > 1 {
-        say(format!(
-            "{} views in batches of up to {per_batch}, each in one pass over the store",
-            views.len()
-        ));
-    }
     let part = match share {
         Some(s) => fvr_share(views.len(), s),
         None => 0..views.len(),
@@ -418,6 +410,14 @@ fn log_render(
     say: &dyn Fn(String),
 ) {
     let n = stats.views as f64;
+    // The library sized the batches (fvr::batch_size, planning the views' slabs): said from
+    // its stats rather than planned a second time here.
+    if stats.batch > 1 && stats.views > 1 {
+        say(format!(
+            "{} views in batches of up to {}, each in one pass over the store",
+            stats.views, stats.batch
+        ));
+    }
     clock.lap(&format!(
         "{} view(s) of {}x{}: {:.2} ms slice + {:.2} ms inverse FFT per view; writing {:.2} ms per view (overlapped)",
         stats.views,

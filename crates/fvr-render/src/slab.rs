@@ -26,7 +26,8 @@
 //!    then along z. This costs one update per sample instead of W².
 //! 2. [`SlabScratch::combine`]: a prefix sum over the rows gives each touched row its place
 //!    in one compact buffer; the rows are combined into it in storage order, in parallel by z
-//!    plane.
+//!    plane ([`SlabTarget::combine_group`], which also combines a store's bricks, row group
+//!    by row group, in a batch of views: `crate::batch`).
 //! 3. `fill_slice` with a sampler over the compact buffer ([`Slab`]): tap row (z, y), columns
 //!    col.. is at `base[z·n1 + y] + col` of the buffer.
 //!
@@ -66,8 +67,6 @@ pub(crate) struct SlabScratch {
     partial: Vec<(Vec<u32>, Vec<u32>)>,
     /// See [`Slab::base`].
     base: Vec<usize>,
-    /// The first index in `values` of each z plane's rows, n2 + 1 entries.
-    plane_start: Vec<usize>,
     values: Vec<Complex32>,
 }
 
@@ -155,6 +154,67 @@ impl SlabScratch {
         }
     }
 
+    /// Places every touched row in the compact buffer: `base` from the planned ranges (a
+    /// prefix sum), `values` sized to hold them.
+    fn layout(&mut self) {
+        self.base.clear();
+        let mut next = 0usize;
+        for (&lo, &hi) in self.lo.iter().zip(&self.hi) {
+            self.base.push(next.wrapping_sub(lo as usize));
+            next += hi.saturating_sub(lo) as usize;
+        }
+        // Not cleared first: the combine writes every one of the `next` values (each
+        // touched row its h − lo), so the last view's values are only overwritten, and the
+        // serial zero fill (~10 % of the combine at 128³, BENCHMARKS.md) is saved.
+        self.values.resize(next, Complex32::new(0.0, 0.0));
+    }
+
+    /// Pass 1 and the layout of a view whose source is read through row groups (a batch of
+    /// views over a store's bricks, `crate::batch`): the rows are then combined group by group
+    /// ([`SlabTarget::combine_group`]). The planning's scratch is released, so that a batch
+    /// holds per view only the slab and its per-row ranges.
+    pub(crate) fn plan_for_groups<S: SpectrumSource + ?Sized, const W: usize>(
+        &mut self,
+        src: &S,
+        table: &KernelTable,
+        sp: &SliceParams,
+    ) {
+        self.plan::<S, W>(src, table, sp);
+        self.layout();
+        self.tmp_lo = Vec::new();
+        self.tmp_hi = Vec::new();
+        self.partial = Vec::new();
+    }
+
+    /// The combined slab, as [`SlabScratch::build`] returns it.
+    pub(crate) fn slab(&self) -> Slab<'_> {
+        Slab {
+            values: &self.values,
+            base: &self.base,
+        }
+    }
+
+    /// Bytes held for the view (its per-row ranges and the slab).
+    pub(crate) fn bytes(&self) -> usize {
+        use std::mem::size_of_val;
+        size_of_val(&self.lo[..])
+            + size_of_val(&self.hi[..])
+            + size_of_val(&self.base[..])
+            + size_of_val(&self.values[..])
+    }
+
+    /// Where the groups' combine writes this view's slab (see [`SlabTarget`]).
+    pub(crate) fn target(&mut self, weights: &[f32]) -> SlabTarget<'_> {
+        SlabTarget {
+            lo: &self.lo,
+            hi: &self.hi,
+            base: &self.base,
+            len: self.values.len(),
+            values: self.values.as_mut_ptr(),
+            wd: duplicated_weights(weights),
+        }
+    }
+
     /// Pass 2: places every touched row in the compact buffer and fills it with Σ_b w_b·G_b.
     fn combine<S: SpectrumSource + ?Sized>(
         &mut self,
@@ -167,131 +227,161 @@ impl SlabScratch {
         let [_, n1, n2] = meta.padded;
         let bands = meta.band_count();
         let row_stride = meta.row_len() * bands;
-        self.base.clear();
-        self.plane_start.clear();
-        let mut next = 0usize;
-        for (r, (&lo, &hi)) in self.lo.iter().zip(&self.hi).enumerate() {
-            if r % n1 == 0 {
-                self.plane_start.push(next);
-            }
-            self.base.push(next.wrapping_sub(lo as usize));
-            next += hi.saturating_sub(lo) as usize;
-        }
-        self.plane_start.push(next);
-        // Not cleared first: the planes below write every one of the `next` values (each
-        // touched row its h − lo), so the last view's values are only overwritten, and the
-        // serial zero fill (~10 % of the combine at 128³, BENCHMARKS.md) is saved.
-        self.values.resize(next, Complex32::new(0.0, 0.0));
-        // The weights duplicated per float (w0, w0, w1, w1, …) against the bands' (re, im).
-        let wd: Vec<f32> = weights.iter().flat_map(|&w| [w, w]).collect();
-        // One disjoint piece of the buffer per z plane.
-        let mut planes = Vec::with_capacity(n2);
-        let mut rest = &mut self.values[..];
-        for z in 0..n2 {
-            let (plane, tail) = rest.split_at_mut(self.plane_start[z + 1] - self.plane_start[z]);
-            planes.push((z, plane));
-            rest = tail;
-        }
-        let (lo, hi) = (&self.lo, &self.hi);
-        planes.into_par_iter().for_each(|(z, plane)| {
-            let rows = z * n1..(z + 1) * n1;
-            run_as!(
-                isa,
-                combine_plane,
-                combine_plane_avx2,
-                combine_plane_avx512,
-                <>,
-                (data, lo, hi, rows, bands, row_stride, &wd, plane)
-            )
+        self.layout();
+        let target = self.target(weights);
+        // The z planes in parallel, each a group of rows of its own.
+        (0..n2).into_par_iter().for_each(|z| {
+            let plane = RowGroup {
+                data: &data[z * n1 * row_stride..],
+                ys: 0..n1,
+                zs: z..z + 1,
+                n1,
+                bands,
+                row_values: row_stride,
+            };
+            // SAFETY: each plane is combined by one call, and planes share no row.
+            unsafe { target.combine_group(&plane, isa) };
         });
     }
 }
 
-/// Combines the touched rows `rows` (one z plane) of `data` into `plane` (see
-/// [`SlabScratch::combine`]): `lo`/`hi` the rows' column ranges, `wd` the band weights
-/// duplicated per float.
-/// `L` must be available ([`crate::lanes::Lanes`]).
-#[allow(clippy::too_many_arguments)]
+/// The band weights duplicated per float (w0, w0, w1, w1, …) against the bands' (re, im).
+fn duplicated_weights(weights: &[f32]) -> Vec<f32> {
+    weights.iter().flat_map(|&w| [w, w]).collect()
+}
+
+/// One view's planned slab, filled group by group: several groups (disjoint sets of rows)
+/// write into it at once, each only the runs of its own rows, which the layout placed at
+/// disjoint ranges of the buffer ([`SlabScratch::layout`]).
+pub(crate) struct SlabTarget<'a> {
+    lo: &'a [u32],
+    hi: &'a [u32],
+    base: &'a [usize],
+    values: *mut Complex32,
+    len: usize,
+    wd: Vec<f32>,
+}
+
+// SAFETY: the buffer behind `values` is only written through `combine_group`, at the runs of
+// the rows of the group it is given; callers give each group to one thread at a time and the
+// groups' rows are disjoint, so no two threads write one value (and nothing reads the buffer
+// until every group is done: the borrow of the scratch lasts as long as the target).
+unsafe impl Send for SlabTarget<'_> {}
+unsafe impl Sync for SlabTarget<'_> {}
+
+impl SlabTarget<'_> {
+    /// Whether the slab holds any of the rows `ys` × `zs`.
+    pub(crate) fn touches(
+        &self,
+        ys: std::ops::Range<usize>,
+        zs: std::ops::Range<usize>,
+        n1: usize,
+    ) -> bool {
+        zs.into_iter().any(|z| {
+            let rows = z * n1 + ys.start..z * n1 + ys.end;
+            self.lo[rows.clone()]
+                .iter()
+                .zip(&self.hi[rows])
+                .any(|(l, h)| h > l)
+        })
+    }
+
+    /// Combines the touched runs of the rows of `g` into the slab.
+    ///
+    /// # Safety
+    /// No other call for a group sharing a row of this one may run at the same time.
+    pub(crate) unsafe fn combine_group(&self, g: &RowGroup, isa: Isa) {
+        run_as!(
+            isa,
+            combine_group,
+            combine_group_avx2,
+            combine_group_avx512,
+            <>,
+            (self, g)
+        )
+    }
+}
+
+/// A group of stored rows, as [`SlabTarget::combine_group`] reads it: `data` its samples,
+/// rows z-major (row (y, z) at `((z − zs.start)·ys.len() + y − ys.start)·row_values`, then
+/// column c at `c·bands` more), for a grid of `n1` rows per z plane.
+pub(crate) struct RowGroup<'a> {
+    pub(crate) data: &'a [Complex32],
+    pub(crate) ys: std::ops::Range<usize>,
+    pub(crate) zs: std::ops::Range<usize>,
+    pub(crate) n1: usize,
+    pub(crate) bands: usize,
+    pub(crate) row_values: usize,
+}
+
+/// [`SlabTarget::combine_group`] with `L`'s sums; `L` must be available.
 #[inline(always)]
-fn combine_plane<L: Lanes>(
-    data: &[Complex32],
-    lo: &[u32],
-    hi: &[u32],
-    rows: std::ops::Range<usize>,
-    bands: usize,
-    row_stride: usize,
-    wd: &[f32],
-    plane: &mut [Complex32],
-) {
-    let run_of = |r: usize| {
-        let (l, h) = (lo[r] as usize, hi[r] as usize);
-        (r * row_stride + l * bands, h.saturating_sub(l) * bands)
-    };
-    // The rows of a plane are 16 KB and more apart, and a touched run is short (~W
-    // columns of all bands), too short for the hardware prefetcher to get going:
-    // hint each row's run ROWS_AHEAD rows before combining it.
-    for r in rows.clone().take(ROWS_AHEAD) {
-        let (start, len) = run_of(r);
-        if len > 0 {
-            fvr_spectrum::prefetch_run(data, start, len);
-        }
-    }
-    let mut out = 0;
-    for r in rows.clone() {
-        if rows.contains(&(r + ROWS_AHEAD)) {
-            let (start, len) = run_of(r + ROWS_AHEAD);
-            if len > 0 {
-                fvr_spectrum::prefetch_run(data, start, len);
+fn combine_group<L: Lanes>(t: &SlabTarget, g: &RowGroup) {
+    let RowGroup {
+        data,
+        ref ys,
+        ref zs,
+        n1,
+        bands,
+        row_values,
+    } = *g;
+    let ny = ys.len();
+    for (zi, z) in zs.clone().enumerate() {
+        // Row yi's index, the start of its touched run in `data`, and its columns.
+        let run = |yi: usize| {
+            let r = z * n1 + ys.start + yi;
+            let (l, h) = (t.lo[r] as usize, t.hi[r] as usize);
+            (r, (zi * ny + yi) * row_values + l * bands, l, h)
+        };
+        // The rows are a row stride apart and a touched run is short (~W columns of all
+        // bands), too short for the hardware prefetcher to get going: hint each row's run
+        // ROWS_AHEAD rows before combining it.
+        let hint = |yi: usize| {
+            let (_, start, l, h) = run(yi);
+            if h > l {
+                fvr_spectrum::prefetch_run(data, start, (h - l) * bands);
             }
+        };
+        (0..ny.min(ROWS_AHEAD)).for_each(hint);
+        for yi in 0..ny {
+            if yi + ROWS_AHEAD < ny {
+                hint(yi + ROWS_AHEAD);
+            }
+            let (r, start, l, h) = run(yi);
+            if h <= l {
+                continue;
+            }
+            let at = t.base[r].wrapping_add(l);
+            // The layout placed the run inside the slab ([`SlabScratch::layout`]: `base` is
+            // the prefix sum of the same ranges, and `len` their total), so only the group's
+            // side is checked at run time: `combine_run` reads the run's points from `data`.
+            debug_assert!(at + (h - l) <= t.len, "a planned run outside the slab");
+            assert!(
+                start + (h - l) * bands <= data.len(),
+                "a planned run outside its row group"
+            );
+            // SAFETY: in bounds (above); this row's run is written by this call only (the
+            // type's and the caller's contract).
+            let out = unsafe { std::slice::from_raw_parts_mut(t.values.add(at), h - l) };
+            // SAFETY: `combine_group::<L>` runs only where `L` is available (its docs).
+            unsafe { L::combine_run(as_floats(&data[start..]), &t.wd, out) };
         }
-        let (l, h) = (lo[r] as usize, hi[r] as usize);
-        if h <= l {
-            continue;
-        }
-        let start = r * row_stride + l * bands;
-        // The run's points and whatever follows them in `data` (which the sum may read,
-        // weighted by zero).
-        let run = as_floats(&data[start..]);
-        debug_assert!(run.len() >= (h - l) * bands * 2);
-        // SAFETY: `combine_plane::<L>` runs only where `L` is available (its docs).
-        unsafe { L::combine_run(run, wd, &mut plane[out..out + h - l]) };
-        out += h - l;
     }
 }
 
-/// [`combine_plane`] compiled for AVX2 + FMA ([`crate::isa`]).
+/// [`combine_group`] compiled for AVX2 + FMA ([`crate::isa`]).
 #[cfg(target_arch = "x86_64")]
-#[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn combine_plane_avx2(
-    data: &[Complex32],
-    lo: &[u32],
-    hi: &[u32],
-    rows: std::ops::Range<usize>,
-    bands: usize,
-    row_stride: usize,
-    wd: &[f32],
-    plane: &mut [Complex32],
-) {
-    combine_plane::<crate::lanes::Avx2>(data, lo, hi, rows, bands, row_stride, wd, plane)
+unsafe fn combine_group_avx2(t: &SlabTarget, g: &RowGroup) {
+    combine_group::<crate::lanes::Avx2>(t, g)
 }
 
-/// [`combine_plane`] compiled for AVX-512 ([`crate::isa`]).
+/// [`combine_group`] compiled for AVX-512 ([`crate::isa`]).
 #[cfg(all(target_arch = "x86_64", fvr_avx512))]
 #[clippy::msrv = "1.89"]
-#[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn combine_plane_avx512(
-    data: &[Complex32],
-    lo: &[u32],
-    hi: &[u32],
-    rows: std::ops::Range<usize>,
-    bands: usize,
-    row_stride: usize,
-    wd: &[f32],
-    plane: &mut [Complex32],
-) {
-    combine_plane::<crate::lanes::Avx512>(data, lo, hi, rows, bands, row_stride, wd, plane)
+unsafe fn combine_group_avx512(t: &SlabTarget, g: &RowGroup) {
+    combine_group::<crate::lanes::Avx512>(t, g)
 }
 
 /// Makes `v` `len` copies of `value`, reusing its allocation.
@@ -342,7 +432,7 @@ fn dilate(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::dilate;
     use crate::{BandPath, Projector};
     use fvr_core::{Band, VoxelModel};
@@ -353,7 +443,7 @@ mod tests {
 
     /// A spectrum of `bands` bands with random values (the paths must agree on any data, not
     /// only on the Hermitian-consistent spectra of real volumes).
-    fn random_spectrum(
+    pub(crate) fn random_spectrum(
         dims: [usize; 3],
         padded: [usize; 3],
         kernel: Kernel,

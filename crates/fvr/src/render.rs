@@ -5,13 +5,15 @@ use crate::attributes::{FrameAttributes, Method, Provenance};
 use crate::error::Result;
 use crate::mode::ResolvedMode;
 use crate::spectra::Spectra;
+use fvr_core::VoxelModel;
 use fvr_exr::{Compression, Image, SequencePreview};
 use fvr_geometry::{ImageGrid, ViewBasis};
 use fvr_render::Projector;
 use std::path::{Path, PathBuf};
 
-/// Default memory for the planned slice samples of one batch (about
-/// [`fvr_render::BATCH_BYTES_PER_SAMPLE`] bytes per sample, at most ~24 MB per 445×445 view).
+/// Default memory for what one batch plans ([`Projector::batch_bytes_per_view`]: about
+/// [`fvr_render::BATCH_BYTES_PER_SAMPLE`] bytes per slice sample, at most ~24 MB per 445×445
+/// view; a multi-band view's slab ~21 MB at 512² stored rows).
 pub const DEFAULT_BATCH_MEMORY: u64 = 512 << 20;
 
 /// One rendered view with its header.
@@ -221,23 +223,37 @@ pub fn frame_path(path: &Path, frame: usize) -> PathBuf {
 }
 
 /// Views per batch: a store read through its brick cache renders in batches each in one
-/// pass over the store (every brick decoded once per batch), each batch holding its planned
-/// slice samples in at most `batch_memory` bytes; spectra in memory render view by view.
+/// pass over the store (every brick decoded once per batch), each batch holding what it
+/// plans (slice samples, or the views' slabs: [`Projector::batch_bytes_per_view`]) in at most
+/// `batch_memory` bytes; spectra in memory render view by view. The bytes per view are the
+/// largest of up to [`BATCH_SIZE_PROBES`] views spread over `views` (a turntable's views need
+/// about the same; other lists may vary more), with a quarter more for the views not planned.
 pub fn batch_size(
     spectra: &Spectra,
-    first: &ViewBasis,
+    views: &[ViewBasis],
+    voxel_model: VoxelModel,
     grid: &ImageGrid,
     batch_memory: u64,
 ) -> usize {
-    if spectra.all_in_memory() {
+    if spectra.all_in_memory() || views.is_empty() {
         return 1;
     }
-    let per_view =
-        spectra.source().samples_per_view(first, grid) * fvr_render::BATCH_BYTES_PER_SAMPLE;
-    usize::try_from(batch_memory / per_view.max(1) as u64)
+    let projector = Projector::with_voxel_model(voxel_model);
+    let step = views.len().div_ceil(BATCH_SIZE_PROBES);
+    let largest = views
+        .iter()
+        .step_by(step)
+        .map(|v| spectra.source().batch_bytes_per_view(&projector, v, grid))
+        .max()
+        .unwrap_or(0);
+    let per_view = largest.saturating_add(largest / 4).max(1);
+    usize::try_from(batch_memory / per_view as u64)
         .unwrap_or(usize::MAX)
         .max(1)
 }
+
+/// Views [`batch_size`] plans to size a batch.
+pub const BATCH_SIZE_PROBES: usize = 8;
 
 /// Renders `views` of `mode` on `grid`, handing each finished [`Frame`] to `sink` in order
 /// (a sink returning `Ok(false)` stops the render). `sequence` numbers the frames
@@ -360,7 +376,8 @@ fn render_parts(
         period,
     };
     let extent: [f64; 3] = std::array::from_fn(|d| meta.dims[d] as f64 * meta.spacing[d]);
-    let per_batch = (batch_size(spectra, first, grid, batch_memory) / modes.len()).max(1);
+    let per_batch =
+        (batch_size(spectra, mine, voxel_model, grid, batch_memory) / modes.len()).max(1);
     let projector = Projector::with_voxel_model(voxel_model);
     let mut stats = RenderStats {
         views: mine.len(),

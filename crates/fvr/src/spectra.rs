@@ -521,7 +521,12 @@ pub(crate) trait SourceRender {
         views: &[(Vec<f32>, fvr_geometry::ViewBasis)],
         grid: &ImageGrid,
     ) -> Result<Vec<fvr_render::Rendered>>;
-    fn samples_per_view(&self, basis: &fvr_geometry::ViewBasis, grid: &ImageGrid) -> usize;
+    fn batch_bytes_per_view(
+        &self,
+        p: &fvr_render::Projector,
+        basis: &fvr_geometry::ViewBasis,
+        grid: &ImageGrid,
+    ) -> usize;
 }
 
 impl<S: SpectrumSource> SourceRender for S {
@@ -533,8 +538,13 @@ impl<S: SpectrumSource> SourceRender for S {
     ) -> Result<Vec<fvr_render::Rendered>> {
         Ok(p.render_batch(self, views, grid)?)
     }
-    fn samples_per_view(&self, basis: &fvr_geometry::ViewBasis, grid: &ImageGrid) -> usize {
-        fvr_render::Projector::samples_per_view(self, basis, grid)
+    fn batch_bytes_per_view(
+        &self,
+        p: &fvr_render::Projector,
+        basis: &fvr_geometry::ViewBasis,
+        grid: &ImageGrid,
+    ) -> usize {
+        p.batch_bytes_per_view(self, basis, grid)
     }
 }
 
