@@ -673,30 +673,24 @@ fn a_single_view_decodes_only_the_bricks_it_touches() {
         .collect();
     let (decodes, bricks) = (numbers[1], numbers[2]);
     assert!(decodes > 0 && 2 * decodes < bricks, "a thin slab: {line}");
-    // More than fvr::LAZY_VIEWS views load the store whole; the first is the same view.
-    let views = dir.join("views.txt");
-    let mut list = String::from("0,0,-1\n");
-    for i in 0..fvr::LAZY_VIEWS {
-        list.push_str(&format!("{},1,0.5\n", i as f64 * 0.3));
-    }
-    std::fs::write(&views, list).unwrap();
-    let whole = dir.join("whole.exr");
-    let o = run_ok(
-        &[
-            "render",
-            s(&store),
-            "-o",
-            s(&whole),
-            "--mode",
-            "contour",
-            "--views",
-        ]
-        .iter()
-        .copied()
-        .chain([s(&views)])
-        .collect::<Vec<_>>(),
-    );
-    assert!(stderr(&o).contains("decoded into memory"), "{}", stderr(&o));
+    // Contours (several bands) read lazily up to fvr::LAZY_VIEWS_BANDS views, and more load
+    // the store whole; the first view is the same one.
+    let render_views = |count: usize, name: &str| {
+        let views = dir.join(format!("{name}.txt"));
+        let mut list = String::from("0,0,-1\n");
+        for i in 1..count {
+            list.push_str(&format!("{},1,0.5\n", i as f64 * 0.01));
+        }
+        std::fs::write(&views, list).unwrap();
+        let out = dir.join(format!("{name}.exr"));
+        let args = ["render", s(&store), "-o", s(&out), "--mode", "contour"];
+        let o = run_ok(&[&args[..], &["--views", s(&views)]].concat());
+        (out, stderr(&o))
+    };
+    let (_, log) = render_views(fvr::LAZY_VIEWS_BANDS, "many");
+    assert!(log.contains("only the bricks the views touch"), "{log}");
+    let (whole, log) = render_views(fvr::LAZY_VIEWS_BANDS + 1, "whole");
+    assert!(log.contains("decoded into memory"), "{log}");
     let a = fvr_exr::read_exr(&lazy).unwrap().0.data;
     let b = fvr_exr::read_exr(&whole.with_file_name("whole.0000.exr"))
         .unwrap()

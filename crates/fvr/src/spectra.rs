@@ -65,9 +65,10 @@ pub struct SpectraOptions {
     /// [`Cache::Off`]) and never for a store given as the input.
     pub combination: Option<Combination>,
     /// How many views the caller will render from these spectra, if known: a store read for
-    /// at most [`LAZY_VIEWS`] views is not decoded whole but mapped, each view decoding only
-    /// the bricks its slice touches (within `memory`); more views, or None, load a store
-    /// that fits `memory` whole.
+    /// at most [`LAZY_VIEWS`] views of one band (X-ray), or [`LAZY_VIEWS_BANDS`] of several,
+    /// is not decoded whole but mapped, each batch of views decoding only the bricks its
+    /// slices touch (within `memory`); more views, or None, load a store that fits `memory`
+    /// whole.
     pub views: Option<usize>,
     /// The sample precision of a store prepared now (a cached f32 store also serves f16):
     /// [`AccuracyChoice::precision`](crate::AccuracyChoice::precision) gives f16 where the
@@ -75,19 +76,31 @@ pub struct SpectraOptions {
     pub precision: fvr_store::Precision,
 }
 
-/// Views up to which a store is read lazily (see [`SpectraOptions::views`]). Measured
-/// (BENCHMARKS.md, "First view from a warm cache"): one view of a 3.4 GB contour store takes
-/// 0.98 s lazily against 7.2 s loaded whole; turntables of 2, 4 and 8 views 0.35, 1.3 and
-/// 2.6 s against 3.4–7.2, 2.7–3.1 and 2.9–4.5 s; 16 views tie (3.3–4.2 s against 3.3–4.4 s)
-/// and 32 and 64 views are faster loaded whole (4.2–5.3 s against 5.6–6.1 s, 5.2 s against
-/// 8.8–9.5 s).
+/// Views of one band (X-ray) up to which a store is read lazily (see
+/// [`SpectraOptions::views`]). Measured (BENCHMARKS.md, "First view from a warm cache"): one
+/// view of a 3.4 GB contour store takes 0.98 s lazily against 7.2 s loaded whole; and, after
+/// the batches took the slab ("Batches of views through the slab", "How many views read
+/// lazily, again"), a 16-view X-ray turntable of a 256³ store (531 MB) 0.78 s lazily against
+/// 0.66 s loaded whole.
 pub const LAZY_VIEWS: usize = 8;
 
+/// Views of several bands (contours, shading, a turntable's combined volumes) up to which a
+/// store is read lazily. Measured (BENCHMARKS.md, "How many views read lazily, again"): a
+/// 3.4 GB contour store, turntables of 16–128 views, 2.1–4.3 s lazily against 3.9–5.3 s
+/// loaded whole, 256 views 6.0 against 5.5 s; a 435 MB one, 32–64 views 0.41–0.58 s against
+/// 0.55–0.67 s, 128 views a tie (0.91–0.97 against 0.92–0.94 s).
+pub const LAZY_VIEWS_BANDS: usize = 128;
+
 impl SpectraOptions {
-    /// How a store is read for these options.
-    fn load(&self) -> fvr_store::Load {
+    /// How a store is read for these options, rendering `bands` bands.
+    fn load(&self, bands: usize) -> fvr_store::Load {
+        let lazy = if bands > 1 {
+            LAZY_VIEWS_BANDS
+        } else {
+            LAZY_VIEWS
+        };
         match self.views {
-            Some(n) if n <= LAZY_VIEWS => fvr_store::Load::Lazy,
+            Some(n) if n <= lazy => fvr_store::Load::Lazy,
             _ => fvr_store::Load::Auto,
         }
     }
@@ -255,9 +268,14 @@ impl Spectra {
         crate::check_pad(opts.pad)?;
         let has_sh = bands.iter().any(|b| matches!(b, Band::Sh { .. }));
         let gradient = opts.gradient.unwrap_or(GradientOperator::Central);
+        // The bands a view reads: a turntable's combined volumes, or these.
+        let rendered = opts
+            .combination
+            .as_ref()
+            .map_or(bands.len(), |c| c.bands().len());
         if let Input::Store { path, manifest } = input {
             check_store_input(path, manifest, bands, opts)?;
-            let s = Spectrum::open_for(path, opts.memory, opts.load(), Some(bands))?;
+            let s = Spectrum::open_for(path, opts.memory, opts.load(rendered), Some(bands))?;
             return Ok(Spectra {
                 gradient: store_gradient(s.manifest()),
                 body: Body::Store(Box::new(s)),
@@ -309,7 +327,7 @@ impl Spectra {
                 ..Default::default()
             },
             memory: opts.memory,
-            load: opts.load(),
+            load: opts.load(rendered),
         };
         let mut quarantined = Vec::new();
         let (s, origin) = open_cached(input, &recipe, Reuse::Opened, &mut quarantined)?;
