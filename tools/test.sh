@@ -100,3 +100,27 @@ fi
 # The speed/accuracy harness, quick: every named setting within its bound on phantoms, white
 # noise and real scans, against exact images computed without fvr's code (tools/accuracy.py).
 python3 tools/accuracy.py --quick --fvr target/release/fvr
+# aarch64: the renderer's NEON sums (crates/fvr-render/src/lanes.rs, `Neon`) linted, and its
+# tests cross-compiled and run under qemu's user-mode emulator, so that the NEON paths are
+# checked against the portable ones on every run. The Rust target comes from rustup, the
+# cross linker and qemu from apt (as root); where they cannot be installed the check is
+# skipped, saying so.
+AARCH64=aarch64-unknown-linux-gnu
+has_aarch64() { command -v rustup >/dev/null && rustup target list --installed 2>/dev/null | grep -qx "$AARCH64"; }
+if ! has_aarch64 && command -v rustup >/dev/null; then
+    echo "installing the $AARCH64 Rust target (rustup)" >&2
+    rustup target add "$AARCH64" >&2 || true
+fi
+if ! { command -v aarch64-linux-gnu-gcc && command -v qemu-aarch64; } >/dev/null && [ "$(id -u)" = 0 ] \
+    && command -v apt-get >/dev/null; then
+    echo "installing gcc-aarch64-linux-gnu and qemu-user (apt)" >&2
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc-aarch64-linux-gnu qemu-user
+fi
+if has_aarch64 && command -v aarch64-linux-gnu-gcc >/dev/null && command -v qemu-aarch64 >/dev/null; then
+    export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc
+    export CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_RUNNER="qemu-aarch64 -L /usr/aarch64-linux-gnu"
+    cargo clippy -p fvr-render --all-targets --target "$AARCH64" -- -D warnings
+    cargo test -p fvr-render --lib --target "$AARCH64"
+else
+    echo "the $AARCH64 target, its cross linker or qemu-aarch64 not installed: the NEON tests are skipped" >&2
+fi

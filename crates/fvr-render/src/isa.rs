@@ -6,8 +6,9 @@
 //! AVX-512 (when built by Rust ≥ 1.89, whose AVX-512 target features they need: `build.rs`),
 //! and each view runs the widest the CPU reports. The portable build stays the reference: the
 //! wider ones sum in another order and fuse multiply-adds, within 1e-6 relative of it (tests).
-//! Other architectures run the portable build (what their baseline vectorises; NEON is part
-//! of aarch64's).
+//! On aarch64, NEON with fused multiply-add is the baseline: the same loops written with its
+//! intrinsics (`crate::lanes::Neon`) run without a run-time check, the portable build staying
+//! the reference there too. Other architectures run the portable build.
 
 use std::sync::OnceLock;
 
@@ -16,6 +17,8 @@ use std::sync::OnceLock;
 pub enum Isa {
     /// The build target's baseline (x86-64: SSE2 without FMA).
     Portable,
+    /// aarch64's NEON with fused multiply-add (its baseline).
+    Neon,
     /// AVX2 with fused multiply-add.
     Avx2Fma,
     /// AVX-512F (and AVX2, FMA).
@@ -23,11 +26,12 @@ pub enum Isa {
 }
 
 impl Isa {
-    pub const ALL: [Isa; 3] = [Isa::Portable, Isa::Avx2Fma, Isa::Avx512];
+    pub const ALL: [Isa; 4] = [Isa::Portable, Isa::Neon, Isa::Avx2Fma, Isa::Avx512];
 
     pub fn name(self) -> &'static str {
         match self {
             Isa::Portable => "portable",
+            Isa::Neon => "neon",
             Isa::Avx2Fma => "avx2+fma",
             Isa::Avx512 => "avx512f",
         }
@@ -37,6 +41,7 @@ impl Isa {
     pub fn parse(s: &str) -> Option<Isa> {
         match s.trim().to_ascii_lowercase().as_str() {
             "portable" | "scalar" => Some(Isa::Portable),
+            "neon" => Some(Isa::Neon),
             "avx2" | "avx2+fma" => Some(Isa::Avx2Fma),
             "avx512" | "avx512f" => Some(Isa::Avx512),
             _ => None,
@@ -47,6 +52,8 @@ impl Isa {
     pub fn available(self) -> bool {
         match self {
             Isa::Portable => true,
+            #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+            Isa::Neon => true,
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2Fma => {
                 std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
@@ -71,9 +78,9 @@ impl Isa {
     }
 
     /// What the slicer runs by default: [`Isa::best`], or the narrower set named by the
-    /// environment variable `FVR_ISA` (`portable`, `avx2`, `avx512`) for comparisons; a name
-    /// this CPU cannot run, or an unknown one, leaves the best (a wider set than the CPU has
-    /// is never run).
+    /// environment variable `FVR_ISA` (`portable`, `neon`, `avx2`, `avx512`) for comparisons;
+    /// a name this CPU cannot run, or an unknown one, leaves the best (a wider set than the
+    /// CPU has is never run).
     pub fn selected() -> Isa {
         static SELECTED: OnceLock<Isa> = OnceLock::new();
         *SELECTED.get_or_init(|| {
@@ -97,7 +104,8 @@ impl std::fmt::Display for Isa {
 /// directly, or through `$avx2` and `$avx512`, wrappers of the other generics that carry the
 /// target features (`#[target_feature(enable = "avx2,fma")]`, and `"avx512f,avx2,fma"` under
 /// `cfg(fvr_avx512)`) and only call `$body::<…, Avx2>` or `$body::<…, Avx512>`. `$isa`
-/// must be [`Isa::available`].
+/// must be [`Isa::available`]. On aarch64 `$body::<…, Neon>` is called directly (NEON is the
+/// target's baseline: no wrapper, no target features to add).
 macro_rules! run_as {
     ($isa:expr, $body:ident, $avx2:ident, $avx512:ident, <$($g:ty),*>, ($($arg:expr),* $(,)?)) => {
         match $isa {
@@ -107,6 +115,8 @@ macro_rules! run_as {
             // SAFETY: as above.
             #[cfg(target_arch = "x86_64")]
             $crate::isa::Isa::Avx2Fma => unsafe { $avx2::<$($g),*>($($arg),*) },
+            #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+            $crate::isa::Isa::Neon => $body::<$($g,)* $crate::lanes::Neon>($($arg),*),
             _ => $body::<$($g,)* $crate::lanes::Portable>($($arg),*),
         }
     };
@@ -122,7 +132,12 @@ mod tests {
         for i in Isa::ALL {
             assert_eq!(Isa::parse(i.name()), Some(i));
         }
-        assert_eq!(Isa::parse("neon"), None);
+        assert_eq!(Isa::parse("sve"), None);
+        // Each architecture's own sets, and only those, are available.
+        assert_eq!(Isa::Neon.available(), cfg!(target_arch = "aarch64"));
+        if !cfg!(target_arch = "x86_64") {
+            assert!(!Isa::Avx2Fma.available() && !Isa::Avx512.available());
+        }
         assert!(Isa::best().available());
         assert!(Isa::selected() <= Isa::best());
         assert!(Isa::Portable.available());

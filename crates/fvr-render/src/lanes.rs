@@ -16,7 +16,9 @@
 //!   ([`avx2::es_weights`]), instead of W scalar table lookups.
 //!
 //! [`Portable`] is the reference: the wider sets add in another order and fuse the
-//! multiply-adds, within 1e-6 relative of it on whole images (tests).
+//! multiply-adds, within 1e-6 relative of it on whole images (tests). `Neon` (aarch64) writes
+//! the same sums, the weights and the combine in 4-float registers; its voxel-model transform
+//! is the portable one.
 
 use crate::sampler::{as_floats, KernelTable, OneBandSum};
 use fvr_core::VoxelModel;
@@ -558,6 +560,293 @@ unsafe fn sinc3_or_model(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
     }
 }
 
+/// NEON with fused multiply-add (aarch64's baseline, so no run-time check): 4-float
+/// registers. Rows and bands are even float counts (complex values), so a tail is one 2-float
+/// half register.
+#[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+#[derive(Clone, Copy)]
+pub(crate) struct Neon;
+
+#[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+mod neon {
+    use std::arch::aarch64::*;
+
+    /// (Σ even lanes, Σ odd lanes): the re and im of interleaved complex sums.
+    #[inline(always)]
+    pub(super) unsafe fn split_sum(v: float32x4_t) -> (f32, f32) {
+        let h = vadd_f32(vget_low_f32(v), vget_high_f32(v));
+        (vget_lane_f32::<0>(h), vget_lane_f32::<1>(h))
+    }
+
+    /// The complex sums of two points' (re, im, re, im) accumulators, side by side.
+    #[inline(always)]
+    pub(super) unsafe fn reduce2(a: float32x4_t, b: float32x4_t) -> float32x4_t {
+        vaddq_f32(
+            vcombine_f32(vget_low_f32(a), vget_low_f32(b)),
+            vcombine_f32(vget_high_f32(a), vget_high_f32(b)),
+        )
+    }
+
+    /// Two floats from `p` in the low half, zeros in the high half.
+    ///
+    /// # Safety
+    /// Two floats from `p` are readable.
+    #[inline(always)]
+    pub(super) unsafe fn load_half(p: *const f32) -> float32x4_t {
+        // SAFETY: the caller's.
+        vcombine_f32(unsafe { vld1_f32(p) }, vdup_n_f32(0.0))
+    }
+
+    /// Σ_j base[4j..4j + 4]·w[j], lane by lane.
+    ///
+    /// # Safety
+    /// 4·NV floats from `base` are readable.
+    #[inline(always)]
+    unsafe fn dot_weights<const NV: usize>(base: *const f32, w: &[float32x4_t; NV]) -> float32x4_t {
+        let mut acc = [vdupq_n_f32(0.0); 2];
+        for (j, w) in w.iter().enumerate() {
+            // SAFETY: 4·j + 4 ≤ 4·NV floats (the caller's).
+            let v = unsafe { vld1q_f32(base.add(4 * j)) };
+            acc[j % 2] = vfmaq_f32(acc[j % 2], v, *w);
+        }
+        vaddq_f32(acc[0], acc[1])
+    }
+
+    /// [`super::Lanes::combine_run`] for points of at most 4·NV floats: the weights in
+    /// registers for the whole run, two points reduced together.
+    #[inline(always)]
+    pub(super) unsafe fn combine_run<const NV: usize>(
+        f: &[f32],
+        wd: &[f32],
+        out: &mut [super::Complex32],
+    ) {
+        let n = wd.len();
+        let points = out.len();
+        assert!(n <= 4 * NV && f.len() >= points * n);
+        let mut padded = [0.0f32; 64];
+        padded[..n].copy_from_slice(wd);
+        // SAFETY: 4·NV ≤ 64 floats of `padded`.
+        let w: [float32x4_t; NV] =
+            std::array::from_fn(|j| unsafe { vld1q_f32(padded.as_ptr().add(4 * j)) });
+        // Points whose 4·NV floats from their first lie within `f`: read with plain loads
+        // (the floats past a point's n are the next point's, or the run's tail, times 0).
+        let plain = if f.len() >= 4 * NV {
+            ((f.len() - 4 * NV) / n.max(1) + 1).min(points)
+        } else {
+            0
+        };
+        let fp = f.as_ptr();
+        // SAFETY: p < plain: floats p·n .. p·n + 4·NV lie within `f`.
+        let dot = |p: usize| unsafe { dot_weights(fp.add(p * n), &w) };
+        let pairs = plain / 2;
+        let op = out.as_mut_ptr().cast::<f32>();
+        for q in 0..pairs {
+            let p = 2 * q;
+            let r = reduce2(dot(p), dot(p + 1));
+            // SAFETY: points p, p + 1 < points are 4 floats of `out`.
+            unsafe { vst1q_f32(op.add(2 * p), r) };
+        }
+        for (p, c) in out.iter_mut().enumerate().take(plain).skip(2 * pairs) {
+            let (re, im) = split_sum(dot(p));
+            *c = super::Complex32::new(re, im);
+        }
+        for (p, c) in out.iter_mut().enumerate().skip(plain) {
+            // SAFETY: the caller's.
+            *c = unsafe { <super::Neon as super::Lanes>::combine(&f[p * n..(p + 1) * n], wd) };
+        }
+    }
+
+    /// e^x lane by lane for x ≤ 0, as the AVX2 `exp_nonpositive` computes it: x = n·ln 2 + r
+    /// (n the nearest integer to x·log₂e, ln 2 in two parts), e^r by its Taylor series to r⁷,
+    /// times 2^n built in the exponent bits; x clamped at −87.
+    #[inline(always)]
+    pub(super) unsafe fn exp_nonpositive(x: float32x4_t) -> float32x4_t {
+        const LN2_HI: f32 = 0.693_359_4;
+        const LN2_LO: f32 = -2.121_944_4e-4;
+        let x = vmaxq_f32(x, vdupq_n_f32(-87.0));
+        let n = vrndnq_f32(vmulq_n_f32(x, std::f32::consts::LOG2_E));
+        // vfmsq_f32(a, b, c) = a − b·c.
+        let r = vfmsq_f32(x, n, vdupq_n_f32(LN2_HI));
+        let r = vfmsq_f32(r, n, vdupq_n_f32(LN2_LO));
+        let mut p = vdupq_n_f32(1.0 / 5040.0);
+        for c in [
+            1.0 / 720.0,
+            1.0 / 120.0,
+            1.0 / 24.0,
+            1.0 / 6.0,
+            0.5,
+            1.0,
+            1.0,
+        ] {
+            p = vfmaq_f32(vdupq_n_f32(c), p, r);
+        }
+        let bits = vshlq_n_s32::<23>(vaddq_s32(vcvtnq_s32_f32(n), vdupq_n_s32(127)));
+        vmulq_f32(p, vreinterpretq_f32_s32(bits))
+    }
+
+    /// The exponential-of-semicircle weights of the W taps along each axis, as the AVX2
+    /// `es_weights` computes them (the same offsets, the same cancellation-free exponent),
+    /// four taps per register.
+    #[inline(always)]
+    pub(super) unsafe fn es_weights<const W: usize>(d: [f64; 3], beta: f32, w: [&mut [f32; W]; 3]) {
+        let scale = vdupq_n_f32(2.0 / W as f32);
+        let (one, zero) = (vdupq_n_f32(1.0), vdupq_n_f32(0.0));
+        let minus_beta = vdupq_n_f32(-beta);
+        let half = (W as f32 - 1.0) / 2.0;
+        let steps: [f32; 4] = [0.0, 1.0, 2.0, 3.0];
+        // SAFETY: four floats.
+        let steps = unsafe { vld1q_f32(steps.as_ptr()) };
+        for (d, w) in d.into_iter().zip(w) {
+            let s = vdupq_n_f32((d - (W as f64 - 1.0) / 2.0) as f32);
+            let mut out = [0.0f32; 16];
+            for (c, chunk) in out.chunks_exact_mut(4).enumerate().take(W.div_ceil(4)) {
+                // (W − 1)/2 − t for the chunk's taps t: exact half-integers.
+                let offset = vsubq_f32(vdupq_n_f32(half - (4 * c) as f32), steps);
+                let z = vmulq_f32(vaddq_f32(s, offset), scale);
+                let z2 = vmulq_f32(z, z);
+                let rest = vsubq_f32(one, z2);
+                let inside = vcgtq_f32(rest, zero);
+                let root = vsqrtq_f32(vmaxq_f32(rest, zero));
+                let x = vdivq_f32(vmulq_f32(minus_beta, z2), vaddq_f32(one, root));
+                let v = vreinterpretq_f32_u32(vandq_u32(
+                    vreinterpretq_u32_f32(exp_nonpositive(x)),
+                    inside,
+                ));
+                // SAFETY: `chunk` is 4 floats.
+                unsafe { vst1q_f32(chunk.as_mut_ptr(), v) };
+            }
+            w.copy_from_slice(&out[..W]);
+        }
+    }
+}
+
+#[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+impl Lanes for Neon {
+    #[inline(always)]
+    unsafe fn sample<const W: usize>(
+        data: &[Complex32],
+        rows: &[[usize; W]; W],
+        wx: &[f32; W],
+        wy: &[f32; W],
+        wz: &[f32; W],
+    ) -> Complex32 {
+        use std::arch::aarch64::*;
+        let full = 2 * W / 4;
+        let tail = W % 2 == 1; // one complex value past the full registers
+        let mut acc = [vdupq_n_f32(0.0); 8];
+        for (rows, &wz) in rows.iter().zip(wz) {
+            for (&row, &wy) in rows.iter().zip(wy) {
+                let f = as_floats(&data[row..row + W]).as_ptr();
+                let w = wy * wz;
+                for (c, a) in acc.iter_mut().enumerate().take(full) {
+                    // SAFETY: chunk c < full lies within the row's 2W floats.
+                    *a = vfmaq_n_f32(*a, unsafe { vld1q_f32(f.add(4 * c)) }, w);
+                }
+                if tail {
+                    // SAFETY: the row's last two floats.
+                    acc[full] =
+                        vfmaq_n_f32(acc[full], unsafe { neon::load_half(f.add(4 * full)) }, w);
+                }
+            }
+        }
+        let wd = duplicated(wx);
+        let mut total = vdupq_n_f32(0.0);
+        for (c, a) in acc.iter().enumerate().take(full + tail as usize) {
+            // SAFETY: 4·c + 4 ≤ 32 floats of `wd` (2W ≤ 32).
+            total = vfmaq_f32(total, *a, unsafe { vld1q_f32(wd.as_ptr().add(4 * c)) });
+        }
+        let (re, im) = neon::split_sum(total);
+        Complex32::new(re, im)
+    }
+
+    #[inline(always)]
+    unsafe fn combine(f: &[f32], wd: &[f32]) -> Complex32 {
+        use std::arch::aarch64::*;
+        let n = f.len().min(wd.len());
+        let (fp, wp) = (f.as_ptr(), wd.as_ptr());
+        let mut acc = [vdupq_n_f32(0.0); 2];
+        let mut i = 0;
+        while i + 8 <= n {
+            // SAFETY: i + 8 ≤ n floats of both.
+            unsafe {
+                acc[0] = vfmaq_f32(acc[0], vld1q_f32(fp.add(i)), vld1q_f32(wp.add(i)));
+                acc[1] = vfmaq_f32(acc[1], vld1q_f32(fp.add(i + 4)), vld1q_f32(wp.add(i + 4)));
+            }
+            i += 8;
+        }
+        if i + 4 <= n {
+            // SAFETY: i + 4 ≤ n floats of both.
+            unsafe { acc[0] = vfmaq_f32(acc[0], vld1q_f32(fp.add(i)), vld1q_f32(wp.add(i))) };
+            i += 4;
+        }
+        if i + 2 <= n {
+            // SAFETY: i + 2 ≤ n floats of both.
+            unsafe {
+                acc[1] = vfmaq_f32(
+                    acc[1],
+                    neon::load_half(fp.add(i)),
+                    neon::load_half(wp.add(i)),
+                )
+            };
+        }
+        let (re, im) = neon::split_sum(vaddq_f32(acc[0], acc[1]));
+        Complex32::new(re, im)
+    }
+
+    /// The weights in registers for the whole run, two points reduced together.
+    #[inline(always)]
+    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
+        // SAFETY (all arms): the caller's.
+        unsafe {
+            match wd.len().div_ceil(4) {
+                1 => neon::combine_run::<1>(f, wd, out),
+                2 => neon::combine_run::<2>(f, wd, out),
+                3 => neon::combine_run::<3>(f, wd, out),
+                4 => neon::combine_run::<4>(f, wd, out),
+                5 => neon::combine_run::<5>(f, wd, out),
+                6 => neon::combine_run::<6>(f, wd, out),
+                7 => neon::combine_run::<7>(f, wd, out),
+                8 => neon::combine_run::<8>(f, wd, out),
+                9 => neon::combine_run::<9>(f, wd, out),
+                10 => neon::combine_run::<10>(f, wd, out),
+                11 => neon::combine_run::<11>(f, wd, out),
+                12 => neon::combine_run::<12>(f, wd, out),
+                13 => neon::combine_run::<13>(f, wd, out),
+                14 => neon::combine_run::<14>(f, wd, out),
+                15 => neon::combine_run::<15>(f, wd, out),
+                16 => neon::combine_run::<16>(f, wd, out),
+                _ => {
+                    let n = wd.len();
+                    for (p, c) in out.iter_mut().enumerate() {
+                        *c = Self::combine(&f[p * n..(p + 1) * n], wd);
+                    }
+                }
+            }
+        }
+    }
+
+    /// The exponential of semicircle evaluated directly ([`neon::es_weights`]); other kernels
+    /// by the table.
+    #[inline(always)]
+    unsafe fn weights<const W: usize>(
+        table: &KernelTable,
+        g: [f64; 3],
+        w: [&mut [f32; W]; 3],
+    ) -> [i64; 3] {
+        match table.exp_semicircle_beta() {
+            Some(beta) => {
+                let first = g.map(|g| table.first_tap::<W>(g));
+                let d = std::array::from_fn(|a| g[a] - first[a] as f64);
+                // SAFETY: NEON is this target's baseline.
+                unsafe { neon::es_weights::<W>(d, beta as f32, w) };
+                first
+            }
+            // SAFETY: the table's weights are portable code.
+            None => unsafe { Portable::weights::<W>(table, g, w) },
+        }
+    }
+}
+
 /// AVX-512F: 16-float registers with masked loads.
 #[cfg(all(target_arch = "x86_64", fvr_avx512))]
 #[derive(Clone, Copy)]
@@ -714,6 +1003,9 @@ mod tests {
                         #[cfg(all(target_arch = "x86_64", fvr_avx512))]
                         // SAFETY: available.
                         Isa::Avx512 => unsafe { Avx512::sample::<W>(&data, &rows, &wx, &wy, &wz) },
+                        #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+                        // SAFETY: available.
+                        Isa::Neon => unsafe { Neon::sample::<W>(&data, &rows, &wx, &wy, &wz) },
                         _ => want,
                     };
                     assert!((got - want).norm() <= 1e-6 * scale, "W {W} {isa}: {got} {want}");
@@ -737,6 +1029,9 @@ mod tests {
                     #[cfg(all(target_arch = "x86_64", fvr_avx512))]
                     // SAFETY: available.
                     Isa::Avx512 => unsafe { Avx512::combine(&f, &wd) },
+                    #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+                    // SAFETY: available.
+                    Isa::Neon => unsafe { Neon::combine(&f, &wd) },
                     _ => want,
                 };
                 assert!(
@@ -797,11 +1092,19 @@ mod tests {
                         #[cfg(all(target_arch = "x86_64", fvr_avx512))]
                         // SAFETY: available.
                         Isa::Avx512 => unsafe { Avx512::model_transform(model, kappa) },
+                        #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+                        // SAFETY: available.
+                        Isa::Neon => unsafe { Neon::model_transform(model, kappa) },
                         // SAFETY: Portable runs everywhere.
                         _ => unsafe { Portable::model_transform(model, kappa) },
                     };
                     // Portable is the model's own transform, to the rounding of π·κ.
-                    let bound = if isa == Isa::Portable { 1e-9 } else { 1e-12 };
+                    // NEON has no sinc³ of its own: the model's transform, like Portable.
+                    let bound = if matches!(isa, Isa::Portable | Isa::Neon) {
+                        1e-9
+                    } else {
+                        1e-12
+                    };
                     match (got, want) {
                         (Some(a), Some(b)) => assert!(
                             (a - b).abs() <= bound * b.abs() + 1e-30,
@@ -860,6 +1163,9 @@ mod tests {
                                 #[cfg(all(target_arch = "x86_64", fvr_avx512))]
                                 // SAFETY: available.
                                 Isa::Avx512 => unsafe { Avx512::weights::<W>(&table, gs, ws) },
+                                #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+                                // SAFETY: available.
+                                Isa::Neon => unsafe { Neon::weights::<W>(&table, gs, ws) },
                                 // SAFETY: Portable runs everywhere.
                                 _ => unsafe { Portable::weights::<W>(&table, gs, ws) },
                             };
@@ -941,6 +1247,9 @@ mod tests {
                             #[cfg(all(target_arch = "x86_64", fvr_avx512))]
                             // SAFETY: available.
                             Isa::Avx512 => unsafe { Avx512::combine_run(&f, &wd, &mut got) },
+                            #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+                            // SAFETY: available.
+                            Isa::Neon => unsafe { Neon::combine_run(&f, &wd, &mut got) },
                             // SAFETY: Portable runs everywhere.
                             _ => unsafe { Portable::combine_run(&f, &wd, &mut got) },
                         }

@@ -4,8 +4,8 @@
 //!
 //! The FMA loop keeps eight independent accumulators of 16 lanes in registers (enough to
 //! cover the FMA latency on two ports) and runs the widest instruction set the CPU reports at
-//! run time: AVX-512F (when built by Rust ≥ 1.89, whose intrinsics it needs), AVX2 + FMA, or
-//! the portable build (whatever the baseline target
+//! run time: AVX-512F (when built by Rust ≥ 1.89, whose intrinsics it needs), AVX2 + FMA,
+//! NEON on aarch64, or the portable build (whatever the baseline target
 //! vectorises, which on x86-64 without `-C target-cpu` is SSE2 without FMA). The copy moves a
 //! buffer far larger than the caches; its bandwidth counts the bytes read plus the bytes
 //! written.
@@ -21,7 +21,7 @@ pub struct MachinePeak {
     pub gflops: f64,
     /// Memory copy, GB/s of bytes read plus bytes written, over all threads.
     pub copy_gbs: f64,
-    /// The instruction set the FMA loop ran: `avx512f`, `avx2+fma` or `portable`.
+    /// The instruction set the FMA loop ran: `avx512f`, `avx2+fma`, `neon` or `portable`.
     pub isa: &'static str,
     /// Threads used (rayon's pool).
     pub threads: usize,
@@ -100,6 +100,27 @@ unsafe fn fma_avx2(iters: usize, seed: f32) -> (f32, f64) {
     (sum, (2 * ACCUMULATORS * 8 * iters) as f64)
 }
 
+/// NEON's loop (aarch64's baseline): sixteen accumulators of four lanes, for the FMA
+/// latency over up to four pipes.
+#[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+fn fma_neon(iters: usize, seed: f32) -> (f32, f64) {
+    use std::arch::aarch64::*;
+    const N: usize = 2 * ACCUMULATORS;
+    // SAFETY: NEON is this target's baseline (the cfg above).
+    unsafe {
+        let a = vdupq_n_f32(black_box(A));
+        let b = vdupq_n_f32(black_box(B));
+        let mut acc = [vdupq_n_f32(seed); N];
+        for _ in 0..iters {
+            for v in acc.iter_mut() {
+                *v = vfmaq_f32(b, *v, a);
+            }
+        }
+        let sum = acc.iter().map(|&v| vaddvq_f32(v)).sum();
+        (sum, (2 * N * 4 * iters) as f64)
+    }
+}
+
 /// The AVX-512 loop, when this build has it and the CPU runs it.
 #[cfg(all(target_arch = "x86_64", fvr_avx512))]
 #[clippy::msrv = "1.89"]
@@ -126,6 +147,9 @@ fn fma_loop() -> (FmaLoop, &'static str) {
             return (|n, s| unsafe { fma_avx2(n, s) }, "avx2+fma");
         }
     }
+    #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
+    return (fma_neon, "neon");
+    #[allow(unreachable_code)]
     (fma_portable, "portable")
 }
 
