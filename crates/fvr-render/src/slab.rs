@@ -353,9 +353,14 @@ fn combine_group<L: Lanes>(t: &SlabTarget, g: &RowGroup) {
             }
             let at = t.base[r].wrapping_add(l);
             // The layout placed the run inside the slab ([`SlabScratch::layout`]: `base` is
-            // the prefix sum of the same ranges, and `len` their total), so only the group's
-            // side is checked at run time: `combine_run` reads the run's points from `data`.
-            debug_assert!(at + (h - l) <= t.len, "a planned run outside the slab");
+            // the prefix sum of the same ranges, and `len` their total); both sides are
+            // checked all the same (one compare each per row of ~W points), since the write
+            // below goes through a raw pointer: a wrong plan panics instead of writing out of
+            // bounds.
+            assert!(
+                at.checked_add(h - l).is_some_and(|end| end <= t.len),
+                "a planned run outside the slab"
+            );
             assert!(
                 start + (h - l) * bands <= data.len(),
                 "a planned run outside its row group"
