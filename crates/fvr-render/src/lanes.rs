@@ -373,6 +373,42 @@ mod avx2 {
         s * s
     }
 
+    /// [`super::Lanes::sample`] for kernels one or two taps wide (nearest, linear, es:2):
+    /// two taps are one 128-bit register per row, loaded whole; one tap the portable sum. The
+    /// 256-bit path's masked loads and final reduction cost more than such a row (measured:
+    /// BENCHMARKS.md, "Narrow kernels' one-band sums").
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn sample_narrow<const W: usize>(
+        data: &[super::Complex32],
+        rows: &[[usize; W]; W],
+        wx: &[f32; W],
+        wy: &[f32; W],
+        wz: &[f32; W],
+    ) -> super::Complex32 {
+        if W != 2 {
+            // SAFETY: portable code runs everywhere.
+            return unsafe {
+                <super::Portable as super::Lanes>::sample::<W>(data, rows, wx, wy, wz)
+            };
+        }
+        let mut acc = _mm_setzero_ps();
+        for (rows, &wz) in rows.iter().zip(wz) {
+            for (&row, &wy) in rows.iter().zip(wy) {
+                let taps = super::as_floats(&data[row..row + W]);
+                // SAFETY: `taps` is the row's 2W = 4 floats.
+                let v = unsafe { _mm_loadu_ps(taps.as_ptr()) };
+                acc = _mm_fmadd_ps(v, _mm_set1_ps(wy * wz), acc);
+            }
+        }
+        let v = _mm_mul_ps(acc, _mm_setr_ps(wx[0], wx[0], wx[W - 1], wx[W - 1]));
+        let h = _mm_add_ps(v, _mm_movehl_ps(v, v));
+        super::Complex32::new(
+            _mm_cvtss_f32(h),
+            _mm_cvtss_f32(_mm_shuffle_ps::<0b01>(h, h)),
+        )
+    }
+
     /// (Σ even lanes, Σ odd lanes): the re and im of interleaved complex sums.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
@@ -399,6 +435,9 @@ impl Lanes for Avx2 {
         wz: &[f32; W],
     ) -> Complex32 {
         use std::arch::x86_64::*;
+        if W <= 2 {
+            return avx2::sample_narrow::<W>(data, rows, wx, wy, wz);
+        }
         let n = 2 * W;
         let full = n / 8;
         let tail = n % 8;
@@ -890,6 +929,11 @@ impl Lanes for Avx512 {
         wz: &[f32; W],
     ) -> Complex32 {
         use std::arch::x86_64::*;
+        if W <= 2 {
+            // As AVX2's (AVX-512 includes AVX2 and FMA): a 512-bit register is mostly empty
+            // for such a row, and its masked reduction costs more than the row.
+            return avx2::sample_narrow::<W>(data, rows, wx, wy, wz);
+        }
         let n = 2 * W;
         let m0 = avx512::tail_mask(n.min(16));
         let m1 = avx512::tail_mask(n.saturating_sub(16));
