@@ -225,6 +225,7 @@ fn report(
             "peak_copy_gbs": t.peak.copy_gbs,
             "peak_isa": t.peak.isa,
             "slicer_isa": fvr_render::Isa::selected().name(),
+            "sampler_isa": fvr_render::Isa::selected().sampler().name(),
         });
         println!("{}", serde_json::to_string(&out)?);
     } else {
@@ -262,7 +263,7 @@ fn report(
             } else {
                 String::new()
             },
-            fvr_render::Isa::selected(),
+            isa_label(fvr_render::Isa::selected()),
             100.0 * share(ifft),
             100.0 * share(write),
             slice_gflops,
@@ -276,6 +277,15 @@ fn report(
         );
     }
     Ok(())
+}
+
+/// The slicer's instruction set as the bench prints it: one name, or the sampling tiles' and
+/// the combine's where they differ ([`fvr_render::Isa::sampler`]).
+fn isa_label(isa: fvr_render::Isa) -> String {
+    match isa.sampler() {
+        s if s == isa => isa.name().to_string(),
+        s => format!("sampling {s}, combine {isa}"),
+    }
 }
 
 /// Relative L2 distance of an image from a reference.

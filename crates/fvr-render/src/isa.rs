@@ -2,9 +2,11 @@
 //!
 //! The workspace builds for the x86-64 baseline (SSE2, no FMA) so that one binary runs
 //! everywhere. The loops that dominate a view — sampling a tile of the slice and combining
-//! the bands over the slab — are compiled a second and a third time, with AVX2 + FMA and with
-//! AVX-512 (when built by Rust ≥ 1.89, whose AVX-512 target features they need: `build.rs`),
-//! and each view runs the widest the CPU reports. The portable build stays the reference: the
+//! the bands over the slab — are compiled a second time with AVX2 + FMA, and the combine a
+//! third time with AVX-512 (when built by Rust ≥ 1.89, whose AVX-512 target features it
+//! needs: `build.rs`); each view runs the widest the CPU reports, except that the tiles stay
+//! at AVX2 on AVX-512 CPUs ([`Isa::sampler`]: measured no faster, and slower for narrow
+//! kernels). The portable build stays the reference: the
 //! wider ones sum in another order and fuse multiply-adds, within 1e-6 relative of it (tests).
 //! On aarch64, NEON with fused multiply-add is the baseline: the same loops written with its
 //! intrinsics (`crate::lanes::Neon`) run without a run-time check, the portable build staying
@@ -62,6 +64,18 @@ impl Isa {
             Isa::Avx512 => std::is_x86_feature_detected!("avx512f") && Isa::Avx2Fma.available(),
             #[allow(unreachable_patterns)]
             _ => false,
+        }
+    }
+
+    /// The set the slicer's sampling tiles run where this one is selected: AVX2 + FMA in
+    /// place of AVX-512, which only the slab's band combine runs. Measured on both AVX-512
+    /// hosts of BENCHMARKS.md ("Instruction-set dispatch", "AVX-512 for the combine only"):
+    /// the AVX-512 build of the tiles was never faster than the AVX2 one by more than noise,
+    /// and 1.4–1.5× slower for X-ray at kernel widths 3 and 4.
+    pub fn sampler(self) -> Isa {
+        match self {
+            Isa::Avx512 => Isa::Avx2Fma,
+            other => other,
         }
     }
 
@@ -133,6 +147,15 @@ mod tests {
             assert_eq!(Isa::parse(i.name()), Some(i));
         }
         assert_eq!(Isa::parse("sve"), None);
+        // The tiles' set: AVX2 in place of AVX-512, runnable wherever the selection is.
+        assert_eq!(Isa::Avx512.sampler(), Isa::Avx2Fma);
+        for i in Isa::ALL {
+            assert!(i.sampler() <= i);
+            assert!(!i.available() || i.sampler().available(), "{i}");
+            if i != Isa::Avx512 {
+                assert_eq!(i.sampler(), i);
+            }
+        }
         // Each architecture's own sets, and only those, are available.
         assert_eq!(Isa::Neon.available(), cfg!(target_arch = "aarch64"));
         if !cfg!(target_arch = "x86_64") {

@@ -2,9 +2,10 @@
 //!
 //! - [`Lanes::sample`]: one sample of a one-band spectrum (X-ray, or a view's combined slab),
 //!   Σ_(t,u) wz_t·wy_u·Σ_x wx_x·G(t, u, x) over W×W tap rows of W complex values each. A row
-//!   is 2W contiguous floats: one or two AVX-512 registers (four AVX2 ones at most), loaded
-//!   with the tail masked, multiplied by the broadcast row weight wy·wz and accumulated with
-//!   fused multiply-adds; the column weights wx and the (re, im) split come once per sample.
+//!   is 2W contiguous floats: at most four AVX2 registers, loaded with the tail masked (one
+//!   whole 128-bit register for two taps), multiplied by the broadcast row weight wy·wz and
+//!   accumulated with fused multiply-adds; the column weights wx and the (re, im) split come
+//!   once per sample. (AVX-512 CPUs run AVX2's: [`crate::Isa::sampler`].)
 //! - [`Lanes::combine`]: Σ_b w_b·G_b of one grid point of B interleaved bands (2B floats),
 //!   the slab's combination; [`Lanes::combine_run`] the same for a row's run of consecutive
 //!   points (AVX2: the weights kept in registers, four points' (re, im) sums reduced
@@ -919,6 +920,8 @@ mod avx512 {
 #[cfg(all(target_arch = "x86_64", fvr_avx512))]
 #[clippy::msrv = "1.89"]
 impl Lanes for Avx512 {
+    /// AVX2's: the tiles run AVX2's build on AVX-512 CPUs ([`crate::Isa::sampler`]), so this
+    /// is reached only by direct calls (the tests), and gives what they would run.
     #[inline]
     #[target_feature(enable = "avx512f,avx2,fma")]
     unsafe fn sample<const W: usize>(
@@ -928,38 +931,8 @@ impl Lanes for Avx512 {
         wy: &[f32; W],
         wz: &[f32; W],
     ) -> Complex32 {
-        use std::arch::x86_64::*;
-        if W <= 2 {
-            // As AVX2's (AVX-512 includes AVX2 and FMA): a 512-bit register is mostly empty
-            // for such a row, and its masked reduction costs more than the row.
-            return avx2::sample_narrow::<W>(data, rows, wx, wy, wz);
-        }
-        let n = 2 * W;
-        let m0 = avx512::tail_mask(n.min(16));
-        let m1 = avx512::tail_mask(n.saturating_sub(16));
-        let (mut a0, mut a1) = (_mm512_setzero_ps(), _mm512_setzero_ps());
-        for (rows, &wz) in rows.iter().zip(wz) {
-            for (&row, &wy) in rows.iter().zip(wy) {
-                let f = as_floats(&data[row..row + W]).as_ptr();
-                let w = _mm512_set1_ps(wy * wz);
-                // SAFETY: the unmasked lanes are the row's 2W floats; masked-off lanes are
-                // not read.
-                a0 = _mm512_fmadd_ps(unsafe { _mm512_maskz_loadu_ps(m0, f) }, w, a0);
-                if n > 16 {
-                    // SAFETY: as above, floats 16..2W.
-                    a1 = _mm512_fmadd_ps(unsafe { _mm512_maskz_loadu_ps(m1, f.add(16)) }, w, a1);
-                }
-            }
-        }
-        let wd = duplicated(wx);
-        // SAFETY: `wd` holds 32 floats.
-        let mut total = _mm512_mul_ps(a0, unsafe { _mm512_loadu_ps(wd.as_ptr()) });
-        if n > 16 {
-            // SAFETY: as above.
-            total = _mm512_fmadd_ps(a1, unsafe { _mm512_loadu_ps(wd.as_ptr().add(16)) }, total);
-        }
-        let (re, im) = avx512::split_sum(total);
-        Complex32::new(re, im)
+        // SAFETY: AVX-512 available implies AVX2 and FMA ([`crate::Isa::available`]).
+        unsafe { <Avx2 as Lanes>::sample::<W>(data, rows, wx, wy, wz) }
     }
 
     #[inline]

@@ -309,7 +309,7 @@ impl<'a> SliceParams<'a> {
 /// most of their kernel taps, so a tile's taps stay in cache while it is sampled, whatever the
 /// view's orientation relative to the stored rows.
 ///
-/// The tiles run the widest instruction set `isa` names ([`isa`]).
+/// The tiles run the instruction set [`Isa::sampler`] gives for `isa` ([`isa`]).
 fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
     src: &S,
     table: &KernelTable,
@@ -325,10 +325,11 @@ fn fill_slice<S: SpectrumSource + ?Sized, const W: usize>(
         .enumerate()
         .for_each(|(group, cols)| {
             isa::run_as!(
-                isa,
+                isa.sampler(),
                 fill_tile,
                 fill_tile_avx2,
-                fill_tile_avx512,
+                // Not reached: `sampler` gives AVX2 + FMA for AVX-512.
+                fill_tile_avx2,
                 <S, W>,
                 (src, table, weights, slab, sp, group, cols)
             )
@@ -385,22 +386,6 @@ unsafe fn fill_tile_avx2<S: SpectrumSource + ?Sized, const W: usize>(
     cols: &mut [Complex32],
 ) {
     fill_tile::<S, W, lanes::Avx2>(src, table, weights, slab, sp, group, cols)
-}
-
-/// [`fill_tile`] compiled for AVX-512 (see [`isa`]).
-#[cfg(all(target_arch = "x86_64", fvr_avx512))]
-#[clippy::msrv = "1.89"]
-#[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn fill_tile_avx512<S: SpectrumSource + ?Sized, const W: usize>(
-    src: &S,
-    table: &KernelTable,
-    weights: &[f32],
-    slab: Option<Slab>,
-    sp: &SliceParams,
-    group: usize,
-    cols: &mut [Complex32],
-) {
-    fill_tile::<S, W, lanes::Avx512>(src, table, weights, slab, sp, group, cols)
 }
 
 /// [`fill_slice`] by the bands combined over the slice's slab first ([`slab`]): for a
