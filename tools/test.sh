@@ -106,7 +106,8 @@ python3 tools/accuracy.py --quick --fvr target/release/fvr
 # cross linker and qemu from apt (as root); where they cannot be installed the check is
 # skipped, saying so.
 AARCH64=aarch64-unknown-linux-gnu
-has_aarch64() { command -v rustup >/dev/null && rustup target list --installed 2>/dev/null | grep -qx "$AARCH64"; }
+# (grep reads the whole list: with -q it could close the pipe early, and pipefail then fail it.)
+has_aarch64() { command -v rustup >/dev/null && rustup target list --installed 2>/dev/null | grep -x "$AARCH64" >/dev/null; }
 if ! has_aarch64 && command -v rustup >/dev/null; then
     echo "installing the $AARCH64 Rust target (rustup)" >&2
     rustup target add "$AARCH64" >&2 || true

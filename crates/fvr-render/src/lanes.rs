@@ -146,6 +146,29 @@ fn combine_portable(f: &[f32], wd: &[f32]) -> Complex32 {
     )
 }
 
+/// What a run combine ([`Lanes::combine_run`]) of `points` points of `wd.len()` floats reads
+/// `span` floats per point for (whole registers, `span` ≥ `wd.len()`, ≤ 64): the weights
+/// padded with zeros to 64 floats, and how many points from the first have all `span` floats
+/// within `f`, so that they can be read with plain loads (the floats past a point's own are
+/// the next point's, or the run's tail, weighted by those zeros).
+#[cfg_attr(
+    not(any(target_arch = "x86_64", target_arch = "aarch64")),
+    allow(dead_code)
+)]
+#[inline(always)]
+fn run_layout(f: &[f32], wd: &[f32], points: usize, span: usize) -> ([f32; 64], usize) {
+    let n = wd.len();
+    assert!(n <= span && span <= 64 && f.len() >= points * n);
+    let mut padded = [0.0f32; 64];
+    padded[..n].copy_from_slice(wd);
+    let plain = if f.len() >= span {
+        ((f.len() - span) / n.max(1) + 1).min(points)
+    } else {
+        0
+    };
+    (padded, plain)
+}
+
 /// The column weights duplicated per (re, im) float, padded with zeros to 32 floats (W ≤ 16).
 #[inline(always)]
 fn duplicated<const W: usize>(wx: &[f32; W]) -> [f32; 32] {
@@ -222,20 +245,10 @@ mod avx2 {
         out: &mut [super::Complex32],
     ) {
         let n = wd.len();
-        let points = out.len();
-        assert!(n <= 8 * NV && f.len() >= points * n);
-        let mut padded = [0.0f32; 64];
-        padded[..n].copy_from_slice(wd);
+        let (padded, plain) = super::run_layout(f, wd, out.len(), 8 * NV);
         // SAFETY: 8·NV ≤ 64 floats of `padded`.
         let w: [__m256; NV] =
             std::array::from_fn(|j| unsafe { _mm256_loadu_ps(padded.as_ptr().add(8 * j)) });
-        // Points whose 8·NV floats from their first lie within `f`: read with plain loads
-        // (the floats past a point's n are the next point's, or the run's tail, times 0).
-        let plain = if f.len() >= 8 * NV {
-            ((f.len() - 8 * NV) / n.max(1) + 1).min(points)
-        } else {
-            0
-        };
         let fp = f.as_ptr();
         // SAFETY: p < plain: floats p·n .. p·n + 8·NV lie within `f`.
         let dot = |p: usize| unsafe { dot_weights(fp.add(p * n), &w) };
@@ -661,20 +674,10 @@ mod neon {
         out: &mut [super::Complex32],
     ) {
         let n = wd.len();
-        let points = out.len();
-        assert!(n <= 4 * NV && f.len() >= points * n);
-        let mut padded = [0.0f32; 64];
-        padded[..n].copy_from_slice(wd);
+        let (padded, plain) = super::run_layout(f, wd, out.len(), 4 * NV);
         // SAFETY: 4·NV ≤ 64 floats of `padded`.
         let w: [float32x4_t; NV] =
             std::array::from_fn(|j| unsafe { vld1q_f32(padded.as_ptr().add(4 * j)) });
-        // Points whose 4·NV floats from their first lie within `f`: read with plain loads
-        // (the floats past a point's n are the next point's, or the run's tail, times 0).
-        let plain = if f.len() >= 4 * NV {
-            ((f.len() - 4 * NV) / n.max(1) + 1).min(points)
-        } else {
-            0
-        };
         let fp = f.as_ptr();
         // SAFETY: p < plain: floats p·n .. p·n + 4·NV lie within `f`.
         let dot = |p: usize| unsafe { dot_weights(fp.add(p * n), &w) };
