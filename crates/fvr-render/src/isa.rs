@@ -69,9 +69,10 @@ impl Isa {
 
     /// The set the slicer's sampling tiles run where this one is selected: AVX2 + FMA in
     /// place of AVX-512, which only the slab's band combine runs. Measured on both AVX-512
-    /// hosts of BENCHMARKS.md ("Instruction-set dispatch", "AVX-512 for the combine only"):
-    /// the AVX-512 build of the tiles was never faster than the AVX2 one by more than noise,
-    /// and 1.4–1.5× slower for X-ray at kernel widths 3 and 4.
+    /// hosts of BENCHMARKS.md ("Instruction-set dispatch"; "Narrow kernels' one-band sums,
+    /// and AVX-512 for the combine only"): the AVX-512 build of the tiles was never faster
+    /// than the AVX2 one by more than noise, and 1.5–1.65× slower for X-ray at kernel widths
+    /// 3 and 4.
     pub fn sampler(self) -> Isa {
         match self {
             Isa::Avx512 => Isa::Avx2Fma,
