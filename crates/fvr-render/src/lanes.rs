@@ -321,6 +321,7 @@ mod avx2 {
         let (one, zero) = (_mm256_set1_ps(1.0), _mm256_setzero_ps());
         let minus_beta = _mm256_set1_ps(-beta);
         let half = (W as f32 - 1.0) / 2.0;
+        let edge = _mm256_set1_ps((W as f64 / 2.0 - fvr_spectrum::ES_EDGE_GUARD) as f32);
         // The three axes one after the other, independent: their latencies overlap.
         for (d, w) in d.into_iter().zip(w) {
             let s = _mm256_set1_ps((d - (W as f64 - 1.0) / 2.0) as f32);
@@ -331,10 +332,13 @@ mod avx2 {
                     _mm256_set1_ps(half - (8 * c) as f32),
                     _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0),
                 );
-                let z = _mm256_mul_ps(_mm256_add_ps(s, offset), scale);
+                let xt = _mm256_add_ps(s, offset);
+                let z = _mm256_mul_ps(xt, scale);
                 let z2 = _mm256_mul_ps(z, z);
                 let rest = _mm256_sub_ps(one, z2);
-                let inside = _mm256_cmp_ps::<_CMP_GT_OQ>(rest, zero);
+                // |x_t| < W/2 − guard ([`fvr_spectrum::ES_EDGE_GUARD`]), as the kernel decides.
+                let abs = _mm256_andnot_ps(_mm256_set1_ps(-0.0), xt);
+                let inside = _mm256_cmp_ps::<_CMP_LT_OQ>(abs, edge);
                 let root = _mm256_sqrt_ps(_mm256_max_ps(rest, zero));
                 let x = _mm256_div_ps(_mm256_mul_ps(minus_beta, z2), _mm256_add_ps(one, root));
                 let v = _mm256_and_ps(exp_nonpositive(x), inside);
@@ -736,6 +740,7 @@ mod neon {
         let (one, zero) = (vdupq_n_f32(1.0), vdupq_n_f32(0.0));
         let minus_beta = vdupq_n_f32(-beta);
         let half = (W as f32 - 1.0) / 2.0;
+        let edge = vdupq_n_f32((W as f64 / 2.0 - fvr_spectrum::ES_EDGE_GUARD) as f32);
         let steps: [f32; 4] = [0.0, 1.0, 2.0, 3.0];
         // SAFETY: four floats.
         let steps = unsafe { vld1q_f32(steps.as_ptr()) };
@@ -745,10 +750,12 @@ mod neon {
             for (c, chunk) in out.chunks_exact_mut(4).enumerate().take(W.div_ceil(4)) {
                 // (W − 1)/2 − t for the chunk's taps t: exact half-integers.
                 let offset = vsubq_f32(vdupq_n_f32(half - (4 * c) as f32), steps);
-                let z = vmulq_f32(vaddq_f32(s, offset), scale);
+                let xt = vaddq_f32(s, offset);
+                let z = vmulq_f32(xt, scale);
                 let z2 = vmulq_f32(z, z);
                 let rest = vsubq_f32(one, z2);
-                let inside = vcgtq_f32(rest, zero);
+                // |x_t| < W/2 − guard ([`fvr_spectrum::ES_EDGE_GUARD`]), as the kernel decides.
+                let inside = vcltq_f32(vabsq_f32(xt), edge);
                 let root = vsqrtq_f32(vmaxq_f32(rest, zero));
                 let x = vdivq_f32(vmulq_f32(minus_beta, z2), vaddq_f32(one, root));
                 let v = vreinterpretq_f32_u32(vandq_u32(
@@ -1167,6 +1174,10 @@ mod tests {
                     let mut gs: Vec<f64> = (0..=64).map(|i| i as f64 / 64.0).collect();
                     gs.extend((0..200).map(|_| rng.range_f32(-300.0, 300.0) as f64));
                     gs.extend([0.5 - 1e-12, 1e5 + 0.375, -1e5 - 0.625]);
+                    // Taps within the table's last step of the edge (and of the guard), and
+                    // within rounding of a grid point or a half, for even and odd W.
+                    let step = 1.0 / 8192.0;
+                    gs.extend([step, -step, 0.5 + step, 0.5 - step, 3.0 + 1e-12, 2.5 - 1e-12]);
                     for g in gs {
                         let mut want = [0.0f32; W];
                         let first = table.weights::<W>(g, &mut want);
@@ -1208,12 +1219,16 @@ mod tests {
                             for (t, &x) in w.iter().enumerate() {
                                 let x_t = g - (first + t as i64) as f64;
                                 let exact = kernel.value(x_t);
-                                // The kernel jumps by e^−β at the support's edge (0.05 for
-                                // es:2 at pad 1): the table's last step interpolates across
-                                // it, and an offset within f32 rounding of it may fall on
-                                // either side.
-                                let edge = if table_path { 1.0 / 4096.0 } else { 1e-6 };
-                                if (W as f64 / 2.0 - x_t.abs()).abs() < edge {
+                                // The kernel jumps by e^−β where it ends (the support's
+                                // edge, less the exponential of semicircle's guard): an
+                                // offset within f32 rounding of that may fall on either side.
+                                let end = match kernel {
+                                    Kernel::ExpSemicircle { .. } => {
+                                        W as f64 / 2.0 - fvr_spectrum::ES_EDGE_GUARD
+                                    }
+                                    _ => W as f64 / 2.0,
+                                };
+                                if (end - x_t.abs()).abs() < 1e-6 {
                                     continue;
                                 }
                                 let err = (x as f64 - exact).abs() / peak;

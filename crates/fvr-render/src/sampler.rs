@@ -30,12 +30,17 @@ pub(crate) fn as_floats(c: &[Complex32]) -> &[f32] {
 /// tabulated at TABLE_STEPS points per grid unit and interpolated linearly: the error,
 /// h²/8·max|ψ''| with h = 1/4096, is below 1.5e-7 of the peak for every kernel from width 4 up
 /// (measured, `every_instruction_set_weights_are_the_kernel`); es:2 and es:3, whose ψ'' grows
-/// large near the support's edge, reach 7e-6 there. The wide instruction sets evaluate the
+/// large near the support's edge, reach 7e-6 there. The last step before the edge is not
+/// interpolated but evaluated directly: the Kaiser–Bessel and exponential-of-semicircle
+/// kernels jump to 0 within it (the latter at its guard, [`fvr_spectrum::ES_EDGE_GUARD`]),
+/// which a linear step would smear over its taps. The wide instruction sets evaluate the
 /// exponential of semicircle directly instead ([`crate::lanes::Lanes::weights`]).
 pub struct KernelTable {
     kernel: Kernel,
     values: Vec<f32>,
     peak: f32,
+    /// Table offsets from here to the support's edge (the last step) are evaluated directly.
+    last_step: f64,
 }
 
 const TABLE_STEPS: f64 = 4096.0;
@@ -59,6 +64,7 @@ impl KernelTable {
             kernel,
             values,
             peak: kernel.value(0.0) as f32,
+            last_step: kernel.width() as f64 / 2.0 * TABLE_STEPS - 1.0,
         }
     }
 
@@ -106,14 +112,16 @@ impl KernelTable {
         let first = self.first_tap::<W>(g);
         let peak = self.peak;
         for (t, wt) in w.iter_mut().enumerate() {
-            let x = (g - (first + t as i64) as f64).abs() * TABLE_STEPS;
+            let d = g - (first + t as i64) as f64;
+            let x = d.abs() * TABLE_STEPS;
             let i = x as usize;
             *wt = match (self.values.get(i), self.values.get(i + 1)) {
-                (Some(&a), Some(&b)) => {
+                (Some(&a), Some(&b)) if x < self.last_step => {
                     let f = (x - i as f64) as f32;
                     (a * (1.0 - f) + b * f) * peak
                 }
-                _ => 0.0,
+                // The last step (where the kernel jumps to 0), and beyond it.
+                _ => self.kernel.value(d) as f32,
             };
         }
         first

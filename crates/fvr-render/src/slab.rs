@@ -552,6 +552,9 @@ pub(crate) mod tests {
         for kernel in [
             Kernel::Linear,
             Kernel::Cubic,
+            Kernel::exp_semicircle(2, 2.0),
+            Kernel::exp_semicircle(3, 1.5),
+            Kernel::exp_semicircle(4, 2.0),
             Kernel::exp_semicircle(5, 1.5),
             Kernel::exp_semicircle(8, 1.5),
             Kernel::exp_semicircle(13, 2.0),
@@ -572,7 +575,7 @@ pub(crate) mod tests {
                 }
             }
         }
-        assert!(checked >= 5 * 3 * 2, "{checked}");
+        assert!(checked >= 8 * 3 * 2, "{checked}");
         // Sets this CPU does not run are refused, not run.
         for isa in Isa::ALL.into_iter().filter(|i| !i.available()) {
             assert!(Projector::new().with_isa(isa).is_none(), "{isa}");

@@ -83,6 +83,15 @@ impl fmt::Display for Deapodization {
 /// kernels.
 pub const ES_WIDTH_RANGE: (usize, usize) = (2, 16);
 
+/// The exponential of semicircle is taken as 0 within this many grid units of its support's
+/// edge, where it jumps from e^−β to 0 (0.01 for es:2 at pad 2). A tap within rounding of the
+/// edge — the neighbour of a sample within 1e-12 of a grid point — would otherwise get ~e^−β
+/// in one evaluation (f64 here, the table) and 0 in another (the renderer's f32 lanes): with
+/// the guard every evaluation decides alike, since f32 offsets (|x| ≤ 8) are good to ~5e-7.
+/// The part of ψ it drops changes ψ̂ by ~2·10⁻⁴·e^−β of ψ̂(0)·W/2 at most (3e-6 for es:2);
+/// the taps' transform (the default deapodization) never reaches it.
+pub const ES_EDGE_GUARD: f64 = 1e-4;
+
 /// I₀(x), the modified Bessel function of the first kind, by its power series (all terms
 /// positive, so no cancellation; converges for the x ≤ ~60 kernels use).
 fn bessel_i0(x: f64) -> f64 {
@@ -174,7 +183,7 @@ impl Kernel {
             Kernel::ExpSemicircle { width, beta } => {
                 let t = 2.0 * a / width as f64;
                 let s = 1.0 - t * t;
-                if s <= 0.0 {
+                if s <= 0.0 || a > width as f64 / 2.0 - ES_EDGE_GUARD {
                     0.0
                 } else {
                     (beta * (s.sqrt() - 1.0)).exp()

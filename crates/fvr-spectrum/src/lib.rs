@@ -21,7 +21,7 @@ pub use fft::{
     fast_size, fft_columns, forward_bands, forward_bands_with_progress, halo_source, PaddedLayout,
     PlaneScratch, PlaneTransform, COLUMN_TILE,
 };
-pub use kernel::{Deapodization, Kernel, KernelChoice, DEFAULT_KERNEL};
+pub use kernel::{Deapodization, Kernel, KernelChoice, DEFAULT_KERNEL, ES_EDGE_GUARD};
 use rustfft::num_complex::Complex32;
 
 /// Errors while building spectra.
