@@ -460,22 +460,32 @@ impl Lanes for Avx2 {
         let full = n / 8;
         let tail = n % 8;
         let mask = avx2::tail_mask(tail);
+        // Each z plane's rows are summed with their y weights (broadcast once per sample) into
+        // a plane sum of its own, which then takes the plane's z weight: dependency chains of
+        // W multiply-adds instead of one through all W² rows, and no wy·wz product per row
+        // (with the inlining of `weights`, 5-18 % less time per view: BENCHMARKS.md "Weights
+        // inlined and plane sums").
+        let wyv: [__m256; W] = std::array::from_fn(|u| _mm256_set1_ps(wy[u]));
         let mut acc = [_mm256_setzero_ps(); 4];
         for (rows, &wz) in rows.iter().zip(wz) {
-            for (&row, &wy) in rows.iter().zip(wy) {
+            let mut plane = [_mm256_setzero_ps(); 4];
+            for (&row, w) in rows.iter().zip(&wyv) {
                 let f = as_floats(&data[row..row + W]).as_ptr();
-                let w = _mm256_set1_ps(wy * wz);
-                for (c, a) in acc.iter_mut().enumerate().take(full) {
+                for (c, a) in plane.iter_mut().enumerate().take(full) {
                     // SAFETY: chunk c < full lies within the row's 2W floats.
                     let v = unsafe { _mm256_loadu_ps(f.add(8 * c)) };
-                    *a = _mm256_fmadd_ps(v, w, *a);
+                    *a = _mm256_fmadd_ps(v, *w, *a);
                 }
                 if tail > 0 {
                     // SAFETY: the masked lanes are the row's last `tail` floats; the others
                     // are not read (masked loads do not touch masked-off memory).
                     let v = unsafe { _mm256_maskload_ps(f.add(8 * full), mask) };
-                    acc[full] = _mm256_fmadd_ps(v, w, acc[full]);
+                    plane[full] = _mm256_fmadd_ps(v, *w, plane[full]);
                 }
+            }
+            let w = _mm256_set1_ps(wz);
+            for (a, p) in acc.iter_mut().zip(&plane).take(full + (tail > 0) as usize) {
+                *a = _mm256_fmadd_ps(*p, w, *a);
             }
         }
         let wd = duplicated(wx);
@@ -557,29 +567,34 @@ impl Lanes for Avx2 {
 
     /// The exponential of semicircle evaluated directly ([`avx2::es_weights`]); other kernels
     /// by the table.
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
+    #[inline(always)]
     unsafe fn weights<const W: usize>(
         table: &KernelTable,
         g: [f64; 3],
         w: [&mut [f32; W]; 3],
     ) -> [i64; 3] {
-        es_or_table::<W>(table, g, w)
+        // SAFETY: the trait's: AVX2 and FMA are available.
+        unsafe { es_or_table::<W>(table, g, w) }
     }
 
     /// The linear model's Π sinc² with the three axes in one register ([`avx2::sinc3`]).
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
+    #[inline(always)]
     unsafe fn model_transform(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
-        sinc3_or_model(model, kappa)
+        // SAFETY: the trait's: AVX2 and FMA are available.
+        unsafe { sinc3_or_model(model, kappa) }
     }
 }
 
 /// [`Lanes::weights`] where AVX2 and FMA are available: the exponential of semicircle by
 /// [`avx2::es_weights`], other kernels by the table.
+///
+/// Always inlined, without a target feature of its own (it may only be called where AVX2 and
+/// FMA are available), so that it and the intrinsics within it join the sampler's tile code
+/// (compiled for AVX2 + FMA): out of line, this and [`sinc3_or_model`] were one call each
+/// per sample (9 % of a 256³ X-ray bench's profile between them; BENCHMARKS.md "Weights
+/// inlined and plane sums").
 #[cfg(target_arch = "x86_64")]
-#[inline]
-#[target_feature(enable = "avx2,fma")]
+#[inline(always)]
 unsafe fn es_or_table<const W: usize>(
     table: &KernelTable,
     g: [f64; 3],
@@ -597,7 +612,8 @@ unsafe fn es_or_table<const W: usize>(
                 g[1] - first[1] as f64,
                 g[2] - first[2] as f64,
             ];
-            avx2::es_weights::<W>(d, beta as f32, w);
+            // SAFETY: the caller's: AVX2 and FMA are available.
+            unsafe { avx2::es_weights::<W>(d, beta as f32, w) };
             first
         }
         // SAFETY: the table's weights are portable code.
@@ -606,13 +622,14 @@ unsafe fn es_or_table<const W: usize>(
 }
 
 /// [`Lanes::model_transform`] where AVX2 and FMA are available: the linear model by
-/// [`avx2::sinc3`], the band-limited one's box test as the model computes it.
+/// [`avx2::sinc3`], the band-limited one's box test as the model computes it. Always inlined,
+/// as [`es_or_table`].
 #[cfg(target_arch = "x86_64")]
-#[inline]
-#[target_feature(enable = "avx2,fma")]
+#[inline(always)]
 unsafe fn sinc3_or_model(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
     match model {
-        VoxelModel::Linear => Some(avx2::sinc3(kappa)),
+        // SAFETY: the caller's: AVX2 and FMA are available.
+        VoxelModel::Linear => Some(unsafe { avx2::sinc3(kappa) }),
         VoxelModel::BandLimited => model.transform(kappa),
     }
 }
@@ -970,21 +987,21 @@ impl Lanes for Avx512 {
     }
 
     /// As [`Avx2`]'s (AVX-512 includes AVX2 and FMA).
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
+    #[inline(always)]
     unsafe fn weights<const W: usize>(
         table: &KernelTable,
         g: [f64; 3],
         w: [&mut [f32; W]; 3],
     ) -> [i64; 3] {
-        es_or_table::<W>(table, g, w)
+        // SAFETY: the trait's: AVX-512, hence AVX2 and FMA, are available.
+        unsafe { es_or_table::<W>(table, g, w) }
     }
 
     /// As [`Avx2`]'s.
-    #[inline]
-    #[target_feature(enable = "avx512f,avx2,fma")]
+    #[inline(always)]
     unsafe fn model_transform(model: VoxelModel, kappa: [f64; 3]) -> Option<f64> {
-        sinc3_or_model(model, kappa)
+        // SAFETY: the trait's: AVX-512, hence AVX2 and FMA, are available.
+        unsafe { sinc3_or_model(model, kappa) }
     }
 }
 
