@@ -551,26 +551,35 @@ mod tests {
     /// stored frequency, halo included.
     #[test]
     fn matches_brute_force_dft_including_halo() {
-        let dims = [5, 4, 3];
-        let vals: Vec<f32> = (0..60).map(|i| ((i * 37 % 11) as f32) - 4.0).collect();
+        // [2, 3, 5] at pad 1: rows of two columns, so the halo wraps onto the row's own
+        // columns as well as onto the mirrored rows' conjugates.
+        for (dims, pad) in [([5, 4, 3], 2.0), ([2, 3, 5], 1.0)] {
+            brute_force_dft_check(dims, pad);
+        }
+    }
+
+    fn brute_force_dft_check(dims: [usize; 3], pad: f64) {
+        let n = dims.iter().product::<usize>();
+        let plane = dims[0] * dims[1];
+        let vals: Vec<f32> = (0..n).map(|i| ((i * 37 % 11) as f32) - 4.0).collect();
         let kernel = Kernel::exp_semicircle(4, 2.0);
         let rule = Deapodization::Discrete;
         let spec = forward_bands(
             dims,
             [1.0; 3],
-            2.0,
+            pad,
             kernel,
             rule,
             &[Band::Density],
             |k, out| {
-                out.copy_from_slice(&vals[k * 20..(k + 1) * 20]);
+                out.copy_from_slice(&vals[k * plane..(k + 1) * plane]);
                 Ok::<(), SpectrumError>(())
             },
         )
         .unwrap();
         let meta = spec.meta().clone();
         assert_eq!(meta.deapodization, rule);
-        let layout = PaddedLayout::new(dims, 2.0).unwrap();
+        let layout = PaddedLayout::new(dims, pad).unwrap();
         let de: [Vec<f64>; 3] =
             std::array::from_fn(|d| kernel.deapodization(dims[d], meta.padded[d], rule));
         let h = meta.halo() as isize;
@@ -580,10 +589,10 @@ mod tests {
                 for (c, &got) in row.iter().enumerate() {
                     let kx = c as isize - h;
                     let (mut re, mut im) = (0.0f64, 0.0f64);
-                    for k in 0..3 {
-                        for j in 0..4 {
-                            for i in 0..5 {
-                                let v = vals[i + 5 * (j + 4 * k)] as f64
+                    for k in 0..dims[2] {
+                        for j in 0..dims[1] {
+                            for i in 0..dims[0] {
+                                let v = vals[i + dims[0] * (j + dims[1] * k)] as f64
                                     * de[0][i]
                                     * de[1][j]
                                     * de[2][k];
@@ -605,7 +614,7 @@ mod tests {
                     let scale = 1.0 + (re * re + im * im).sqrt();
                     assert!(
                         ((got.re as f64 - re).abs() + (got.im as f64 - im).abs()) < 1e-4 * scale,
-                        "k=({kx},{gy},{gz}) got {got} want {re}+{im}i"
+                        "{dims:?} pad {pad}: k=({kx},{gy},{gz}) got {got} want {re}+{im}i"
                     );
                 }
             }
