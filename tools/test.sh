@@ -69,6 +69,8 @@ fi
 
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --release -- -D warnings
+# The API docs build without warnings (broken or private intra-doc links).
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 # The libraries, binaries and tests, then the doc tests; not the examples (benchmarks run by
 # hand, see BENCHMARKS.md), which clippy above has already checked: each links a copy of
 # the projector and building them took ~4 of CI's minutes.

@@ -6,7 +6,7 @@
 //!   `formats/geometry.md` (voxel centres centred on the origin).
 //! - [`Band`]: what one band of a spectrum is the transform of (density, a spherical-harmonic
 //!   volume V_lm, a first moment), and its canonical storage order ([`canonical_bands`]).
-//! - [`vec`](crate::vec): 3-vectors.
+//! - [`vec`](mod@vec): 3-vectors.
 //! - [`le`]: little-endian field and sample helpers shared by the file formats.
 //! - [`atomic`]: the one atomic file writer (hidden unique temporary name, fsync of file and
 //!   directory, removal on every error path and on panic).

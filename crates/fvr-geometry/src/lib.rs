@@ -287,7 +287,7 @@ impl ImageGrid {
 
     /// For every pixel (row by row, top row first), the fraction of `samples`×`samples`
     /// evenly spread rays through it (in the direction `forward`) that meet the box
-    /// |x| ≤ half[0], |y| ≤ half[1], |z| ≤ half[2]: the box's shadow, antialiased.
+    /// `|x| ≤ half[0]`, `|y| ≤ half[1]`, `|z| ≤ half[2]`: the box's shadow, antialiased.
     pub fn box_coverage(&self, basis: &ViewBasis, half: Vec3, samples: usize) -> Vec<f32> {
         let s = samples.max(1);
         let f = basis.forward;

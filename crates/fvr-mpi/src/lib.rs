@@ -2,7 +2,7 @@
 //! ([`fvr_store::prepare_distributed`]) and the split of a render's views over ranks.
 //!
 //! The `mpi` feature (the `mpi` crate over the system's MPI, e.g. Debian's
-//! `libopenmpi-dev`) adds [`Mpi`], a [`fvr_store::Communicator`] over `MPI_COMM_WORLD`.
+//! `libopenmpi-dev`) adds `Mpi`, a [`fvr_store::Communicator`] over `MPI_COMM_WORLD`.
 //! Without it the crate needs no MPI and holds only [`launched_by_mpi`] and [`view_share`].
 
 use std::ops::Range;

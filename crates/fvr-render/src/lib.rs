@@ -94,7 +94,7 @@ pub struct Rendered {
     /// Seconds spent sampling the slice (interpolation and band weighting).
     pub slice_seconds: f64,
     /// Of `slice_seconds`, the seconds spent planning and combining the bands over the
-    /// slice's slab ([`slab`]; zero when the bands were read tap by tap): the rest is the
+    /// slice's slab (`slab`; zero when the bands were read tap by tap): the rest is the
     /// sampling itself.
     pub slab_seconds: [f64; 2],
     /// Stored grid points the slab combined (each read once per band and written once as one

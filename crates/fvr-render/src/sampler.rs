@@ -34,7 +34,7 @@ pub(crate) fn as_floats(c: &[Complex32]) -> &[f32] {
 /// interpolated but evaluated directly: the Kaiser–Bessel and exponential-of-semicircle
 /// kernels jump to 0 within it (the latter at its guard, [`fvr_spectrum::ES_EDGE_GUARD`]),
 /// which a linear step would smear over its taps. The wide instruction sets evaluate the
-/// exponential of semicircle directly instead ([`crate::lanes::Lanes::weights`]).
+/// exponential of semicircle directly instead (`Lanes::weights`).
 pub struct KernelTable {
     kernel: Kernel,
     values: Vec<f32>,

@@ -43,7 +43,7 @@ pub fn cache_dir() -> PathBuf {
 /// What a render needs from a store.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CacheRequest {
-    /// [`content_hash`] of the input volume.
+    /// [`content_hash`](fvr_core::content_hash) of the input volume.
     pub content_hash: [u8; 32],
     pub dims: [usize; 3],
     pub spacing: [f64; 3],

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 /// The first and last eight bytes of every store.
 pub const MAGIC: [u8; 8] = *b"FVRSPEC\0";
 /// The newest format version this code reads and writes. A store is written in the lowest
-/// version that holds what it records ([`version_for`]): version 2 for an ordinary volume
+/// version that holds what it records (`version_for`): version 2 for an ordinary volume
 /// prepared without provenance, 3 when its values are scaled ([`Manifest::value_exponent`]),
 /// 4 when it records where it came from and when it was made ([`Manifest::source`],
 /// [`Manifest::created_unix`]) — what `fvr` records for every store it prepares —, and 5

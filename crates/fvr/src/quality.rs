@@ -136,7 +136,7 @@ pub struct AccuracyChoice {
 
 impl AccuracyChoice {
     /// Whether f16 store samples keep the bound: only for a setting whose f16 store is
-    /// measured ([`F16_SETTINGS`]) and admitted there; never for an explicit kernel and pad,
+    /// measured (`F16_SETTINGS`) and admitted there; never for an explicit kernel and pad,
     /// which promise nothing.
     pub fn f16_keeps_bound(&self) -> bool {
         self.bound
@@ -215,7 +215,7 @@ fn entry(table: &'static [Setting], kernel: KernelChoice, pad: f64) -> Option<&'
 
 /// Costs within this factor of the cheapest are a tie: the measured slice times of one cell
 /// vary by up to ~1.5× from run to run on a shared host (BENCHMARKS.md), so among them the
-/// smaller store wins ([`store_size`]: it reads and caches in less, and a smaller pad also
+/// smaller store wins (`store_size`: it reads and caches in less, and a smaller pad also
 /// prepares faster).
 pub const COST_TIE: f64 = 1.5;
 
@@ -229,7 +229,7 @@ pub fn store_size(s: &Setting, bound: f64) -> f64 {
 
 /// The fastest measured setting predicted within `bound` whose image integral stays within
 /// [`MAX_INTEGRAL_ERROR`]: the cheapest, or among settings within [`COST_TIE`] of it the one
-/// with the smallest store ([`store_size`]; then the cheaper).
+/// with the smallest store (`store_size`; then the cheaper).
 pub fn fastest_within(bound: f64) -> Result<&'static Setting> {
     if !(bound.is_finite() && bound > 0.0) {
         return Err(invalid(format!(
@@ -306,7 +306,7 @@ impl AccuracyRequest {
     /// Err when spectra made with `kernel` and `pad` and held at `precision` (a store given as
     /// the input) cannot honour the request: a bound they are not predicted to meet (the
     /// model is measured on discrete deapodization: a version-1 store promises no bound; f16
-    /// samples are judged by the f16 measurements, [`F16_SETTINGS`]), or an explicit kernel or
+    /// samples are judged by the f16 measurements, `F16_SETTINGS`), or an explicit kernel or
     /// pad other than theirs.
     pub fn check_store(
         &self,

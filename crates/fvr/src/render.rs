@@ -226,7 +226,7 @@ pub fn frame_path(path: &Path, frame: usize) -> PathBuf {
 /// pass over the store (every brick decoded once per batch), each batch holding what it
 /// plans (slice samples, or the views' slabs: [`Projector::batch_bytes_per_view`]) in at most
 /// `batch_memory` bytes; spectra in memory render view by view. The bytes per view are the
-/// largest of up to [`BATCH_SIZE_PROBES`] views spread over `views` (a turntable's views need
+/// largest of up to `BATCH_SIZE_PROBES` views spread over `views` (a turntable's views need
 /// about the same; other lists may vary more), with a quarter more for the views not planned.
 pub fn batch_size(
     spectra: &Spectra,
