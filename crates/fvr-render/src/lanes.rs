@@ -463,8 +463,8 @@ impl Lanes for Avx2 {
         // Each z plane's rows are summed with their y weights (broadcast once per sample) into
         // a plane sum of its own, which then takes the plane's z weight: dependency chains of
         // W multiply-adds instead of one through all W² rows, and no wy·wz product per row
-        // (with the inlining of `weights`, 5-18 % less time per view: BENCHMARKS.md "Weights
-        // inlined and plane sums").
+        // (with the inlining of `weights`, 0-18 % less time per view at the median, within
+        // the host's noise for some cases: BENCHMARKS.md "Weights inlined and plane sums").
         let wyv: [__m256; W] = std::array::from_fn(|u| _mm256_set1_ps(wy[u]));
         let mut acc = [_mm256_setzero_ps(); 4];
         for (rows, &wz) in rows.iter().zip(wz) {
