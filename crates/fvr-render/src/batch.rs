@@ -71,7 +71,7 @@ impl Projector {
             return samples * BATCH_BYTES_PER_SAMPLE;
         }
         let sp = SliceParams::new(src, basis, grid, self.model, &[]);
-        let table = KernelTable::new(meta.kernel);
+        let table = self.table(meta.kernel);
         let mut slab = SlabScratch::default();
         by_kernel_width!(
             meta.kernel.width(),
@@ -168,7 +168,7 @@ impl Projector {
             })
             .collect();
         let weights: Vec<&[f32]> = views.iter().map(|(w, _)| w.as_slice()).collect();
-        let table = KernelTable::new(meta.kernel);
+        let table = self.table(meta.kernel);
         let by_slab = batch_by_slab(meta);
         let (slices, slab_seconds) = if by_slab {
             by_kernel_width!(

@@ -457,7 +457,16 @@ pub struct Projector {
     slab: Mutex<SlabScratch>,
     /// The instruction set of the hot loops ([`isa`]).
     isa: Isa,
+    /// Kernel tables of the kernels rendered so far, most recent first (at most
+    /// [`KEPT_TABLES`]): tabulating a kernel evaluates it 4096 times per grid unit of its
+    /// half width (14 k exponentials for es:7), 0.10, 0.14 and 0.27 ms for es:5, es:7 and
+    /// es:8 on one core, which every view paid before its sampling started (BENCHMARKS.md,
+    /// "Kernel tables kept from view to view").
+    tables: Mutex<Vec<Arc<KernelTable>>>,
 }
+
+/// Kernel tables a [`Projector`] keeps (one per kernel; a store has one kernel).
+const KEPT_TABLES: usize = 4;
 
 impl Default for Projector {
     fn default() -> Self {
@@ -491,7 +500,22 @@ impl Projector {
             model,
             slab: Mutex::default(),
             isa: Isa::selected(),
+            tables: Mutex::default(),
         }
+    }
+
+    /// The table of `kernel`, made once per projector and kept (see [`Projector::tables`]).
+    fn table(&self, kernel: fvr_spectrum::Kernel) -> Arc<KernelTable> {
+        let mut kept = self.tables.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(i) = kept.iter().position(|t| t.kernel() == kernel) {
+            let table = kept.remove(i);
+            kept.insert(0, Arc::clone(&table));
+            return table;
+        }
+        let table = Arc::new(KernelTable::new(kernel));
+        kept.insert(0, Arc::clone(&table));
+        kept.truncate(KEPT_TABLES);
+        table
     }
 
     /// The same projector with its hot loops run in `isa`, or None where this CPU (or this
@@ -625,7 +649,8 @@ impl Projector {
         let meta = src.meta();
         let started = std::time::Instant::now();
         let sp = SliceParams::new(src, basis, grid, self.model, weights);
-        let table = KernelTable::new(meta.kernel);
+        let table = self.table(meta.kernel);
+        let table = &*table;
         // Slice, stored column-major: for each kx-like index a (0..=Mx/2) the My values of b.
         let mut slice = vec![Complex32::new(0.0, 0.0); sp.half_columns() * sp.my];
         let slab = match path {
@@ -646,13 +671,13 @@ impl Projector {
                 (slab_seconds, slab_points) = by_kernel_width!(
                     meta.kernel.width(),
                     fill_slice_slab::<S>(
-                        src, data, &table, weights, &sp, &mut slice, scratch, self.isa
+                        src, data, table, weights, &sp, &mut slice, scratch, self.isa
                     )
                 );
             }
             None => by_kernel_width!(
                 meta.kernel.width(),
-                fill_slice::<S>(src, &table, weights, None, &sp, &mut slice, self.isa)
+                fill_slice::<S>(src, table, weights, None, &sp, &mut slice, self.isa)
             ),
         }
         let mut image = self.finish(slice, &sp, grid, started.elapsed().as_secs_f64());

@@ -68,6 +68,11 @@ impl KernelTable {
         }
     }
 
+    /// The kernel it tabulates.
+    pub(crate) fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
     /// β of an exponential-of-semicircle kernel (evaluated directly by the wide instruction
     /// sets, [`crate::lanes::Lanes::weights`]), None for the other kernels.
     #[inline(always)]

@@ -636,4 +636,45 @@ pub(crate) mod tests {
             }
         }
     }
+
+    /// A projector keeps its kernels' tables from view to view (`Projector::table`): views of
+    /// spectra with different kernels, alternating through one projector, are bit-identical to
+    /// those of fresh projectors. The kernels include two es:7 of different β (pads 2 and 1.5:
+    /// a cache keyed by width alone would mix them), in every instruction set (the portable
+    /// sums read the table's values, the wide ones evaluate es directly).
+    #[test]
+    fn kept_kernel_tables_match_fresh_ones() {
+        let mut rng = Rng::new(29);
+        let kernels = [
+            Kernel::exp_semicircle(7, 2.0),
+            Kernel::exp_semicircle(7, 1.5),
+            Kernel::kaiser_bessel(7, 2.0),
+            Kernel::exp_semicircle(4, 2.0),
+            Kernel::kaiser_bessel(6, 1.5),
+            Kernel::Cubic,
+        ];
+        let spectra: Vec<_> = kernels
+            .iter()
+            .map(|&k| random_spectrum([9, 8, 7], [18, 16, 15], k, 1, &mut rng))
+            .collect();
+        let basis = ViewBasis::new([-0.3, 0.7, -1.1], Some([1.0, 0.0, 0.2])).unwrap();
+        let grid = ImageGrid::new(13, 10, 1.0).unwrap();
+        for isa in crate::Isa::ALL.into_iter().filter(|i| i.available()) {
+            let kept = Projector::new().with_isa(isa).unwrap();
+            // Twice round, so every kernel is also met again after others were kept.
+            for spec in spectra.iter().chain(&spectra) {
+                let fresh = Projector::new().with_isa(isa).unwrap();
+                let a = kept.render(spec, &[1.0], &basis, &grid).unwrap();
+                let b = fresh.render(spec, &[1.0], &basis, &grid).unwrap();
+                assert!(a.data.iter().any(|&v| v != 0.0));
+                assert_eq!(
+                    a.data,
+                    b.data,
+                    "{isa:?} {:?}",
+                    fvr_spectrum::SpectrumSource::meta(spec).kernel
+                );
+            }
+            assert!(kept.tables.lock().unwrap().len() <= crate::KEPT_TABLES);
+        }
+    }
 }
