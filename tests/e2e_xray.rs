@@ -446,6 +446,31 @@ fn bench_times_the_views_of_a_file() {
     let err = j["rel_l2"].as_f64().unwrap();
     assert!(err < 1e-5, "rel L2 {err}");
 
+    // --no-write times the same views back to back: nothing written, and the JSON says so
+    // (no write time, no compression); it refuses a compression it would not use.
+    let mut quiet: Vec<&str> = args
+        .iter()
+        .copied()
+        .filter(|&s| s != "--exr-compression" && s != "none")
+        .collect();
+    quiet.push("--no-write");
+    let out = run_ok(&quiet);
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["views"], 3, "{j}");
+    assert!(
+        j["write_ms"].is_null() && j["exr_compression"].is_null(),
+        "{j}"
+    );
+    assert!(j["ms_per_view"].as_f64().unwrap() > 0.0, "{j}");
+    assert!((j["rel_l2"].as_f64().unwrap() - err).abs() < 1e-9, "{j}");
+    let out = run(&[&args[..], &["--no-write"]].concat());
+    assert!(!out.status.success());
+    let msg = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        msg.contains("--no-write") && msg.contains("--exr-compression"),
+        "{msg}"
+    );
+
     // A missing file is an error naming it; a count and a file together are refused.
     let missing = dir.join("none.txt");
     let mut bad = args.to_vec();

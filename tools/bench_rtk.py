@@ -9,8 +9,10 @@ For each volume size N (default 128 and 256) this
    in parallel geometry (`rtk.ThreeDCircularProjectionGeometry`, source-to-detector distance 0),
    one projection at a time on a W×W detector of pixel 1 (W = fvr's default image size,
    ⌈√3·N⌉ + 1): one warm-up view, then the median over --rtk-views gantry angles,
-3. runs `fvr bench /tmp/slN.nrrd --interp K --views-file F --json` for K = linear and es:7
-   (ms/view = slice + inverse FFT, after the one-time spectrum preparation `prepare_s`), F the
+3. runs `fvr bench /tmp/slN.nrrd --interp K --views-file F --no-write --json` for K = linear
+   and es:7 (ms/view = slice + inverse FFT, after the one-time spectrum preparation
+   `prepare_s`; the views back to back in memory, as RTK's are timed; `--fvr-writes` writes each
+   view's EXR between them, as `fvr bench` does by default, untimed but leaving caches cold), F the
    same parallel geometry as RTK's: --fvr-views gantry angles about +y, which include the
    round's RTK angles; alternating with step 2 for --rounds rounds (speed-up per round, then
    the median),
@@ -29,7 +31,7 @@ Geometry mapping (RTK → fvr), found by trying every flip/transpose (see `--che
   projected origin at pixel centre ((W−1)/2, (W−1)/2), so the detector origin is −(W−1)/2 in u, v.
 
 Usage: python3 tools/bench_rtk.py [--fvr target-bench/release/fvr] [--sizes 128,256]
-       [--rtk-views 5] [--fvr-views 20] [--rounds 5] [--check-mapping] [--md-out FILE]
+       [--rtk-views 5] [--fvr-views 20] [--rounds 5] [--fvr-writes] [--check-mapping] [--md-out FILE]
        [--json-out FILE]
 """
 
@@ -105,11 +107,13 @@ def gantry_views_file(angles, tmpdir):
     return path
 
 
-def fvr_bench(fvr, path, interp, views_file, extra=()):
+def fvr_bench(fvr, path, interp, views_file, extra=(), writes=False):
     """`fvr bench --json` of the views file with `--interp interp` (None: the CLI's default)
-    and the further arguments `extra` (e.g. `--quality draft`); the JSON object."""
+    and the further arguments `extra` (e.g. `--quality draft`), the views back to back unless
+    `writes` (then each view's EXR is written between them); the JSON object."""
     out = subprocess.run([fvr, "bench", path, *(["--interp", interp] if interp else []),
-                          *extra, "--views-file", views_file, "--json"],
+                          *extra, *([] if writes else ["--no-write"]),
+                          "--views-file", views_file, "--json"],
                          check=True, capture_output=True, text=True).stdout
     return json.loads([l for l in out.splitlines() if l.strip()][-1])
 
@@ -188,6 +192,8 @@ def main():
     ap.add_argument("--fvr-views", type=int, default=20,
                     help="fvr views timed per round, at gantry angles (best a multiple of --rtk-views)")
     ap.add_argument("--rounds", type=int, default=5, help="alternating RTK / fvr timing rounds")
+    ap.add_argument("--fvr-writes", action="store_true",
+                    help="fvr writes each view's EXR between views (fvr bench's default)")
     ap.add_argument("--angles", default="0,37,90,143.5", help="gantry angles compared (degrees)")
     ap.add_argument("--check-mapping", action="store_true",
                     help="also print the error of every flip/transpose of the RTK image")
@@ -238,7 +244,8 @@ def main():
             # fvr times the same geometry: with --fvr-views a multiple of --rtk-views, RTK's
             # angles of this round are among fvr's.
             views_file = gantry_views_file(gantry_angles(a.fvr_views, rnd), tmpdir)
-            fv = {interp: fvr_bench(a.fvr, path, interp, views_file) for interp in ("linear", "es:7")}
+            fv = {interp: fvr_bench(a.fvr, path, interp, views_file, writes=a.fvr_writes)
+                  for interp in ("linear", "es:7")}
             rounds.append({"rtk_ms": rtk_ms, "rtk_ms_all": times, "fvr": fv, "load": loadavg()})
             log(f"  N={n} round {rnd}: RTK {rtk_ms:.1f} ms/view (views {[round(t, 1) for t in times]}); "
                 + "; ".join(f"fvr {k} {v['ms_per_view']:.2f} ms/view (slice {v['slice_ms']:.2f}, "
@@ -282,6 +289,7 @@ def main():
                   f"{m['linear_break_even'] or '–'} / {m['es7_break_even'] or '–'} |")
     md += ["", f"Medians over {a.rounds} rounds; each round: RTK median of {a.rtk_views} views "
                f"(after one warm-up view at the start), then `fvr bench` with {a.fvr_views} views "
+               f"{'(each written to an EXR between views) ' if a.fvr_writes else '(back to back, not written: --no-write) '}"
                "at gantry angles of the same geometry, RTK's among them (after its warm-up view), "
                "for each kernel; speed-up = RTK / fvr per round; break-even = the fewest views N "
                "for which fvr's prepare (in memory) + N fvr views take no longer than N RTK views "

@@ -42,6 +42,12 @@ pub struct BenchArgs {
     /// EXR compression used to time writing.
     #[arg(long, default_value = "zip")]
     pub exr_compression: Compression,
+    /// Render the views back to back, writing none (as the Python binding and the viewer
+    /// use them, and as other projectors are timed): by default each view is written to an
+    /// EXR after it is rendered, as `fvr render` does, and the write timed apart, which leaves
+    /// the next view's caches cold. JSON `write_ms` and `exr_compression` are then null.
+    #[arg(long, conflicts_with = "exr_compression")]
+    pub no_write: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -115,6 +121,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
         if let (Some(mix), RenderMode::Xray, true) = (&mixture, &mode, closed_form_applies) {
             let want = mix.project(&f.attributes.basis, &grid);
             err_sum += rel_l2(&f.image.data, &want);
+        }
+        if a.no_write {
+            return Ok(true);
         }
         let t = Instant::now();
         f.write(
@@ -210,8 +219,8 @@ fn report(
             "slice_ms": slice * 1e3 / n,
             "ifft_ms": ifft * 1e3 / n,
             "ms_per_view": ms_per_view,
-            "write_ms": write * 1e3 / n,
-            "exr_compression": a.exr_compression.to_string(),
+            "write_ms": (!a.no_write).then(|| write * 1e3 / n),
+            "exr_compression": (!a.no_write).then(|| a.exr_compression.to_string()),
             "fps": 1000.0 / ms_per_view,
             "rel_l2": rel_err,
             "share": {"slice": share(slice), "ifft": share(ifft), "write": share(write)},
@@ -230,7 +239,7 @@ fn report(
         println!("{}", serde_json::to_string(&out)?);
     } else {
         println!(
-            "{} {}x{}x{} {} bands {} pad {} → image {}x{}: prepare {:.2} s; per view: slice {:.2} ms, inverse FFT {:.2} ms, total {:.2} ms ({:.1} fps); write {:.2} ms ({}){}",
+            "{} {}x{}x{} {} bands {} pad {} → image {}x{}: prepare {:.2} s; per view: slice {:.2} ms, inverse FFT {:.2} ms, total {:.2} ms ({:.1} fps); {}{}",
             mode.name(),
             dims[0],
             dims[1],
@@ -245,8 +254,11 @@ fn report(
             ifft * 1e3 / n,
             ms_per_view,
             1000.0 / ms_per_view,
-            write * 1e3 / n,
-            a.exr_compression,
+            if a.no_write {
+                "views back to back, not written".to_string()
+            } else {
+                format!("write {:.2} ms ({})", write * 1e3 / n, a.exr_compression)
+            },
             rel_err.map(|e| format!("; rel L2 vs closed form {e:.2e}")).unwrap_or_default()
         );
         println!(
