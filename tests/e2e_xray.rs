@@ -409,6 +409,60 @@ fn depth_cue_with_zero_slope_is_plain_xray() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("xray only"));
 }
 
+/// `tools/ab_bench.py` (the A/B driver BENCHMARKS.md's comparisons run) alternates the two
+/// binaries ABBA over its rounds, runs every case with both, and tabulates them; a malformed
+/// case is refused.
+#[test]
+fn ab_bench_alternates_the_binaries() {
+    let dir = scratch("e2e-ab-bench");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/ab_bench.py");
+    let bin = env!("CARGO_BIN_EXE_fvr");
+    let json = dir.join("runs.json");
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .args([
+            bin,
+            bin,
+            "--rounds",
+            "2",
+            "--views",
+            "2",
+            "--json-out",
+            s(&json),
+        ])
+        .args([
+            "--case",
+            "tiny=--phantom shepp-logan --phantom-size 16 --interp es:4",
+        ])
+        .env("FVR_CACHE", dir.join("cache"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.lines().any(|l| l.starts_with("| tiny | ")), "{table}");
+    let runs: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let order: Vec<(u64, &str)> = runs
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["round"].as_u64().unwrap(), r["binary"].as_str().unwrap()))
+        .collect();
+    assert_eq!(order, [(0, "A"), (0, "B"), (1, "B"), (1, "A")]);
+    for r in runs.as_array().unwrap() {
+        let j = &r["json"];
+        assert_eq!(j["views"], 2, "{j}");
+        assert!(j["write_ms"].is_null(), "views back to back: {j}");
+        assert!(j["ms_per_view"].as_f64().unwrap() > 0.0, "{j}");
+    }
+    let bad = std::process::Command::new("python3")
+        .arg(&script)
+        .args([bin, bin, "--case", "no-args"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(stderr(&bad).contains("LABEL=ARGS"), "{}", stderr(&bad));
+}
+
 /// `fvr bench --views-file` times exactly the file's views and reports the keys the issue names.
 #[test]
 fn bench_times_the_views_of_a_file() {
