@@ -942,6 +942,63 @@ mod avx512 {
             _mm512_mask_reduce_add_ps(IM, v),
         )
     }
+
+    /// Σ_j base[16j..16j + 16]·w[j], lane by lane, folded to 8 lanes (the two 256-bit halves
+    /// added: lanes k and k + 8 hold the same part, re or im, of a complex value).
+    ///
+    /// # Safety
+    /// 16·NV floats from `base` are readable.
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn dot_weights<const NV: usize>(base: *const f32, w: &[__m512; NV]) -> __m256 {
+        let mut acc = [_mm512_setzero_ps(); 2];
+        for (j, w) in w.iter().enumerate() {
+            // SAFETY: 16·j + 16 ≤ 16·NV floats (the caller's).
+            let v = unsafe { _mm512_loadu_ps(base.add(16 * j)) };
+            acc[j % 2] = _mm512_fmadd_ps(v, *w, acc[j % 2]);
+        }
+        let s = _mm512_add_ps(acc[0], acc[1]);
+        let high = _mm256_castpd_ps(_mm512_extractf64x4_pd::<1>(_mm512_castps_pd(s)));
+        _mm256_add_ps(_mm512_castps512_ps256(s), high)
+    }
+
+    /// [`super::Lanes::combine_run`] for points of at most 16·NV floats: the weights in
+    /// registers for the whole run, each point's sum folded to 256 bits and four points
+    /// reduced together by AVX2's [`super::avx2::reduce4`].
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    pub(super) unsafe fn combine_run<const NV: usize>(
+        f: &[f32],
+        wd: &[f32],
+        out: &mut [super::Complex32],
+    ) {
+        let n = wd.len();
+        let (padded, plain) = super::run_layout(f, wd, out.len(), 16 * NV);
+        // SAFETY: 16·NV ≤ 64 floats of `padded`.
+        let w: [__m512; NV] =
+            std::array::from_fn(|j| unsafe { _mm512_loadu_ps(padded.as_ptr().add(16 * j)) });
+        let fp = f.as_ptr();
+        // SAFETY: p < plain: floats p·n .. p·n + 16·NV lie within `f`.
+        let dot = |p: usize| unsafe { dot_weights(fp.add(p * n), &w) };
+        let quads = plain / 4;
+        let op = out.as_mut_ptr().cast::<f32>();
+        for q in 0..quads {
+            let p = 4 * q;
+            // SAFETY: AVX-512F implies AVX2 and FMA (`Isa::available`).
+            let r = unsafe { super::avx2::reduce4(dot(p), dot(p + 1), dot(p + 2), dot(p + 3)) };
+            // SAFETY: points p..p + 4 < points are 8 floats of `out`.
+            unsafe { _mm256_storeu_ps(op.add(2 * p), r) };
+        }
+        for (p, c) in out.iter_mut().enumerate().take(plain).skip(4 * quads) {
+            // SAFETY: as above.
+            let (re, im) = unsafe { super::avx2::split_sum(dot(p)) };
+            *c = super::Complex32::new(re, im);
+        }
+        for (p, c) in out.iter_mut().enumerate().skip(plain) {
+            // SAFETY: the caller's.
+            *c = unsafe { <super::Avx512 as super::Lanes>::combine(&f[p * n..(p + 1) * n], wd) };
+        }
+    }
 }
 
 #[cfg(all(target_arch = "x86_64", fvr_avx512))]
@@ -984,6 +1041,32 @@ impl Lanes for Avx512 {
         }
         let (re, im) = avx512::split_sum(acc);
         Complex32::new(re, im)
+    }
+
+    /// The weights in registers for the whole run and four points reduced together, as
+    /// AVX2's, with 16-float loads ([`avx512::combine_run`]); points of at most 8 floats (up
+    /// to four bands) by AVX2's, whose registers they fill. Measured against the per-point
+    /// default (each point's weights reloaded and its two halves reduced apart) on an Intel
+    /// Xeon, BENCHMARKS.md "AVX-512 run combine".
+    #[inline]
+    #[target_feature(enable = "avx512f,avx2,fma")]
+    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
+        // SAFETY (all arms): the caller's; AVX-512F implies AVX2 and FMA.
+        unsafe {
+            match wd.len() {
+                0..=8 => avx2::combine_run::<1>(f, wd, out),
+                9..=16 => avx512::combine_run::<1>(f, wd, out),
+                17..=32 => avx512::combine_run::<2>(f, wd, out),
+                33..=48 => avx512::combine_run::<3>(f, wd, out),
+                49..=64 => avx512::combine_run::<4>(f, wd, out),
+                _ => {
+                    let n = wd.len();
+                    for (p, c) in out.iter_mut().enumerate() {
+                        *c = Self::combine(&f[p * n..(p + 1) * n], wd);
+                    }
+                }
+            }
+        }
     }
 
     /// As [`Avx2`]'s (AVX-512 includes AVX2 and FMA).
