@@ -51,14 +51,14 @@ pub(crate) trait Lanes: Copy + Send + Sync + 'static {
     unsafe fn combine(f: &[f32], wd: &[f32]) -> Complex32;
 
     /// [`combine`](Self::combine) of `out.len()` consecutive grid points: point p's bands
-    /// are the `wd.len()` floats at `f[p·wd.len()..]`. `f` holds at least the points' floats
-    /// and may run on past them (the sum may read there, weighted by zero).
+    /// are the `w.wd().len()` floats at `f[p·w.wd().len()..]`. `f` holds at least the points'
+    /// floats and may run on past them (the sum may read there, weighted by zero).
     ///
     /// # Safety
     /// See the trait.
     #[inline(always)]
-    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
-        let n = wd.len();
+    unsafe fn combine_run(f: &[f32], w: &RunWeights, out: &mut [Complex32]) {
+        let (wd, n) = (w.wd(), w.wd().len());
         for (p, c) in out.iter_mut().enumerate() {
             // SAFETY: the caller's (the trait's).
             *c = unsafe { Self::combine(&f[p * n..(p + 1) * n], wd) };
@@ -146,27 +146,61 @@ fn combine_portable(f: &[f32], wd: &[f32]) -> Complex32 {
     )
 }
 
-/// What a run combine ([`Lanes::combine_run`]) of `points` points of `wd.len()` floats reads
-/// `span` floats per point for (whole registers, `span` ≥ `wd.len()`, ≤ 64): the weights
-/// padded with zeros to 64 floats, and how many points from the first have all `span` floats
-/// within `f`, so that they can be read with plain loads (the floats past a point's own are
-/// the next point's, or the run's tail, weighted by those zeros).
+/// The band weights of a run combine ([`Lanes::combine_run`]), made once per view: the
+/// weights duplicated per (re, im) float, followed by zeros to at least 64 floats, so that a
+/// run's points can be summed with whole registers (the floats past a point's own are the
+/// next point's, or the run's tail, weighted by those zeros) without padding the weights
+/// again for every run.
+pub(crate) struct RunWeights {
+    floats: Vec<f32>,
+    len: usize,
+}
+
+impl RunWeights {
+    /// From one weight per band.
+    pub(crate) fn duplicated(weights: &[f32]) -> RunWeights {
+        let mut floats: Vec<f32> = weights.iter().flat_map(|&w| [w, w]).collect();
+        let len = floats.len();
+        floats.resize(len.max(64), 0.0);
+        RunWeights { floats, len }
+    }
+
+    /// The duplicated weights, one per float of a point's bands.
+    #[inline(always)]
+    pub(crate) fn wd(&self) -> &[f32] {
+        &self.floats[..self.len]
+    }
+
+    /// The weights and the zeros after them: at least 64 floats.
+    #[cfg_attr(
+        not(any(target_arch = "x86_64", target_arch = "aarch64")),
+        allow(dead_code)
+    )]
+    #[inline(always)]
+    fn padded(&self) -> &[f32] {
+        &self.floats
+    }
+}
+
+/// How many of a run's `points` points of `n` floats, from the first, have all of the `span`
+/// floats a register sum reads (whole registers, `span` ≥ `n`, ≤ 64) within `f`, so that
+/// they can be read with plain loads.
 #[cfg_attr(
     not(any(target_arch = "x86_64", target_arch = "aarch64")),
     allow(dead_code)
 )]
 #[inline(always)]
-fn run_layout(f: &[f32], wd: &[f32], points: usize, span: usize) -> ([f32; 64], usize) {
-    let n = wd.len();
+fn run_plain(f: &[f32], n: usize, points: usize, span: usize) -> usize {
     assert!(n <= span && span <= 64 && f.len() >= points * n);
-    let mut padded = [0.0f32; 64];
-    padded[..n].copy_from_slice(wd);
-    let plain = if f.len() >= span {
+    // Usually every point has its span within `f` (the row runs on past the run): decided
+    // without the division, which costs as much as a few points' sums.
+    if points == 0 || f.len() >= (points - 1) * n + span {
+        points
+    } else if f.len() >= span {
         ((f.len() - span) / n.max(1) + 1).min(points)
     } else {
         0
-    };
-    (padded, plain)
+    }
 }
 
 /// The column weights duplicated per (re, im) float, padded with zeros to 32 floats (W ≤ 16).
@@ -241,11 +275,12 @@ mod avx2 {
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn combine_run<const NV: usize>(
         f: &[f32],
-        wd: &[f32],
+        weights: &super::RunWeights,
         out: &mut [super::Complex32],
     ) {
+        let (wd, padded) = (weights.wd(), weights.padded());
         let n = wd.len();
-        let (padded, plain) = super::run_layout(f, wd, out.len(), 8 * NV);
+        let plain = super::run_plain(f, n, out.len(), 8 * NV);
         // SAFETY: 8·NV ≤ 64 floats of `padded`.
         let w: [__m256; NV] =
             std::array::from_fn(|j| unsafe { _mm256_loadu_ps(padded.as_ptr().add(8 * j)) });
@@ -543,20 +578,20 @@ impl Lanes for Avx2 {
     /// ([`avx2::reduce4`]) instead of one horizontal sum each.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
+    unsafe fn combine_run(f: &[f32], w: &RunWeights, out: &mut [Complex32]) {
         // SAFETY (all arms): the caller's.
         unsafe {
-            match wd.len().div_ceil(8) {
-                1 => avx2::combine_run::<1>(f, wd, out),
-                2 => avx2::combine_run::<2>(f, wd, out),
-                3 => avx2::combine_run::<3>(f, wd, out),
-                4 => avx2::combine_run::<4>(f, wd, out),
-                5 => avx2::combine_run::<5>(f, wd, out),
-                6 => avx2::combine_run::<6>(f, wd, out),
-                7 => avx2::combine_run::<7>(f, wd, out),
-                8 => avx2::combine_run::<8>(f, wd, out),
+            match w.wd().len().div_ceil(8) {
+                1 => avx2::combine_run::<1>(f, w, out),
+                2 => avx2::combine_run::<2>(f, w, out),
+                3 => avx2::combine_run::<3>(f, w, out),
+                4 => avx2::combine_run::<4>(f, w, out),
+                5 => avx2::combine_run::<5>(f, w, out),
+                6 => avx2::combine_run::<6>(f, w, out),
+                7 => avx2::combine_run::<7>(f, w, out),
+                8 => avx2::combine_run::<8>(f, w, out),
                 _ => {
-                    let n = wd.len();
+                    let (wd, n) = (w.wd(), w.wd().len());
                     for (p, c) in out.iter_mut().enumerate() {
                         *c = Self::combine(&f[p * n..(p + 1) * n], wd);
                     }
@@ -691,11 +726,12 @@ mod neon {
     #[inline(always)]
     pub(super) unsafe fn combine_run<const NV: usize>(
         f: &[f32],
-        wd: &[f32],
+        weights: &super::RunWeights,
         out: &mut [super::Complex32],
     ) {
+        let (wd, padded) = (weights.wd(), weights.padded());
         let n = wd.len();
-        let (padded, plain) = super::run_layout(f, wd, out.len(), 4 * NV);
+        let plain = super::run_plain(f, n, out.len(), 4 * NV);
         // SAFETY: 4·NV ≤ 64 floats of `padded`.
         let w: [float32x4_t; NV] =
             std::array::from_fn(|j| unsafe { vld1q_f32(padded.as_ptr().add(4 * j)) });
@@ -862,28 +898,28 @@ impl Lanes for Neon {
 
     /// The weights in registers for the whole run, two points reduced together.
     #[inline(always)]
-    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
+    unsafe fn combine_run(f: &[f32], w: &RunWeights, out: &mut [Complex32]) {
         // SAFETY (all arms): the caller's.
         unsafe {
-            match wd.len().div_ceil(4) {
-                1 => neon::combine_run::<1>(f, wd, out),
-                2 => neon::combine_run::<2>(f, wd, out),
-                3 => neon::combine_run::<3>(f, wd, out),
-                4 => neon::combine_run::<4>(f, wd, out),
-                5 => neon::combine_run::<5>(f, wd, out),
-                6 => neon::combine_run::<6>(f, wd, out),
-                7 => neon::combine_run::<7>(f, wd, out),
-                8 => neon::combine_run::<8>(f, wd, out),
-                9 => neon::combine_run::<9>(f, wd, out),
-                10 => neon::combine_run::<10>(f, wd, out),
-                11 => neon::combine_run::<11>(f, wd, out),
-                12 => neon::combine_run::<12>(f, wd, out),
-                13 => neon::combine_run::<13>(f, wd, out),
-                14 => neon::combine_run::<14>(f, wd, out),
-                15 => neon::combine_run::<15>(f, wd, out),
-                16 => neon::combine_run::<16>(f, wd, out),
+            match w.wd().len().div_ceil(4) {
+                1 => neon::combine_run::<1>(f, w, out),
+                2 => neon::combine_run::<2>(f, w, out),
+                3 => neon::combine_run::<3>(f, w, out),
+                4 => neon::combine_run::<4>(f, w, out),
+                5 => neon::combine_run::<5>(f, w, out),
+                6 => neon::combine_run::<6>(f, w, out),
+                7 => neon::combine_run::<7>(f, w, out),
+                8 => neon::combine_run::<8>(f, w, out),
+                9 => neon::combine_run::<9>(f, w, out),
+                10 => neon::combine_run::<10>(f, w, out),
+                11 => neon::combine_run::<11>(f, w, out),
+                12 => neon::combine_run::<12>(f, w, out),
+                13 => neon::combine_run::<13>(f, w, out),
+                14 => neon::combine_run::<14>(f, w, out),
+                15 => neon::combine_run::<15>(f, w, out),
+                16 => neon::combine_run::<16>(f, w, out),
                 _ => {
-                    let n = wd.len();
+                    let (wd, n) = (w.wd(), w.wd().len());
                     for (p, c) in out.iter_mut().enumerate() {
                         *c = Self::combine(&f[p * n..(p + 1) * n], wd);
                     }
@@ -969,11 +1005,12 @@ mod avx512 {
     #[target_feature(enable = "avx512f,avx2,fma")]
     pub(super) unsafe fn combine_run<const NV: usize>(
         f: &[f32],
-        wd: &[f32],
+        weights: &super::RunWeights,
         out: &mut [super::Complex32],
     ) {
+        let (wd, padded) = (weights.wd(), weights.padded());
         let n = wd.len();
-        let (padded, plain) = super::run_layout(f, wd, out.len(), 16 * NV);
+        let plain = super::run_plain(f, n, out.len(), 16 * NV);
         // SAFETY: 16·NV ≤ 64 floats of `padded`.
         let w: [__m512; NV] =
             std::array::from_fn(|j| unsafe { _mm512_loadu_ps(padded.as_ptr().add(16 * j)) });
@@ -1050,17 +1087,17 @@ impl Lanes for Avx512 {
     /// Xeon, BENCHMARKS.md "AVX-512 run combine".
     #[inline]
     #[target_feature(enable = "avx512f,avx2,fma")]
-    unsafe fn combine_run(f: &[f32], wd: &[f32], out: &mut [Complex32]) {
+    unsafe fn combine_run(f: &[f32], w: &RunWeights, out: &mut [Complex32]) {
         // SAFETY (all arms): the caller's; AVX-512F implies AVX2 and FMA.
         unsafe {
-            match wd.len() {
-                0..=8 => avx2::combine_run::<1>(f, wd, out),
-                9..=16 => avx512::combine_run::<1>(f, wd, out),
-                17..=32 => avx512::combine_run::<2>(f, wd, out),
-                33..=48 => avx512::combine_run::<3>(f, wd, out),
-                49..=64 => avx512::combine_run::<4>(f, wd, out),
+            match w.wd().len() {
+                0..=8 => avx2::combine_run::<1>(f, w, out),
+                9..=16 => avx512::combine_run::<1>(f, w, out),
+                17..=32 => avx512::combine_run::<2>(f, w, out),
+                33..=48 => avx512::combine_run::<3>(f, w, out),
+                49..=64 => avx512::combine_run::<4>(f, w, out),
                 _ => {
-                    let n = wd.len();
+                    let (wd, n) = (w.wd(), w.wd().len());
                     for (p, c) in out.iter_mut().enumerate() {
                         *c = Self::combine(&f[p * n..(p + 1) * n], wd);
                     }
@@ -1143,22 +1180,20 @@ mod tests {
         widths!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
         for bands in [1, 3, 4, 6, 8, 9, 15, 28, 45] {
             let f = random(2 * bands, &mut rng);
-            let wd: Vec<f32> = random(bands, &mut rng)
-                .iter()
-                .flat_map(|&w| [w, w])
-                .collect();
-            let want = combine_portable(&f, &wd);
+            let weights = RunWeights::duplicated(&random(bands, &mut rng));
+            let wd = weights.wd();
+            let want = combine_portable(&f, wd);
             for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
                 let got = match isa {
                     #[cfg(target_arch = "x86_64")]
                     // SAFETY: available.
-                    Isa::Avx2Fma => unsafe { Avx2::combine(&f, &wd) },
+                    Isa::Avx2Fma => unsafe { Avx2::combine(&f, wd) },
                     #[cfg(all(target_arch = "x86_64", fvr_avx512))]
                     // SAFETY: available.
-                    Isa::Avx512 => unsafe { Avx512::combine(&f, &wd) },
+                    Isa::Avx512 => unsafe { Avx512::combine(&f, wd) },
                     #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
                     // SAFETY: available.
-                    Isa::Neon => unsafe { Neon::combine(&f, &wd) },
+                    Isa::Neon => unsafe { Neon::combine(&f, wd) },
                     _ => want,
                 };
                 assert!(
@@ -1361,32 +1396,30 @@ mod tests {
         let mut rng = Rng::new(23);
         let mut checked = 0;
         for bands in [1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 28, 31, 32, 33, 45] {
-            let wd: Vec<f32> = random(bands, &mut rng)
-                .iter()
-                .flat_map(|&w| [w, w])
-                .collect();
+            let weights = RunWeights::duplicated(&random(bands, &mut rng));
+            let wd = weights.wd();
             for points in 0..10 {
                 for extra in [0, 1, 2 * bands + 13] {
                     let f = random(2 * bands * points + extra, &mut rng);
                     let want: Vec<Complex32> = f
                         .chunks_exact(2 * bands)
                         .take(points)
-                        .map(|p| combine_portable(p, &wd))
+                        .map(|p| combine_portable(p, wd))
                         .collect();
                     for isa in Isa::ALL.into_iter().filter(|i| i.available()) {
                         let mut got = vec![Complex32::new(f32::NAN, 0.0); points];
                         match isa {
                             #[cfg(target_arch = "x86_64")]
                             // SAFETY: available.
-                            Isa::Avx2Fma => unsafe { Avx2::combine_run(&f, &wd, &mut got) },
+                            Isa::Avx2Fma => unsafe { Avx2::combine_run(&f, &weights, &mut got) },
                             #[cfg(all(target_arch = "x86_64", fvr_avx512))]
                             // SAFETY: available.
-                            Isa::Avx512 => unsafe { Avx512::combine_run(&f, &wd, &mut got) },
+                            Isa::Avx512 => unsafe { Avx512::combine_run(&f, &weights, &mut got) },
                             #[cfg(all(target_arch = "aarch64", target_feature = "neon"))]
                             // SAFETY: available.
-                            Isa::Neon => unsafe { Neon::combine_run(&f, &wd, &mut got) },
+                            Isa::Neon => unsafe { Neon::combine_run(&f, &weights, &mut got) },
                             // SAFETY: Portable runs everywhere.
-                            _ => unsafe { Portable::combine_run(&f, &wd, &mut got) },
+                            _ => unsafe { Portable::combine_run(&f, &weights, &mut got) },
                         }
                         for (p, (g, w)) in got.iter().zip(&want).enumerate() {
                             assert!(

@@ -37,7 +37,7 @@
 //! [`KernelTable::weights`] gives.
 
 use crate::isa::{run_as, Isa};
-use crate::lanes::Lanes;
+use crate::lanes::{Lanes, RunWeights};
 use crate::sampler::{as_floats, grid_position, wrap, KernelTable};
 use crate::SliceParams;
 use fvr_spectrum::SpectrumSource;
@@ -211,7 +211,7 @@ impl SlabScratch {
             base: &self.base,
             len: self.values.len(),
             values: self.values.as_mut_ptr(),
-            wd: duplicated_weights(weights),
+            weights: RunWeights::duplicated(weights),
         }
     }
 
@@ -245,11 +245,6 @@ impl SlabScratch {
     }
 }
 
-/// The band weights duplicated per float (w0, w0, w1, w1, …) against the bands' (re, im).
-fn duplicated_weights(weights: &[f32]) -> Vec<f32> {
-    weights.iter().flat_map(|&w| [w, w]).collect()
-}
-
 /// One view's planned slab, filled group by group: several groups (disjoint sets of rows)
 /// write into it at once, each only the runs of its own rows, which the layout placed at
 /// disjoint ranges of the buffer ([`SlabScratch::layout`]).
@@ -259,7 +254,7 @@ pub(crate) struct SlabTarget<'a> {
     base: &'a [usize],
     values: *mut Complex32,
     len: usize,
-    wd: Vec<f32>,
+    weights: RunWeights,
 }
 
 // SAFETY: the buffer behind `values` is only written through `combine_group`, at the runs of
@@ -369,7 +364,7 @@ fn combine_group<L: Lanes>(t: &SlabTarget, g: &RowGroup) {
             // type's and the caller's contract).
             let out = unsafe { std::slice::from_raw_parts_mut(t.values.add(at), h - l) };
             // SAFETY: `combine_group::<L>` runs only where `L` is available (its docs).
-            unsafe { L::combine_run(as_floats(&data[start..]), &t.wd, out) };
+            unsafe { L::combine_run(as_floats(&data[start..]), &t.weights, out) };
         }
     }
 }
