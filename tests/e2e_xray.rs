@@ -463,6 +463,73 @@ fn ab_bench_alternates_the_binaries() {
     assert!(stderr(&bad).contains("LABEL=ARGS"), "{}", stderr(&bad));
 }
 
+/// `tools/bench_prepare.sh` (ISSUE 13's prepare-against-FFT table) alternates the binaries
+/// order round by round and reads each prepare's own split from its stderr: one real fvr on a
+/// 16³ volume and a stand-in whose report is known, against a stand-in yardstick.
+#[cfg(unix)]
+#[test]
+fn bench_prepare_alternates_and_reads_the_split() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = scratch("e2e-bench-prepare");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tools/bench_prepare.sh");
+    let executable = |name: &str, body: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+        p
+    };
+    let yard = executable("yard", "echo 'median 0.250 s'");
+    let known = executable(
+        "known-fvr",
+        "echo 'fvr: prepared 1 band(s) of 16x16x16 (padded 32x32x32) in-core: 1.25 s, 1 \
+         Mvoxel/s (hash 0.00 s, transform 0.50 s, bricks 0.25 s, fsync 0.50 s)' >&2",
+    );
+    let bin = env!("CARGO_BIN_EXE_fvr");
+    let out = std::process::Command::new("bash")
+        .arg(&script)
+        .args(["2", bin, s(&known)])
+        .env("BENCH_SIZE", "16")
+        .env("BENCH_DIR", &dir)
+        .env("YARDSTICK", &yard)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let table = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<Vec<&str>> = table
+        .lines()
+        .filter(|l| l.starts_with("| 1 ") || l.starts_with("| 2 "))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    let runs: Vec<(&str, &str)> = rows.iter().map(|r| (r[1], r[2])).collect();
+    let known_name = s(&known);
+    assert_eq!(
+        runs.iter().map(|r| r.1).collect::<Vec<_>>(),
+        [
+            "rustfft_3d 32",
+            bin,
+            known_name,
+            "rustfft_3d 32",
+            known_name,
+            bin
+        ],
+        "{table}"
+    );
+    for r in &rows {
+        if r[2] == known_name {
+            assert_eq!(&r[3..6], ["1.25", "0.50 / 0.25 / 0.50", "5.00"], "{table}");
+        } else if r[2] == bin {
+            let split: Vec<f64> = r[4].split(" / ").map(|x| x.parse().unwrap()).collect();
+            assert_eq!(split.len(), 3, "{table}");
+            let (total, ratio): (f64, f64) = (r[3].parse().unwrap(), r[5].parse().unwrap());
+            assert!((ratio - total / 0.25).abs() <= 0.006, "{table}");
+        } else {
+            assert_eq!(r[3], "0.250", "{table}");
+        }
+    }
+    assert!(dir.join("g16.fvol").exists());
+    assert!(!dir.join("t.fvrs").exists(), "the last store is removed");
+}
+
 /// `fvr bench --views-file` times exactly the file's views and reports the keys the issue names.
 #[test]
 fn bench_times_the_views_of_a_file() {
