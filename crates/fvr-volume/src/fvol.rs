@@ -449,15 +449,16 @@ pub fn read(path: &Path) -> Result<(FvolHeader, Volume), VolumeError> {
 }
 
 /// The one reader of `.fvol` files that streams (everyone who reads samples without mapping
-/// them goes through it: [`read`], [`crate::open`], and the out-of-core prepare, which reads
-/// slabs of planes).
+/// them goes through it: [`read`], [`crate::open`], [`crate::describe`], and the out-of-core
+/// prepare, which reads slabs of planes).
 ///
 /// [`open`](Self::open) reads and checks the header (magic, version, size, checksum, frame,
 /// dims, spacing, file length) and the footer's structure (magic, version, body length) —
 /// cheap, so a cache lookup by the header's content hash never reads the samples;
 /// [`verify`](Self::verify) checks the body checksum in one sequential pass;
 /// [`read_planes`](Self::read_planes) reads any range of z-planes;
-/// [`read_volume`](Self::read_volume) reads all of them, checksum verified on the way.
+/// [`read_volume`](Self::read_volume) reads all of them, checksum verified on the way, and
+/// [`stream`](Self::stream) hands them on a chunk at a time (`fvr info`'s summary).
 #[derive(Debug)]
 pub struct FvolReader {
     path: std::path::PathBuf,
@@ -615,20 +616,38 @@ impl FvolReader {
     /// All samples as a [`Volume`], header and body checksums verified while reading.
     pub fn read_volume(&self) -> Result<Volume, VolumeError> {
         let h = &self.header;
+        // The file length was checked against the header: the buffer is what the file holds.
+        let mut data = Vec::with_capacity(h.voxels() as usize);
+        self.stream("reading volume store", |chunk| {
+            data.extend_from_slice(chunk)
+        })?;
+        Volume::new(h.dims, h.spacing, data)
+            .map_err(|e| VolumeError::format(&self.path, e.to_string()))
+    }
+
+    /// Every sample in file order, handed to `sink` one chunk at a time (at most 2^18 samples:
+    /// one 1 MiB buffer of bytes and one of samples, whatever the volume's size), header and
+    /// body checksums verified on the way. A checksum mismatch, or a non-finite sample (fvr
+    /// writes none; the census counts them over the whole file), is an error after the last
+    /// chunk, so the sink must not act on the samples before this returns `Ok`. `stage`
+    /// names the progress step.
+    pub fn stream(&self, stage: &str, mut sink: impl FnMut(&[f32])) -> Result<(), VolumeError> {
+        let h = &self.header;
         let path = &self.path;
         let mut crc = crc32fast::Hasher::new();
         let mut head = vec![0u8; h.header_size as usize];
         self.read_at(&mut head, 0)?;
         crc.update(&head);
         let n = h.voxels() as usize;
-        // The file length was checked against the header: the buffer is what the file holds.
-        let mut data = vec![0f32; n];
-        let step = Step::begin("reading volume store", n as u64);
+        let step = Step::begin(stage, n as u64);
         let mut r = BufReader::with_capacity(1 << 16, &self.file);
         io::Seek::seek(&mut r, io::SeekFrom::Start(h.header_size))
             .map_err(|e| VolumeError::io(path, e))?;
         let mut buf = vec![0u8; (4 * n).min(1 << 20)];
-        for chunk in data.chunks_mut(buf.len() / 4) {
+        let mut samples = vec![0f32; buf.len() / 4];
+        let (mut done, mut census) = (0usize, None);
+        while done < n {
+            let chunk = &mut samples[..(n - done).min(buf.len() / 4)];
             let b = &mut buf[..4 * chunk.len()];
             r.read_exact(b).map_err(|e| match e.kind() {
                 io::ErrorKind::UnexpectedEof => {
@@ -638,12 +657,18 @@ impl FvolReader {
             })?;
             crc.update(b);
             fvr_core::le::f32s_from_le(b, chunk);
+            census =
+                fvr_core::NonFinite::merge(census, fvr_core::NonFinite::census(chunk, done as u64));
+            sink(chunk);
+            done += chunk.len();
             step.advance(chunk.len() as u64);
         }
         drop(step);
         check_footer(path, &self.footer()?, self.body_len(), crc.finalize())?;
-        refuse_non_finite(path, h.dims, &data, 0)?;
-        Volume::new(h.dims, h.spacing, data).map_err(|e| VolumeError::format(path, e.to_string()))
+        match census {
+            None => Ok(()),
+            Some(c) => Err(non_finite_in_store(path, h.dims, &c)),
+        }
     }
 }
 
@@ -658,11 +683,15 @@ fn refuse_non_finite(
 ) -> Result<(), VolumeError> {
     match fvr_core::NonFinite::census(data, offset) {
         None => Ok(()),
-        Some(c) => Err(VolumeError::format(
-            path,
-            format!("{} in the volume store (fvr writes none)", c.describe(dims)),
-        )),
+        Some(c) => Err(non_finite_in_store(path, dims, &c)),
     }
+}
+
+fn non_finite_in_store(path: &Path, dims: [usize; 3], c: &fvr_core::NonFinite) -> VolumeError {
+    VolumeError::format(
+        path,
+        format!("{} in the volume store (fvr writes none)", c.describe(dims)),
+    )
 }
 
 /// A store whose samples are memory-mapped.
@@ -764,7 +793,20 @@ pub fn open_mapped(path: &Path, verify: bool) -> Result<MappedFvol, VolumeError>
 /// directions scaled by the spacing, origin so that the centre is at `centre_lps`; the
 /// metadata records become `fields`, the `warning` records `warnings`.
 pub fn read_scan(path: &Path) -> Result<Scan, VolumeError> {
-    let (h, volume) = read(path)?;
+    read_scan_as(path)
+}
+
+/// [`read_scan`] into either kind of samples: the volume, or (for [`crate::describe`]) its
+/// summary, streamed one chunk at a time without holding the samples.
+pub(crate) fn read_scan_as<S: crate::scan::Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
+    let r = FvolReader::open(path)?;
+    let h = r.header.clone();
+    let mut payload = S::collector(path, h.voxels())?;
+    r.stream("reading volume store", |chunk| {
+        S::collect(&mut payload, chunk)
+    })?;
+    let volume = S::assemble(h.dims, h.spacing, payload)
+        .map_err(|e| VolumeError::format(path, e.to_string()))?;
     let sp = h.spacing;
     let index_to_world = std::array::from_fn(|r| {
         let mut row = [0.0; 3];

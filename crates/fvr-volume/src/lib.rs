@@ -302,8 +302,7 @@ fn open_impl(path: &Path, opts: &OpenOptions) -> Result<Scan, VolumeError> {
 /// Describes a scan without holding its samples: the header's facts as [`open_with`] gives
 /// them, and a [`SampleSummary`] (range, non-finite census) gathered while streaming the data
 /// one chunk at a time, so memory stays bounded whatever the volume's size (NRRD, NIfTI,
-/// MetaImage, DICOM: one slice at a time; `.fvol` files are decoded whole and then
-/// summarized).
+/// MetaImage, DICOM, `.fvol`: one chunk or slice at a time).
 ///
 /// Non-finite samples are never refused here: their census is in [`Scan::non_finite`] and a
 /// warning says they were found. `opts.non_finite` is ignored.
@@ -376,8 +375,6 @@ fn kept_as_read(what: &str) -> String {
 }
 
 fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeError> {
-    // `.fvol` files are decoded whole and summarized afterwards.
-    let whole = |scan: Scan| scan.map_samples(S::from_volume);
     if path.is_dir() {
         return dicom::read_dir_as(path, opts.series.as_deref());
     }
@@ -396,7 +393,7 @@ fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeE
         return metaimage::read_as(path);
     }
     if ends(&[".fvol"]) {
-        return fvol::read_scan(path).map(whole);
+        return fvol::read_scan_as(path);
     }
     if ends(&[".dcm"]) {
         return dicom::read_files_as(&[path.to_path_buf()], opts.series.as_deref());
@@ -406,7 +403,7 @@ fn read_any<S: Load>(path: &Path, opts: &OpenOptions) -> Result<Scan<S>, VolumeE
         return nrrd::read_as(path);
     }
     if head.starts_with(&fvol::MAGIC) {
-        return fvol::read_scan(path).map(whole);
+        return fvol::read_scan_as(path);
     }
     if head.len() >= 132 && &head[128..132] == b"DICM" {
         return dicom::read_files_as(&[path.to_path_buf()], opts.series.as_deref());

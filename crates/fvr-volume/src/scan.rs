@@ -256,8 +256,6 @@ pub(crate) trait Load: Samples + Sized {
         spacing: [f64; 3],
         p: Self::Payload,
     ) -> Result<Self, fvr_core::InvalidVolume>;
-    /// From samples a reader decoded whole (`.fvol`).
-    fn from_volume(v: Volume) -> Self;
     /// An empty payload for `total` samples that a reader pushes in runs (DICOM slices).
     fn collector(owner: &Path, total: u64) -> Result<Self::Payload, VolumeError>;
     /// Adds the next run of samples.
@@ -275,9 +273,6 @@ impl Load for Volume {
         p: Vec<f32>,
     ) -> Result<Self, fvr_core::InvalidVolume> {
         Volume::new(dims, spacing, p)
-    }
-    fn from_volume(v: Volume) -> Self {
-        v
     }
     fn collector(owner: &Path, total: u64) -> Result<Vec<f32>, VolumeError> {
         crate::payload::try_samples(owner, total)
@@ -319,13 +314,6 @@ impl Load for SampleSummary {
             spacing,
             stats,
         })
-    }
-    fn from_volume(v: Volume) -> Self {
-        SampleSummary {
-            dims: v.dims(),
-            spacing: v.spacing(),
-            stats: SampleStats::of(v.data()),
-        }
     }
     fn collector(_: &Path, _: u64) -> Result<SampleStats, VolumeError> {
         Ok(SampleStats::default())
@@ -452,23 +440,6 @@ impl<S: Samples> Scan<S> {
             obliquity,
             spacing,
         })
-    }
-
-    /// The same scan holding `f(samples)`.
-    pub(crate) fn map_samples<T>(self, f: impl FnOnce(S) -> T) -> Scan<T> {
-        Scan {
-            volume: f(self.volume),
-            scalar_type: self.scalar_type,
-            type_name: self.type_name,
-            index_to_world: self.index_to_world,
-            origin: self.origin,
-            space: self.space,
-            files: self.files,
-            reader: self.reader,
-            fields: self.fields,
-            warnings: self.warnings,
-            non_finite: self.non_finite,
-        }
     }
 }
 

@@ -142,7 +142,75 @@ fn all_readers(p: &Path) -> Vec<Result<(), VolumeError>> {
         fvol::read(p).map(|_| ()),
         fvol::open_mapped(p, true).map(|_| ()),
         open(p).map(|_| ()),
+        fvr_volume::describe(p, &Default::default()).map(|_| ()),
     ]
+}
+
+/// `describe` (`fvr info`) of a store streams it: the same facts and summary as the whole
+/// read, its checksum verified, and never the volume's size in memory at once.
+#[test]
+fn describe_streams_a_store() {
+    let t = TempDir::new("fvol-describe");
+    let vol = Volume::from_fn([128, 128, 64], [0.5, 0.75, 2.0], |i, j, k| {
+        (i as f32).sin() * 100.0 + j as f32 - 3.0 * k as f32
+    })
+    .unwrap();
+    let p = t.join("big.fvol");
+    fvol::write(&p, &vol, &StoreInfo::default()).unwrap();
+    let full = open(&p).unwrap();
+    let (d, seen) = fvr_testkit::allocations(|| fvr_volume::describe(&p, &Default::default()));
+    let d = d.unwrap();
+    assert_eq!(
+        d.volume.stats,
+        fvr_core::SampleStats::of(full.volume.data())
+    );
+    assert_eq!(d.volume.stats.count, 128 * 128 * 64);
+    assert_eq!(d.volume.value_range(), full.volume.value_range());
+    assert_eq!(d.fields, full.fields);
+    assert_eq!(d.index_to_world, full.index_to_world);
+    assert_eq!(d.origin, full.origin);
+    assert_eq!(d.reader, "fvol");
+    let bytes = 4 * 128 * 128 * 64;
+    assert!(
+        seen.largest <= (1 << 20) && seen.total < bytes,
+        "describe of a {bytes}-byte store requested {} bytes at once, {} in all",
+        seen.largest,
+        seen.total
+    );
+    // A flipped sample bit is found by the streamed checksum, as by the whole read.
+    let mut b = std::fs::read(&p).unwrap();
+    b[5000] ^= 1;
+    let bad = t.write("flipped.fvol", &b);
+    expect_format(
+        fvr_volume::describe(&bad, &Default::default()),
+        &bad,
+        "checksum mismatch",
+    );
+    // NaNs with a matching checksum (written by something else): every reader of samples
+    // refuses them (the mapping hands out the file's samples as they are, and refuses them
+    // when copied into a volume), counting both though they lie in different chunks of the
+    // streamed read.
+    let mut b = std::fs::read(&p).unwrap();
+    let header = fvol::read_header(&p).unwrap().header_size as usize;
+    for i in [7usize, 300_000] {
+        b[header + 4 * i..header + 4 * i + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    }
+    let body = b.len() - fvol::FOOTER_LEN;
+    let crc = crc32fast::hash(&b[..body]);
+    b[body + 12..body + 16].copy_from_slice(&crc.to_le_bytes());
+    let nan = t.write("nan.fvol", &b);
+    for r in [
+        fvol::read(&nan).map(|_| ()),
+        open(&nan).map(|_| ()),
+        fvr_volume::describe(&nan, &Default::default()).map(|_| ()),
+        fvol::open_mapped(&nan, true).and_then(|m| m.to_volume().map(|_| ())),
+    ] {
+        expect_format(r, &nan, "fvr writes none");
+    }
+    let msg = fvr_volume::describe(&nan, &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("2 NaN"), "{msg}");
 }
 
 #[test]
