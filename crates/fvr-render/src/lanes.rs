@@ -287,21 +287,44 @@ mod avx2 {
         let fp = f.as_ptr();
         // SAFETY: p < plain: floats p·n .. p·n + 8·NV lie within `f`.
         let dot = |p: usize| unsafe { dot_weights(fp.add(p * n), &w) };
+        // SAFETY: the caller's.
+        let tail = |x: &[f32]| unsafe { <super::Avx2 as super::Lanes>::combine(x, wd) };
+        // SAFETY: AVX2 and FMA are this function's; `dot` reads within `f` below `plain`.
+        unsafe { run_points(f, n, plain, out, dot, tail) }
+    }
+
+    /// The loop of a run combine once each point's sum is one register (`dot(p)`, re and im
+    /// lanes alternating, valid for p < `plain`): four points reduced together ([`reduce4`]),
+    /// the rest one by one, and the points from `plain` on, whose register loads would leave
+    /// `f`, by `tail` of their `n` floats. AVX2's and AVX-512's run combines share it.
+    ///
+    /// # Safety
+    /// AVX2 and FMA are available; `f` holds `out.len()` points of `n` floats.
+    #[inline(always)]
+    pub(super) unsafe fn run_points(
+        f: &[f32],
+        n: usize,
+        plain: usize,
+        out: &mut [super::Complex32],
+        dot: impl Fn(usize) -> __m256,
+        tail: impl Fn(&[f32]) -> super::Complex32,
+    ) {
         let quads = plain / 4;
         let op = out.as_mut_ptr().cast::<f32>();
         for q in 0..quads {
             let p = 4 * q;
-            let r = reduce4(dot(p), dot(p + 1), dot(p + 2), dot(p + 3));
+            // SAFETY: AVX2 available (the caller's).
+            let r = unsafe { reduce4(dot(p), dot(p + 1), dot(p + 2), dot(p + 3)) };
             // SAFETY: points p..p + 4 < points are 8 floats of `out`.
             unsafe { _mm256_storeu_ps(op.add(2 * p), r) };
         }
         for (p, c) in out.iter_mut().enumerate().take(plain).skip(4 * quads) {
-            let (re, im) = split_sum(dot(p));
+            // SAFETY: as above.
+            let (re, im) = unsafe { split_sum(dot(p)) };
             *c = super::Complex32::new(re, im);
         }
         for (p, c) in out.iter_mut().enumerate().skip(plain) {
-            // SAFETY: the caller's.
-            *c = unsafe { <super::Avx2 as super::Lanes>::combine(&f[p * n..(p + 1) * n], wd) };
+            *c = tail(&f[p * n..(p + 1) * n]);
         }
     }
 
@@ -1017,24 +1040,11 @@ mod avx512 {
         let fp = f.as_ptr();
         // SAFETY: p < plain: floats p·n .. p·n + 16·NV lie within `f`.
         let dot = |p: usize| unsafe { dot_weights(fp.add(p * n), &w) };
-        let quads = plain / 4;
-        let op = out.as_mut_ptr().cast::<f32>();
-        for q in 0..quads {
-            let p = 4 * q;
-            // SAFETY: AVX-512F implies AVX2 and FMA (`Isa::available`).
-            let r = unsafe { super::avx2::reduce4(dot(p), dot(p + 1), dot(p + 2), dot(p + 3)) };
-            // SAFETY: points p..p + 4 < points are 8 floats of `out`.
-            unsafe { _mm256_storeu_ps(op.add(2 * p), r) };
-        }
-        for (p, c) in out.iter_mut().enumerate().take(plain).skip(4 * quads) {
-            // SAFETY: as above.
-            let (re, im) = unsafe { super::avx2::split_sum(dot(p)) };
-            *c = super::Complex32::new(re, im);
-        }
-        for (p, c) in out.iter_mut().enumerate().skip(plain) {
-            // SAFETY: the caller's.
-            *c = unsafe { <super::Avx512 as super::Lanes>::combine(&f[p * n..(p + 1) * n], wd) };
-        }
+        // SAFETY: the caller's.
+        let tail = |x: &[f32]| unsafe { <super::Avx512 as super::Lanes>::combine(x, wd) };
+        // SAFETY: AVX-512F implies AVX2 and FMA (`Isa::available`); `dot` reads within `f`
+        // below `plain`.
+        unsafe { super::avx2::run_points(f, n, plain, out, dot, tail) }
     }
 }
 
