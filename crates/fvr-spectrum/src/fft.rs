@@ -140,8 +140,32 @@ where
     F: Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
     E: From<SpectrumError> + Send,
 {
+    let meta = spectrum_meta(dims, spacing, pad, kernel, deapodization, bands)?;
+    let [_, n1, n2] = meta.padded;
+    let total = meta.row_len() * bands.len() * n1 * n2;
+    let mut out = crate::alloc::zeroed_spectrum(total, "the spectrum")?;
+    forward_bands_into(
+        &meta,
+        fill_plane,
+        progress,
+        &mut out,
+        RowOrder::new(n1, n2, n1),
+    )?;
+    Ok(HalfSpectrum::from_parts(meta, out))
+}
+
+/// The description of the spectrum [`forward_bands`] makes of `bands` real volumes of `dims`
+/// (value scale one).
+pub fn spectrum_meta(
+    dims: [usize; 3],
+    spacing: [f64; 3],
+    pad: f64,
+    kernel: Kernel,
+    deapodization: Deapodization,
+    bands: &[Band],
+) -> Result<SpectrumMeta, SpectrumError> {
     let layout = PaddedLayout::new(dims, pad)?;
-    let meta = SpectrumMeta {
+    Ok(SpectrumMeta {
         dims,
         spacing,
         padded: layout.padded,
@@ -150,33 +174,101 @@ where
         deapodization,
         bands: bands.to_vec(),
         value_scale: fvr_core::ValueScale::ONE,
-    };
+    })
+}
+
+/// The order of the (y, z) rows of a band-interleaved half spectrum in its buffer: blocks of
+/// `y_block` consecutive y (the last block may be shorter), each block's rows z-major with y
+/// inside. `y_block` = n1 is the order of [`HalfSpectrum`] (row (y, z) at z·n1 + y); the bricks
+/// of a store, `by` rows in y each, hold their rows in the order of `y_block` = `by`
+/// (`formats/spectrum.md`), so a spectrum transformed in that order is a store's brick
+/// section as it stands.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RowOrder {
+    n1: usize,
+    n2: usize,
+    y_block: usize,
+}
+
+impl RowOrder {
+    /// Rows of an `n1 × n2` (y, z) grid in blocks of `y_block` (clamped to 1 ..= n1) y.
+    pub fn new(n1: usize, n2: usize, y_block: usize) -> Self {
+        RowOrder {
+            n1,
+            n2,
+            y_block: y_block.clamp(1, n1.max(1)),
+        }
+    }
+
+    /// Row (y, z) is row `first + z · stride` of the buffer: (first, stride) of column y.
+    #[inline]
+    pub fn column(&self, y: usize) -> (usize, usize) {
+        let y0 = y - y % self.y_block;
+        let rows_y = self.y_block.min(self.n1 - y0);
+        (y0 * self.n2 + (y - y0), rows_y)
+    }
+
+    /// The buffer's row index of row (y, z).
+    #[inline]
+    pub fn row(&self, y: usize, z: usize) -> usize {
+        let (first, stride) = self.column(y);
+        first + z * stride
+    }
+}
+
+/// [`forward_bands_with_progress`] into a caller's buffer (`out`, every value overwritten: the
+/// spectrum's `row_len · bands · n1 · n2` values, rows in `order`), for example a store's
+/// brick section mapped from its file. `meta` comes from [`spectrum_meta`].
+pub fn forward_bands_into<F, E>(
+    meta: &SpectrumMeta,
+    fill_plane: F,
+    progress: &(dyn Progress + Sync),
+    out: &mut [Complex32],
+    order: RowOrder,
+) -> Result<(), E>
+where
+    F: Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
+    E: From<SpectrumError> + Send,
+{
+    let layout = PaddedLayout::new(meta.dims, meta.pad)?;
     let [_, n1, n2] = layout.padded;
+    let bands = meta.band_count();
+    if layout.padded != meta.padded
+        || (order.n1, order.n2) != (n1, n2)
+        || out.len() != meta.row_len() * bands * n1 * n2
+    {
+        return Err(SpectrumError::Buffer(format!(
+            "{} values in rows of {}x{} for a spectrum of {} values in rows of {n1}x{n2}",
+            out.len(),
+            order.n1,
+            order.n2,
+            meta.row_len() * bands * n1 * n2
+        ))
+        .into());
+    }
     progress.begin(
-        &format!("transform 1/2: x, y FFTs of {} band(s)", bands.len()),
-        dims[2] as u64,
+        &format!("transform 1/2: x, y FFTs of {bands} band(s)"),
+        meta.dims[2] as u64,
     );
     let planes = transform_planes(
         &layout,
-        kernel,
-        deapodization,
-        bands.len(),
+        meta.kernel,
+        meta.deapodization,
+        bands,
         fill_plane,
         progress,
     );
     progress.end();
     let halves = planes?;
-    let total = meta.row_len() * bands.len() * n1 * n2;
-    let mut out = crate::alloc::zeroed_spectrum(total, "the spectrum")?;
     progress.begin(
-        &format!("transform 2/2: z FFTs of {} band(s)", bands.len()),
+        &format!("transform 2/2: z FFTs of {bands} band(s)"),
         n1 as u64,
     );
-    z_pass_into(&layout, &meta, &halves, &mut out, progress);
+    z_pass_into(&layout, meta, &halves, out, order, progress);
     drop(halves);
-    fill_halos(&meta, &mut out);
+    fill_halos(meta, out, order);
     progress.end();
-    Ok(HalfSpectrum::from_parts(meta, out))
+    Ok(())
 }
 
 /// The pass-1 building block shared by the in-core and the out-of-core transforms: one z-plane
@@ -356,6 +448,7 @@ fn z_pass_into(
     meta: &SpectrumMeta,
     halves: &[Vec<Complex32>],
     out: &mut [Complex32],
+    order: RowOrder,
     progress: &(dyn Progress + Sync),
 ) {
     let [n0, n1, n2] = layout.padded;
@@ -377,6 +470,7 @@ fn z_pass_into(
             let y = task / tiles;
             let x0 = (task % tiles) * TILE;
             let w = TILE.min(hx - x0);
+            let (first, stride) = order.column(y);
             for (band, half) in halves.iter().enumerate() {
                 for (z, k) in zmap.iter().enumerate() {
                     match k {
@@ -396,12 +490,13 @@ fn z_pass_into(
                 fft_z.process_with_scratch(&mut buf[..w * n2], scratch);
                 let p = ptr;
                 // SAFETY: task (y, x0) writes only the elements of rows (z, y), z < n2, at
-                // columns x0 + h .. x0 + w + h (< row_len), all inside `out`; distinct tasks
-                // differ in y or in the column range, so no element is written by two tasks,
-                // and `out` is borrowed mutably for the whole loop.
+                // columns x0 + h .. x0 + w + h (< row_len), all inside `out` (its length was
+                // checked: n1·n2 rows, and `order` maps the rows one to one onto them);
+                // distinct tasks differ in y or in the column range, so no element is written
+                // by two tasks, and `out` is borrowed mutably for the whole loop.
                 unsafe {
                     for z in 0..n2 {
-                        let base = ((z * n1 + y) * row_len + x0 + h) * bands + band;
+                        let base = ((first + z * stride) * row_len + x0 + h) * bands + band;
                         for t in 0..w {
                             *p.0.add(base + t * bands) = buf[t * n2 + z];
                         }
@@ -421,7 +516,7 @@ fn z_pass_into(
 
 /// Fills the halo columns of every band of `out` (written by [`z_pass_into`] everywhere
 /// else) from Hermitian symmetry (F(−k) = conj F(k)) and periodicity ([`halo_source`]).
-fn fill_halos(meta: &SpectrumMeta, out: &mut [Complex32]) {
+fn fill_halos(meta: &SpectrumMeta, out: &mut [Complex32], order: RowOrder) {
     let [n0, n1, n2] = meta.padded;
     let hx = n0 / 2 + 1;
     let (h, row_len, bands) = (meta.halo(), meta.row_len(), meta.band_count());
@@ -430,8 +525,8 @@ fn fill_halos(meta: &SpectrumMeta, out: &mut [Complex32]) {
     (0..n2).into_par_iter().for_each(|gz| {
         let p = ptr;
         for gy in 0..n1 {
-            let row = (gz * n1 + gy) * row_len * bands;
-            let mirror = (((n2 - gz) % n2) * n1 + (n1 - gy) % n1) * row_len * bands;
+            let row = order.row(gy, gz) * row_len * bands;
+            let mirror = order.row((n1 - gy) % n1, (n2 - gz) % n2) * row_len * bands;
             for &c in &halo {
                 let (kx, conj) = halo_source(n0, h, c);
                 let src = if conj { mirror } else { row } + (kx + h) * bands;
@@ -619,5 +714,72 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A spectrum transformed in blocks of y rows holds, row for row, the values of the
+    /// usual order (the same bits: only where the rows go differs), and every row order is a
+    /// one-to-one map of the buffer's rows; a buffer of the wrong size is refused.
+    #[test]
+    fn row_orders_permute_the_rows_only() {
+        let dims = [5, 7, 3];
+        let bands = [Band::Density, crate::sh_band(1, -1), crate::sh_band(2, 1)];
+        let fill = |k: usize, out: &mut [f32]| {
+            for (i, v) in out.iter_mut().enumerate() {
+                *v = (((i + 13 * k) * 31 % 17) as f32) - 8.0;
+            }
+            Ok::<(), SpectrumError>(())
+        };
+        let kernel = Kernel::exp_semicircle(5, 1.5);
+        let whole = forward_bands(
+            dims,
+            [1.0; 3],
+            1.5,
+            kernel,
+            Deapodization::Discrete,
+            &bands,
+            fill,
+        )
+        .unwrap();
+        let meta =
+            spectrum_meta(dims, [1.0; 3], 1.5, kernel, Deapodization::Discrete, &bands).unwrap();
+        assert_eq!(&meta, whole.meta());
+        let [_, n1, n2] = meta.padded;
+        let rv = meta.row_len() * bands.len();
+        for y_block in [1, 3, 4, n1, n1 + 5] {
+            let order = RowOrder::new(n1, n2, y_block);
+            let mut seen = vec![false; n1 * n2];
+            for z in 0..n2 {
+                for y in 0..n1 {
+                    let r = order.row(y, z);
+                    assert!(!std::mem::replace(&mut seen[r], true), "row {r} twice");
+                }
+            }
+            let mut out = vec![Complex32::new(f32::NAN, 0.0); rv * n1 * n2];
+            forward_bands_into(&meta, fill, &fvr_core::NoProgress, &mut out, order).unwrap();
+            for z in 0..n2 {
+                for y in 0..n1 {
+                    let r = order.row(y, z);
+                    let got = &out[r * rv..(r + 1) * rv];
+                    let want = whole.row(y, z);
+                    assert!(
+                        got.iter()
+                            .zip(want.iter())
+                            .all(|(a, b)| a.re.to_bits() == b.re.to_bits()
+                                && a.im.to_bits() == b.im.to_bits()),
+                        "block {y_block}: row ({y}, {z}) differs"
+                    );
+                }
+            }
+        }
+        let mut short = vec![Complex32::new(0.0, 0.0); rv * n1 * n2 - 1];
+        let e = forward_bands_into(
+            &meta,
+            fill,
+            &fvr_core::NoProgress,
+            &mut short,
+            RowOrder::new(n1, n2, 2),
+        )
+        .unwrap_err();
+        assert!(matches!(e, SpectrumError::Buffer(_)), "{e}");
     }
 }

@@ -18,8 +18,8 @@ pub mod fft;
 pub mod kernel;
 
 pub use fft::{
-    fast_size, fft_columns, forward_bands, forward_bands_with_progress, halo_source, PaddedLayout,
-    PlaneScratch, PlaneTransform, COLUMN_TILE,
+    fast_size, fft_columns, forward_bands, forward_bands_into, forward_bands_with_progress,
+    halo_source, spectrum_meta, PaddedLayout, PlaneScratch, PlaneTransform, RowOrder, COLUMN_TILE,
 };
 pub use kernel::{Deapodization, Kernel, KernelChoice, DEFAULT_KERNEL, ES_EDGE_GUARD};
 use rustfft::num_complex::Complex32;
@@ -41,6 +41,9 @@ pub enum SpectrumError {
         /// Physical memory, if known.
         physical: Option<u64>,
     },
+    /// A caller's buffer that does not fit the spectrum ([`forward_bands_into`]).
+    #[error("the spectrum's buffer does not fit: {0}")]
+    Buffer(String),
     /// Filling the bands (gradients, SH volumes) failed.
     #[error("cannot build the bands: {0}")]
     Bands(#[from] fvr_sh::ShError),
