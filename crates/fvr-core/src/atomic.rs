@@ -208,6 +208,9 @@ pub struct Writeback {
     started: u64,
 }
 
+/// Whether [`Writeback::append_mapped`] is available on this system.
+pub const APPEND_MAPPED: bool = cfg!(target_os = "linux");
+
 /// Bytes between writeback starts (a few per second at disk speed).
 pub const WRITEBACK_CHUNK: u64 = 32 << 20;
 
@@ -262,6 +265,68 @@ impl Writeback {
         #[cfg(not(target_os = "linux"))]
         step.advance(self.written);
         Ok(())
+    }
+
+    /// Appends `len` bytes that `fill` writes in place, in a shared mapping of the file's next
+    /// `len` bytes: data computed straight into the file's pages is written once, where
+    /// computing it into memory and writing it would touch it twice. The range is allocated
+    /// on the disk first (`fallocate`), so a full disk is an error here, never a fault while
+    /// `fill` writes. After `fill` the writer continues behind the range and its writeback is
+    /// started as for written bytes. A writer in front of this one (a `BufWriter`) must be
+    /// flushed first. `Ok(None)`, without calling `fill`, where the file system cannot
+    /// allocate ahead or the system is not Linux ([`APPEND_MAPPED`]): write the bytes instead.
+    pub fn append_mapped<T, E>(
+        &mut self,
+        len: usize,
+        fill: impl FnOnce(&mut [u8]) -> Result<T, E>,
+    ) -> Result<Option<T>, E>
+    where
+        E: From<std::io::Error>,
+    {
+        #[cfg(target_os = "linux")]
+        {
+            use std::io::{Seek, SeekFrom};
+            use std::os::fd::AsRawFd;
+            let start = self.written;
+            let (Ok(off), Ok(n)) = (i64::try_from(start), i64::try_from(len)) else {
+                return Err(std::io::Error::from(std::io::ErrorKind::InvalidInput).into());
+            };
+            if len == 0 {
+                return fill(&mut []).map(Some);
+            }
+            // SAFETY: the descriptor is the open file's; the call only allocates its blocks.
+            if unsafe { libc::fallocate(self.file.as_raw_fd(), 0, off, n) } != 0 {
+                let e = std::io::Error::last_os_error();
+                return match e.raw_os_error() {
+                    Some(libc::EOPNOTSUPP) | Some(libc::ENOSYS) => Ok(None),
+                    _ => Err(e.into()),
+                };
+            }
+            let value = {
+                // SAFETY: the file is this writer's own temporary file, created anew and not
+                // yet renamed into place, and nothing else in the process writes, truncates or
+                // maps it while the mapping lives; its range is allocated (above), so stores
+                // into it cannot fault for space.
+                let mut map = unsafe {
+                    memmap2::MmapOptions::new()
+                        .offset(start)
+                        .len(len)
+                        .map_mut(&self.file)?
+                };
+                fill(&mut map)?
+            };
+            self.file.seek(SeekFrom::Start(start + len as u64))?;
+            self.written += len as u64;
+            if self.written - self.started >= WRITEBACK_CHUNK {
+                self.start_writeback();
+            }
+            Ok(Some(value))
+        }
+        #[cfg(not(target_os = "linux"))]
+        {
+            let _ = (len, fill);
+            Ok(None)
+        }
     }
 
     #[cfg(target_os = "linux")]
@@ -346,7 +411,9 @@ where
         if l.abandoned {
             return Err(abandoned(path).into());
         }
+        // Readable as well, for a shared mapping (`Writeback::append_mapped`).
         let file = OpenOptions::new()
+            .read(true)
             .write(true)
             .create_new(true)
             .open(&tmp)
