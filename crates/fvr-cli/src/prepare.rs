@@ -156,7 +156,7 @@ fn log_report(r: &PrepareReport, voxels: u64) {
     let m = &r.manifest;
     eprintln!(
         "fvr: prepared {} band(s) of {}x{}x{} (padded {}x{}x{}) {}: {:.2} s, {:.1} Mvoxel/s \
-         (hash {:.2} s, transform {:.2} s, bricks {:.2} s, fsync {:.2} s)",
+         (hash {:.2} s, transform {:.2} s, bricks {:.2} s, fsync {:.2} s{})",
         m.bands.len(),
         m.dims[0],
         m.dims[1],
@@ -171,6 +171,11 @@ fn log_report(r: &PrepareReport, voxels: u64) {
         r.transform_seconds,
         r.encode_seconds,
         r.sync_seconds,
+        if r.bricks_mapped {
+            "; the transform wrote the bricks in place"
+        } else {
+            ""
+        },
     );
     if let (Some(p), Some(o)) = (&r.plan, &r.ooc) {
         eprintln!(

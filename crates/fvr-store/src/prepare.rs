@@ -5,11 +5,12 @@ use crate::brick::encode_tile;
 use crate::error::{Result, StoreError};
 use crate::format::{band_groups, version_for, Codec, KernelSpec, Manifest, Precision};
 use crate::ooc::{forward_out_of_core, OocPlan, OocStats};
-use crate::writer::{write_atomically, write_spectrum, StoreWriter};
+use crate::writer::{write_atomically, write_spectrum, Plain, Sink, StoreWriter};
 use fvr_core::{Combination, NoProgress, ValueScale};
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{
-    forward_bands_with_progress, Band, Deapodization, KernelChoice, PaddedLayout, DEFAULT_KERNEL,
+    forward_bands_into, forward_bands_with_progress, spectrum_meta, Band, Deapodization,
+    KernelChoice, PaddedLayout, DEFAULT_KERNEL,
 };
 use fvr_volume::fvol::FvolReader;
 use fvr_volume::Volume;
@@ -155,6 +156,9 @@ pub struct PrepareReport {
     pub total_seconds: f64,
     /// Bytes of the store file.
     pub file_bytes: u64,
+    /// Whether the in-core transform wrote the bricks in place, into the file's mapped brick
+    /// section (then `encode_seconds` is their checksums alone).
+    pub bricks_mapped: bool,
 }
 
 /// A quarter of the machine's memory (`MemTotal` of /proc/meminfo), or 1 GiB if unknown.
@@ -571,8 +575,7 @@ pub fn prepare_with_hash(
     let temp_dir = opts.temp_dir.clone().unwrap_or(dir);
     let mut written = start;
     let b = write_atomically(output, |w| -> Result<Built<()>> {
-        let b =
-            prepare_into(input, opts, content_hash, &temp_dir, w).map_err(|e| e.naming(output))?;
+        let b = build(input, opts, content_hash, &temp_dir, w).map_err(|e| e.naming(output))?;
         written = Instant::now();
         Ok(Built {
             out: (),
@@ -582,6 +585,7 @@ pub fn prepare_with_hash(
             ooc: b.ooc,
             transform_seconds: b.transform_seconds,
             encode_seconds: b.encode_seconds,
+            bricks_mapped: b.bricks_mapped,
         })
     })?;
     let file_bytes = std::fs::metadata(output)
@@ -599,6 +603,7 @@ pub fn prepare_with_hash(
         sync_seconds: written.elapsed().as_secs_f64(),
         total_seconds: start.elapsed().as_secs_f64(),
         file_bytes,
+        bricks_mapped: b.bricks_mapped,
     })
 }
 
@@ -614,6 +619,8 @@ pub struct Built<W> {
     /// See [`PrepareReport`].
     pub transform_seconds: f64,
     pub encode_seconds: f64,
+    /// See [`PrepareReport::bricks_mapped`].
+    pub bricks_mapped: bool,
 }
 
 /// Builds a store into any writer (an in-memory `Vec<u8>` in tests). `temp_dir` holds the
@@ -626,6 +633,31 @@ pub fn prepare_into<W: Write>(
     temp_dir: &Path,
     out: W,
 ) -> Result<Built<W>> {
+    let b = build(input, opts, content_hash, temp_dir, Plain(out))?;
+    Ok(Built {
+        out: b.out.0,
+        manifest: b.manifest,
+        transform: b.transform,
+        plan: b.plan,
+        ooc: b.ooc,
+        transform_seconds: b.transform_seconds,
+        encode_seconds: b.encode_seconds,
+        bricks_mapped: b.bricks_mapped,
+    })
+}
+
+/// [`prepare_into`] into any [`Sink`]: where the sink is a store file and the bricks are the
+/// spectrum's values as they stand, the in-core transform fills the file's mapped brick
+/// section itself ([`StoreWriter::write_spectrum_mapped`]), so the spectrum is written once,
+/// not computed into memory and then copied brick by brick into the page cache. The bytes
+/// are the same either way.
+fn build<S: Sink>(
+    input: &Input,
+    opts: &PrepareOptions,
+    content_hash: [u8; 32],
+    temp_dir: &Path,
+    out: S,
+) -> Result<Built<S>> {
     let start = Instant::now();
     let bands = validate(opts)?;
     if let Input::Fvol(f) = input {
@@ -641,17 +673,8 @@ pub fn prepare_into<W: Write>(
     match transform {
         Transform::InCore | Transform::Auto => {
             let progress = fvr_volume::progress::current();
-            let spec = forward_bands_with_progress(
-                dims,
-                input.spacing(),
-                opts.pad,
-                kernel,
-                opts.deapodization,
-                &bands,
-                |k, o| fill(k..k + 1, o),
-                progress.as_deref().map_or(&NoProgress, |p| p),
-            )?
-            .with_value_scale(scale);
+            let progress: &(dyn fvr_core::Progress + Sync) =
+                progress.as_deref().map_or(&NoProgress, |p| p);
             let manifest = manifest_scaled(
                 input,
                 opts,
@@ -660,10 +683,36 @@ pub fn prepare_into<W: Write>(
                 Transform::InCore,
                 scale,
             )?;
-            let transform_seconds = start.elapsed().as_secs_f64();
             let mut w = StoreWriter::new(out, manifest.clone())?;
-            write_spectrum(&mut w, &spec)?;
-            drop(spec);
+            let mut transform_seconds = 0.0;
+            let mapped = w.write_spectrum_mapped(|values, order| {
+                let meta = spectrum_meta(
+                    dims,
+                    input.spacing(),
+                    opts.pad,
+                    kernel,
+                    opts.deapodization,
+                    &bands,
+                )?;
+                forward_bands_into(&meta, |k, o| fill(k..k + 1, o), progress, values, order)?;
+                transform_seconds = start.elapsed().as_secs_f64();
+                Ok(())
+            })?;
+            if !mapped {
+                let spec = forward_bands_with_progress(
+                    dims,
+                    input.spacing(),
+                    opts.pad,
+                    kernel,
+                    opts.deapodization,
+                    &bands,
+                    |k, o| fill(k..k + 1, o),
+                    progress,
+                )?
+                .with_value_scale(scale);
+                transform_seconds = start.elapsed().as_secs_f64();
+                write_spectrum(&mut w, &spec)?;
+            }
             Ok(Built {
                 out: w.finish()?,
                 manifest,
@@ -672,6 +721,7 @@ pub fn prepare_into<W: Write>(
                 ooc: None,
                 transform_seconds,
                 encode_seconds: start.elapsed().as_secs_f64() - transform_seconds,
+                bricks_mapped: mapped,
             })
         }
         Transform::OutOfCore => {
@@ -713,6 +763,7 @@ pub fn prepare_into<W: Write>(
                 ooc: Some(stats),
                 transform_seconds: start.elapsed().as_secs_f64(),
                 encode_seconds: 0.0,
+                bricks_mapped: false,
             })
         }
     }

@@ -6,10 +6,11 @@ use crate::error::{Result, StoreError};
 use crate::format::{
     encode_header, version_for, Footer, IndexEntry, Manifest, BRICK_ALIGN, HEADER_LEN,
 };
-use fvr_spectrum::{HalfSpectrum, SpectrumSource};
+use fvr_core::atomic::Writeback;
+use fvr_spectrum::{HalfSpectrum, RowOrder, SpectrumSource};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
-use std::io::Write;
+use std::io::{BufWriter, Write};
 
 /// Appends bricks to a store, then the index, manifest and footer.
 pub struct StoreWriter<W: Write> {
@@ -147,6 +148,128 @@ impl<W: Write> StoreWriter<W> {
         self.write(&footer.encode())?;
         self.out.flush().map_err(StoreError::unnamed_io)?;
         Ok(self.out)
+    }
+}
+
+/// A store's destination: any writer ([`Plain`]), or the atomic file writer, which can also
+/// take the brick section through a mapping of the file ([`Writeback::append_mapped`]).
+pub trait Sink: Write {
+    /// The file's writer behind any buffer (flushed), if the next bytes can be mapped.
+    fn mapped(&mut self) -> std::io::Result<Option<&mut Writeback>>;
+}
+
+/// Any writer as a [`Sink`] that writes every byte.
+pub struct Plain<W>(pub W);
+
+impl<W: Write> Write for Plain<W> {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.write(b)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
+}
+
+impl<W: Write> Sink for Plain<W> {
+    fn mapped(&mut self) -> std::io::Result<Option<&mut Writeback>> {
+        Ok(None)
+    }
+}
+
+impl Sink for &mut BufWriter<Writeback> {
+    fn mapped(&mut self) -> std::io::Result<Option<&mut Writeback>> {
+        if !fvr_core::atomic::APPEND_MAPPED {
+            return Ok(None);
+        }
+        self.flush()?;
+        Ok(Some(self.get_mut()))
+    }
+}
+
+/// What [`StoreWriter::write_spectrum_mapped`]'s mapping can fail with.
+enum MapError {
+    Io(std::io::Error),
+    Store(StoreError),
+}
+
+impl From<std::io::Error> for MapError {
+    fn from(e: std::io::Error) -> Self {
+        MapError::Io(e)
+    }
+}
+
+impl<W: Sink> StoreWriter<W> {
+    /// Writes the whole brick section by `transform`, which fills a spectrum in place: its
+    /// values in rows ordered by the given [`RowOrder`] (blocks of the bricks' `by` rows in
+    /// y), so that they are the bricks' bytes as they stand, mapped from the file. Only for
+    /// bricks stored as their values are (f32, not shuffled, not compressed, one band group,
+    /// a little-endian machine) before any brick is written, and a file sink that can map
+    /// them ([`Writeback::append_mapped`]); otherwise `Ok(false)` without calling `transform`. The bricks' checksums are computed from the
+    /// mapping. The file's bytes are those of [`write_spectrum`] of the same spectrum.
+    pub(crate) fn write_spectrum_mapped(
+        &mut self,
+        transform: impl FnOnce(&mut [Complex32], RowOrder) -> Result<()>,
+    ) -> Result<bool> {
+        let enc = self.encoding();
+        let plain = enc.precision == crate::format::Precision::F32
+            && !enc.shuffle
+            && enc.codec == crate::format::Codec::None
+            && self.groups.count() == 1
+            && cfg!(target_endian = "little")
+            && self.index.iter().all(Option::is_none);
+        if !plain {
+            return Ok(false);
+        }
+        let grid = self.grid.clone();
+        let Some(file) = self.out.mapped().map_err(StoreError::unnamed_io)? else {
+            return Ok(false);
+        };
+        let len = grid.n1 * grid.n2 * grid.row_values * std::mem::size_of::<Complex32>();
+        let step_count = grid.count() as u64;
+        let crcs = file
+            .append_mapped(len, |bytes| -> std::result::Result<Vec<u32>, MapError> {
+                let values: &mut [Complex32] = bytemuck::try_cast_slice_mut(bytes)
+                    .map_err(|e| MapError::Store(StoreError::Invalid(format!("mapping: {e}"))))?;
+                transform(values, RowOrder::new(grid.n1, grid.n2, grid.by))
+                    .map_err(MapError::Store)?;
+                let step = fvr_volume::progress::Step::begin("checksumming bricks", step_count);
+                let bytes: &[u8] = bytemuck::cast_slice(values);
+                let mut starts = Vec::with_capacity(grid.count() + 1);
+                let mut at = 0;
+                for b in 0..grid.count() {
+                    starts.push(at);
+                    at += grid.values(b) * std::mem::size_of::<Complex32>();
+                }
+                starts.push(at);
+                let crcs = (0..grid.count())
+                    .into_par_iter()
+                    .map(|b| {
+                        let c = crc32fast::hash(&bytes[starts[b]..starts[b + 1]]);
+                        step.advance(1);
+                        c
+                    })
+                    .collect();
+                Ok(crcs)
+            })
+            .map_err(|e| match e {
+                MapError::Io(e) => StoreError::unnamed_io(e),
+                MapError::Store(e) => e,
+            })?;
+        let Some(crcs) = crcs else {
+            return Ok(false);
+        };
+        for (b, crc32) in crcs.into_iter().enumerate() {
+            let n = u32::try_from(grid.values(b) * std::mem::size_of::<Complex32>())
+                .map_err(|_| StoreError::Invalid("brick larger than 4 GiB".into()))?;
+            self.index[b] = Some(IndexEntry {
+                offset: self.pos,
+                stored_len: n,
+                raw_len: n,
+                crc32,
+            });
+            self.pos += n as u64;
+        }
+        Ok(true)
     }
 }
 

@@ -522,3 +522,68 @@ fn the_pipelined_brick_writer_writes_in_order_and_stops_on_a_failing_writer() {
     let err = fvr_store::write_spectrum(&mut w, &spec).unwrap_err();
     assert!(err.to_string().contains("disk full"), "{err}");
 }
+
+/// A store file prepared in core whose bricks are its values as they stand (f32, not
+/// shuffled, uncompressed, one band group) is transformed straight into its mapped brick
+/// section; its bytes are those of the same store built in memory brick by brick, for grids
+/// the bricks do not divide, one band and several. The other encodings and band groups take
+/// the written way, and say so.
+#[test]
+fn mapped_bricks_are_the_bytes_of_written_ones() {
+    let tmp = TempDir::new("mapped");
+    let vol = volume([17, 14, 12], [1.0, 0.8, 1.3], 9);
+    let with = |bands: Vec<Band>, pad: f64, brick: [usize; 2]| PrepareOptions {
+        bands,
+        pad,
+        brick,
+        transform: Transform::InCore,
+        ..Default::default()
+    };
+    let cases = [
+        (with(vec![Band::Density], 2.0, [4, 4]), true),
+        (with(sh_bands(2), 1.5, [3, 5]), true),
+        (with(vec![Band::Density], 1.25, [64, 1]), true),
+        (
+            with([vec![Band::Density], sh_bands(1)].concat(), 2.0, [4, 4]),
+            false,
+        ),
+        (
+            PrepareOptions {
+                precision: Precision::F16,
+                ..with(vec![Band::Density], 2.0, [4, 4])
+            },
+            false,
+        ),
+        (
+            PrepareOptions {
+                zstd_level: 1,
+                ..with(vec![Band::Density], 2.0, [4, 4])
+            },
+            false,
+        ),
+        (
+            PrepareOptions {
+                shuffle: true,
+                ..with(vec![Band::Density], 2.0, [4, 4])
+            },
+            false,
+        ),
+    ];
+    for (i, (o, mapped)) in cases.iter().enumerate() {
+        let path = tmp.path().join(format!("s{i}.fvrs"));
+        let report = fvr_store::prepare(&vol, o, &path).unwrap();
+        assert_eq!(report.transform, Transform::InCore);
+        assert_eq!(
+            report.bricks_mapped,
+            *mapped && fvr_core::atomic::APPEND_MAPPED,
+            "case {i}"
+        );
+        let file = std::fs::read(&path).unwrap();
+        assert!(
+            file == store_bytes(&vol, o, tmp.path()),
+            "case {i}: the file differs from the store built in memory"
+        );
+        assert_eq!(report.file_bytes, file.len() as u64);
+        SpectrumStore::open(&path).unwrap().verify().unwrap();
+    }
+}
