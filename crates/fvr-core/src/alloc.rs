@@ -47,15 +47,21 @@ pub fn fmt_bytes(b: u64) -> String {
 
 /// This machine's physical memory in bytes (Linux: `MemTotal` of `/proc/meminfo`), if known.
 pub fn physical_memory() -> Option<u64> {
+    meminfo("MemTotal")
+}
+
+/// A field of `/proc/meminfo` in bytes (Linux; `None` elsewhere or if absent).
+pub fn meminfo(field: &str) -> Option<u64> {
     #[cfg(target_os = "linux")]
     {
         let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-        let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+        let line = text.lines().find(|l| l.split(':').next() == Some(field))?;
         let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
         Some(kib.saturating_mul(1024))
     }
     #[cfg(not(target_os = "linux"))]
     {
+        let _ = field;
         None
     }
 }

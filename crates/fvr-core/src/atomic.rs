@@ -211,6 +211,40 @@ pub struct Writeback {
 /// Whether [`Writeback::append_mapped`] is available on this system.
 pub const APPEND_MAPPED: bool = cfg!(target_os = "linux");
 
+/// The largest range [`Writeback::append_mapped`] maps: half the dirty page cache from which
+/// the kernel starts writing back on its own (`vm.dirty_background_bytes`, or
+/// `vm.dirty_background_ratio` % of free and cached memory, as the kernel reckons it), 0 if
+/// unknown. Pages dirtied through a mapping are written back only by the kernel's flusher,
+/// which throttles the writer once they pass that threshold: the 3.3 GiB brick section of 15
+/// contour bands, mapped on a 24 GiB VM (threshold ~2.2 GB), prepared in 6–13 s against
+/// 3.6–12 s written with [`WRITEBACK_CHUNK`]'s early writeback (BENCHMARKS.md, "Bricks
+/// transformed in place"), while the 0.55 GB of 256³ X-ray gained.
+pub fn mapped_append_limit() -> u64 {
+    #[cfg(target_os = "linux")]
+    {
+        let read = |name: &str| -> Option<u64> {
+            std::fs::read_to_string(format!("/proc/sys/vm/{name}"))
+                .ok()?
+                .trim()
+                .parse()
+                .ok()
+        };
+        let threshold = match read("dirty_background_bytes") {
+            Some(b) if b > 0 => Some(b),
+            _ => read("dirty_background_ratio").and_then(|r| {
+                let free = crate::alloc::meminfo("MemFree")?;
+                let cached = crate::alloc::meminfo("Cached").unwrap_or(0);
+                Some((free + cached) / 100 * r)
+            }),
+        };
+        threshold.unwrap_or(0) / 2
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        0
+    }
+}
+
 /// Bytes between writeback starts (a few per second at disk speed).
 pub const WRITEBACK_CHUNK: u64 = 32 << 20;
 
@@ -273,8 +307,9 @@ impl Writeback {
     /// on the disk first (`fallocate`), so a full disk is an error here, never a fault while
     /// `fill` writes. After `fill` the writer continues behind the range and its writeback is
     /// started as for written bytes. A writer in front of this one (a `BufWriter`) must be
-    /// flushed first. `Ok(None)`, without calling `fill`, where the file system cannot
-    /// allocate ahead or the system is not Linux ([`APPEND_MAPPED`]): write the bytes instead.
+    /// flushed first. `Ok(None)`, without calling `fill`, where the range is over
+    /// [`mapped_append_limit`], the file system cannot allocate ahead, or the system is not
+    /// Linux ([`APPEND_MAPPED`]): write the bytes instead.
     pub fn append_mapped<T, E>(
         &mut self,
         len: usize,
@@ -293,6 +328,9 @@ impl Writeback {
             };
             if len == 0 {
                 return fill(&mut []).map(Some);
+            }
+            if len as u64 > mapped_append_limit() {
+                return Ok(None);
             }
             // SAFETY: the descriptor is the open file's; the call only allocates its blocks.
             if unsafe { libc::fallocate(self.file.as_raw_fd(), 0, off, n) } != 0 {
@@ -596,6 +634,50 @@ mod tests {
             "{written} {started}"
         );
         assert_eq!(fs::read(&out).unwrap(), data);
+    }
+
+    /// Bytes appended through a mapping land between the written ones, the writer continues
+    /// behind them, and a range over the limit is refused without calling its filler (nothing
+    /// allocated); off Linux the mapping is never offered.
+    #[test]
+    fn mapped_appends_land_in_place_and_big_ones_are_declined() {
+        let d = scratch("mapped");
+        let out = d.join("m.bin");
+        let limit = mapped_append_limit();
+        let got = write_atomically::<_, AtomicWriteError>(&out, |w| {
+            w.write_all(b"head").unwrap();
+            w.flush().unwrap();
+            let wb = w.get_mut();
+            let small = wb
+                .append_mapped(10_000, |b: &mut [u8]| -> std::io::Result<usize> {
+                    assert!(b.iter().all(|&x| x == 0));
+                    for (i, x) in b.iter_mut().enumerate() {
+                        *x = (i % 7) as u8;
+                    }
+                    Ok(b.len())
+                })
+                .unwrap();
+            let big = wb
+                .append_mapped(
+                    usize::try_from(limit + 1).unwrap(),
+                    |_: &mut [u8]| -> std::io::Result<()> { panic!("mapped over the limit") },
+                )
+                .unwrap();
+            w.write_all(b"tail").unwrap();
+            Ok((small, big.is_none()))
+        })
+        .unwrap();
+        let bytes = fs::read(&out).unwrap();
+        if APPEND_MAPPED && limit >= 10_000 {
+            assert_eq!(got, (Some(10_000), true));
+            assert_eq!(bytes.len(), 4 + 10_000 + 4);
+            assert_eq!(&bytes[..4], b"head");
+            assert!((0..10_000).all(|i| bytes[4 + i] == (i % 7) as u8));
+            assert_eq!(&bytes[10_004..], b"tail");
+        } else {
+            assert_eq!(got.0, None);
+            assert_eq!(bytes, b"headtail");
+        }
     }
 
     #[test]

@@ -163,21 +163,9 @@ pub struct PrepareReport {
 
 /// A quarter of the machine's memory (`MemTotal` of /proc/meminfo), or 1 GiB if unknown.
 pub fn default_memory() -> u64 {
-    std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("MemTotal:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|kb| kb.parse::<u64>().ok())
-        })
-        .map(|kb| kb * 1024 / 4)
-        .unwrap_or(1 << 30)
+    fvr_core::alloc::physical_memory().map_or(1 << 30, |b| b / 4)
 }
 
-/// Parses a byte count: a number with an optional suffix B, KiB, MiB, GiB, TiB (powers of
-/// 1024; K, M, G, T are the same) or kB, MB, GB, TB (powers of 1000). Fractions are allowed
-/// (`1.5GiB`).
 pub fn parse_size(s: &str) -> Result<u64, String> {
     let t = s.trim();
     let split = t
