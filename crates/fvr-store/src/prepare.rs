@@ -565,16 +565,7 @@ pub fn prepare_with_hash(
     let b = write_atomically(output, |w| -> Result<Built<()>> {
         let b = build(input, opts, content_hash, &temp_dir, w).map_err(|e| e.naming(output))?;
         written = Instant::now();
-        Ok(Built {
-            out: (),
-            manifest: b.manifest,
-            transform: b.transform,
-            plan: b.plan,
-            ooc: b.ooc,
-            transform_seconds: b.transform_seconds,
-            encode_seconds: b.encode_seconds,
-            bricks_mapped: b.bricks_mapped,
-        })
+        Ok(b.map_out(|_| ()))
     })?;
     let file_bytes = std::fs::metadata(output)
         .map_err(|e| StoreError::io(output, e))?
@@ -611,6 +602,22 @@ pub struct Built<W> {
     pub bricks_mapped: bool,
 }
 
+impl<W> Built<W> {
+    /// The same report with the writer replaced by `f` of it.
+    fn map_out<V>(self, f: impl FnOnce(W) -> V) -> Built<V> {
+        Built {
+            out: f(self.out),
+            manifest: self.manifest,
+            transform: self.transform,
+            plan: self.plan,
+            ooc: self.ooc,
+            transform_seconds: self.transform_seconds,
+            encode_seconds: self.encode_seconds,
+            bricks_mapped: self.bricks_mapped,
+        }
+    }
+}
+
 /// Builds a store into any writer (an in-memory `Vec<u8>` in tests). `temp_dir` holds the
 /// out-of-core transform's temporary files. The stages (the transform's passes, the bricks'
 /// encoding) report to the progress installed by [`fvr_volume::with_progress`], if any.
@@ -621,17 +628,7 @@ pub fn prepare_into<W: Write>(
     temp_dir: &Path,
     out: W,
 ) -> Result<Built<W>> {
-    let b = build(input, opts, content_hash, temp_dir, Plain(out))?;
-    Ok(Built {
-        out: b.out.0,
-        manifest: b.manifest,
-        transform: b.transform,
-        plan: b.plan,
-        ooc: b.ooc,
-        transform_seconds: b.transform_seconds,
-        encode_seconds: b.encode_seconds,
-        bricks_mapped: b.bricks_mapped,
-    })
+    Ok(build(input, opts, content_hash, temp_dir, Plain(out))?.map_out(|p| p.0))
 }
 
 /// [`prepare_into`] into any [`Sink`]: where the sink is a store file and the bricks are the
