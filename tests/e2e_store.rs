@@ -786,12 +786,20 @@ fn prepare_reports_its_stages_in_plain_lines_off_a_terminal() {
         }
     };
     let e = prepare(&["--transform", "in-core"], Some("0"));
+    // In core, the bricks of this small f32 store are transformed in place (on Linux) and
+    // then only checksummed; otherwise encoded and written.
+    let in_place = e.contains("the transform wrote the bricks in place");
+    assert_eq!(in_place, cfg!(target_os = "linux"), "{e}");
     in_order(
         &e,
         &[
             "transform 1/2: x, y FFTs of 15 band(s)",
             "transform 2/2: z FFTs of 15 band(s)",
-            "encoding and writing bricks",
+            if in_place {
+                "checksumming bricks"
+            } else {
+                "encoding and writing bricks"
+            },
         ],
     );
     let e = prepare(&["--transform", "out-of-core"], Some("0"));
