@@ -140,9 +140,25 @@ where
     F: Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
     E: From<SpectrumError> + Send,
 {
-    let meta = spectrum_meta(dims, spacing, pad, kernel, deapodization, bands)?;
+    forward_meta(
+        spectrum_meta(dims, spacing, pad, kernel, deapodization, bands)?,
+        fill_plane,
+        progress,
+    )
+}
+
+/// [`forward_bands_with_progress`] of the spectrum `meta` describes ([`spectrum_meta`]).
+pub fn forward_meta<F, E>(
+    meta: SpectrumMeta,
+    fill_plane: F,
+    progress: &(dyn Progress + Sync),
+) -> Result<HalfSpectrum, E>
+where
+    F: Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
+    E: From<SpectrumError> + Send,
+{
     let [_, n1, n2] = meta.padded;
-    let total = meta.row_len() * bands.len() * n1 * n2;
+    let total = meta.row_len() * meta.band_count() * n1 * n2;
     let mut out = crate::alloc::zeroed_spectrum(total, "the spectrum")?;
     forward_bands_into(
         &meta,

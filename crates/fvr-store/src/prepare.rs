@@ -9,8 +9,8 @@ use crate::writer::{write_atomically, write_spectrum, Plain, Sink, StoreWriter};
 use fvr_core::{Combination, NoProgress, ValueScale};
 use fvr_sh::GradientOperator;
 use fvr_spectrum::{
-    forward_bands_into, forward_bands_with_progress, spectrum_meta, Band, Deapodization,
-    KernelChoice, PaddedLayout, DEFAULT_KERNEL,
+    forward_bands_into, forward_meta, spectrum_meta, Band, Deapodization, KernelChoice,
+    PaddedLayout, DEFAULT_KERNEL,
 };
 use fvr_volume::fvol::FvolReader;
 use fvr_volume::Volume;
@@ -668,33 +668,24 @@ fn build<S: Sink>(
                 Transform::InCore,
                 scale,
             )?;
+            let meta = spectrum_meta(
+                dims,
+                input.spacing(),
+                opts.pad,
+                kernel,
+                opts.deapodization,
+                &bands,
+            )?;
+            let fill_plane = |k: usize, o: &mut [f32]| fill(k..k + 1, o);
             let mut w = StoreWriter::new(out, manifest.clone())?;
             let mut transform_seconds = 0.0;
             let mapped = w.write_spectrum_mapped(|values, order| {
-                let meta = spectrum_meta(
-                    dims,
-                    input.spacing(),
-                    opts.pad,
-                    kernel,
-                    opts.deapodization,
-                    &bands,
-                )?;
-                forward_bands_into(&meta, |k, o| fill(k..k + 1, o), progress, values, order)?;
+                forward_bands_into(&meta, fill_plane, progress, values, order)?;
                 transform_seconds = start.elapsed().as_secs_f64();
                 Ok(())
             })?;
             if !mapped {
-                let spec = forward_bands_with_progress(
-                    dims,
-                    input.spacing(),
-                    opts.pad,
-                    kernel,
-                    opts.deapodization,
-                    &bands,
-                    |k, o| fill(k..k + 1, o),
-                    progress,
-                )?
-                .with_value_scale(scale);
+                let spec = forward_meta(meta, fill_plane, progress)?.with_value_scale(scale);
                 transform_seconds = start.elapsed().as_secs_f64();
                 write_spectrum(&mut w, &spec)?;
             }

@@ -204,8 +204,9 @@ impl<W: Sink> StoreWriter<W> {
     /// y), so that they are the bricks' bytes as they stand, mapped from the file. Only for
     /// bricks stored as their values are (f32, not shuffled, not compressed, one band group,
     /// a little-endian machine) before any brick is written, and a file sink that can map
-    /// them ([`Writeback::append_mapped`]); otherwise `Ok(false)` without calling `transform`. The bricks' checksums are computed from the
-    /// mapping. The file's bytes are those of [`write_spectrum`] of the same spectrum.
+    /// them ([`Writeback::append_mapped`]); otherwise `Ok(false)` without calling
+    /// `transform`. The bricks' checksums are computed from the mapping. The file's bytes are
+    /// those of [`write_spectrum`] of the same spectrum.
     pub(crate) fn write_spectrum_mapped(
         &mut self,
         transform: impl FnOnce(&mut [Complex32], RowOrder) -> Result<()>,
@@ -224,6 +225,11 @@ impl<W: Sink> StoreWriter<W> {
         let Some(file) = self.out.mapped().map_err(StoreError::unnamed_io)? else {
             return Ok(false);
         };
+        // Each brick's bytes, checked before any work: the index holds 32-bit lengths.
+        let sizes = (0..grid.count())
+            .map(|b| u32::try_from(grid.values(b) * std::mem::size_of::<Complex32>()))
+            .collect::<std::result::Result<Vec<u32>, _>>()
+            .map_err(|_| StoreError::Invalid("brick larger than 4 GiB".into()))?;
         let len = grid.n1 * grid.n2 * grid.row_values * std::mem::size_of::<Complex32>();
         let step_count = grid.count() as u64;
         let crcs = file
@@ -234,13 +240,12 @@ impl<W: Sink> StoreWriter<W> {
                     .map_err(MapError::Store)?;
                 let step = fvr_volume::progress::Step::begin("checksumming bricks", step_count);
                 let bytes: &[u8] = bytemuck::cast_slice(values);
-                let mut starts = Vec::with_capacity(grid.count() + 1);
-                let mut at = 0;
-                for b in 0..grid.count() {
-                    starts.push(at);
-                    at += grid.values(b) * std::mem::size_of::<Complex32>();
-                }
-                starts.push(at);
+                let starts: Vec<usize> = std::iter::once(0)
+                    .chain(sizes.iter().scan(0, |at, &n| {
+                        *at += n as usize;
+                        Some(*at)
+                    }))
+                    .collect();
                 let crcs = (0..grid.count())
                     .into_par_iter()
                     .map(|b| {
@@ -258,9 +263,7 @@ impl<W: Sink> StoreWriter<W> {
         let Some(crcs) = crcs else {
             return Ok(false);
         };
-        for (b, crc32) in crcs.into_iter().enumerate() {
-            let n = u32::try_from(grid.values(b) * std::mem::size_of::<Complex32>())
-                .map_err(|_| StoreError::Invalid("brick larger than 4 GiB".into()))?;
+        for (b, (crc32, n)) in crcs.into_iter().zip(sizes).enumerate() {
             self.index[b] = Some(IndexEntry {
                 offset: self.pos,
                 stored_len: n,
