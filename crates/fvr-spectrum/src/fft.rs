@@ -1,5 +1,6 @@
 //! The in-core forward transform: deapodize, centre in a zero-padded grid, 3D real-to-complex
-//! FFT (x by realfft, then y and z by rustfft in tiles of columns), and pack into the
+//! FFT (x by realfft, or two bands at once through one complex rustfft FFT, then y and z by
+//! rustfft in tiles of columns), and pack into the
 //! band-interleaved half spectrum with its halo.
 
 use crate::{Band, Deapodization, HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
@@ -8,6 +9,7 @@ use rayon::prelude::*;
 use realfft::{RealFftPlanner, RealToComplex};
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftPlanner};
+use std::ops::Range;
 use std::sync::Arc;
 
 /// Columns gathered per strided FFT pass: DESIGN-NOTES measured 4–16 as best on this machine
@@ -270,7 +272,7 @@ where
         &layout,
         meta.kernel,
         meta.deapodization,
-        bands,
+        &meta.bands,
         fill_plane,
         progress,
     );
@@ -297,6 +299,9 @@ pub struct PlaneTransform {
     layout: PaddedLayout,
     deapod: [Vec<f64>; 3],
     r2c: Arc<dyn RealToComplex<f32>>,
+    /// The complex FFT along x that [`transform_pair`](Self::transform_pair) puts two real
+    /// rows through at once.
+    fft_x: Arc<dyn Fft<f32>>,
     fft_y: Arc<dyn Fft<f32>>,
 }
 
@@ -307,6 +312,9 @@ pub struct PlaneScratch {
     r2c: Vec<Complex32>,
     cols: Vec<Complex32>,
     fft: Vec<Complex32>,
+    /// A row of two real rows packed as re + i·im, and its FFT's scratch (`transform_pair`).
+    pair: Vec<Complex32>,
+    pair_fft: Vec<Complex32>,
 }
 
 impl PlaneTransform {
@@ -315,11 +323,14 @@ impl PlaneTransform {
         let deapod: [Vec<f64>; 3] =
             std::array::from_fn(|d| kernel.deapodization(layout.dims[d], layout.padded[d], rule));
         let r2c = RealFftPlanner::<f32>::new().plan_fft_forward(layout.padded[0]);
-        let fft_y = FftPlanner::<f32>::new().plan_fft_forward(layout.padded[1]);
+        let mut planner = FftPlanner::<f32>::new();
+        let fft_x = planner.plan_fft_forward(layout.padded[0]);
+        let fft_y = planner.plan_fft_forward(layout.padded[1]);
         PlaneTransform {
             layout,
             deapod,
             r2c,
+            fft_x,
             fft_y,
         }
     }
@@ -348,6 +359,8 @@ impl PlaneTransform {
             r2c: self.r2c.make_scratch_vec(),
             cols: vec![Complex32::new(0.0, 0.0); TILE * n1],
             fft: vec![Complex32::new(0.0, 0.0); self.fft_y.get_inplace_scratch_len()],
+            pair: vec![Complex32::new(0.0, 0.0); self.layout.padded[0]],
+            pair_fft: vec![Complex32::new(0.0, 0.0); self.fft_x.get_inplace_scratch_len()],
         }
     }
 
@@ -377,6 +390,97 @@ impl PlaneTransform {
         }
         fft_columns(out, hx, n1, self.fft_y.as_ref(), &mut s.cols, &mut s.fft);
     }
+
+    /// [`transform`](Self::transform) of voxel plane `k` of two bands at once: each row of
+    /// `a` and `b` goes through one complex FFT along x as a + i·b, and the two real rows'
+    /// half spectra are separated by Hermitian symmetry, A(kx) = (Z(kx) + conj Z(−kx)) / 2 and
+    /// B(kx) = (Z(kx) − conj Z(−kx)) / 2i, before the y FFTs of each plane.
+    pub fn transform_pair(
+        &self,
+        k: usize,
+        [a, b]: [&[f32]; 2],
+        [out_a, out_b]: [&mut [Complex32]; 2],
+        s: &mut PlaneScratch,
+    ) {
+        let layout = &self.layout;
+        let [nx, ny, _] = layout.dims;
+        let (n0, n1, hx) = (layout.padded[0], layout.padded[1], self.half_x());
+        assert!(a.len() == nx * ny && b.len() == nx * ny, "voxel plane size");
+        assert!(
+            out_a.len() == hx * n1 && out_b.len() == hx * n1,
+            "transformed plane size"
+        );
+        out_a.iter_mut().for_each(|v| *v = Complex32::new(0.0, 0.0));
+        out_b.iter_mut().for_each(|v| *v = Complex32::new(0.0, 0.0));
+        let wz = self.deapod[2][k];
+        for j in 0..ny {
+            let gy = layout.grid_index(1, j);
+            s.pair
+                .iter_mut()
+                .for_each(|v| *v = Complex32::new(0.0, 0.0));
+            let wyz = self.deapod[1][j] * wz;
+            let (mut peak_a, mut peak_b) = (0.0f32, 0.0f32);
+            for i in 0..nx {
+                let w = self.deapod[0][i] * wyz;
+                let v = Complex32::new(
+                    (a[i + nx * j] as f64 * w) as f32,
+                    (b[i + nx * j] as f64 * w) as f32,
+                );
+                (peak_a, peak_b) = (peak_a.max(v.re.abs()), peak_b.max(v.im.abs()));
+                s.pair[layout.grid_index(0, i)] = v;
+            }
+            // The FFT's rounding is relative to the larger of the two rows: the smaller row is
+            // brought to the larger's scale first (by a power of two, exactly) and back after,
+            // so each band keeps its own relative precision whatever their ratio (a density
+            // paired with a gradient band many orders of magnitude larger).
+            let e = if peak_a > 0.0 && peak_b > 0.0 {
+                ((peak_a as f64 / peak_b as f64).log2().round()).clamp(-100.0, 100.0) as i32
+            } else {
+                0
+            };
+            let down = 2f32.powi(-e);
+            if e != 0 {
+                let up = 2f32.powi(e);
+                s.pair.iter_mut().for_each(|v| v.im *= up);
+            }
+            self.fft_x
+                .process_with_scratch(&mut s.pair, &mut s.pair_fft);
+            let ra = &mut out_a[gy * hx..(gy + 1) * hx];
+            let rb = &mut out_b[gy * hx..(gy + 1) * hx];
+            for kx in 0..hx {
+                let z = s.pair[kx];
+                let m = s.pair[(n0 - kx) % n0].conj();
+                ra[kx] = (z + m) * 0.5;
+                // (z − m) / 2i = −i·(z − m) / 2
+                let d = (z - m) * (0.5 * down);
+                rb[kx] = Complex32::new(d.im, -d.re);
+            }
+        }
+        fft_columns(out_a, hx, n1, self.fft_y.as_ref(), &mut s.cols, &mut s.fft);
+        fft_columns(out_b, hx, n1, self.fft_y.as_ref(), &mut s.cols, &mut s.fft);
+    }
+
+    /// Voxel plane `k` of several bands (`voxels[b]`, into `out[b]`), grouped as
+    /// [`x_fft_groups`] groups them: a pair through [`transform_pair`](Self::transform_pair)
+    /// (11–30 % faster than two real FFTs, BENCHMARKS.md "Two bands through one complex FFT"),
+    /// a band on its own through [`transform`](Self::transform).
+    pub fn transform_bands(
+        &self,
+        k: usize,
+        groups: &[Range<usize>],
+        voxels: &[&[f32]],
+        out: &mut [&mut [Complex32]],
+        s: &mut PlaneScratch,
+    ) {
+        assert_eq!(voxels.len(), out.len(), "one output plane per band");
+        for g in groups {
+            match (&voxels[g.clone()], &mut out[g.clone()]) {
+                ([a, b], [oa, ob]) => self.transform_pair(k, [a, b], [oa, ob], s),
+                ([a], [oa]) => self.transform(k, a, oa, s),
+                _ => panic!("a group of one or two bands, not {g:?}"),
+            }
+        }
+    }
 }
 
 /// Where stored column `c` of a half-spectrum row comes from, for rows of `n0` padded columns
@@ -394,19 +498,41 @@ pub fn halo_source(n0: usize, halo: usize, c: usize) -> (usize, bool) {
     }
 }
 
-/// Pass 1 for all bands: per voxel z-plane, fill, deapodize, r2c along x and c2c along y.
+/// How the bands go through the x FFT: two consecutive bands of the same kind (the same
+/// [`Band`] variant: SH with SH, moment with moment) as one pair, every other band alone. A
+/// band's partner so depends only on the bands of its own kind, which a store keeps in one
+/// group: the density of a combined X-ray and contour store is the same bits as an X-ray
+/// store's, and so are its SH bands as a contour store's.
+pub fn x_fft_groups(bands: &[Band]) -> Vec<Range<usize>> {
+    let mut groups = Vec::with_capacity(bands.len().div_ceil(2));
+    let mut b = 0;
+    while b < bands.len() {
+        let pair = bands
+            .get(b + 1)
+            .is_some_and(|n| std::mem::discriminant(n) == std::mem::discriminant(&bands[b]));
+        let len = if pair { 2 } else { 1 };
+        groups.push(b..b + len);
+        b += len;
+    }
+    groups
+}
+
+/// Pass 1 for all bands: per voxel z-plane, fill, deapodize, transform along x (two bands per
+/// complex FFT, [`PlaneTransform::transform_bands`]) and c2c along y.
 /// Returns per band one `[k][y][x]` array of the volume's nz planes (voxel plane k; the other
 /// padded planes are zero and not stored) with ⌊n0/2⌋+1 columns.
 fn transform_planes<E: Send + From<SpectrumError>>(
     layout: &PaddedLayout,
     kernel: Kernel,
     rule: Deapodization,
-    bands: usize,
+    band_list: &[Band],
     fill_plane: impl Fn(usize, &mut [f32]) -> Result<(), E> + Sync,
     progress: &(dyn Progress + Sync),
 ) -> Result<Vec<Vec<Complex32>>, E> {
     let [nx, ny, _] = layout.dims;
     let n2 = layout.padded[2];
+    let bands = band_list.len();
+    let groups = x_fft_groups(band_list);
     let plan = PlaneTransform::new(*layout, kernel, rule);
     let plane_len = plan.plane_len();
     // The halves and the packed output are held together at the end: refuse at once a
@@ -445,10 +571,8 @@ fn transform_planes<E: Send + From<SpectrumError>>(
             let mut voxels = vec![0.0f32; bands * nx * ny];
             fill_plane(k, &mut voxels)?;
             let mut scratch = plan.scratch();
-            for (band, plane) in planes.iter_mut().enumerate() {
-                let vb = &voxels[band * nx * ny..(band + 1) * nx * ny];
-                plan.transform(k, vb, plane, &mut scratch);
-            }
+            let bands: Vec<&[f32]> = voxels.chunks(nx * ny).collect();
+            plan.transform_bands(k, &groups, &bands, &mut planes, &mut scratch);
             progress.advance(1);
             Ok::<(), E>(())
         })?;
@@ -729,6 +853,85 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// Two bands through one complex FFT along x give each band's plane as its own real FFT
+    /// does (`transform`, checked against a direct DFT above), to f32 rounding relative to that
+    /// band's own values: padded rows of even and odd length, a row of one column, the Nyquist
+    /// column, bands of equal scale and one band 1e9 times (or 1e-12 of) the other, as a
+    /// density beside a gradient band.
+    #[test]
+    fn paired_planes_are_the_single_planes() {
+        let cases = [
+            ([6, 5, 2], 2.0),
+            ([7, 4, 3], 1.0),
+            ([5, 3, 1], 1.25),
+            ([1, 3, 2], 1.0),
+            ([40, 6, 2], 2.0),
+        ];
+        for ((dims, pad), ratio) in cases
+            .into_iter()
+            .flat_map(|c| [1.0f32, 1e9, 1e-12].map(|r| (c, r)))
+        {
+            let layout = PaddedLayout::new(dims, pad).unwrap();
+            let kernel = Kernel::exp_semicircle(5, pad);
+            let plan = PlaneTransform::new(layout, kernel, Deapodization::Discrete);
+            let (nxy, len) = (dims[0] * dims[1], plan.plane_len());
+            let mut s = plan.scratch();
+            for k in 0..dims[2] {
+                let a: Vec<f32> = (0..nxy)
+                    .map(|i| ((i * 37 + k * 5) % 11) as f32 - 4.5)
+                    .collect();
+                let b: Vec<f32> = (0..nxy)
+                    .map(|i| (((i * 13 + k * 7) % 17) as f32 * 0.25 - 2.0) * ratio)
+                    .collect();
+                let mut want = [0, 1].map(|_| vec![Complex32::new(0.0, 0.0); len]);
+                plan.transform(k, &a, &mut want[0], &mut s);
+                plan.transform(k, &b, &mut want[1], &mut s);
+                let mut got = [0, 1].map(|_| vec![Complex32::new(f32::NAN, 0.0); len]);
+                let [ga, gb] = &mut got;
+                plan.transform_pair(k, [&a, &b], [ga, gb], &mut s);
+                for (band, (g, w)) in got.iter().zip(&want).enumerate() {
+                    let peak = w.iter().map(|v| v.norm()).fold(0.0f32, f32::max);
+                    for (i, (x, y)) in g.iter().zip(w).enumerate() {
+                        assert!(
+                            (x - y).norm() <= 2e-6 * peak,
+                            "{dims:?} pad {pad} ratio {ratio:e} plane {k} band {band} value \
+                             {i}: {x} against {y}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Bands pair with a neighbour of their own kind only: the density stays alone beside SH
+    /// bands (so it is the same bits as in an X-ray store), an odd run leaves its last band
+    /// alone, and every band is in exactly one group.
+    #[test]
+    #[allow(clippy::single_range_in_vec_init)]
+    fn bands_pair_within_their_kind() {
+        let sh = |l, m| crate::sh_band(l, m);
+        let mom = |axis| Band::Moment { axis };
+        let cases: [(Vec<Band>, Vec<Range<usize>>); 5] = [
+            (vec![], vec![]),
+            (vec![Band::Density], vec![0..1]),
+            (
+                vec![Band::Density, sh(0, 0), sh(1, -1), sh(1, 0)],
+                vec![0..1, 1..3, 3..4],
+            ),
+            (
+                vec![Band::Density, mom(0), mom(1), mom(2), sh(0, 0), sh(1, -1)],
+                vec![0..1, 1..3, 3..4, 4..6],
+            ),
+            (
+                vec![sh(0, 0), sh(1, -1), sh(1, 0), sh(1, 1)],
+                vec![0..2, 2..4],
+            ),
+        ];
+        for (bands, want) in cases {
+            assert_eq!(x_fft_groups(&bands), want, "{bands:?}");
         }
     }
 

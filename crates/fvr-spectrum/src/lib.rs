@@ -19,8 +19,8 @@ pub mod kernel;
 
 pub use fft::{
     fast_size, fft_columns, forward_bands, forward_bands_into, forward_bands_with_progress,
-    forward_meta, halo_source, spectrum_meta, PaddedLayout, PlaneScratch, PlaneTransform, RowOrder,
-    COLUMN_TILE,
+    forward_meta, halo_source, spectrum_meta, x_fft_groups, PaddedLayout, PlaneScratch,
+    PlaneTransform, RowOrder, COLUMN_TILE,
 };
 pub use kernel::{Deapodization, Kernel, KernelChoice, DEFAULT_KERNEL, ES_EDGE_GUARD};
 use rustfft::num_complex::Complex32;

@@ -6,8 +6,9 @@
 //!
 //! 1. **Slabs.** Rank r owns the voxel planes `planes[r]` (Nz split evenly), reads them (a
 //!    `.fvol` input: only those planes and the gradient's halo), fills every band and
-//!    transforms each plane along x (r2c) and y (c2c) with [`PlaneTransform`], the same code
-//!    as the single-process transforms.
+//!    transforms each plane along x (two bands per complex FFT) and y (c2c) with
+//!    [`PlaneTransform`] (through `transform_slab`), the same code as the single-process
+//!    transforms.
 //! 2. **All-to-all**, one per band: rank s sends rank r, for each of its planes, the rows
 //!    `rows[r]` (⌊n0/2⌋ + 1 columns) and the few columns of the mirrored rows (n1 − ky) mod n1
 //!    that halo columns take (`mirror_cols`). Per band that is Nz·n1·(⌊n0/2⌋ + 1 + m) complex
@@ -47,11 +48,11 @@ use crate::format::{
     encode_header, Codec, Footer, IndexEntry, Manifest, Precision, BRICK_ALIGN, HEADER_LEN,
     INDEX_ENTRY_LEN,
 };
-use crate::ooc::{fft_pencils, halo_tables, mirror_columns, Pencils};
+use crate::ooc::{fft_pencils, halo_tables, mirror_columns, transform_slab, Pencils};
 use crate::prepare::{fill_planes, manifest_for, validate, value_scale, Input, PrepareOptions};
 use crate::Transform;
 use fvr_core::try_filled;
-use fvr_spectrum::{Band, Kernel, PaddedLayout, PlaneTransform};
+use fvr_spectrum::{x_fft_groups, Band, Kernel, PaddedLayout, PlaneTransform};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
 use std::fs::OpenOptions;
@@ -496,23 +497,16 @@ pub fn prepare_distributed(
         let clock = Instant::now();
         let mut out = try_filled((zs * nb * plane_len) as u64, ZERO, "the plane transforms")?;
         let mut side = try_filled((zs * nb * side_len) as u64, ZERO, "the mirrored columns")?;
-        let mcols = &plan.mirror_cols;
-        out.par_chunks_mut(plane_len)
-            .zip(side.par_chunks_mut(side_len))
-            .enumerate()
-            .for_each_init(
-                || pt.scratch(),
-                |s, (i, (o, sd))| {
-                    let (zl, b) = (i / nb, i % nb);
-                    let at = b * nxy * zs + zl * nxy;
-                    pt.transform(z.start + zl, &vox[at..at + nxy], o, s);
-                    for gy in 0..n1 {
-                        for (mi, &c) in mcols.iter().enumerate() {
-                            sd[gy * m + mi] = o[gy * hx + c];
-                        }
-                    }
-                },
-            );
+        transform_slab(
+            &pt,
+            z.start,
+            &x_fft_groups(&bands),
+            &vox,
+            &mut out,
+            &mut side,
+            &plan.mirror_cols,
+            |_| {},
+        );
         secs.plane_fft = clock.elapsed().as_secs_f64();
         injected_fault(rank)?;
         Ok((out, side))

@@ -3,7 +3,8 @@
 //!
 //! * **Pass 1** (z-slabs): for a slab of `slab` voxel planes, the bands are generated
 //!   (`fill_slab`, band-major, e.g. [`fvr_sh::sh_volume_slab`]), and every plane of every band
-//!   is deapodized, r2c-transformed along x and c2c along y ([`PlaneTransform`], the same code
+//!   is deapodized, transformed along x (two bands through one complex FFT) and c2c along y
+//!   ([`transform_slab`] and [`PlaneTransform`], the same code
 //!   as the in-core [`fvr_spectrum::forward_bands`]). Each plane is written to temporary file
 //!   T1 (layout `[k][band][gy][kx]`, k the voxel plane, ⌊n0/2⌋+1 columns), and its few columns
 //!   that halo columns mirror (`mirror_cols`) to T2 (`[k][band][gy][m]`). Only the Nz voxel
@@ -24,7 +25,9 @@
 
 use crate::error::{Result, StoreError};
 use fvr_core::try_filled;
-use fvr_spectrum::{halo_source, Deapodization, Kernel, PaddedLayout, PlaneTransform};
+use fvr_spectrum::{
+    halo_source, x_fft_groups, Band, Deapodization, Kernel, PaddedLayout, PlaneTransform,
+};
 use rayon::prelude::*;
 use rustfft::num_complex::Complex32;
 use rustfft::FftPlanner;
@@ -237,15 +240,18 @@ impl TempFile {
     }
 }
 
-/// Runs the two passes of `plan`.
+/// Runs the two passes of `plan` for `bands` (as many as the plan was made for; their kinds
+/// decide which go through the x FFT together, [`fvr_spectrum::x_fft_groups`]).
 ///
 /// `fill_slab(z_range, out)` writes the voxel planes `z_range` of every band, band-major
 /// (`bands` blocks of Nx·Ny·len samples, x fastest), as [`fvr_sh::bands::fill_bands`] does.
 /// `encode(brick, values)` turns the values of brick `brick` (rows in brick order, see
 /// [`crate::BrickGrid`]) into whatever `write` appends; it runs in parallel, `write` in brick
 /// index order.
+#[allow(clippy::too_many_arguments)]
 pub fn forward_out_of_core<E, F, C, W>(
     plan: &OocPlan,
+    bands: &[Band],
     kernel: Kernel,
     deapodization: Deapodization,
     fill_slab: F,
@@ -264,6 +270,8 @@ where
     let [n0, n1, n2] = layout.padded;
     let hx = n0 / 2 + 1;
     let nb = plan.bands;
+    assert_eq!(bands.len(), nb, "the plan's band count");
+    let groups = x_fft_groups(bands);
     let nxy = nx * ny;
     let mcols = &plan.mirror_cols;
     let m = mcols.len();
@@ -302,23 +310,7 @@ where
         let vox = &*vox;
         let out = &mut out[..zs * nb * plane_len];
         let side = &mut side[..zs * nb * side_len];
-        out.par_chunks_mut(plane_len)
-            .zip(side.par_chunks_mut(side_len))
-            .enumerate()
-            .for_each_init(
-                || pt.scratch(),
-                |s, (i, (o, sd))| {
-                    let (zl, b) = (i / nb, i % nb);
-                    let start = b * nxy * zs + zl * nxy;
-                    pt.transform(z0 + zl, &vox[start..start + nxy], o, s);
-                    step.advance(1);
-                    for gy in 0..n1 {
-                        for (mi, &c) in mcols.iter().enumerate() {
-                            sd[gy * m + mi] = o[gy * hx + c];
-                        }
-                    }
-                },
-            );
+        transform_slab(&pt, z0, &groups, vox, out, side, mcols, |n| step.advance(n));
         t1.write_at(out, (z0 * nb * plane_len) as u64)?;
         stats.temp_written += out.len() as u64 * C32;
         if m > 0 {
@@ -444,6 +436,72 @@ where
 
 /// Where each stored column comes from ([`halo_source`]), and the position of each mirrored
 /// column kx in `mirror_cols` (`usize::MAX` for the others).
+/// Pass 1 of a slab of voxel planes from `z0`, shared by the out-of-core and the distributed
+/// transforms: every plane of the bands in `vox` (band-major: band b's plane zl at
+/// (b·zs + zl)·nx·ny) is transformed into `out` (plane-major: plane zl's band b at
+/// (zl·nb + b)·plane_len), a group of [`fvr_spectrum::x_fft_groups`] at a time
+/// ([`PlaneTransform::transform_bands`]), and its mirrored columns `mcols` are copied into its
+/// share of `side` (`side.len() / (zs·nb)` values a plane, rows of `mcols.len()`). `done(n)` is
+/// called as n more planes are finished.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn transform_slab(
+    pt: &PlaneTransform,
+    z0: usize,
+    groups: &[Range<usize>],
+    vox: &[f32],
+    out: &mut [Complex32],
+    side: &mut [Complex32],
+    mcols: &[usize],
+    done: impl Fn(u64) + Sync,
+) {
+    let [nx, ny, _] = pt.layout().dims;
+    let (nxy, n1, hx, m) = (nx * ny, pt.layout().padded[1], pt.half_x(), mcols.len());
+    let nb = groups.last().map_or(0, |g| g.end);
+    let plane_len = pt.plane_len();
+    let zs = out.len() / (nb * plane_len).max(1);
+    let side_len = side.len() / (zs * nb).max(1);
+    // One task per group of bands of a plane, so that even a slab of one plane keeps every
+    // thread busy.
+    let mut tasks = Vec::with_capacity(zs * groups.len());
+    let planes = out
+        .chunks_mut(nb * plane_len)
+        .zip(side.chunks_mut(nb * side_len));
+    for (zl, (mut o, mut sd)) in planes.enumerate() {
+        for g in groups {
+            let (go, rest) = std::mem::take(&mut o).split_at_mut(g.len() * plane_len);
+            let (gs, rest_side) = std::mem::take(&mut sd).split_at_mut(g.len() * side_len);
+            (o, sd) = (rest, rest_side);
+            tasks.push((zl, g.clone(), go, gs));
+        }
+    }
+    tasks.into_par_iter().for_each_init(
+        || pt.scratch(),
+        |s, (zl, g, o, sd)| {
+            let voxels: Vec<&[f32]> = g
+                .clone()
+                .map(|b| &vox[(b * zs + zl) * nxy..][..nxy])
+                .collect();
+            let mut planes: Vec<&mut [Complex32]> = o.chunks_mut(plane_len).collect();
+            let whole = 0..g.len();
+            pt.transform_bands(
+                z0 + zl,
+                std::slice::from_ref(&whole),
+                &voxels,
+                &mut planes,
+                s,
+            );
+            for (p, sd) in planes.iter().zip(sd.chunks_mut(side_len)) {
+                for gy in 0..n1 {
+                    for (mi, &c) in mcols.iter().enumerate() {
+                        sd[gy * m + mi] = p[gy * hx + c];
+                    }
+                }
+            }
+            done(g.len() as u64);
+        },
+    );
+}
+
 pub(crate) fn halo_tables(
     n0: usize,
     halo: usize,

@@ -724,6 +724,7 @@ fn build<S: Sink>(
             let groups = w.groups().clone();
             let stats = forward_out_of_core(
                 &plan,
+                &bands,
                 kernel,
                 opts.deapodization,
                 fill,

@@ -29,7 +29,7 @@ type Case = ([usize; 3], f64, KernelChoice, Vec<Band>, u64);
 #[test]
 fn equals_in_core_for_odd_sizes_and_tiny_budgets() {
     let tmp = TempDir::new("ooc");
-    let cases: [Case; 4] = [
+    let cases: [Case; 5] = [
         (
             [13, 10, 9],
             2.0,
@@ -57,6 +57,14 @@ fn equals_in_core_for_odd_sizes_and_tiny_budgets() {
             KernelChoice::ExpSemicircle { width: 7 },
             vec![Band::Density],
             8_000,
+        ),
+        // An odd number of bands: pairs through one complex FFT and a last band on its own.
+        (
+            [8, 5, 6],
+            1.5,
+            KernelChoice::ExpSemicircle { width: 5 },
+            [vec![Band::Density], sh_bands(1)].concat(),
+            200_000,
         ),
     ];
     for (dims, pad, kernel, bands, memory) in cases {
