@@ -112,7 +112,8 @@ impl Projector {
             crate::check_weights(src, w)?;
         }
         // Samples and slice positions are indexed in u32.
-        let images = self.render_batch_within(src, views, grid, u32::MAX as usize / 2);
+        let images =
+            crate::in_pool(|| self.render_batch_within(src, views, grid, u32::MAX as usize / 2));
         src.failure().map_err(RenderError::Source)?;
         Ok(images)
     }

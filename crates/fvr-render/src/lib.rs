@@ -465,6 +465,18 @@ pub struct Projector {
     tables: Mutex<Vec<Arc<KernelTable>>>,
 }
 
+/// Runs `f`, a view's render, on a thread of rayon's pool (at once where it is already on
+/// one): its three to five parallel loops (sampling, the slab's combine, the inverse FFT's two
+/// passes) then split from a worker, instead of each being handed into the pool from outside
+/// it and waited for (BENCHMARKS.md, "A view's loops run inside the pool").
+pub(crate) fn in_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    if rayon::current_thread_index().is_some() {
+        f()
+    } else {
+        rayon::scope(|_| f())
+    }
+}
+
 /// Kernel tables a [`Projector`] keeps (one per kernel; a store has one kernel).
 const KEPT_TABLES: usize = 4;
 
@@ -619,7 +631,7 @@ impl Projector {
         grid: &ImageGrid,
     ) -> Result<Rendered, RenderError> {
         check_weights(src, weights)?;
-        let image = self.render_unchecked(src, weights, basis, grid);
+        let image = in_pool(|| self.render_unchecked(src, weights, basis, grid));
         src.failure().map_err(RenderError::Source)?;
         Ok(image)
     }
