@@ -1,7 +1,7 @@
 //! The in-core forward transform: deapodize, centre in a zero-padded grid, 3D real-to-complex
 //! FFT (x by realfft, or two bands at once through one complex rustfft FFT, then y and z by
-//! rustfft in tiles of columns), and pack into the
-//! band-interleaved half spectrum with its halo.
+//! rustfft in tiles of columns), and pack into the band-interleaved half spectrum with its
+//! halo.
 
 use crate::{Band, Deapodization, HalfSpectrum, Kernel, SpectrumError, SpectrumMeta};
 use fvr_core::Progress;

@@ -4,8 +4,8 @@
 //! * **Pass 1** (z-slabs): for a slab of `slab` voxel planes, the bands are generated
 //!   (`fill_slab`, band-major, e.g. [`fvr_sh::sh_volume_slab`]), and every plane of every band
 //!   is deapodized, transformed along x (two bands through one complex FFT) and c2c along y
-//!   ([`transform_slab`] and [`PlaneTransform`], the same code
-//!   as the in-core [`fvr_spectrum::forward_bands`]). Each plane is written to temporary file
+//!   ([`transform_slab`] and [`PlaneTransform`], the same code as the in-core
+//!   [`fvr_spectrum::forward_bands`]). Each plane is written to temporary file
 //!   T1 (layout `[k][band][gy][kx]`, k the voxel plane, ⌊n0/2⌋+1 columns), and its few columns
 //!   that halo columns mirror (`mirror_cols`) to T2 (`[k][band][gy][m]`). Only the Nz voxel
 //!   planes are stored: the zero-padded planes stay zero under x and y transforms.
@@ -434,8 +434,6 @@ where
     Ok(stats)
 }
 
-/// Where each stored column comes from ([`halo_source`]), and the position of each mirrored
-/// column kx in `mirror_cols` (`usize::MAX` for the others).
 /// Pass 1 of a slab of voxel planes from `z0`, shared by the out-of-core and the distributed
 /// transforms: every plane of the bands in `vox` (band-major: band b's plane zl at
 /// (b·zs + zl)·nx·ny) is transformed into `out` (plane-major: plane zl's band b at
@@ -502,6 +500,8 @@ pub(crate) fn transform_slab(
     );
 }
 
+/// Where each stored column comes from ([`halo_source`]), and the position of each mirrored
+/// column kx in `mirror_cols` (`usize::MAX` for the others).
 pub(crate) fn halo_tables(
     n0: usize,
     halo: usize,
