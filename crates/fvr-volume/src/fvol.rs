@@ -742,7 +742,10 @@ impl MappedFvol {
 }
 
 /// Memory-maps a store. The header checksum and the file length are always checked; with
-/// `verify` the body checksum too (which reads the whole file once).
+/// `verify` the body checksum too (which reads the whole file once), and the samples are
+/// refused if one is NaN or ±Inf (fvr writes none; another writer's file could hold them with
+/// a matching checksum). Without `verify` the samples are handed out as the file holds them,
+/// and [`MappedFvol::to_volume`] refuses non-finite ones.
 ///
 /// Only on little-endian machines (elsewhere: an error; use [`read`]). The file must not be
 /// modified while mapped: stores are written once, by rename, and never changed in place by
@@ -782,11 +785,15 @@ pub fn open_mapped(path: &Path, verify: bool) -> Result<MappedFvol, VolumeError>
     } else {
         check_footer_structure(path, &map[body..body + FOOTER_LEN], body as u64)?;
     }
-    Ok(MappedFvol {
+    let mapped = MappedFvol {
         header,
         map,
         path: path.to_path_buf(),
-    })
+    };
+    if verify {
+        refuse_non_finite(path, mapped.header.dims, mapped.samples(), 0)?;
+    }
+    Ok(mapped)
 }
 
 /// Reads a store as a [`Scan`] (for [`crate::open`]): reader `"fvol"`, LPS frame, identity

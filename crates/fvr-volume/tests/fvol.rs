@@ -187,9 +187,9 @@ fn describe_streams_a_store() {
         "checksum mismatch",
     );
     // NaNs with a matching checksum (written by something else): every reader of samples
-    // refuses them (the mapping hands out the file's samples as they are, and refuses them
-    // when copied into a volume), counting both though they lie in different chunks of the
-    // streamed read.
+    // refuses them (a verified mapping at once; an unverified one hands out the file's samples
+    // as they are, and refuses them when copied into a volume), counting both though they lie
+    // in different chunks of the streamed read.
     let mut b = std::fs::read(&p).unwrap();
     let header = fvol::read_header(&p).unwrap().header_size as usize;
     for i in [7usize, 300_000] {
@@ -203,7 +203,8 @@ fn describe_streams_a_store() {
         fvol::read(&nan).map(|_| ()),
         open(&nan).map(|_| ()),
         fvr_volume::describe(&nan, &Default::default()).map(|_| ()),
-        fvol::open_mapped(&nan, true).and_then(|m| m.to_volume().map(|_| ())),
+        fvol::open_mapped(&nan, true).map(|_| ()),
+        fvol::open_mapped(&nan, false).and_then(|m| m.to_volume().map(|_| ())),
     ] {
         expect_format(r, &nan, "fvr writes none");
     }
