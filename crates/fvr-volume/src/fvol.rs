@@ -615,13 +615,18 @@ impl FvolReader {
 
     /// All samples as a [`Volume`], header and body checksums verified while reading.
     pub fn read_volume(&self) -> Result<Volume, VolumeError> {
+        self.load()
+    }
+
+    /// The samples [`stream`](Self::stream)ed into a volume or its summary (`S`). The file
+    /// length was checked against the header, so the buffer is what the file holds.
+    pub(crate) fn load<S: crate::scan::Load>(&self) -> Result<S, VolumeError> {
         let h = &self.header;
-        // The file length was checked against the header: the buffer is what the file holds.
-        let mut data = Vec::with_capacity(h.voxels() as usize);
+        let mut payload = S::collector(&self.path, h.voxels())?;
         self.stream("reading volume store", |chunk| {
-            data.extend_from_slice(chunk)
+            S::collect(&mut payload, chunk)
         })?;
-        Volume::new(h.dims, h.spacing, data)
+        S::assemble(h.dims, h.spacing, payload)
             .map_err(|e| VolumeError::format(&self.path, e.to_string()))
     }
 
@@ -807,13 +812,8 @@ pub fn read_scan(path: &Path) -> Result<Scan, VolumeError> {
 /// summary, streamed one chunk at a time without holding the samples.
 pub(crate) fn read_scan_as<S: crate::scan::Load>(path: &Path) -> Result<Scan<S>, VolumeError> {
     let r = FvolReader::open(path)?;
+    let volume = r.load::<S>()?;
     let h = r.header.clone();
-    let mut payload = S::collector(path, h.voxels())?;
-    r.stream("reading volume store", |chunk| {
-        S::collect(&mut payload, chunk)
-    })?;
-    let volume = S::assemble(h.dims, h.spacing, payload)
-        .map_err(|e| VolumeError::format(path, e.to_string()))?;
     let sp = h.spacing;
     let index_to_world = std::array::from_fn(|r| {
         let mut row = [0.0; 3];
