@@ -421,10 +421,11 @@ impl PlaneTransform {
             let wyz = self.deapod[1][j] * wz;
             let (mut peak_a, mut peak_b) = (0.0f32, 0.0f32);
             for i in 0..nx {
-                let w = self.deapod[0][i] * wyz;
+                // The same arithmetic as `transform`'s, so a row on its own (below) is the same
+                // bits as there.
                 let v = Complex32::new(
-                    (a[i + nx * j] as f64 * w) as f32,
-                    (b[i + nx * j] as f64 * w) as f32,
+                    (a[i + nx * j] as f64 * self.deapod[0][i] * wyz) as f32,
+                    (b[i + nx * j] as f64 * self.deapod[0][i] * wyz) as f32,
                 );
                 (peak_a, peak_b) = (peak_a.max(v.re.abs()), peak_b.max(v.im.abs()));
                 s.pair[layout.grid_index(0, i)] = v;
@@ -433,11 +434,26 @@ impl PlaneTransform {
             // brought to the larger's scale first (by a power of two, exactly) and back after,
             // so each band keeps its own relative precision whatever their ratio (a density
             // paired with a gradient band many orders of magnitude larger).
-            let e = if peak_a > 0.0 && peak_b > 0.0 {
-                ((peak_a as f64 / peak_b as f64).log2().round()).clamp(-100.0, 100.0) as i32
-            } else {
-                0
-            };
+            let ra = &mut out_a[gy * hx..(gy + 1) * hx];
+            let rb = &mut out_b[gy * hx..(gy + 1) * hx];
+            if peak_a == 0.0 || peak_b == 0.0 {
+                // A row of zeros stays exact zeros (the pair's FFT would leave the other row's
+                // rounding in it): the other row through its own real FFT, as `transform` does.
+                let (row, im) = if peak_b == 0.0 {
+                    (ra, false)
+                } else {
+                    (rb, true)
+                };
+                for (l, p) in s.line.iter_mut().zip(&s.pair) {
+                    *l = if im { p.im } else { p.re };
+                }
+                self.r2c
+                    .process_with_scratch(&mut s.line, &mut s.spec, &mut s.r2c)
+                    .expect("buffer sizes come from the plan");
+                row.copy_from_slice(&s.spec);
+                continue;
+            }
+            let e = ((peak_a as f64 / peak_b as f64).log2().round()).clamp(-100.0, 100.0) as i32;
             let down = 2f32.powi(-e);
             if e != 0 {
                 let up = 2f32.powi(e);
@@ -445,8 +461,6 @@ impl PlaneTransform {
             }
             self.fft_x
                 .process_with_scratch(&mut s.pair, &mut s.pair_fft);
-            let ra = &mut out_a[gy * hx..(gy + 1) * hx];
-            let rb = &mut out_b[gy * hx..(gy + 1) * hx];
             for kx in 0..hx {
                 let z = s.pair[kx];
                 let m = s.pair[(n0 - kx) % n0].conj();
@@ -860,7 +874,7 @@ mod tests {
     /// does (`transform`, checked against a direct DFT above), to f32 rounding relative to that
     /// band's own values: padded rows of even and odd length, a row of one column, the Nyquist
     /// column, bands of equal scale and one band 1e9 times (or 1e-12 of) the other, as a
-    /// density beside a gradient band.
+    /// density beside a gradient band; a band of zeros stays exact zeros.
     #[test]
     fn paired_planes_are_the_single_planes() {
         let cases = [
@@ -872,7 +886,7 @@ mod tests {
         ];
         for ((dims, pad), ratio) in cases
             .into_iter()
-            .flat_map(|c| [1.0f32, 1e9, 1e-12].map(|r| (c, r)))
+            .flat_map(|c| [1.0f32, 1e9, 1e-12, 0.0].map(|r| (c, r)))
         {
             let layout = PaddedLayout::new(dims, pad).unwrap();
             let kernel = Kernel::exp_semicircle(5, pad);
@@ -892,6 +906,18 @@ mod tests {
                 let mut got = [0, 1].map(|_| vec![Complex32::new(f32::NAN, 0.0); len]);
                 let [ga, gb] = &mut got;
                 plan.transform_pair(k, [&a, &b], [ga, gb], &mut s);
+                if ratio == 0.0 {
+                    // A band of zeros stays exact zeros, and the other is its own real FFT's
+                    // bits.
+                    let same = |x: &[Complex32], y: &[Complex32]| {
+                        x.iter().zip(y).all(|(p, q)| {
+                            p.re.to_bits() == q.re.to_bits() && p.im.to_bits() == q.im.to_bits()
+                        })
+                    };
+                    assert!(got[1].iter().all(|v| v.re == 0.0 && v.im == 0.0));
+                    assert!(same(&got[0], &want[0]), "{dims:?} pad {pad} plane {k}");
+                    continue;
+                }
                 for (band, (g, w)) in got.iter().zip(&want).enumerate() {
                     let peak = w.iter().map(|v| v.norm()).fold(0.0f32, f32::max);
                     for (i, (x, y)) in g.iter().zip(w).enumerate() {
