@@ -11,12 +11,6 @@ use fvr_store::{Precision, PrepareOptions, SpectrumStore, Transform, FORMAT_VERS
 use fvr_volume::Volume;
 use std::path::PathBuf;
 
-/// Relative L2 between an image of a committed store and the same image of a store prepared
-/// now. Not bit-identical since fresh stores put two SH bands through one complex FFT along x
-/// (`PlaneTransform::transform_pair`): the f32 rounding differs, 1.1e-6 at the image measured,
-/// while each plane stays within 1.4e-7 of a direct f64 DFT both ways.
-const FRESH_AGAINST_COMMITTED: f64 = 4e-6;
-
 /// A closed-form volume (independent of the phantom crate, so the files stay meaningful).
 fn compat_volume() -> Volume {
     Volume::from_fn([9, 7, 6], [1.0, 1.1, 0.9], |i, j, k| {
@@ -213,7 +207,7 @@ fn committed_v4_store_records_its_source() {
         .data;
     assert!(b.iter().any(|v| *v != 0.0));
     let err = fvr_testkit::rel_l2(&a, &b);
-    assert!(err < FRESH_AGAINST_COMMITTED, "{name}: {err:e}");
+    assert!(err < 1e-6, "{name}: {err:e}");
     let fresh = fresh_store(&vol, &opts, "fresh");
     let f = fresh.manifest();
     assert_eq!((f.format_version, f.source.as_str()), (5, V4_SOURCE));
@@ -315,10 +309,7 @@ fn committed_scaled_store_still_opens_and_renders() {
             .collect();
         assert!(b.iter().all(|v| v.is_finite()) && b.iter().any(|v| *v != 0.0));
         let err = fvr_testkit::rel_l2(&a, &b);
-        assert!(
-            err < FRESH_AGAINST_COMMITTED,
-            "{name} degree {degree}: {err:e}"
-        );
+        assert!(err < 1e-6, "{name} degree {degree}: {err:e}");
     }
     // Weights across degrees have no one factor: refused, not rendered wrong.
     let mixed = Projector::new().render(&store, &[1.0, 1.0, 0.0], &basis, &grid);
