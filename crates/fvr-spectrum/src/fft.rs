@@ -476,8 +476,8 @@ impl PlaneTransform {
 
     /// Voxel plane `k` of several bands (`voxels[b]`, into `out[b]`), grouped as
     /// [`x_fft_groups`] groups them: a pair through [`transform_pair`](Self::transform_pair)
-    /// (11–30 % faster than two real FFTs, BENCHMARKS.md "Two bands through one complex FFT"),
-    /// a band on its own through [`transform`](Self::transform).
+    /// (the plane pass 10–24 % faster than with two real FFTs, BENCHMARKS.md "Two bands
+    /// through one complex FFT"), a band on its own through [`transform`](Self::transform).
     pub fn transform_bands(
         &self,
         k: usize,
