@@ -141,6 +141,17 @@ fn scaled_case() -> (&'static str, i32, PrepareOptions) {
     ("v3-scaled-f32.fvrs", 60, opts)
 }
 
+/// How far an image rendered from a committed f32 store may be from one rendered from a
+/// store prepared now (relative L2): the two spectra are f32 transforms of the same volume
+/// that may round differently — rustfft takes another algorithm without AVX + FMA, and two
+/// bands share an FFT along x since format 5's writer — and at pad 1.25 the deapodization
+/// (1/ψ̂ of es:7 is 7–14 per axis at this volume's faces, hundreds at its corners) amplifies
+/// that rounding in the image. Measured against the committed v3/v4 stores: 8.4e-7 with AVX2
+/// (the pairing), 1.16e-6 on an SSE4.1-only CPU and 1.19e-6 on x86-64's baseline (qemu-x86_64
+/// `-cpu Westmere`, `-cpu qemu64`). The nearest miss it must tell, a store deapodized by the
+/// other rule, is 1.1e-4 off (asserted in `committed_stores_still_open_and_render`).
+const F32_TOL: f64 = 1e-5;
+
 /// The source a version-4 compatibility store records (format 4 on: provenance).
 const V4_SOURCE: &str = "/data/compat/volume.nrrd";
 
@@ -207,7 +218,7 @@ fn committed_v4_store_records_its_source() {
         .data;
     assert!(b.iter().any(|v| *v != 0.0));
     let err = fvr_testkit::rel_l2(&a, &b);
-    assert!(err < 1e-6, "{name}: {err:e}");
+    assert!(err < F32_TOL, "{name}: {err:e}");
     let fresh = fresh_store(&vol, &opts, "fresh");
     let f = fresh.manifest();
     assert_eq!((f.format_version, f.source.as_str()), (5, V4_SOURCE));
@@ -309,7 +320,7 @@ fn committed_scaled_store_still_opens_and_renders() {
             .collect();
         assert!(b.iter().all(|v| v.is_finite()) && b.iter().any(|v| *v != 0.0));
         let err = fvr_testkit::rel_l2(&a, &b);
-        assert!(err < 1e-6, "{name} degree {degree}: {err:e}");
+        assert!(err < F32_TOL, "{name} degree {degree}: {err:e}");
     }
     // Weights across degrees have no one factor: refused, not rendered wrong.
     let mixed = Projector::new().render(&store, &[1.0, 1.0, 0.0], &basis, &grid);
@@ -375,14 +386,8 @@ fn committed_combined_store_still_opens_and_renders() {
         b.iter().any(|v| *v != 0.0),
         "the reference image is not empty"
     );
-    let num: f64 = a
-        .iter()
-        .zip(&b)
-        .map(|(x, y)| ((x - y) as f64).powi(2))
-        .sum();
-    let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
-    let err = (num / den).sqrt();
-    assert!(err < 1e-5, "{name}: image differs by {err:e}");
+    let err = fvr_testkit::rel_l2(&a, &b);
+    assert!(err < F32_TOL, "{name}: image differs by {err:e}");
 }
 
 #[test]
@@ -449,21 +454,33 @@ fn committed_stores_still_open_and_render() {
             .unwrap()
             .data;
         store.check().unwrap();
-        let num: f64 = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| ((x - y) as f64).powi(2))
-            .sum();
-        let den: f64 = b.iter().map(|y| (*y as f64).powi(2)).sum();
-        let err = (num / den).sqrt();
-        // f16 keeps ~2^-12 relative per value; at pad 1.25 the deapodization (1/ψ̂ of es:7 is
-        // 7–14 per axis at this volume's faces, hundreds at its corners) makes the stored
-        // values' sum cancel more, amplifying that to ~5e-3 in the image.
+        let err = fvr_testkit::rel_l2(&a, &b);
+        // f16 keeps ~2^-12 relative per value, which the same deapodization amplifies to
+        // ~5e-3 in the image.
         let tol = match opts.precision {
-            Precision::F32 => 1e-5,
+            Precision::F32 => F32_TOL,
             Precision::F16 => 1e-2,
         };
         assert!(err < tol, "{name}: image differs by {err:e}");
+        // The bound tells a misread store: the other deapodization is far outside it.
+        if opts.precision == Precision::F32 {
+            let wrong = fresh_store(
+                &vol,
+                &PrepareOptions {
+                    zstd_level: 0,
+                    transform: Transform::InCore,
+                    ..flipped.clone()
+                },
+                "flipped",
+            );
+            let c = Projector::new()
+                .render(&wrong, &weights, &basis, &grid)
+                .unwrap()
+                .data;
+            let off = fvr_testkit::rel_l2(&a, &c);
+            eprintln!("{name}: {err:e} from a fresh store, {off:e} from the other deapodization");
+            assert!(off > 10.0 * F32_TOL, "{name}: {off:e}");
+        }
     }
 }
 
