@@ -1,8 +1,22 @@
 #!/usr/bin/env bash
 # The project's test command (README: "Run the tests"; .ci/run calls exactly this).
 # Installs what the tests need, then: formatting, lints, and the whole test suite.
-set -euo pipefail
+#
+# It runs in numbered stages, each announced with the seconds elapsed. A failing stage N ends
+# the script with exit status 30 + N and a line naming it, so that a CI summary that shows
+# only the status and the time still says where it failed: 31 set-up, 32 formatting,
+# 33 clippy, 34 API docs, 35 the tests, 36 the doc tests, 37 the Python module's build,
+# 38 its pytest suite, 39 the core crates in debug, 40 MPI, 41 the accuracy harness,
+# 42 the aarch64 NEON tests.
+set -Eeuo pipefail
 cd "$(dirname "$0")/.."
+STAGE=0 STAGE_NAME="start"
+stage() {
+    STAGE=$1 STAGE_NAME=$2
+    echo "== tools/test.sh stage $STAGE: $STAGE_NAME ($SECONDS s)" >&2
+}
+trap 'status=$?; echo "tools/test.sh: stage $STAGE ($STAGE_NAME) failed with exit status $status after $SECONDS s" >&2; exit $((30 + STAGE))' ERR
+stage 1 "set-up (Python venv, system packages)"
 
 # The independent EXR reader (PyPI OpenEXR) that the end-to-end tests compare against, zstd
 # for the independent spectrum-store reader (PyPI zstandard), and the NUFFT (PyPI finufft)
@@ -67,24 +81,33 @@ else
     echo "Xvfb not installed (not root): the viewer's window tests are skipped" >&2
 fi
 
+stage 2 "formatting"
 cargo fmt --all --check
+stage 3 "clippy"
 cargo clippy --workspace --all-targets --release -- -D warnings
+stage 4 "API docs"
 # The API docs build without warnings (broken or private intra-doc links).
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 # The libraries, binaries and tests, then the doc tests; not the examples (benchmarks run by
 # hand, see BENCHMARKS.md), which clippy above has already checked: each links a copy of
 # the projector and building them took ~4 of CI's minutes.
+stage 5 "tests"
 cargo test --workspace --release --lib --bins --tests
+stage 6 "doc tests"
 cargo test --workspace --release --doc
 # The Python module: a wheel built by maturin into this workspace's target dir with the
 # release profile (the library crates compiled above are reused), installed into the test
 # venv, and its pytest suite (against the CLI built above, bit for bit).
+stage 7 "Python module build"
 rm -rf target/wheels/fvr-python
 (cd crates/fvr-python && maturin build --release --quiet -i "$PYO3_PYTHON" --out ../../target/wheels/fvr-python)
 "$VENV/bin/python3" -m pip install --quiet --disable-pip-version-check --force-reinstall --no-deps target/wheels/fvr-python/fvr-*.whl
+stage 8 "Python tests"
 FVR_BIN="$PWD/target/release/fvr" "$VENV/bin/python3" -m pytest -q -p no:cacheprovider crates/fvr-python/tests
+stage 9 "core crates in debug"
 # The small core crates once more without --release, so debug_assert! and overflow checks run.
 cargo test -p fvr-core -p fvr-geometry
+stage 10 "MPI"
 # MPI (README: "Past one machine: MPI"): Open MPI, and libclang for the bindings' build,
 # installed by apt as root (CI); where they are present the MPI build of fvr
 # (`--features mpi`, into target/release/fvr) is linted and tests/e2e_mpi.rs runs
@@ -99,9 +122,11 @@ if command -v mpirun >/dev/null && command -v mpicc >/dev/null; then
 else
     echo "mpirun or the MPI headers not installed (not root): the MPI build and tests are skipped" >&2
 fi
+stage 11 "accuracy harness"
 # The speed/accuracy harness, quick: every named setting within its bound on phantoms, white
 # noise and real scans, against exact images computed without fvr's code (tools/accuracy.py).
 python3 tools/accuracy.py --quick --fvr target/release/fvr
+stage 12 "aarch64 NEON tests"
 # aarch64: the renderer's NEON sums (crates/fvr-render/src/lanes.rs, `Neon`) linted, and its
 # tests cross-compiled and run under qemu's user-mode emulator, so that the NEON paths are
 # checked against the portable ones on every run. The Rust target comes from rustup, the
