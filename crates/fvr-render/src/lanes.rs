@@ -146,8 +146,12 @@ fn combine_portable(f: &[f32], wd: &[f32]) -> Complex32 {
     )
 }
 
+/// The most floats of a point (two per band: 64 bands) a run combine sums with its weights
+/// held in registers; points of more bands are combined one by one ([`Lanes::combine`]).
+const RUN_SPAN: usize = 128;
+
 /// The band weights of a run combine ([`Lanes::combine_run`]), made once per view: the
-/// weights duplicated per (re, im) float, followed by zeros to at least 64 floats, so that a
+/// weights duplicated per (re, im) float, followed by zeros to at least [`RUN_SPAN`] floats, so that a
 /// run's points can be summed with whole registers (the floats past a point's own are the
 /// next point's, or the run's tail, weighted by those zeros) without padding the weights
 /// again for every run.
@@ -161,7 +165,7 @@ impl RunWeights {
     pub(crate) fn duplicated(weights: &[f32]) -> RunWeights {
         let mut floats: Vec<f32> = weights.iter().flat_map(|&w| [w, w]).collect();
         let len = floats.len();
-        floats.resize(len.max(64), 0.0);
+        floats.resize(len.max(RUN_SPAN), 0.0);
         RunWeights { floats, len }
     }
 
@@ -171,7 +175,7 @@ impl RunWeights {
         &self.floats[..self.len]
     }
 
-    /// The weights and the zeros after them: at least 64 floats.
+    /// The weights and the zeros after them: at least [`RUN_SPAN`] floats.
     #[cfg_attr(
         not(any(target_arch = "x86_64", target_arch = "aarch64")),
         allow(dead_code)
@@ -183,7 +187,7 @@ impl RunWeights {
 }
 
 /// How many of a run's `points` points of `n` floats, from the first, have all of the `span`
-/// floats a register sum reads (whole registers, `span` ≥ `n`, ≤ 64) within `f`, so that
+/// floats a register sum reads (whole registers, `span` ≥ `n`, ≤ [`RUN_SPAN`]) within `f`, so that
 /// they can be read with plain loads.
 #[cfg_attr(
     not(any(target_arch = "x86_64", target_arch = "aarch64")),
@@ -191,7 +195,7 @@ impl RunWeights {
 )]
 #[inline(always)]
 fn run_plain(f: &[f32], n: usize, points: usize, span: usize) -> usize {
-    assert!(n <= span && span <= 64 && f.len() >= points * n);
+    assert!(n <= span && span <= RUN_SPAN && f.len() >= points * n);
     // Usually every point has its span within `f` (the row runs on past the run): decided
     // without the division, which costs as much as a few points' sums.
     if points == 0 || f.len() >= (points - 1) * n + span {
@@ -281,7 +285,7 @@ mod avx2 {
         let (wd, padded) = (weights.wd(), weights.padded());
         let n = wd.len();
         let plain = super::run_plain(f, n, out.len(), 8 * NV);
-        // SAFETY: 8·NV ≤ 64 floats of `padded`.
+        // SAFETY: 8·NV ≤ RUN_SPAN floats of `padded` (the arms that call it).
         let w: [__m256; NV] =
             std::array::from_fn(|j| unsafe { _mm256_loadu_ps(padded.as_ptr().add(8 * j)) });
         let fp = f.as_ptr();
@@ -755,7 +759,7 @@ mod neon {
         let (wd, padded) = (weights.wd(), weights.padded());
         let n = wd.len();
         let plain = super::run_plain(f, n, out.len(), 4 * NV);
-        // SAFETY: 4·NV ≤ 64 floats of `padded`.
+        // SAFETY: 4·NV ≤ RUN_SPAN floats of `padded` (the arms that call it).
         let w: [float32x4_t; NV] =
             std::array::from_fn(|j| unsafe { vld1q_f32(padded.as_ptr().add(4 * j)) });
         let fp = f.as_ptr();
@@ -1034,7 +1038,7 @@ mod avx512 {
         let (wd, padded) = (weights.wd(), weights.padded());
         let n = wd.len();
         let plain = super::run_plain(f, n, out.len(), 16 * NV);
-        // SAFETY: 16·NV ≤ 64 floats of `padded`.
+        // SAFETY: 16·NV ≤ RUN_SPAN floats of `padded` (the arms that call it).
         let w: [__m512; NV] =
             std::array::from_fn(|j| unsafe { _mm512_loadu_ps(padded.as_ptr().add(16 * j)) });
         let fp = f.as_ptr();
@@ -1092,9 +1096,11 @@ impl Lanes for Avx512 {
 
     /// The weights in registers for the whole run and four points reduced together, as
     /// AVX2's, with 16-float loads ([`avx512::combine_run`]); points of at most 8 floats (up
-    /// to four bands) by AVX2's, whose registers they fill. Measured against the per-point
-    /// default (each point's weights reloaded and its two halves reduced apart) on an Intel
-    /// Xeon, BENCHMARKS.md "AVX-512 run combine".
+    /// to four bands) by AVX2's, whose registers they fill; up to 64 bands (eight registers
+    /// of weights), and points of more bands by AVX2's per-point combine. Measured against the
+    /// per-point default (each point's weights reloaded and its two halves reduced apart) on
+    /// an Intel Xeon, BENCHMARKS.md "AVX-512 run combine", and past 32 bands on an AMD EPYC,
+    /// "Run combines past 32 bands".
     #[inline]
     #[target_feature(enable = "avx512f,avx2,fma")]
     unsafe fn combine_run(f: &[f32], w: &RunWeights, out: &mut [Complex32]) {
@@ -1106,12 +1112,12 @@ impl Lanes for Avx512 {
                 17..=32 => avx512::combine_run::<2>(f, w, out),
                 33..=48 => avx512::combine_run::<3>(f, w, out),
                 49..=64 => avx512::combine_run::<4>(f, w, out),
-                _ => {
-                    let (wd, n) = (w.wd(), w.wd().len());
-                    for (p, c) in out.iter_mut().enumerate() {
-                        *c = Self::combine(&f[p * n..(p + 1) * n], wd);
-                    }
-                }
+                65..=80 => avx512::combine_run::<5>(f, w, out),
+                81..=96 => avx512::combine_run::<6>(f, w, out),
+                97..=112 => avx512::combine_run::<7>(f, w, out),
+                113..=128 => avx512::combine_run::<8>(f, w, out),
+                // Per point, AVX2's: measured faster than AVX-512's per-point combine.
+                _ => Avx2::combine_run(f, w, out),
             }
         }
     }
@@ -1399,13 +1405,15 @@ mod tests {
 
     /// The run combine of every instruction set agrees with the portable combine of each
     /// point, for band counts on both sides of every register boundary (and past the widest
-    /// unrolled run, 32 bands), runs of 0 to 9 points (quads and their remainders), and
+    /// unrolled run, 64 bands), runs of 0 to 9 points (quads and their remainders), and
     /// data ending right after the run (the last points read with masked loads) or going on.
     #[test]
     fn run_combines_agree_with_the_portable_point_combine() {
         let mut rng = Rng::new(23);
         let mut checked = 0;
-        for bands in [1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 28, 31, 32, 33, 45] {
+        for bands in [
+            1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 28, 31, 32, 33, 45, 48, 49, 63, 64, 65, 91,
+        ] {
             let weights = RunWeights::duplicated(&random(bands, &mut rng));
             let wd = weights.wd();
             for points in 0..10 {
@@ -1442,6 +1450,6 @@ mod tests {
                 }
             }
         }
-        assert!(checked >= 16 * 10 * 3, "{checked}");
+        assert!(checked >= 22 * 10 * 3, "{checked}");
     }
 }
