@@ -87,7 +87,10 @@ stage 3 "clippy"
 cargo clippy --workspace --all-targets --release -- -D warnings
 stage 4 "API docs"
 # The API docs build without warnings (broken or private intra-doc links).
-RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
+# With --release it reuses the dependencies clippy just checked and the build scripts and
+# proc macros it compiled (the release profile's): 7 s after clippy on a fresh clone, against
+# 151 s for the dev profile's own (2026-12-25, BENCHMARKS.md "Build and CI time").
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --release
 # The libraries, binaries and tests, then the doc tests; not the examples (benchmarks run by
 # hand, see BENCHMARKS.md), which clippy above has already checked: each links a copy of
 # the projector and building them took ~4 of CI's minutes.
