@@ -47,6 +47,32 @@ fn finds_exact_and_superset_stores() {
     let find = |o: &PrepareOptions| find_in_dir(dir.path(), &CacheRequest::new(&vol, o));
     // Supersets serve smaller requests: L = 6 serves L = 4, the density band serves X-ray.
     assert_eq!(find(&opts(contour(4))), Some(built.path.clone()));
+    // And render what a store of just those bands renders, to rounding: the x pass pairs
+    // each band with a neighbour of its kind, which differs between the two stores (Sh(4, 4)
+    // and Sh(6, −6) in the L = 6 store; Sh(4, 4) alone in the L = 4 one), so not bit for bit.
+    let l4 = RenderMode::Contour {
+        k: 8,
+        lmax: 4,
+        window: fvr_sh::ShWindow::None,
+    };
+    let small_dir = TempDir::new("lookup-l4");
+    let small =
+        prepare_cached_in(small_dir.path(), &Input::Memory(&vol), &opts(contour(4))).unwrap();
+    let image = |path: &Path| {
+        use fvr_spectrum::SpectrumSource;
+        let store = SpectrumStore::open(path).unwrap();
+        let basis = fvr_geometry::ViewBasis::new([0.3, -0.5, 0.8], None).unwrap();
+        let grid = fvr_geometry::ImageGrid::default_for(vol.extent(), vol.spacing(), None).unwrap();
+        let weights = l4.weights(&basis, &store.meta().bands).unwrap();
+        fvr_render::Projector::new()
+            .render(&store, &weights, &basis, &grid)
+            .unwrap()
+            .data
+    };
+    let (from_big, from_small) = (image(&built.path), image(&small.path));
+    assert!(from_small.iter().any(|v| *v != 0.0));
+    let err = fvr_testkit::rel_l2(&from_big, &from_small);
+    assert!(err < 1e-6, "the L = 6 store's L = 4 image is {err:e} off");
     assert_eq!(find(&opts(vec![Band::Density])), Some(built.path.clone()));
     // X-ray does not care about the gradient operator; contours do.
     let sobel = |b| PrepareOptions {
