@@ -127,6 +127,78 @@ fn contour_sharpness_is_bounded_everywhere() {
     assert_fails(&prepare, need, &store);
 }
 
+/// A mode flag that none of the modes asked for reads is refused, naming the flag and the
+/// modes that read it, and nothing is written: `--k` with X-ray, `--lmax` with X-ray,
+/// `--light` with contours, `--gradient` for an X-ray store, `--depth-cue` with shading. A
+/// flag one of several modes reads is kept (the layered render of `xray,contour` with `--k`).
+#[test]
+fn a_mode_flag_no_mode_reads_is_refused() {
+    let dir = scratch("e2e-errors-unread");
+    let out = dir.join("out.exr");
+    let store = dir.join("out.fvrs");
+    let vol = dir.join("v.nrrd");
+    gaussians_nrrd(&vol, "8", 1);
+    let (vol, out_s, store_s) = (
+        vol.to_str().unwrap(),
+        out.to_str().unwrap(),
+        store.to_str().unwrap(),
+    );
+    let render = |extra: &[&'static str]| -> Vec<&str> {
+        [&["render", vol, "-o", out_s][..], extra].concat()
+    };
+    assert_fails(
+        &render(&["--mode", "xray", "--k", "4"]),
+        "--k applies to --mode contour only",
+        &out,
+    );
+    assert_fails(
+        &render(&["--lmax", "4"]),
+        "--lmax/--tolerance applies to --mode contour or shaded only",
+        &out,
+    );
+    assert_fails(
+        &render(&["--mode", "contour", "--light", "1,0,0"]),
+        "--light applies to --mode shaded only",
+        &out,
+    );
+    assert_fails(
+        &render(&["--mode", "shaded", "--depth-cue", "1,0.5"]),
+        "--depth-cue applies to --mode xray only",
+        &out,
+    );
+    let bench = ["bench", "--phantom", "gaussians", "--phantom-size", "8"];
+    assert_fails(
+        &[&bench[..], &["--mode", "xray", "--sh-window", "fejer"]].concat(),
+        "--sh-window applies to --mode contour or shaded only",
+        &out,
+    );
+    assert_fails(
+        &[
+            "prepare",
+            vol,
+            "--modes",
+            "xray",
+            "--gradient",
+            "sobel",
+            "-o",
+            store_s,
+        ],
+        "--gradient applies to --mode contour or shaded only",
+        &store,
+    );
+    let o = run(&render(&[
+        "--mode",
+        "xray,contour",
+        "--k",
+        "4",
+        "--lmax",
+        "2",
+        "-q",
+    ]));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.exists());
+}
+
 /// Output into a pipe its reader has closed (`fvr info … | head`) ends the process quietly,
 /// not with a panic about a failed write to stdout.
 #[test]

@@ -248,9 +248,11 @@ pub struct ModeArgs {
     /// EXR (`xray.Y`, `contour.Y`, …).
     #[arg(long, value_enum, default_value = "xray", value_delimiter = ',')]
     pub mode: Vec<Mode>,
-    /// Contour sharpness k of sin^{2k}θ (contour mode).
-    #[arg(long, default_value_t = fvr::DEFAULT_K)]
-    pub k: u32,
+    /// Contour sharpness k of sin^{2k}θ (contour mode; default 8). Like every flag below that
+    /// only some modes read, refused where no mode given reads it (not by `fvr view`, whose
+    /// keys switch modes).
+    #[arg(long)]
+    pub k: Option<u32>,
     #[command(flatten)]
     pub degree: DegreeArgs,
     /// Direction toward the light, X,Y,Z (shaded mode; default: from the camera, −dir).
@@ -272,15 +274,42 @@ pub struct ModeArgs {
     pub voxel_model: fvr::VoxelModel,
     /// Window on the contour or shading series' degrees: none (the paper's plain truncation,
     /// which has negative lobes), lanczos (σ-factors) or fejer (non-negative; broader lobes).
-    /// `fvr coeffs --sh-window` prints each one's minimum and captured norm.
-    #[arg(long, default_value_t = fvr::ShWindow::None)]
-    pub sh_window: fvr::ShWindow,
+    /// `fvr coeffs --sh-window` prints each one's minimum and captured norm. Default: none.
+    #[arg(long)]
+    pub sh_window: Option<fvr::ShWindow>,
 }
 
 impl ModeArgs {
-    /// The library's requests, one per mode given, from the flags: `--depth-cue` applies to
-    /// the X-ray mode (refused without it), `--k` to contours, `--light` to shading.
+    /// The mode parameters given on the command line.
+    fn given(&self) -> Vec<fvr::ModeParam> {
+        use fvr::ModeParam as P;
+        let d = &self.degree;
+        [
+            (P::K, self.k.is_some()),
+            (P::Degree, d.lmax.is_some() || d.tolerance.is_some()),
+            (P::Light, self.light.is_some()),
+            (P::DepthCue, self.depth_cue.is_some()),
+            (P::Gradient, self.gradient.is_some()),
+            (P::ShWindow, self.sh_window.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(p, given)| given.then_some(p))
+        .collect()
+    }
+
+    /// The library's requests, one per mode given, from the flags; a flag none of the modes
+    /// reads is refused ([`fvr::refuse_unread`]): `--depth-cue` applies to the X-ray mode,
+    /// `--k` to contours, `--light` to shading, the degree, gradient and window to both.
     pub fn requests(&self) -> Result<Vec<ModeRequest>> {
+        let r = self.requests_keeping_all()?;
+        let kinds: Vec<ModeKind> = r.iter().map(|m| m.kind).collect();
+        fvr::refuse_unread(&kinds, &self.given())?;
+        Ok(r)
+    }
+
+    /// [`Self::requests`] without refusing the flags the modes do not read: for the viewer,
+    /// whose keys switch to the modes that read them.
+    pub fn requests_keeping_all(&self) -> Result<Vec<ModeRequest>> {
         let light = self
             .light
             .as_deref()
@@ -300,20 +329,17 @@ impl ModeArgs {
                 bail!("--mode: {} is given twice", k.name());
             }
         }
-        if depth_cue.is_some() && !kinds.contains(&ModeKind::Xray) {
-            bail!("--depth-cue applies to --mode xray only");
-        }
         Ok(kinds
             .into_iter()
             .map(|kind| ModeRequest {
                 kind,
-                k: self.k,
+                k: self.k.unwrap_or(fvr::DEFAULT_K),
                 degree: self.degree.request(),
                 light,
                 depth_cue: depth_cue.filter(|_| kind == ModeKind::Xray),
                 gradient: self.gradient.unwrap_or(GradientOperator::Central),
                 voxel_model: self.voxel_model,
-                sh_window: self.sh_window,
+                sh_window: self.sh_window.unwrap_or(fvr::ShWindow::None),
             })
             .collect())
     }
@@ -321,7 +347,15 @@ impl ModeArgs {
     /// The one mode of a command that renders one (several are refused: `fvr render` writes
     /// them as layers).
     pub fn request(&self) -> Result<ModeRequest> {
-        let mut r = self.requests()?;
+        Self::one(self.requests()?)
+    }
+
+    /// [`Self::request`] keeping every flag ([`Self::requests_keeping_all`]).
+    pub fn request_keeping_all(&self) -> Result<ModeRequest> {
+        Self::one(self.requests_keeping_all()?)
+    }
+
+    fn one(mut r: Vec<ModeRequest>) -> Result<ModeRequest> {
         if r.len() > 1 {
             bail!(
                 "--mode: this command renders one mode at a time; `fvr render` renders several \

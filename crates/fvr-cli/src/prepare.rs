@@ -34,16 +34,18 @@ pub struct PrepareArgs {
     /// Modes the store must serve; the union of their bands is stored.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "xray")]
     pub modes: Vec<PrepareMode>,
-    /// Contour sharpness k (contour mode).
-    #[arg(long, default_value_t = 8)]
-    pub k: u32,
+    /// Contour sharpness k (contour mode; default 8). Refused, as --lmax, --tolerance and
+    /// --gradient are, when no mode of --modes reads it.
+    #[arg(long)]
+    pub k: Option<u32>,
     // --lmax / --tolerance: the degree of the contour and shaded bands (each mode's own L
     // with --tolerance).
     #[command(flatten)]
     pub degree: DegreeArgs,
-    /// Gradient operator of the SH bands: central, sobel or gaussian:σ (σ in voxels).
-    #[arg(long, default_value = "central")]
-    pub gradient: GradientOperator,
+    /// Gradient operator of the SH bands: central (the default), sobel or gaussian:σ (σ in
+    /// voxels).
+    #[arg(long)]
+    pub gradient: Option<GradientOperator>,
     /// The kernel the spectrum is deapodized for and its pad: --quality, --max-error, or
     /// --interp and --pad (as `render`).
     #[command(flatten)]
@@ -102,6 +104,26 @@ fn parse_brick(s: &str) -> Result<[usize; 2], String> {
 impl PrepareArgs {
     /// Each mode, resolved by the library (its series' degree chosen).
     pub fn modes(&self) -> Result<Vec<fvr::ResolvedMode>> {
+        use fvr::ModeParam as P;
+        let kinds: Vec<fvr::ModeKind> = self
+            .modes
+            .iter()
+            .map(|m| match m {
+                PrepareMode::Xray => fvr::ModeKind::Xray,
+                PrepareMode::Contour => fvr::ModeKind::Contour,
+                PrepareMode::Shaded => fvr::ModeKind::Shaded,
+            })
+            .collect();
+        let d = &self.degree;
+        let given: Vec<P> = [
+            (P::K, self.k.is_some()),
+            (P::Degree, d.lmax.is_some() || d.tolerance.is_some()),
+            (P::Gradient, self.gradient.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(p, given)| given.then_some(p))
+        .collect();
+        fvr::refuse_unread(&kinds, &given)?;
         self.modes
             .iter()
             .map(|m| {
@@ -112,14 +134,19 @@ impl PrepareArgs {
                 };
                 Ok(fvr::ModeRequest {
                     kind,
-                    k: self.k,
+                    k: self.k.unwrap_or(fvr::DEFAULT_K),
                     degree: self.degree.request(),
-                    gradient: self.gradient,
+                    gradient: self.gradient(),
                     ..Default::default()
                 }
                 .resolve()?)
             })
             .collect()
+    }
+
+    /// The gradient operator asked for, or the default (central).
+    fn gradient(&self) -> GradientOperator {
+        self.gradient.unwrap_or(GradientOperator::Central)
     }
 
     /// The union of the modes' bands.
@@ -134,12 +161,12 @@ impl PrepareArgs {
     /// The library options.
     pub fn options(&self) -> Result<PrepareOptions> {
         let choice = self.accuracy.resolve(self.quiet)?;
-        self.gradient.validate().context("--gradient")?;
+        self.gradient().validate().context("--gradient")?;
         Ok(PrepareOptions {
             pad: choice.pad,
             kernel: choice.kernel,
             bands: self.bands()?,
-            gradient: self.gradient,
+            gradient: self.gradient(),
             precision: choice.precision(self.precision)?,
             shuffle: self.shuffle,
             zstd_level: self.zstd_level,

@@ -148,7 +148,7 @@ pub fn run(a: ViewCmdArgs) -> Result<()> {
     if a.mode.depth_cue.is_some() {
         bail!("--depth-cue: the viewer renders plain X-ray projections");
     }
-    let request = a.mode.request()?;
+    let request = a.mode.request_keeping_all()?;
     let resolved = request.resolve()?;
     let replay = match &a.replay {
         Some(p) => {

@@ -70,7 +70,9 @@ pub use degree::{
 pub use error::{Error, Result};
 pub use fvr_render::peak::{measure_peak, view_flops, MachinePeak};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
-pub use mode::{bands_of, ModeKind, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL};
+pub use mode::{
+    bands_of, refuse_unread, ModeKind, ModeParam, ModeRequest, ResolvedMode, DEFAULT_VOXEL_MODEL,
+};
 pub use ops::{Crop, VolumeOps, HU_PROVENANCE};
 pub use quality::{
     f16_setting_of, fastest_within, min_error, setting_of, AccuracyChoice, AccuracyRequest,

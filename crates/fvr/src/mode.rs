@@ -3,7 +3,7 @@
 //! gradient operator — resolved into a [`RenderMode`] per view.
 
 use crate::degree::{check_k, Degree, DegreeRequest, DEFAULT_K, MAX_RENDER_LMAX};
-use crate::error::{invalid, Result};
+use crate::error::{invalid, Error, Result};
 use fvr_core::{norm, Vec3, VoxelModel};
 use fvr_geometry::ViewBasis;
 use fvr_render::RenderMode;
@@ -37,6 +37,89 @@ impl ModeKind {
             ModeKind::Contour => "contour",
             ModeKind::Shaded => "shaded",
         }
+    }
+}
+
+impl ModeKind {
+    /// Every mode.
+    pub const ALL: [ModeKind; 3] = [ModeKind::Xray, ModeKind::Contour, ModeKind::Shaded];
+}
+
+/// A mode parameter that only some modes read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModeParam {
+    /// The contour sharpness k.
+    K,
+    /// The series' degree: an L or a tolerance.
+    Degree,
+    /// The direction of the light.
+    Light,
+    /// Depth cueing (A, B).
+    DepthCue,
+    /// The gradient operator of the SH bands.
+    Gradient,
+    /// The window on the series' degrees.
+    ShWindow,
+}
+
+impl ModeParam {
+    /// Every parameter.
+    pub const ALL: [ModeParam; 6] = [
+        ModeParam::K,
+        ModeParam::Degree,
+        ModeParam::Light,
+        ModeParam::DepthCue,
+        ModeParam::Gradient,
+        ModeParam::ShWindow,
+    ];
+
+    /// The CLI's flag for it (the Python binding's keyword is the same name in snake case).
+    pub fn flag(self) -> &'static str {
+        match self {
+            ModeParam::K => "--k",
+            ModeParam::Degree => "--lmax/--tolerance",
+            ModeParam::Light => "--light",
+            ModeParam::DepthCue => "--depth-cue",
+            ModeParam::Gradient => "--gradient",
+            ModeParam::ShWindow => "--sh-window",
+        }
+    }
+
+    /// Whether a mode of `kind` reads it: k only contours, the light only shading, depth
+    /// cueing only X-ray; the degree, the gradient and the window the two SH modes (an X-ray
+    /// projection has no series and reads no gradient).
+    pub fn read_by(self, kind: ModeKind) -> bool {
+        match self {
+            ModeParam::K => kind == ModeKind::Contour,
+            ModeParam::Light => kind == ModeKind::Shaded,
+            ModeParam::DepthCue => kind == ModeKind::Xray,
+            ModeParam::Degree | ModeParam::Gradient | ModeParam::ShWindow => kind != ModeKind::Xray,
+        }
+    }
+
+    fn refusal(self, kinds: &[ModeKind]) -> Error {
+        let readers: Vec<&str> = ModeKind::ALL
+            .into_iter()
+            .filter(|&k| self.read_by(k))
+            .map(ModeKind::name)
+            .collect();
+        let asked: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+        invalid(format!(
+            "{} applies to --mode {} only, not to --mode {}: it would be ignored",
+            self.flag(),
+            readers.join(" or "),
+            asked.join(",")
+        ))
+    }
+}
+
+/// Refuses a parameter of `given` (those the caller set) that none of the modes `kinds`
+/// reads: a flag that cannot be honoured is refused, not ignored. A renderer whose user can
+/// switch modes later (the viewer) keeps every parameter instead.
+pub fn refuse_unread(kinds: &[ModeKind], given: &[ModeParam]) -> Result<()> {
+    match given.iter().find(|p| !kinds.iter().any(|&k| p.read_by(k))) {
+        Some(p) => Err(p.refusal(kinds)),
+        None => Ok(()),
     }
 }
 
@@ -92,8 +175,8 @@ impl ModeRequest {
         self.gradient
             .validate()
             .map_err(|e| invalid(format!("--gradient: {e}")))?;
-        if self.depth_cue.is_some() && self.kind != ModeKind::Xray {
-            return Err(invalid("--depth-cue applies to --mode xray only"));
+        if self.depth_cue.is_some() && !ModeParam::DepthCue.read_by(self.kind) {
+            return Err(ModeParam::DepthCue.refusal(&[self.kind]));
         }
         if let Some((a, b)) = self.depth_cue {
             if !(a.is_finite() && b.is_finite()) {
@@ -193,6 +276,43 @@ pub fn bands_of(modes: &[ResolvedMode]) -> Vec<fvr_core::Band> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Each parameter is refused where no mode asked for reads it, and kept where one does.
+    #[test]
+    fn a_parameter_no_mode_reads_is_refused() {
+        use ModeKind::*;
+        for p in ModeParam::ALL {
+            let readers: Vec<ModeKind> = ModeKind::ALL
+                .into_iter()
+                .filter(|&k| p.read_by(k))
+                .collect();
+            assert!(!readers.is_empty() && readers.len() < 3, "{p:?}");
+            for k in ModeKind::ALL {
+                let r = refuse_unread(&[k], &[p]);
+                assert_eq!(r.is_ok(), readers.contains(&k), "{p:?} {k:?}");
+                if let Err(e) = r {
+                    let m = e.to_string();
+                    assert!(m.contains(p.flag()) && m.contains(k.name()), "{m}");
+                }
+            }
+            // Several modes: kept when any of them reads it.
+            assert!(refuse_unread(&ModeKind::ALL, &[p]).is_ok(), "{p:?}");
+        }
+        assert!(refuse_unread(&[Xray], &[ModeParam::K]).is_err());
+        assert!(refuse_unread(&[Xray, Contour], &[ModeParam::K, ModeParam::Degree]).is_ok());
+        assert!(refuse_unread(&[Contour], &[ModeParam::Light]).is_err());
+        assert!(refuse_unread(&[Xray], &[]).is_ok());
+        // A request's own depth cue, outside X-ray, is refused as before.
+        let cued = ModeRequest {
+            depth_cue: Some((1.0, 0.5)),
+            ..ModeRequest::new(Contour)
+        };
+        assert!(cued
+            .degree()
+            .unwrap_err()
+            .to_string()
+            .contains("--depth-cue"));
+    }
 
     /// X-ray, contours (even l to 4) and shading (l to 2): the density, then the contour
     /// bands, then shading's odd l = 1 bands, none twice.
