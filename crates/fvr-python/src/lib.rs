@@ -565,18 +565,35 @@ impl ModeParams {
         }
     }
 
+    /// The parameters given (as `fvr::ModeParam`s; the voxel model every mode reads).
+    fn given(&self) -> Vec<fvr::ModeParam> {
+        use fvr::ModeParam as P;
+        [
+            (P::K, self.k.is_some()),
+            (P::Degree, self.lmax.is_some() || self.tolerance.is_some()),
+            (P::Light, self.light.is_some()),
+            (P::DepthCue, self.depth_cue.is_some()),
+            (P::Gradient, self.gradient.is_some()),
+            (P::ShWindow, self.sh_window.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(p, given)| given.then_some(p))
+        .collect()
+    }
+
+    /// Refuses a keyword given here that none of the modes `names` reads (the library's
+    /// `refuse_unread`, as the CLI refuses its flags).
+    fn refuse_unread(&self, names: &[String]) -> PyResult<()> {
+        let kinds = names
+            .iter()
+            .map(|n| mode_kind(n))
+            .collect::<PyResult<Vec<_>>>()?;
+        fvr::refuse_unread_as(&kinds, &self.given(), fvr::ParamStyle::Keyword).py()
+    }
+
     /// The resolved mode of `kind`, as `ModeArgs::requests` builds it.
     fn resolve(&self, kind: &str) -> PyResult<ResolvedMode> {
-        let kind = match kind {
-            "xray" => ModeKind::Xray,
-            "contour" => ModeKind::Contour,
-            "shaded" => ModeKind::Shaded,
-            _ => {
-                return value_err(format!(
-                    "mode={kind:?}: expected \"xray\", \"contour\" or \"shaded\""
-                ))
-            }
-        };
+        let kind = mode_kind(kind)?;
         ModeRequest {
             kind,
             k: self.k.unwrap_or(fvr::DEFAULT_K),
@@ -592,6 +609,17 @@ impl ModeParams {
         }
         .resolve()
         .py()
+    }
+}
+
+fn mode_kind(name: &str) -> PyResult<ModeKind> {
+    match name {
+        "xray" => Ok(ModeKind::Xray),
+        "contour" => Ok(ModeKind::Contour),
+        "shaded" => Ok(ModeKind::Shaded),
+        _ => value_err(format!(
+            "mode={name:?}: expected \"xray\", \"contour\" or \"shaded\""
+        )),
     }
 }
 
@@ -821,6 +849,7 @@ impl Spectra {
         params: ModeParams,
         batch_memory: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Job> {
+        params.refuse_unread(&[mode.to_string()])?;
         Ok(Job {
             views,
             mode: params.over(&self.params).resolve(mode)?,
@@ -1204,9 +1233,7 @@ fn prepare(
         resolved.push(params.resolve(name)?);
     }
     let bands = fvr::bands_of(&resolved);
-    if params.depth_cue.is_some() && !names.iter().any(|n| n == "xray") {
-        return value_err("depth_cue applies to mode xray only");
-    }
+    params.refuse_unread(&names)?;
     let request = accuracy(quality, max_error, pad, interp)?;
     let choice = request.resolve().py()?;
     let memory = memory

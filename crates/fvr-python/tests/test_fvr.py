@@ -277,6 +277,13 @@ def test_bad_input_raises_the_python_exceptions_with_the_library_messages(tmp_pa
         spectra.render("sideways")
     with pytest.raises(OSError):
         fvr.write_exr(tmp_path / "no" / "dir" / "x.exr", np.zeros((4, 4), np.float32))
+    # A keyword no mode of the call reads is refused, not ignored (as the CLI's flags).
+    with pytest.raises(ValueError, match="k applies to mode=contour only"):
+        fvr.prepare(vol, modes=["xray"], k=4, cache=False)
+    with pytest.raises(ValueError, match="light applies to mode=shaded only"):
+        spectra.render((0, 0, 1), light=(1, 0, 0))
+    with pytest.raises(ValueError, match="depth_cue applies to mode=xray only"):
+        fvr.prepare(vol, modes=["contour"], depth_cue=(1, 0.5), lmax=2, cache=False)
 
 
 def test_a_corrupt_store_raises_store_error(tmp_path):

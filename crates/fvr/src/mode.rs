@@ -97,28 +97,55 @@ impl ModeParam {
         }
     }
 
-    fn refusal(self, kinds: &[ModeKind]) -> Error {
+    /// The Python binding's keyword for it.
+    pub fn keyword(self) -> &'static str {
+        match self {
+            ModeParam::K => "k",
+            ModeParam::Degree => "lmax/tolerance",
+            ModeParam::Light => "light",
+            ModeParam::DepthCue => "depth_cue",
+            ModeParam::Gradient => "gradient",
+            ModeParam::ShWindow => "sh_window",
+        }
+    }
+
+    fn refusal(self, kinds: &[ModeKind], style: ParamStyle) -> Error {
         let readers: Vec<&str> = ModeKind::ALL
             .into_iter()
             .filter(|&k| self.read_by(k))
             .map(ModeKind::name)
             .collect();
         let asked: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+        let (name, mode) = match style {
+            ParamStyle::Flag => (self.flag(), "--mode "),
+            ParamStyle::Keyword => (self.keyword(), "mode="),
+        };
         invalid(format!(
-            "{} applies to --mode {} only, not to --mode {}: it would be ignored",
-            self.flag(),
+            "{name} applies to {mode}{} only, not to {mode}{}: it would be ignored",
             readers.join(" or "),
             asked.join(",")
         ))
     }
 }
 
+/// How [`refuse_unread_as`] names a parameter: as the CLI's flag or the Python keyword.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ParamStyle {
+    Flag,
+    Keyword,
+}
+
 /// Refuses a parameter of `given` (those the caller set) that none of the modes `kinds`
 /// reads: a flag that cannot be honoured is refused, not ignored. A renderer whose user can
 /// switch modes later (the viewer) keeps every parameter instead.
 pub fn refuse_unread(kinds: &[ModeKind], given: &[ModeParam]) -> Result<()> {
+    refuse_unread_as(kinds, given, ParamStyle::Flag)
+}
+
+/// [`refuse_unread`], the parameter named in `style`.
+pub fn refuse_unread_as(kinds: &[ModeKind], given: &[ModeParam], style: ParamStyle) -> Result<()> {
     match given.iter().find(|p| !kinds.iter().any(|&k| p.read_by(k))) {
-        Some(p) => Err(p.refusal(kinds)),
+        Some(p) => Err(p.refusal(kinds, style)),
         None => Ok(()),
     }
 }
@@ -176,7 +203,7 @@ impl ModeRequest {
             .validate()
             .map_err(|e| invalid(format!("--gradient: {e}")))?;
         if self.depth_cue.is_some() && !ModeParam::DepthCue.read_by(self.kind) {
-            return Err(ModeParam::DepthCue.refusal(&[self.kind]));
+            return Err(ModeParam::DepthCue.refusal(&[self.kind], ParamStyle::Flag));
         }
         if let Some((a, b)) = self.depth_cue {
             if !(a.is_finite() && b.is_finite()) {
@@ -302,6 +329,17 @@ mod tests {
         assert!(refuse_unread(&[Xray, Contour], &[ModeParam::K, ModeParam::Degree]).is_ok());
         assert!(refuse_unread(&[Contour], &[ModeParam::Light]).is_err());
         assert!(refuse_unread(&[Xray], &[]).is_ok());
+        let e = refuse_unread_as(
+            &[Xray],
+            &[ModeParam::DepthCue, ModeParam::K],
+            ParamStyle::Keyword,
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(
+            e,
+            "k applies to mode=contour only, not to mode=xray: it would be ignored"
+        );
         // A request's own depth cue, outside X-ray, is refused as before.
         let cued = ModeRequest {
             depth_cue: Some((1.0, 0.5)),
