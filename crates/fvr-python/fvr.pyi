@@ -154,7 +154,10 @@ class Spectra:
     ) -> npt.NDArray[np.float32]:
         """One view: float32 (H, W), row 0 at the top. Defaults as the CLI's (``dir``
         (0, 0, -1); ``size`` holds the whole volume in every view; ``pixel`` the smallest
-        spacing); mode keywords default to what was given to ``prepare``."""
+        spacing); mode keywords default to what was given to ``prepare``. A mode keyword
+        given here that ``mode`` does not read (``k`` outside contours, ``light`` outside
+        shading, ``depth_cue`` outside X-ray; ``lmax``, ``tolerance``, ``gradient``,
+        ``sh_window`` with X-ray) raises ``ValueError``."""
     def render_frame(
         self,
         dir: Union[_ViewLike, None] = None,
@@ -228,7 +231,8 @@ def prepare(
     """The spectra the modes need, as ``fvr render`` obtains them: a cached store reused or
     prepared (``cache=True``, the default; a path: that cache folder), in memory only
     (``cache=False``), or prepared into the file ``store``. ``views``: how many views will be
-    rendered, if known (the store is then read as the CLI reads it for them)."""
+    rendered, if known (the store is then read as the CLI reads it for them). A mode keyword
+    none of ``modes`` reads raises ``ValueError``, as ``render``'s do."""
 
 def open_store(
     path: _Path, *, memory: Union[_Bytes, None] = None, views: Union[int, None] = None
