@@ -154,17 +154,11 @@ fn contour_and_shaded_cli_agree_with_their_references_on_axis() {
     for mode in ["contour", "shaded"] {
         let f = dir.join(format!("{mode}-f.exr"));
         let r = dir.join(format!("{mode}-r.exr"));
-        let common = [
-            "--mode",
-            mode,
-            "--dir",
-            "0,0,-1",
-            "--size",
-            "40",
-            "-q",
-            "--light",
-            "0.3,0.4,0.866",
-        ];
+        let mut common = vec!["--mode", mode, "--dir", "0,0,-1", "--size", "40", "-q"];
+        // (Contours read no light: the flag would be refused.)
+        if mode == "shaded" {
+            common.extend(["--light", "0.3,0.4,0.866"]);
+        }
         // On axis with pixels on voxel centres the trilinear march integrates exactly the
         // voxel sums, which the band-limited model's image also gives (the linear model's
         // image is those sums low-passed by sinc² per axis: 5e-2 away here).
@@ -176,10 +170,10 @@ fn contour_and_shaded_cli_agree_with_their_references_on_axis() {
             "--voxel-model",
             "band-limited",
         ];
-        a.extend(common);
+        a.extend(&common);
         run_ok(&a);
         let mut b = vec!["reference", s(&vol), "-o", s(&r)];
-        b.extend(common);
+        b.extend(&common);
         run_ok(&b);
         let (fi, _) = fvr_exr::read_exr(&f).unwrap();
         let (ri, _) = fvr_exr::read_exr(&r).unwrap();
@@ -307,22 +301,13 @@ fn a_turntable_gets_a_store_of_combined_bands() {
 #[test]
 fn bench_reports_the_slab_combines_memory_rate() {
     let bench = |mode: &str| {
-        let out = run_ok(&[
-            "bench",
-            "--phantom",
-            "gaussians",
-            "--phantom-size",
-            "32",
-            "--mode",
-            mode,
-            "--lmax",
-            "2",
-            "--interp",
-            "es:7",
-            "--views",
-            "2",
-            "--json",
-        ]);
+        let mut args = vec!["bench", "--phantom", "gaussians", "--phantom-size", "32"];
+        args.extend(["--mode", mode, "--interp", "es:7", "--views", "2", "--json"]);
+        // (X-ray reads no degree: --lmax would be refused.)
+        if mode != "xray" {
+            args.extend(["--lmax", "2"]);
+        }
+        let out = run_ok(&args);
         serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
     };
     let j = bench("contour");

@@ -280,68 +280,46 @@ pub struct ModeArgs {
 }
 
 impl ModeArgs {
-    /// The mode parameters given on the command line.
-    fn given(&self) -> Vec<fvr::ModeParam> {
-        use fvr::ModeParam as P;
-        let d = &self.degree;
-        [
-            (P::K, self.k.is_some()),
-            (P::Degree, d.lmax.is_some() || d.tolerance.is_some()),
-            (P::Light, self.light.is_some()),
-            (P::DepthCue, self.depth_cue.is_some()),
-            (P::Gradient, self.gradient.is_some()),
-            (P::ShWindow, self.sh_window.is_some()),
-        ]
-        .into_iter()
-        .filter_map(|(p, given)| given.then_some(p))
-        .collect()
+    /// The library's parameter set from the flags.
+    fn params(&self) -> Result<fvr::ModeParams> {
+        Ok(fvr::ModeParams {
+            k: self.k,
+            lmax: self.degree.lmax,
+            tolerance: self.degree.tolerance,
+            light: self
+                .light
+                .as_deref()
+                .map(|l| parse_vec3(l, "--light"))
+                .transpose()?,
+            depth_cue: self
+                .depth_cue
+                .as_deref()
+                .map(|t| parse_pair("--depth-cue", t, "A,B (two numbers)"))
+                .transpose()?,
+            gradient: self.gradient,
+            voxel_model: Some(self.voxel_model),
+            sh_window: self.sh_window,
+        })
+    }
+
+    fn build(&self, keep_all: bool) -> Result<Vec<ModeRequest>> {
+        let kinds: Vec<ModeKind> = self.mode.iter().map(|&m| m.into()).collect();
+        Ok(self
+            .params()?
+            .requests(&kinds, fvr::ParamStyle::Flag, keep_all)?)
     }
 
     /// The library's requests, one per mode given, from the flags; a flag none of the modes
     /// reads is refused ([`fvr::refuse_unread`]): `--depth-cue` applies to the X-ray mode,
     /// `--k` to contours, `--light` to shading, the degree, gradient and window to both.
     pub fn requests(&self) -> Result<Vec<ModeRequest>> {
-        let r = self.requests_keeping_all()?;
-        let kinds: Vec<ModeKind> = r.iter().map(|m| m.kind).collect();
-        fvr::refuse_unread(&kinds, &self.given())?;
-        Ok(r)
+        self.build(false)
     }
 
     /// [`Self::requests`] without refusing the flags the modes do not read: for the viewer,
     /// whose keys switch to the modes that read them.
     pub fn requests_keeping_all(&self) -> Result<Vec<ModeRequest>> {
-        let light = self
-            .light
-            .as_deref()
-            .map(|l| parse_vec3(l, "--light"))
-            .transpose()?;
-        let depth_cue = self
-            .depth_cue
-            .as_deref()
-            .map(|t| parse_pair("--depth-cue", t, "A,B (two numbers)"))
-            .transpose()?;
-        let kinds: Vec<ModeKind> = self.mode.iter().map(|&m| m.into()).collect();
-        if kinds.is_empty() {
-            bail!("--mode: give at least one of xray, contour, shaded");
-        }
-        for (i, k) in kinds.iter().enumerate() {
-            if kinds[..i].contains(k) {
-                bail!("--mode: {} is given twice", k.name());
-            }
-        }
-        Ok(kinds
-            .into_iter()
-            .map(|kind| ModeRequest {
-                kind,
-                k: self.k.unwrap_or(fvr::DEFAULT_K),
-                degree: self.degree.request(),
-                light,
-                depth_cue: depth_cue.filter(|_| kind == ModeKind::Xray),
-                gradient: self.gradient.unwrap_or(GradientOperator::Central),
-                voxel_model: self.voxel_model,
-                sh_window: self.sh_window.unwrap_or(fvr::ShWindow::None),
-            })
-            .collect())
+        self.build(true)
     }
 
     /// The one mode of a command that renders one (several are refused: `fvr render` writes

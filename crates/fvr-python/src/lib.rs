@@ -10,7 +10,7 @@
 //! (`FileNotFoundError`, `PermissionError`), a damaged spectrum store `fvr.StoreError`, each
 //! with the library's message.
 
-use fvr::{Cache, Error, ModeKind, ModeRequest, ResolvedMode, SpectraOptions, ViewBasis};
+use fvr::{Cache, Error, ModeKind, ResolvedMode, SpectraOptions, ViewBasis};
 use fvr_store::StoreError as LibStoreError;
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray2, PyArray3, PyReadonlyArray3, PyUntypedArrayMethods};
@@ -506,18 +506,10 @@ fn turntable(n: usize, axis: Option<&Bound<'_, PyAny>>, elevation: f64) -> PyRes
 // Modes
 
 /// Mode parameters as the CLI's `--k`, `--lmax`, `--tolerance`, `--light`, `--depth-cue`,
-/// `--gradient`, `--voxel-model`, `--sh-window`; None: not given.
-#[derive(Clone, Default)]
-struct ModeParams {
-    k: Option<u32>,
-    lmax: Option<usize>,
-    tolerance: Option<f64>,
-    light: Option<[f64; 3]>,
-    depth_cue: Option<(f64, f64)>,
-    gradient: Option<fvr::GradientOperator>,
-    voxel_model: Option<fvr::VoxelModel>,
-    sh_window: Option<fvr::ShWindow>,
-}
+/// `--gradient`, `--voxel-model`, `--sh-window` (the library's [`fvr::ModeParams`]); None:
+/// not given.
+#[derive(Clone, Copy, Default)]
+struct ModeParams(fvr::ModeParams);
 
 impl ModeParams {
     #[allow(clippy::too_many_arguments)]
@@ -534,7 +526,7 @@ impl ModeParams {
         if lmax.is_some() && tolerance.is_some() {
             return value_err("give lmax or tolerance, not both");
         }
-        Ok(ModeParams {
+        Ok(ModeParams(fvr::ModeParams {
             k,
             lmax,
             tolerance,
@@ -543,42 +535,12 @@ impl ModeParams {
             gradient: gradient.map(|g| parse("gradient", g)).transpose()?,
             voxel_model: voxel_model.map(|v| parse("voxel_model", v)).transpose()?,
             sh_window: sh_window.map(|w| parse("sh_window", w)).transpose()?,
-        })
+        }))
     }
 
     /// These parameters, those not given taken from `base`.
     fn over(&self, base: &ModeParams) -> ModeParams {
-        let degree_given = self.lmax.is_some() || self.tolerance.is_some();
-        ModeParams {
-            k: self.k.or(base.k),
-            lmax: if degree_given { self.lmax } else { base.lmax },
-            tolerance: if degree_given {
-                self.tolerance
-            } else {
-                base.tolerance
-            },
-            light: self.light.or(base.light),
-            depth_cue: self.depth_cue.or(base.depth_cue),
-            gradient: self.gradient.or(base.gradient),
-            voxel_model: self.voxel_model.or(base.voxel_model),
-            sh_window: self.sh_window.or(base.sh_window),
-        }
-    }
-
-    /// The parameters given (as `fvr::ModeParam`s; the voxel model every mode reads).
-    fn given(&self) -> Vec<fvr::ModeParam> {
-        use fvr::ModeParam as P;
-        [
-            (P::K, self.k.is_some()),
-            (P::Degree, self.lmax.is_some() || self.tolerance.is_some()),
-            (P::Light, self.light.is_some()),
-            (P::DepthCue, self.depth_cue.is_some()),
-            (P::Gradient, self.gradient.is_some()),
-            (P::ShWindow, self.sh_window.is_some()),
-        ]
-        .into_iter()
-        .filter_map(|(p, given)| given.then_some(p))
-        .collect()
+        ModeParams(self.0.over(&base.0))
     }
 
     /// Refuses a keyword given here that none of the modes `names` reads (the library's
@@ -588,27 +550,12 @@ impl ModeParams {
             .iter()
             .map(|n| mode_kind(n))
             .collect::<PyResult<Vec<_>>>()?;
-        fvr::refuse_unread_as(&kinds, &self.given(), fvr::ParamStyle::Keyword).py()
+        fvr::refuse_unread_as(&kinds, &self.0.given(), fvr::ParamStyle::Keyword).py()
     }
 
-    /// The resolved mode of `kind`, as `ModeArgs::requests` builds it.
+    /// The resolved mode of `kind`, as the CLI's flags give it.
     fn resolve(&self, kind: &str) -> PyResult<ResolvedMode> {
-        let kind = mode_kind(kind)?;
-        ModeRequest {
-            kind,
-            k: self.k.unwrap_or(fvr::DEFAULT_K),
-            degree: fvr::DegreeRequest {
-                lmax: self.lmax,
-                tolerance: self.tolerance,
-            },
-            light: self.light,
-            depth_cue: self.depth_cue.filter(|_| kind == ModeKind::Xray),
-            gradient: self.gradient.unwrap_or(fvr::GradientOperator::Central),
-            voxel_model: self.voxel_model.unwrap_or(fvr::DEFAULT_VOXEL_MODEL),
-            sh_window: self.sh_window.unwrap_or(fvr::ShWindow::None),
-        }
-        .resolve()
-        .py()
+        self.0.request(mode_kind(kind)?).resolve().py()
     }
 }
 
@@ -1259,7 +1206,7 @@ fn prepare(
         pad: choice.pad,
         kernel: choice.kernel,
         accuracy: request,
-        gradient: params.gradient,
+        gradient: params.0.gradient,
         memory,
         cache,
         views,
@@ -1280,7 +1227,7 @@ fn prepare(
                         pad: choice.pad,
                         kernel: choice.kernel,
                         bands: fvr_store::canonical_bands(&bands),
-                        gradient: params.gradient.unwrap_or(fvr::GradientOperator::Central),
+                        gradient: params.0.gradient.unwrap_or(fvr::GradientOperator::Central),
                         precision: choice.precision(None)?,
                         memory,
                         ..Default::default()

@@ -71,8 +71,8 @@ pub use error::{Error, Result};
 pub use fvr_render::peak::{measure_peak, view_flops, MachinePeak};
 pub use input::{is_spectrum_store, open, open_with, Input, OpenOptions};
 pub use mode::{
-    bands_of, refuse_unread, refuse_unread_as, ModeKind, ModeParam, ModeRequest, ParamStyle,
-    ResolvedMode, DEFAULT_VOXEL_MODEL,
+    bands_of, refuse_unread, refuse_unread_as, ModeKind, ModeParam, ModeParams, ModeRequest,
+    ParamStyle, ResolvedMode, DEFAULT_VOXEL_MODEL,
 };
 pub use ops::{Crop, VolumeOps, HU_PROVENANCE};
 pub use quality::{

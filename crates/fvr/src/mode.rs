@@ -150,6 +150,102 @@ pub fn refuse_unread_as(kinds: &[ModeKind], given: &[ModeParam], style: ParamSty
     }
 }
 
+/// The mode parameters a caller set, each None where not given: what the CLI's flags and
+/// the Python binding's keywords fill, one place for their defaults, for merging a call's
+/// parameters over a session's, and for refusing those no requested mode reads.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ModeParams {
+    pub k: Option<u32>,
+    pub lmax: Option<usize>,
+    pub tolerance: Option<f64>,
+    pub light: Option<Vec3>,
+    pub depth_cue: Option<(f64, f64)>,
+    pub gradient: Option<GradientOperator>,
+    pub voxel_model: Option<VoxelModel>,
+    pub sh_window: Option<ShWindow>,
+}
+
+impl ModeParams {
+    /// The parameters given that only some modes read.
+    pub fn given(&self) -> Vec<ModeParam> {
+        use ModeParam as P;
+        [
+            (P::K, self.k.is_some()),
+            (P::Degree, self.lmax.is_some() || self.tolerance.is_some()),
+            (P::Light, self.light.is_some()),
+            (P::DepthCue, self.depth_cue.is_some()),
+            (P::Gradient, self.gradient.is_some()),
+            (P::ShWindow, self.sh_window.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(p, given)| given.then_some(p))
+        .collect()
+    }
+
+    /// These parameters, those not given taken from `base` (the degree as one: an L or a
+    /// tolerance given here replaces both of `base`'s).
+    pub fn over(&self, base: &ModeParams) -> ModeParams {
+        let degree_given = self.lmax.is_some() || self.tolerance.is_some();
+        let degree = if degree_given { self } else { base };
+        ModeParams {
+            k: self.k.or(base.k),
+            lmax: degree.lmax,
+            tolerance: degree.tolerance,
+            light: self.light.or(base.light),
+            depth_cue: self.depth_cue.or(base.depth_cue),
+            gradient: self.gradient.or(base.gradient),
+            voxel_model: self.voxel_model.or(base.voxel_model),
+            sh_window: self.sh_window.or(base.sh_window),
+        }
+    }
+
+    /// The request of a mode of `kind`, the defaults where not given (the depth cue kept
+    /// only for X-ray).
+    pub fn request(&self, kind: ModeKind) -> ModeRequest {
+        ModeRequest {
+            kind,
+            k: self.k.unwrap_or(DEFAULT_K),
+            degree: DegreeRequest {
+                lmax: self.lmax,
+                tolerance: self.tolerance,
+            },
+            light: self.light,
+            depth_cue: self.depth_cue.filter(|_| kind == ModeKind::Xray),
+            gradient: self.gradient.unwrap_or(GradientOperator::Central),
+            voxel_model: self.voxel_model.unwrap_or(DEFAULT_VOXEL_MODEL),
+            sh_window: self.sh_window.unwrap_or(ShWindow::None),
+        }
+    }
+
+    /// The requests of the modes `kinds` (at least one, none twice), after refusing a
+    /// parameter none of them reads ([`refuse_unread_as`]) unless `keep_all` (the viewer).
+    pub fn requests(
+        &self,
+        kinds: &[ModeKind],
+        style: ParamStyle,
+        keep_all: bool,
+    ) -> Result<Vec<ModeRequest>> {
+        let what = match style {
+            ParamStyle::Flag => "--mode",
+            ParamStyle::Keyword => "modes",
+        };
+        if kinds.is_empty() {
+            return Err(invalid(format!(
+                "{what}: give at least one of xray, contour, shaded"
+            )));
+        }
+        for (i, k) in kinds.iter().enumerate() {
+            if kinds[..i].contains(k) {
+                return Err(invalid(format!("{what}: {} is given twice", k.name())));
+            }
+        }
+        if !keep_all {
+            refuse_unread_as(kinds, &self.given(), style)?;
+        }
+        Ok(kinds.iter().map(|&k| self.request(k)).collect())
+    }
+}
+
 /// A mode as asked for.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModeRequest {
@@ -350,6 +446,46 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("--depth-cue"));
+    }
+
+    /// A call's parameters over a session's: each given one replaces the session's, the
+    /// degree as one; the defaults fill the rest; several modes are checked together.
+    #[test]
+    fn mode_params_merge_default_and_refuse() {
+        use ModeKind::*;
+        let base = ModeParams {
+            k: Some(4),
+            lmax: Some(6),
+            ..Default::default()
+        };
+        let call = ModeParams {
+            tolerance: Some(0.05),
+            ..Default::default()
+        };
+        let m = call.over(&base);
+        assert_eq!((m.k, m.lmax, m.tolerance), (Some(4), None, Some(0.05)));
+        let r = ModeParams::default().request(Contour);
+        assert_eq!(r, ModeRequest::new(Contour));
+        let cued = ModeParams {
+            depth_cue: Some((1.0, 0.5)),
+            ..Default::default()
+        };
+        let both = cued
+            .requests(&[Xray, Contour], ParamStyle::Flag, false)
+            .unwrap();
+        assert_eq!(both[0].depth_cue, Some((1.0, 0.5)));
+        assert_eq!(both[1].depth_cue, None, "kept only for X-ray");
+        assert!(cued.requests(&[Contour], ParamStyle::Flag, false).is_err());
+        assert!(
+            cued.requests(&[Contour], ParamStyle::Flag, true).is_ok(),
+            "the viewer's"
+        );
+        let e = base.requests(&[], ParamStyle::Keyword, false).unwrap_err();
+        assert!(e.to_string().starts_with("modes: give at least one"), "{e}");
+        let e = base
+            .requests(&[Contour, Contour], ParamStyle::Flag, false)
+            .unwrap_err();
+        assert_eq!(e.to_string(), "--mode: contour is given twice");
     }
 
     /// X-ray, contours (even l to 4) and shading (l to 2): the density, then the contour
