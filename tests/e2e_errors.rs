@@ -94,19 +94,38 @@ fn bad_inputs_fail_cleanly() {
     );
 }
 
+/// A scratch directory holding an 8³ Gaussians volume, and the EXR and store paths a failing
+/// command must leave absent.
+struct Case {
+    vol: std::path::PathBuf,
+    out: std::path::PathBuf,
+    store: std::path::PathBuf,
+}
+
+impl Case {
+    fn new(name: &str) -> Case {
+        let dir = scratch(name);
+        let vol = dir.join("v.nrrd");
+        gaussians_nrrd(&vol, "8", 1);
+        Case {
+            vol,
+            out: dir.join("out.exr"),
+            store: dir.join("out.fvrs"),
+        }
+    }
+
+    /// The volume, EXR and store paths as arguments.
+    fn strs(&self) -> (&str, &str, &str) {
+        (s(&self.vol), s(&self.out), s(&self.store))
+    }
+}
+
 /// `--k` beyond 1000 is refused with the same message by every command that takes it.
 #[test]
 fn contour_sharpness_is_bounded_everywhere() {
-    let dir = scratch("e2e-errors-k");
-    let out = dir.join("out.exr");
-    let store = dir.join("out.fvrs");
-    let vol = dir.join("v.nrrd");
-    gaussians_nrrd(&vol, "8", 1);
-    let (vol, out_s, store_s) = (
-        vol.to_str().unwrap(),
-        out.to_str().unwrap(),
-        store.to_str().unwrap(),
-    );
+    let c = Case::new("e2e-errors-k");
+    let (out, store) = (c.out.clone(), c.store.clone());
+    let (vol, out_s, store_s) = c.strs();
     let need = "--k must be at most 1000, got 1001";
     let k = ["--k", "1001"];
     let render = [&["render", vol, "--mode", "contour", "-o", out_s][..], &k].concat();
@@ -133,16 +152,9 @@ fn contour_sharpness_is_bounded_everywhere() {
 /// flag one of several modes reads is kept (the layered render of `xray,contour` with `--k`).
 #[test]
 fn a_mode_flag_no_mode_reads_is_refused() {
-    let dir = scratch("e2e-errors-unread");
-    let out = dir.join("out.exr");
-    let store = dir.join("out.fvrs");
-    let vol = dir.join("v.nrrd");
-    gaussians_nrrd(&vol, "8", 1);
-    let (vol, out_s, store_s) = (
-        vol.to_str().unwrap(),
-        out.to_str().unwrap(),
-        store.to_str().unwrap(),
-    );
+    let c = Case::new("e2e-errors-unread");
+    let (out, store) = (c.out.clone(), c.store.clone());
+    let (vol, out_s, store_s) = c.strs();
     let render = |extra: &[&'static str]| -> Vec<&str> {
         [&["render", vol, "-o", out_s][..], extra].concat()
     };
