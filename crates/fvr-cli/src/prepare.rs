@@ -104,7 +104,6 @@ fn parse_brick(s: &str) -> Result<[usize; 2], String> {
 impl PrepareArgs {
     /// Each mode, resolved by the library (its series' degree chosen).
     pub fn modes(&self) -> Result<Vec<fvr::ResolvedMode>> {
-        use fvr::ModeParam as P;
         let kinds: Vec<fvr::ModeKind> = self
             .modes
             .iter()
@@ -114,33 +113,17 @@ impl PrepareArgs {
                 PrepareMode::Shaded => fvr::ModeKind::Shaded,
             })
             .collect();
-        let d = &self.degree;
-        let given: Vec<P> = [
-            (P::K, self.k.is_some()),
-            (P::Degree, d.lmax.is_some() || d.tolerance.is_some()),
-            (P::Gradient, self.gradient.is_some()),
-        ]
-        .into_iter()
-        .filter_map(|(p, given)| given.then_some(p))
-        .collect();
-        fvr::refuse_unread(&kinds, &given)?;
-        self.modes
+        let params = fvr::ModeParams {
+            k: self.k,
+            lmax: self.degree.lmax,
+            tolerance: self.degree.tolerance,
+            gradient: self.gradient,
+            ..Default::default()
+        };
+        params
+            .requests(&kinds, fvr::ParamStyle::Flag, false)?
             .iter()
-            .map(|m| {
-                let kind = match m {
-                    PrepareMode::Xray => fvr::ModeKind::Xray,
-                    PrepareMode::Contour => fvr::ModeKind::Contour,
-                    PrepareMode::Shaded => fvr::ModeKind::Shaded,
-                };
-                Ok(fvr::ModeRequest {
-                    kind,
-                    k: self.k.unwrap_or(fvr::DEFAULT_K),
-                    degree: self.degree.request(),
-                    gradient: self.gradient(),
-                    ..Default::default()
-                }
-                .resolve()?)
-            })
+            .map(|r| Ok(r.resolve()?))
             .collect()
     }
 
