@@ -316,21 +316,16 @@ impl ModeArgs {
         self.build(false)
     }
 
-    /// [`Self::requests`] without refusing the flags the modes do not read: for the viewer,
-    /// whose keys switch to the modes that read them.
-    pub fn requests_keeping_all(&self) -> Result<Vec<ModeRequest>> {
-        self.build(true)
-    }
-
     /// The one mode of a command that renders one (several are refused: `fvr render` writes
     /// them as layers).
     pub fn request(&self) -> Result<ModeRequest> {
         Self::one(self.requests()?)
     }
 
-    /// [`Self::request`] keeping every flag ([`Self::requests_keeping_all`]).
+    /// [`Self::request`] without refusing the flags the mode does not read: for the viewer,
+    /// whose keys switch to the modes that read them.
     pub fn request_keeping_all(&self) -> Result<ModeRequest> {
-        Self::one(self.requests_keeping_all()?)
+        Self::one(self.build(true)?)
     }
 
     fn one(mut r: Vec<ModeRequest>) -> Result<ModeRequest> {

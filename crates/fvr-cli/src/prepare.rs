@@ -129,7 +129,7 @@ impl PrepareArgs {
 
     /// The gradient operator asked for, or the default (central).
     fn gradient(&self) -> GradientOperator {
-        self.gradient.unwrap_or(GradientOperator::Central)
+        self.gradient.unwrap_or_default()
     }
 
     /// The union of the modes' bands.

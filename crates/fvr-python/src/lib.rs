@@ -543,20 +543,21 @@ impl ModeParams {
         ModeParams(self.0.over(&base.0))
     }
 
-    /// Refuses a keyword given here that none of the modes `names` reads (the library's
-    /// `refuse_unread`, as the CLI refuses its flags).
-    fn refuse_unread(&self, names: &[String]) -> PyResult<()> {
-        let kinds = names
-            .iter()
-            .map(|n| mode_kind(n))
-            .collect::<PyResult<Vec<_>>>()?;
-        fvr::refuse_unread_as(&kinds, &self.0.given(), fvr::ParamStyle::Keyword).py()
+    /// The resolved modes `names` (at least one, none twice), after refusing a keyword given
+    /// here that none of them reads: the library's [`fvr::ModeParams::requests`], as the CLI
+    /// builds its modes.
+    fn resolve(&self, names: &[String]) -> PyResult<Vec<ResolvedMode>> {
+        let kinds = mode_kinds(names)?;
+        let requests = self
+            .0
+            .requests(&kinds, fvr::ParamStyle::Keyword, false)
+            .py()?;
+        requests.iter().map(|r| r.resolve().py()).collect()
     }
+}
 
-    /// The resolved mode of `kind`, as the CLI's flags give it.
-    fn resolve(&self, kind: &str) -> PyResult<ResolvedMode> {
-        self.0.request(mode_kind(kind)?).resolve().py()
-    }
+fn mode_kinds(names: &[String]) -> PyResult<Vec<ModeKind>> {
+    names.iter().map(|n| mode_kind(n)).collect()
 }
 
 fn mode_kind(name: &str) -> PyResult<ModeKind> {
@@ -796,10 +797,15 @@ impl Spectra {
         params: ModeParams,
         batch_memory: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Job> {
-        params.refuse_unread(&[mode.to_string()])?;
+        // The call's own keywords are checked against its mode; the session's (prepare's)
+        // fill in what the call did not give.
+        let names = [mode.to_string()];
+        params.resolve(&names)?;
+        // One resolved mode per name.
+        let mode = params.over(&self.params).resolve(&names)?.remove(0);
         Ok(Job {
             views,
-            mode: params.over(&self.params).resolve(mode)?,
+            mode,
             size: image_size(size)?,
             pixel,
             batch_memory: batch_memory
@@ -1169,18 +1175,15 @@ fn prepare(
         None => vec!["xray".to_string()],
     };
     let is_store = matches!(input.get().inner, fvr::Input::Store { .. });
-    if names.is_empty() && !is_store {
-        return value_err("modes: give at least one of xray, contour, shaded");
-    }
-    let mut resolved = Vec::new();
-    for (i, name) in names.iter().enumerate() {
-        if names[..i].contains(name) {
-            return value_err(format!("modes: {name} is given twice"));
-        }
-        resolved.push(params.resolve(name)?);
-    }
+    // A store serves what it holds: it may be opened naming no mode, and then reads no mode
+    // keyword either.
+    let resolved = if names.is_empty() && is_store {
+        fvr::refuse_unread_as(&[], &params.0.given(), fvr::ParamStyle::Keyword).py()?;
+        Vec::new()
+    } else {
+        params.resolve(&names)?
+    };
     let bands = fvr::bands_of(&resolved);
-    params.refuse_unread(&names)?;
     let request = accuracy(quality, max_error, pad, interp)?;
     let choice = request.resolve().py()?;
     let memory = memory
@@ -1227,7 +1230,7 @@ fn prepare(
                         pad: choice.pad,
                         kernel: choice.kernel,
                         bands: fvr_store::canonical_bands(&bands),
-                        gradient: params.0.gradient.unwrap_or(fvr::GradientOperator::Central),
+                        gradient: params.0.gradient.unwrap_or_default(),
                         precision: choice.precision(None)?,
                         memory,
                         ..Default::default()

@@ -284,6 +284,11 @@ def test_bad_input_raises_the_python_exceptions_with_the_library_messages(tmp_pa
         spectra.render((0, 0, 1), light=(1, 0, 0))
     with pytest.raises(ValueError, match="depth_cue applies to mode=xray only"):
         fvr.prepare(vol, modes=["contour"], depth_cue=(1, 0.5), lmax=2, cache=False)
+    # The modes themselves are checked as the CLI's --mode is (the library's requests).
+    with pytest.raises(ValueError, match="modes: contour is given twice"):
+        fvr.prepare(vol, modes=["contour", "xray", "contour"], lmax=2, cache=False)
+    with pytest.raises(ValueError, match="modes: give at least one of"):
+        fvr.prepare(vol, modes=[], cache=False)
 
 
 def test_a_corrupt_store_raises_store_error(tmp_path):

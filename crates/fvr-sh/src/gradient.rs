@@ -55,10 +55,12 @@ use std::str::FromStr;
 /// far beyond any sensible use; the limit stops typos from allocating absurd buffers).
 pub const MAX_GAUSSIAN_SIGMA: f64 = 256.0;
 
-/// How gradients are estimated from the samples (see the module docs).
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// How gradients are estimated from the samples (see the module docs). The default, where a
+/// caller gives none (`--gradient`, a mode request, a prepare), is central differences.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum GradientOperator {
     /// Central differences (ρ[i+1] − ρ[i−1]) / (2 s).
+    #[default]
     Central,
     /// Separable 3×3×3 Sobel: derivative ⊗ [1, 2, 1]/4 ⊗ [1, 2, 1]/4.
     Sobel,

@@ -109,7 +109,7 @@ impl Default for PrepareOptions {
             deapodization: Deapodization::default(),
             combination: None,
             bands: vec![Band::Density],
-            gradient: GradientOperator::Central,
+            gradient: GradientOperator::default(),
             precision: Precision::F32,
             shuffle: false,
             zstd_level: DEFAULT_ZSTD_LEVEL,

@@ -211,7 +211,7 @@ impl ModeParams {
             },
             light: self.light,
             depth_cue: self.depth_cue.filter(|_| kind == ModeKind::Xray),
-            gradient: self.gradient.unwrap_or(GradientOperator::Central),
+            gradient: self.gradient.unwrap_or_default(),
             voxel_model: self.voxel_model.unwrap_or(DEFAULT_VOXEL_MODEL),
             sh_window: self.sh_window.unwrap_or(ShWindow::None),
         }
@@ -274,7 +274,7 @@ impl Default for ModeRequest {
             degree: DegreeRequest::default(),
             light: None,
             depth_cue: None,
-            gradient: GradientOperator::Central,
+            gradient: GradientOperator::default(),
             voxel_model: DEFAULT_VOXEL_MODEL,
             sh_window: ShWindow::None,
         }

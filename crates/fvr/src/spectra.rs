@@ -267,7 +267,7 @@ impl Spectra {
     pub fn obtain(input: &Input, bands: &[Band], opts: &SpectraOptions) -> Result<Spectra> {
         crate::check_pad(opts.pad)?;
         let has_sh = bands.iter().any(|b| matches!(b, Band::Sh { .. }));
-        let gradient = opts.gradient.unwrap_or(GradientOperator::Central);
+        let gradient = opts.gradient.unwrap_or_default();
         // The bands a view reads: a turntable's combined volumes, or these.
         let rendered = opts
             .combination
