@@ -296,6 +296,130 @@ fn a_turntable_gets_a_store_of_combined_bands() {
     }
 }
 
+/// `fvr prepare --turntable` makes the store of the turntable's combined bands (into a file or
+/// the cache, where `render` of the same turntable then reuses it): rendered from it, the
+/// frames equal the general store's; a view off the turntable, X-ray or several modes are
+/// refused; views whose weights have full rank prepare the general store and say so.
+#[test]
+fn prepare_shapes_a_store_by_its_views() {
+    let dir = scratch("e2e-prepare-turntable");
+    let vol = dir.join("sl.nrrd");
+    phantom(&vol, "shepp-logan", &["--size", "20"]);
+    let series = ["--k", "8", "--lmax", "8"];
+    let turntable = ["--turntable", "24", "--elevation", "0"];
+    let store = dir.join("t.fvrs");
+    let log = stderr_of(
+        &[
+            &["prepare", s(&vol), "-o", s(&store), "--modes", "contour"][..],
+            &series,
+            &turntable,
+        ]
+        .concat(),
+    );
+    assert!(log.contains("span 9 of the mode's 45 bands"), "{log}");
+    assert!(log.contains("prepared 9 band(s)"), "{log}");
+    let render = |input: &std::path::Path, out: &str, extra: &[&str]| {
+        let out = dir.join(out);
+        let args = [
+            &["render", s(input), "-o", s(&out), "--mode", "contour"][..],
+            &series,
+            &turntable,
+            extra,
+        ]
+        .concat();
+        (stderr_of(&args), dir.join(out.file_stem().unwrap()))
+    };
+    let (log, shaped) = render(&store, "c.exr", &[]);
+    assert!(log.contains("spectra of 9 band(s)"), "{log}");
+    let (log, general) = render(&vol, "g.exr", &["--general-store"]);
+    assert!(log.contains("spectra of 45 band(s)"), "{log}");
+    for i in [0, 5, 23] {
+        let frame = |stem: &std::path::Path| {
+            let p = format!("{}.{i:04}.exr", stem.display());
+            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap().0.data
+        };
+        let err = fvr_testkit::rel_l2(&frame(&shaped), &frame(&general));
+        assert!(err < 1e-5, "frame {i}: {err:e}");
+    }
+    // A view the turntable does not hold, from the shaped store: refused, naming the file.
+    let out = dir.join("off.exr");
+    let r = run(&[
+        &["render", s(&store), "-o", s(&out), "--mode", "contour"][..],
+        &series,
+        &["--dir", "0,0,-1"],
+    ]
+    .concat());
+    let err = stderr(&r);
+    assert!(
+        !r.status.success() && err.contains("not among them"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    // Into the cache: a render of the same turntable reuses it.
+    let cache = dir.join("cache");
+    let in_cache = |args: &[&str]| {
+        let o = fvr().env("FVR_CACHE", &cache).args(args).output().unwrap();
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        stderr(&o)
+    };
+    in_cache(
+        &[
+            &["prepare", s(&vol), "--modes", "contour"][..],
+            &series,
+            &turntable,
+        ]
+        .concat(),
+    );
+    let out = dir.join("r.exr");
+    let log = in_cache(
+        &[
+            &["render", s(&vol), "-o", s(&out), "--mode", "contour"][..],
+            &series,
+            &turntable,
+        ]
+        .concat(),
+    );
+    assert!(log.contains("reusing the cached store"), "{log}");
+    assert!(log.contains("spectra of 9 band(s)"), "{log}");
+    // What views cannot shape is refused, and nothing is written.
+    for (modes, why) in [
+        ("xray", "an X-ray store has one band"),
+        ("xray,contour", "not 2"),
+    ] {
+        let out = dir.join("refused.fvrs");
+        let mut args = vec!["prepare", s(&vol), "-o", s(&out), "--modes", modes];
+        if modes.contains("contour") {
+            args.extend(series);
+        }
+        args.extend(turntable);
+        let r = run(&args);
+        let err = stderr(&r);
+        assert!(!r.status.success() && err.contains(why), "{modes}: {err}");
+        assert!(!out.exists());
+    }
+    // Directions of full rank keep every band.
+    let views = dir.join("views.txt");
+    let mut text = String::new();
+    for i in 0..48 {
+        let a = i as f64 * 2.399_963;
+        let z = 1.0 - 2.0 * (i as f64 + 0.5) / 48.0;
+        let r = (1.0 - z * z).sqrt();
+        text += &format!("{},{},{}\n", r * a.cos(), r * a.sin(), z);
+    }
+    std::fs::write(&views, text).unwrap();
+    let out = dir.join("general.fvrs");
+    let log = stderr_of(
+        &[
+            &["prepare", s(&vol), "-o", s(&out), "--modes", "contour"][..],
+            &series,
+            &["--views", s(&views)],
+        ]
+        .concat(),
+    );
+    assert!(log.contains("the general store serves them"), "{log}");
+    assert!(log.contains("prepared 45 band(s)"), "{log}");
+}
+
 /// `fvr bench` reports the slab combine's achieved memory rate for a multi-band view (the
 /// bytes it moved over its time), and none where no slab ran (one X-ray band).
 #[test]

@@ -46,6 +46,13 @@ pub struct PrepareArgs {
     /// voxels).
     #[arg(long)]
     pub gradient: Option<GradientOperator>,
+    /// The views the store will serve (--turntable N with --axis and --elevation, or --views
+    /// FILE): for one contour or shaded mode whose views' weights span few dimensions, the
+    /// store holds only those combinations of the bands (e.g. L + 1 of the (L + 1)(L + 2)/2
+    /// contour bands for a turntable at elevation 0), and serves those views only. X-ray or
+    /// several modes are refused; weights of full rank prepare the general store (said so).
+    #[command(flatten)]
+    pub view_set: crate::render::ViewSetArgs,
     /// The kernel the spectrum is deapodized for and its pad: --quality, --max-error, or
     /// --interp and --pad (as `render`).
     #[command(flatten)]
@@ -134,21 +141,42 @@ impl PrepareArgs {
 
     /// The union of the modes' bands.
     pub fn bands(&self) -> Result<Vec<Band>> {
-        let mut bands = Vec::new();
-        for mode in self.modes()? {
-            bands.extend(mode.bands());
+        Ok(fvr_store::canonical_bands(&fvr::bands_of(&self.modes()?)))
+    }
+
+    /// The combined bands the views of --turntable / --views need (None: no views given, or
+    /// their weights have full rank).
+    pub fn combination(&self) -> Result<Option<fvr::Combination>> {
+        let Some(views) = self.view_set.views()? else {
+            return Ok(None);
+        };
+        let c = fvr::combination_to_prepare(&self.modes()?, &views)?;
+        if !self.quiet {
+            match &c {
+                Some(c) => eprintln!("fvr: {}", fvr::combination_note(c, views.len())),
+                None => eprintln!(
+                    "fvr: the {} views' weights span every band of the mode: the general \
+                     store serves them",
+                    views.len()
+                ),
+            }
         }
-        Ok(fvr_store::canonical_bands(&bands))
+        Ok(c)
     }
 
     /// The library options.
     pub fn options(&self) -> Result<PrepareOptions> {
         let choice = self.accuracy.resolve(self.quiet)?;
         self.gradient().validate().context("--gradient")?;
+        let combination = self.combination()?;
         Ok(PrepareOptions {
             pad: choice.pad,
             kernel: choice.kernel,
-            bands: self.bands()?,
+            bands: match &combination {
+                Some(c) => c.bands(),
+                None => self.bands()?,
+            },
+            combination,
             gradient: self.gradient(),
             precision: choice.precision(self.precision)?,
             shuffle: self.shuffle,

@@ -7,10 +7,12 @@ use fvr::{Cache, Frame, Origin, Spectra, SpectraOptions, ViewBasis};
 use fvr_geometry::parse_vec3;
 use std::path::PathBuf;
 
-/// Several views in one pass over the spectrum.
+/// A set of views: a turntable or a views file (`render`, `bench`'s batches, and `prepare`,
+/// which shapes a store by them).
 #[derive(clap::Args, Clone, Debug)]
-pub struct BatchArgs {
-    /// Render N views circling --axis (a turntable) into OUT.0000.exr, OUT.0001.exr, …
+pub struct ViewSetArgs {
+    /// N views circling --axis (a turntable): `render` writes them to OUT.0000.exr,
+    /// OUT.0001.exr, …
     #[arg(long, conflicts_with = "views")]
     pub turntable: Option<usize>,
     /// Turntable axis X,Y,Z (also the up hint of every frame); default +z (superior in LPS).
@@ -19,9 +21,30 @@ pub struct BatchArgs {
     /// Turntable elevation above the plane perpendicular to the axis, in degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub elevation: f64,
-    /// A file of views, one `dx,dy,dz[,ux,uy,uz]` per line, rendered as an image sequence.
+    /// A file of views, one `dx,dy,dz[,ux,uy,uz]` per line (`render`: an image sequence).
     #[arg(long)]
     pub views: Option<PathBuf>,
+}
+
+impl ViewSetArgs {
+    /// The views of the set, or None where no set is given.
+    pub fn views(&self) -> Result<Option<Vec<ViewBasis>>> {
+        if let Some(n) = self.turntable {
+            if n == 0 || n > 100_000 {
+                bail!("--turntable must be in 1..=100000, got {n}");
+            }
+            let axis = parse_vec3(&self.axis, "--axis")?;
+            return Ok(Some(fvr::turntable(n, axis, self.elevation)?));
+        }
+        self.views.as_deref().map(read_views_file).transpose()
+    }
+}
+
+/// Several views in one pass over the spectrum.
+#[derive(clap::Args, Clone, Debug)]
+pub struct BatchArgs {
+    #[command(flatten)]
+    pub set: ViewSetArgs,
     /// Memory for the planned slice samples of one batch, when the views of a store read
     /// through its brick cache render in batches of one pass over the store each (about
     /// 120 bytes per slice sample, at most ~24 MB per 445×445 view); 0 renders one view at a
@@ -33,14 +56,7 @@ pub struct BatchArgs {
 impl BatchArgs {
     /// The views of a batch, or None for a single view.
     pub fn views(&self) -> Result<Option<Vec<ViewBasis>>> {
-        if let Some(n) = self.turntable {
-            if n == 0 || n > 100_000 {
-                bail!("--turntable must be in 1..=100000, got {n}");
-            }
-            let axis = parse_vec3(&self.axis, "--axis")?;
-            return Ok(Some(fvr::turntable(n, axis, self.elevation)?));
-        }
-        self.views.as_deref().map(read_views_file).transpose()
+        self.set.views()
     }
 }
 
@@ -232,12 +248,8 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
     };
     if let Some(c) = &combination {
         say(format!(
-            "the {} views' weights span {} of the mode's {} bands: a store of {} combined \
-             bands serves them (--general-store for all bands)",
-            views.len(),
-            c.rank(),
-            c.sources.len(),
-            c.rank()
+            "{} (--general-store for all bands)",
+            fvr::combination_note(c, views.len())
         ));
     }
     let opts = SpectraOptions {

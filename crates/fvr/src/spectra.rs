@@ -147,6 +147,40 @@ pub fn combination_for(mode: &crate::ResolvedMode, views: &[ViewBasis]) -> Optio
     (2 * c.rank() <= sources.len()).then_some(c)
 }
 
+/// The store `fvr prepare` makes for a set of views it is given (`--turntable`, `--views`):
+/// the combined bands of [`combination_for`] when `modes` is one contour or shaded mode whose
+/// views' weights have low rank; None when their rank is not low (the general store serves
+/// them, and is what to prepare). Refused for X-ray or several modes: a store shaped by views
+/// holds one SH mode's combinations, so the views could not shape it.
+pub fn combination_to_prepare(
+    modes: &[crate::ResolvedMode],
+    views: &[ViewBasis],
+) -> Result<Option<Combination>> {
+    match modes {
+        [mode] if mode.request.kind != crate::ModeKind::Xray => Ok(combination_for(mode, views)),
+        [_] => Err(invalid(
+            "a store shaped by views holds the combined bands of one contour or shaded mode; \
+             an X-ray store has one band already (prepare it without the views)",
+        )),
+        _ => Err(invalid(format!(
+            "a store shaped by views holds the combined bands of one mode, not {} (prepare \
+             the general store of the modes without the views, or one store per mode)",
+            modes.len()
+        ))),
+    }
+}
+
+/// A line for logs: what a combination does for `views` views.
+pub fn combination_note(c: &Combination, views: usize) -> String {
+    format!(
+        "the {views} views' weights span {} of the mode's {} bands: a store of {} combined \
+         bands serves them",
+        c.rank(),
+        c.sources.len(),
+        c.rank()
+    )
+}
+
 /// How the spectra were obtained (for logs).
 #[derive(Debug)]
 pub enum Origin {
