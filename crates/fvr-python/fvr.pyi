@@ -218,7 +218,7 @@ def prepare(
     memory: Union[_Bytes, None] = None,
     cache: Union[bool, _Path, None] = None,
     store: Union[_Path, None] = None,
-    views: Union[int, None] = None,
+    views: Union[int, Sequence[_ViewLike], None] = None,
     k: Union[int, None] = None,
     lmax: Union[int, None] = None,
     tolerance: Union[float, None] = None,
@@ -231,11 +231,17 @@ def prepare(
     """The spectra the modes need, as ``fvr render`` obtains them: a cached store reused or
     prepared (``cache=True``, the default; a path: that cache folder), in memory only
     (``cache=False``), or prepared into the file ``store``. ``views``: how many views will be
-    rendered, if known (the store is then read as the CLI reads it for them). A mode keyword
-    none of ``modes`` reads raises ``ValueError``, as ``render``'s do."""
+    rendered, if known (the store is then read as the CLI reads it for them), or the views
+    themselves (e.g. ``turntable(72)``): for one contour or shaded mode whose views' weights
+    span few dimensions the store then holds just those combined bands, as ``fvr render
+    --turntable`` prepares it, and serves those views only. A mode keyword none of ``modes``
+    reads raises ``ValueError``, as ``render``'s do."""
 
 def open_store(
-    path: _Path, *, memory: Union[_Bytes, None] = None, views: Union[int, None] = None
+    path: _Path,
+    *,
+    memory: Union[_Bytes, None] = None,
+    views: Union[int, Sequence[_ViewLike], None] = None,
 ) -> Spectra:
     """A ``.fvrs`` spectrum store to render from; a damaged one raises ``StoreError``."""
 

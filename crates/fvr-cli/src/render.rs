@@ -241,10 +241,9 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
     let sequence = batch.is_some();
     let views = batch.unwrap_or_else(|| vec![single]);
     // A combined store serves one mode's weights; several modes read the bands themselves.
-    let combination = match (&input, a.no_cache || a.general_store, modes.as_slice()) {
-        (fvr::Input::Store { .. }, _, _) | (_, true, _) => None,
-        (_, false, [mode]) => fvr::combination_for(mode, &views),
-        _ => None,
+    let combination = match (&input, a.no_cache || a.general_store) {
+        (fvr::Input::Store { .. }, _) | (_, true) => None,
+        _ => fvr::combination_for_modes(&modes, &views),
     };
     if let Some(c) = &combination {
         say(format!(
@@ -272,10 +271,8 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
     })?;
     spectra.quarantined().iter().for_each(warn_quarantined);
     log_origin(&spectra, &say);
-    for mode in &modes {
-        if let Err(e) = spectra.check_serves(&mode.for_view(&views[0]), &views[0]) {
-            bail!("{}: {e}", a.input.display());
-        }
+    if let Err(e) = spectra.check_serves_all(&modes, &views) {
+        bail!("{}: {e}", a.input.display());
     }
     if modes.len() > 1 {
         let names: Vec<&str> = modes.iter().map(|m| m.request.kind.name()).collect();

@@ -736,10 +736,12 @@ impl Spectra {
                     job.size,
                     job.pixel,
                 )?;
-                let Some(first) = job.views.first() else {
+                if job.views.is_empty() {
                     return Ok((Vec::new(), Vec::new()));
-                };
-                if let Err(e) = spectra.check_serves(&job.mode.for_view(first), first) {
+                }
+                if let Err(e) =
+                    spectra.check_serves_all(std::slice::from_ref(&job.mode), &job.views)
+                {
                     return Err(match input.path() {
                         Some(p) => Error::Invalid(format!("{}: {e}", p.display())),
                         None => e,
@@ -1112,10 +1114,13 @@ fn accuracy(
 /// out of core when needed); `cache=False` transforms in memory for this handle only (as
 /// `--no-cache`). `store="x.fvrs"` prepares the store into that file instead (as `fvr
 /// prepare -o`) and renders from it. `views`: how many views will be rendered, if known, as
-/// `fvr render` knows it (1 for a single view): a store is then read as the CLI reads it for
-/// them (for one view lazily, decoding only the bricks its slice touches; else whole when it
-/// fits `memory`). A spectrum store given as `input` is used as it is
-/// (refused when it cannot honour the request).
+/// `fvr render` knows it (1 for a single view), or the views themselves (e.g.
+/// `fvr.turntable(72)`): a store is then read as the CLI reads it for them (for one view
+/// lazily, decoding only the bricks its slice touches; else whole when it fits `memory`), and
+/// views of one contour or shaded mode whose weights span few dimensions get the store of
+/// just those combined bands, as `fvr render --turntable` prepares it (the handle then serves
+/// those views only). A spectrum store given as `input` is used as it is (refused when it
+/// cannot honour the request).
 ///
 /// `modes`: "xray", "contour", "shaded" (a list, or comma-separated). `quality` ("draft",
 /// "balanced", "exact") or `max_error` picks the fastest measured kernel and pad within the
@@ -1136,7 +1141,7 @@ fn prepare(
     memory: Option<&Bound<'_, PyAny>>,
     cache: Option<&Bound<'_, PyAny>>,
     store: Option<&Bound<'_, PyAny>>,
-    views: Option<usize>,
+    views: Option<&Bound<'_, PyAny>>,
     k: Option<u32>,
     lmax: Option<usize>,
     tolerance: Option<f64>,
@@ -1205,6 +1210,24 @@ fn prepare(
              apply to volumes",
         );
     }
+    // A count of views, or the views (which may shape the store, as render's do).
+    let (count, view_set) = match views {
+        None => (None, None),
+        Some(v) => match v.extract::<usize>() {
+            Ok(n) => (Some(n), None),
+            Err(_) => {
+                let set = views_of(v)?;
+                if set.is_empty() {
+                    return value_err("views: give at least one view, or a count");
+                }
+                (Some(set.len()), Some(set))
+            }
+        },
+    };
+    let combination = match (&view_set, is_store || cache == Cache::Off) {
+        (Some(set), false) => fvr::combination_for_modes(&resolved, set),
+        _ => None,
+    };
     let opts = SpectraOptions {
         pad: choice.pad,
         kernel: choice.kernel,
@@ -1212,12 +1235,10 @@ fn prepare(
         gradient: params.0.gradient,
         memory,
         cache,
-        views,
+        combination: combination.clone(),
+        views: count,
         // f16 samples where the bound allows, as `fvr render` prepares into the cache.
         precision: choice.precision(None).py()?,
-        // No combined store (views are not known when preparing: `--general-store`), and
-        // the store's read mode left to the library's default.
-        ..Default::default()
     };
     let inner = &input.get().inner;
     let (spectra, stored_input, quarantined) = py
@@ -1229,7 +1250,11 @@ fn prepare(
                     let popts = fvr_store::PrepareOptions {
                         pad: choice.pad,
                         kernel: choice.kernel,
-                        bands: fvr_store::canonical_bands(&bands),
+                        bands: match &combination {
+                            Some(c) => c.bands(),
+                            None => fvr_store::canonical_bands(&bands),
+                        },
+                        combination: combination.clone(),
                         gradient: params.0.gradient.unwrap_or_default(),
                         precision: choice.precision(None)?,
                         memory,
@@ -1246,14 +1271,20 @@ fn prepare(
                 .iter()
                 .map(|q| q.to_string())
                 .collect();
-            for mode in &resolved {
-                let view = ViewBasis::new([0.0, 0.0, -1.0], None)?;
-                if let Err(e) = spectra.check_serves(&mode.for_view(&view), &view) {
-                    return Err(match from.path() {
-                        Some(p) => Error::Invalid(format!("{}: {e}", p.display())),
-                        None => e,
-                    });
+            // The views given, else the CLI's default view.
+            let default_view;
+            let check = match &view_set {
+                Some(set) => set.as_slice(),
+                None => {
+                    default_view = [ViewBasis::new([0.0, 0.0, -1.0], None)?];
+                    &default_view[..]
                 }
+            };
+            if let Err(e) = spectra.check_serves_all(&resolved, check) {
+                return Err(match from.path() {
+                    Some(p) => Error::Invalid(format!("{}: {e}", p.display())),
+                    None => e,
+                });
             }
             Ok((spectra, stored_input, q))
         })
@@ -1279,7 +1310,7 @@ fn open_store(
     py: Python<'_>,
     path: &Bound<'_, PyAny>,
     memory: Option<&Bound<'_, PyAny>>,
-    views: Option<usize>,
+    views: Option<&Bound<'_, PyAny>>,
 ) -> PyResult<Spectra> {
     let p = path_of(path)?;
     if !p.exists() {

@@ -102,6 +102,34 @@ def test_render_views_equals_a_cli_turntable(tmp_path):
     assert not np.array_equal(stack[0], stack[1])
 
 
+def test_prepare_given_a_turntable_shapes_the_store_as_the_cli_does(tmp_path):
+    vol = gaussians(tmp_path, size="16x18x14", seed=6)
+    series = ("--mode", "contour", "--k", "8", "--lmax", "8")
+    r = cli("render", vol, "-o", tmp_path / "t.exr", "--turntable", "12", "--elevation", "0",
+            *series)
+    assert "span 6 of the mode's 45 bands" in r.stderr, r.stderr  # 12 frames alias m, 12 − m
+    turn = fvr.turntable(12, elevation=0)
+    spectra = fvr.prepare(fvr.open(vol), modes="contour", k=8, lmax=8, views=turn)
+    assert spectra.origin == "reused", "the CLI's combined store serves the same turntable"
+    assert len(spectra.bands) == 6
+    stack = spectra.render_views(turn, mode="contour")
+    for i in range(12):
+        want = read_exr(tmp_path / f"t.{i:04d}.exr")[0]["Y"]
+        assert np.array_equal(stack[i], want), f"frame {i}"
+    # Such a handle serves its views only: a batch holding another is refused whole.
+    with pytest.raises(ValueError, match="view 1 of 2 .*not among them"):
+        spectra.render_views([turn[0], (0, 0, -1)], mode="contour")
+    # Into a file, as `fvr prepare --turntable -o`; a count of views shapes nothing.
+    stored = fvr.prepare(fvr.open(vol), modes="contour", k=8, lmax=8, views=turn,
+                         store=tmp_path / "t.fvrs")
+    assert len(stored.bands) == 6 and stored.store == tmp_path / "t.fvrs"
+    general = fvr.prepare(fvr.open(vol), modes="contour", k=8, lmax=8, views=12,
+                          cache=tmp_path / "other-cache")
+    assert len(general.bands) == 45
+    with pytest.raises(ValueError, match="views: give at least one view"):
+        fvr.prepare(fvr.open(vol), views=[], cache=False)
+
+
 def test_frame_write_is_the_cli_file(tmp_path):
     vol = gaussians(tmp_path, size="16", seed=5)
     cli("render", vol, "-o", tmp_path / "cli.exr", "--view", "ap", "--no-cache", "-q")

@@ -87,9 +87,9 @@ pub use render::{
 };
 pub use sequence::{FramePattern, Sequence, DEFAULT_FRAME_DIGITS, MAX_FRAME};
 pub use spectra::{
-    combination_for, combination_note, combination_to_prepare, image_grid, prepare,
-    prepare_distributed, Cache, Origin, Prepared, Spectra, SpectraOptions, StoreTarget, LAZY_VIEWS,
-    LAZY_VIEWS_BANDS, VIEW_TOLERANCE,
+    combination_for, combination_for_modes, combination_note, combination_to_prepare, image_grid,
+    prepare, prepare_distributed, Cache, Origin, Prepared, Spectra, SpectraOptions, StoreTarget,
+    LAZY_VIEWS, LAZY_VIEWS_BANDS, VIEW_TOLERANCE,
 };
 pub use values::{
     CtEvidence, HuMode, ValueFacts, ValueOptions, ValuePlan, HU_AIR, HU_AIR_RANGE, HU_INTERCEPT,

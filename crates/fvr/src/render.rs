@@ -355,12 +355,10 @@ fn render_parts(
             "views {part:?} of a sequence of {count}"
         )));
     };
-    let (Some(first), Some(mode)) = (mine.first(), modes.first()) else {
+    let (false, Some(mode)) = (mine.is_empty(), modes.first()) else {
         return Ok(RenderStats::default());
     };
-    for m in modes {
-        spectra.check_serves(&m.for_view(first), first)?;
-    }
+    spectra.check_serves_all(modes, mine)?;
     let meta = spectra.meta();
     let voxel_model = mode.request.voxel_model;
     if modes.iter().any(|m| m.request.voxel_model != voxel_model) {

@@ -147,6 +147,20 @@ pub fn combination_for(mode: &crate::ResolvedMode, views: &[ViewBasis]) -> Optio
     (2 * c.rank() <= sources.len()).then_some(c)
 }
 
+/// The combined bands a store prepared to render `views` in `modes` holds (`fvr render`, and
+/// Python's `prepare` given its views): [`combination_for`] for one mode; None for several
+/// (each reads the bands themselves). Callers keep the general store where no store is
+/// prepared (a store input, spectra built in memory) or all bands are asked for.
+pub fn combination_for_modes(
+    modes: &[crate::ResolvedMode],
+    views: &[ViewBasis],
+) -> Option<Combination> {
+    match modes {
+        [mode] => combination_for(mode, views),
+        _ => None,
+    }
+}
+
 /// The store `fvr prepare` makes for a set of views it is given (`--turntable`, `--views`):
 /// the combined bands of [`combination_for`] when `modes` is one contour or shaded mode whose
 /// views' weights have low rank; None when their rank is not low (the general store serves
@@ -505,6 +519,29 @@ impl Spectra {
                 (residual <= VIEW_TOLERANCE).then(|| u.into_iter().map(|u| u as f32).collect())
             }
         }
+    }
+
+    /// [`Self::check_serves`] for every mode and view, before any is rendered (so a sequence
+    /// is refused whole, never written in part); the error names the view when there are
+    /// several.
+    pub fn check_serves_all(
+        &self,
+        modes: &[crate::ResolvedMode],
+        views: &[ViewBasis],
+    ) -> Result<()> {
+        for (i, basis) in views.iter().enumerate() {
+            for mode in modes {
+                self.check_serves(&mode.for_view(basis), basis)
+                    .map_err(|e| match views.len() {
+                        1 => e,
+                        n => invalid(format!(
+                            "view {i} of {n} (direction {:?}): {e}",
+                            basis.forward
+                        )),
+                    })?;
+            }
+        }
+        Ok(())
     }
 
     /// Err naming what the spectra hold and what `mode` needs, when they cannot serve it.

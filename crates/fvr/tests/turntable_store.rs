@@ -148,6 +148,26 @@ fn a_turntable_store_renders_the_general_stores_frames() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("combined for a set of views"), "{err}");
+    // A sequence holding it is refused whole, before any frame: naming the view.
+    let mixed = [views[0], off, views[1]];
+    let err = combined
+        .check_serves_all(std::slice::from_ref(&mode), &mixed)
+        .unwrap_err()
+        .to_string();
+    assert!(err.starts_with("view 1 of 3"), "{err}");
+    let mut written = 0;
+    // (Batches of one view each: the first would be written before the second's weights.)
+    let r = fvr::render_views(&combined, &mode, &mixed, &grid, 1, true, |_| {
+        written += 1;
+        Ok(true)
+    });
+    assert!(
+        r.is_err() && written == 0,
+        "{written} frames before the refusal"
+    );
+    combined
+        .check_serves_all(std::slice::from_ref(&mode), &views)
+        .unwrap();
     // The cache serves the same turntable again from the same store, and a general request
     // is not served by it.
     let again = Spectra::obtain(
