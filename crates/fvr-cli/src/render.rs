@@ -166,7 +166,8 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
     if let Some(s) = share {
         a.quiet |= s.rank > 0;
     }
-    let choice = a.accuracy.resolve(a.quiet)?;
+    // Refuses a bad request before anything is read, and logs the choice.
+    a.accuracy.resolve(a.quiet)?;
     let single = a.view.basis()?;
     let batch = a.batch.views()?;
     let modes = a.mode.resolve_all(a.quiet)?;
@@ -240,32 +241,19 @@ pub fn run_render_shared(mut a: RenderArgs, share: Option<&Share>) -> Result<()>
     }
     let sequence = batch.is_some();
     let views = batch.unwrap_or_else(|| vec![single]);
-    // A combined store serves one mode's weights; several modes read the bands themselves.
-    let combination = match (&input, a.no_cache || a.general_store) {
-        (fvr::Input::Store { .. }, _) | (_, true) => None,
-        _ => fvr::combination_for_modes(&modes, &views),
+    let cache = if a.no_cache {
+        Cache::Off
+    } else {
+        Cache::Default
     };
-    if let Some(c) = &combination {
+    let opts = SpectraOptions::for_request(a.accuracy.request(), a.mode.gradient, memory, cache)?
+        .for_views(&input, &modes, &views, a.general_store);
+    if let Some(c) = &opts.combination {
         say(format!(
             "{} (--general-store for all bands)",
             fvr::combination_note(c, views.len())
         ));
     }
-    let opts = SpectraOptions {
-        pad: choice.pad,
-        kernel: choice.kernel,
-        accuracy: a.accuracy.request(),
-        gradient: a.mode.gradient,
-        memory,
-        cache: if a.no_cache {
-            Cache::Off
-        } else {
-            Cache::Default
-        },
-        combination,
-        views: Some(views.len()),
-        precision: choice.precision(None)?,
-    };
     let mut spectra = fvr_volume::with_progress(bars, || {
         Spectra::obtain(&input, &fvr::bands_of(&modes), &opts)
     })?;

@@ -1190,7 +1190,6 @@ fn prepare(
     };
     let bands = fvr::bands_of(&resolved);
     let request = accuracy(quality, max_error, pad, interp)?;
-    let choice = request.resolve().py()?;
     let memory = memory
         .map(|m| size_bytes("memory", m))
         .transpose()?
@@ -1224,21 +1223,13 @@ fn prepare(
             }
         },
     };
-    let combination = match (&view_set, is_store || cache == Cache::Off) {
-        (Some(set), false) => fvr::combination_for_modes(&resolved, set),
-        _ => None,
-    };
-    let opts = SpectraOptions {
-        pad: choice.pad,
-        kernel: choice.kernel,
-        accuracy: request,
-        gradient: params.0.gradient,
-        memory,
-        cache,
-        combination: combination.clone(),
-        views: count,
-        // f16 samples where the bound allows, as `fvr render` prepares into the cache.
-        precision: choice.precision(None).py()?,
+    let opts = SpectraOptions::for_request(request, params.0.gradient, memory, cache).py()?;
+    let opts = match &view_set {
+        Some(set) => opts.for_views(&input.get().inner, &resolved, set, false),
+        None => SpectraOptions {
+            views: count,
+            ..opts
+        },
     };
     let inner = &input.get().inner;
     let (spectra, stored_input, quarantined) = py
@@ -1247,19 +1238,7 @@ fn prepare(
             let stored_input = match &store {
                 None => None,
                 Some(out) => {
-                    let popts = fvr_store::PrepareOptions {
-                        pad: choice.pad,
-                        kernel: choice.kernel,
-                        bands: match &combination {
-                            Some(c) => c.bands(),
-                            None => fvr_store::canonical_bands(&bands),
-                        },
-                        combination: combination.clone(),
-                        gradient: params.0.gradient.unwrap_or_default(),
-                        precision: choice.precision(None)?,
-                        memory,
-                        ..Default::default()
-                    };
+                    let popts = opts.prepare_options(&bands, None);
                     let done = fvr::prepare(inner, &popts, &fvr::StoreTarget::File(out.clone()))?;
                     Some(fvr::open(&done.path)?)
                 }

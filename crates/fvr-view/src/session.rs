@@ -67,18 +67,10 @@ pub fn spectra_options(
     cache: &fvr::Cache,
     views: Option<usize>,
 ) -> fvr::Result<SpectraOptions> {
-    let accuracy = fvr::AccuracyRequest::Quality(quality);
-    let choice = accuracy.resolve()?;
+    let request = fvr::AccuracyRequest::Quality(quality);
     Ok(SpectraOptions {
-        pad: choice.pad,
-        kernel: choice.kernel,
-        accuracy,
-        gradient,
-        memory,
-        cache: cache.clone(),
-        combination: None,
         views,
-        precision: choice.precision(None)?,
+        ..SpectraOptions::for_request(request, gradient, memory, cache.clone())?
     })
 }
 

@@ -92,6 +92,70 @@ pub const LAZY_VIEWS: usize = 8;
 pub const LAZY_VIEWS_BANDS: usize = 128;
 
 impl SpectraOptions {
+    /// The options of a request as a user states it (`fvr render`, the viewer, Python's
+    /// `prepare`): the kernel and pad `accuracy` resolves to ([`AccuracyRequest::resolve`]),
+    /// f16 samples where its bound allows them ([`crate::AccuracyChoice::precision`]), the
+    /// rest as given; no views known ([`Self::for_views`] sets them).
+    pub fn for_request(
+        accuracy: AccuracyRequest,
+        gradient: Option<GradientOperator>,
+        memory: u64,
+        cache: Cache,
+    ) -> Result<SpectraOptions> {
+        let choice = accuracy.resolve()?;
+        Ok(SpectraOptions {
+            pad: choice.pad,
+            kernel: choice.kernel,
+            accuracy,
+            gradient,
+            memory,
+            cache,
+            combination: None,
+            views: None,
+            precision: choice.precision(None)?,
+        })
+    }
+
+    /// These options for rendering `views` of `modes` from `input`: the store read as for
+    /// that many views, and, where a store is prepared for them (not for a store given as
+    /// the input, nor with [`Cache::Off`]) and `general` is false, the store of their
+    /// combined bands when they have few ([`combination_for_modes`]).
+    pub fn for_views(
+        self,
+        input: &Input,
+        modes: &[crate::ResolvedMode],
+        views: &[ViewBasis],
+        general: bool,
+    ) -> SpectraOptions {
+        let prepared = !matches!(input, Input::Store { .. }) && self.cache != Cache::Off;
+        SpectraOptions {
+            combination: (prepared && !general)
+                .then(|| combination_for_modes(modes, views))
+                .flatten(),
+            views: Some(views.len()),
+            ..self
+        }
+    }
+
+    /// The options a store of `bands` is prepared with for these options (the combined
+    /// bands instead where [`Self::combination`] is set), recording `source`.
+    pub fn prepare_options(&self, bands: &[Band], source: Option<String>) -> PrepareOptions {
+        PrepareOptions {
+            pad: self.pad,
+            kernel: self.kernel,
+            bands: match &self.combination {
+                Some(c) => c.bands(),
+                None => fvr_store::canonical_bands(bands),
+            },
+            combination: self.combination.clone(),
+            gradient: self.gradient.unwrap_or_default(),
+            memory: self.memory,
+            source,
+            precision: self.precision,
+            ..Default::default()
+        }
+    }
+
     /// How a store is read for these options, rendering `bands` bands.
     fn load(&self, bands: usize) -> fvr_store::Load {
         let lazy = if bands > 1 {
@@ -360,20 +424,7 @@ impl Spectra {
         };
         let recipe = Recipe {
             dir,
-            options: PrepareOptions {
-                pad: opts.pad,
-                kernel: opts.kernel,
-                bands: match &opts.combination {
-                    Some(c) => c.bands(),
-                    None => bands.to_vec(),
-                },
-                combination: opts.combination.clone(),
-                gradient,
-                memory: opts.memory,
-                source: Some(source_of(input)),
-                precision: opts.precision,
-                ..Default::default()
-            },
+            options: opts.prepare_options(bands, Some(source_of(input))),
             memory: opts.memory,
             load: opts.load(rendered),
         };
