@@ -235,6 +235,56 @@ fn two_ranks_prepare_the_single_process_store_and_render_its_sequence() {
     assert_eq!(files(&shared), mine);
 }
 
+/// A store shaped by a turntable (`prepare --turntable`), prepared by two ranks: its combined
+/// bands are byte for byte those of the single process's out-of-core transform.
+#[test]
+fn two_ranks_prepare_the_turntable_store_of_one_process() {
+    require_mpi!();
+    let d = scratch("mpi-turntable");
+    phantom(&d.join("v.nrrd"), "shepp-logan", &["--size", "24"]);
+    let (one, two) = (d.join("one"), d.join("two"));
+    std::fs::create_dir_all(&one).unwrap();
+    std::fs::create_dir_all(&two).unwrap();
+    let shape = [
+        "--modes",
+        "contour",
+        "--lmax",
+        "8",
+        "--turntable",
+        "24",
+        "--elevation",
+        "0",
+    ];
+    let single = fvr_in(
+        &d,
+        &[
+            &["prepare", "v.nrrd", "-o", "one/t.fvrs"][..],
+            &shape,
+            &["--transform", "out-of-core"],
+        ]
+        .concat(),
+    );
+    assert!(
+        stderr(&single).contains("prepared 9 band(s)"),
+        "{}",
+        stderr(&single)
+    );
+    let log = ok(
+        mpirun(
+            2,
+            &d,
+            &[&["prepare", "v.nrrd", "-o", "two/t.fvrs"][..], &shape].concat(),
+            &[],
+        ),
+        "mpirun -n 2 fvr prepare --turntable",
+    );
+    assert!(log.contains("span 9 of the mode's 45 bands"), "{log}");
+    assert!(
+        bricks_and_index(&one.join("t.fvrs")) == bricks_and_index(&two.join("t.fvrs")),
+        "the two-rank turntable store's bricks differ from the single-process store's"
+    );
+}
+
 /// Rank 1 aborting (as if killed) after its slab transforms: the job fails naming rank 1, no
 /// store is left under the name, a render of it fails, and `fvr cache gc` removes the
 /// temporary file rank 0 had begun. Rank 1 reporting an error instead: the job fails with
