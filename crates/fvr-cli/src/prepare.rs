@@ -46,11 +46,11 @@ pub struct PrepareArgs {
     /// voxels).
     #[arg(long)]
     pub gradient: Option<GradientOperator>,
-    /// The views the store will serve (--turntable N with --axis and --elevation, or --views
-    /// FILE): for one contour or shaded mode whose views' weights span few dimensions, the
-    /// store holds only those combinations of the bands (e.g. L + 1 of the (L + 1)(L + 2)/2
-    /// contour bands for a turntable at elevation 0), and serves those views only. X-ray or
-    /// several modes are refused; weights of full rank prepare the general store (said so).
+    // The views the store will serve (--turntable N with --axis and --elevation, or --views
+    // FILE): for one contour or shaded mode whose views' weights span few dimensions, the
+    // store holds only those combinations of the bands (e.g. L + 1 of the (L + 1)(L + 2)/2
+    // contour bands for a turntable at elevation 0), and serves those views only. X-ray or
+    // several modes are refused; weights of full rank prepare the general store (said so).
     #[command(flatten)]
     pub view_set: crate::render::ViewSetArgs,
     /// The kernel the spectrum is deapodized for and its pad: --quality, --max-error, or

@@ -12,7 +12,9 @@ use std::path::PathBuf;
 #[derive(clap::Args, Clone, Debug)]
 pub struct ViewSetArgs {
     /// N views circling --axis (a turntable): `render` writes them to OUT.0000.exr,
-    /// OUT.0001.exr, …
+    /// OUT.0001.exr, …; `prepare` makes the store they need (of one contour or shaded mode:
+    /// only the combinations of its bands the views use, a store that serves those views only;
+    /// refused for X-ray or several modes)
     #[arg(long, conflicts_with = "views")]
     pub turntable: Option<usize>,
     /// Turntable axis X,Y,Z (also the up hint of every frame); default +z (superior in LPS).
@@ -21,7 +23,8 @@ pub struct ViewSetArgs {
     /// Turntable elevation above the plane perpendicular to the axis, in degrees.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub elevation: f64,
-    /// A file of views, one `dx,dy,dz[,ux,uy,uz]` per line (`render`: an image sequence).
+    /// A file of views, one `dx,dy,dz[,ux,uy,uz]` per line (`render`: an image sequence;
+    /// `prepare`: the store they need, as for --turntable).
     #[arg(long)]
     pub views: Option<PathBuf>,
 }
