@@ -334,12 +334,26 @@ fn prepare_shapes_a_store_by_its_views() {
     let (log, general) = render(&vol, "g.exr", &["--general-store"]);
     assert!(log.contains("spectra of 45 band(s)"), "{log}");
     for i in [0, 5, 23] {
-        let frame = |stem: &std::path::Path| {
+        let read = |stem: &std::path::Path| {
             let p = format!("{}.{i:04}.exr", stem.display());
-            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap().0.data
+            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap()
         };
-        let err = fvr_testkit::rel_l2(&frame(&shaped), &frame(&general));
+        let ((a, attrs), (b, general_attrs)) = (read(&shaped), read(&general));
+        let err = fvr_testkit::rel_l2(&a.data, &b.data);
         assert!(err < 1e-5, "frame {i}: {err:e}");
+        // The header says the store was shaped by views, and of how many bands.
+        let combined = |attrs: &[(String, fvr_exr::AttrValue)]| {
+            attrs
+                .iter()
+                .find(|(n, _)| n == "fvrCombinedBands")
+                .map(|(_, v)| v.clone())
+        };
+        assert_eq!(
+            combined(&attrs),
+            Some(fvr_exr::AttrValue::V2I([9, 45])),
+            "{attrs:?}"
+        );
+        assert_eq!(combined(&general_attrs), None);
     }
     // A view the turntable does not hold, from the shaped store: refused, naming the file.
     let out = dir.join("off.exr");

@@ -54,6 +54,9 @@ pub struct Provenance {
     pub store: Option<String>,
     /// BLAKE3 of the volume's samples, hex (`fvrContentHash`), as a store records it.
     pub content_hash: Option<String>,
+    /// For a store shaped by its views: how many combined bands it holds, and of how many
+    /// of the mode's bands (`fvrCombinedBands`).
+    pub combined_bands: Option<(usize, usize)>,
     /// The operations applied to the volume's values before its spectra were made (window,
     /// rescale, a Hounsfield-unit conversion), one line each (`fvrValueOps`, joined by `; `).
     pub value_ops: Vec<String>,
@@ -72,6 +75,13 @@ impl Provenance {
         }
         if let Some(h) = &self.content_hash {
             a.push(("fvrContentHash".to_string(), text(h)));
+        }
+        if let Some((rank, of)) = self.combined_bands {
+            let int = |v: usize| i32::try_from(v).unwrap_or(i32::MAX);
+            a.push((
+                "fvrCombinedBands".to_string(),
+                AttrValue::V2I([int(rank), int(of)]),
+            ));
         }
         if !self.value_ops.is_empty() {
             a.push(("fvrValueOps".to_string(), text(&self.value_ops.join("; "))));

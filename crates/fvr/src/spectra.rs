@@ -469,6 +469,7 @@ impl Spectra {
             content_hash: self
                 .store()
                 .map(|s| fvr_core::hex(&s.manifest().content_hash)),
+            combined_bands: self.combination().map(|c| (c.rank(), c.sources.len())),
             ..Default::default()
         }
     }

@@ -82,6 +82,7 @@ fn the_attribute_set_matches_formats_exr_md() {
         input: Some("head.nrrd".into()),
         store: Some("/cache/x.fvrs".into()),
         content_hash: Some("ab".repeat(32)),
+        combined_bands: Some((9, 45)),
         value_ops: vec!["window -1000,3000".into(), "rescale 0.001,1".into()],
     };
     for (name, value) in provenance.to_exr() {
