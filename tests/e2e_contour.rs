@@ -318,6 +318,11 @@ fn prepare_shapes_a_store_by_its_views() {
     );
     assert!(log.contains("span 9 of the mode's 45 bands"), "{log}");
     assert!(log.contains("prepared 9 band(s)"), "{log}");
+    let info = String::from_utf8_lossy(&run_ok(&["info", s(&store)]).stdout).into_owned();
+    assert!(
+        info.contains("bands_summary: 9 combined of 45 SH (L = 8), for a set of views"),
+        "{info}"
+    );
     let render = |input: &std::path::Path, out: &str, extra: &[&str]| {
         let out = dir.join(out);
         let args = [

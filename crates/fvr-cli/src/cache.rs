@@ -133,7 +133,7 @@ fn entry_json(e: &fvr_store::CacheEntry) -> serde_json::Value {
         v["kernel"] = serde_json::json!(format!("{}:{}", m.kernel.family, m.kernel.width));
         v["precision"] = serde_json::json!(m.precision.to_string());
         v["codec"] = serde_json::json!(m.codec.to_string());
-        v["bands"] = serde_json::json!(bands_summary(&m.bands));
+        v["bands"] = serde_json::json!(bands_summary(m));
         v["band_count"] = serde_json::json!(m.bands.len());
         v["modes"] = serde_json::json!(modes_of(&m.bands));
         v["input_hash"] = serde_json::json!(hex(&m.content_hash));
@@ -174,8 +174,21 @@ fn age(t: SystemTime) -> String {
     }
 }
 
-/// A store's bands in short: "density + 15 SH (L = 4)".
-pub(crate) fn bands_summary(bands: &[Band]) -> String {
+/// A store's bands in short: "density + 15 SH (L = 4)"; for a store shaped by its views
+/// "9 combined of 45 SH (L = 8), for a set of views".
+pub(crate) fn bands_summary(m: &fvr_store::Manifest) -> String {
+    match &m.combination {
+        Some(c) => format!(
+            "{} combined of {}, for a set of views",
+            c.rank(),
+            sources_summary(&c.sources)
+        ),
+        None => sources_summary(&m.bands),
+    }
+}
+
+/// Bands of the density, SH and moment kinds in short: "density + 15 SH (L = 4)".
+fn sources_summary(bands: &[Band]) -> String {
     let density = bands.contains(&Band::Density);
     let lmax = bands
         .iter()
@@ -243,7 +256,7 @@ pub fn run(a: CacheArgs) -> Result<()> {
                             m.precision,
                             m.codec,
                             if m.shuffle { "+shuffle" } else { "" },
-                            bands_summary(&bands),
+                            bands_summary(m),
                             modes_of(&bands).join(", "),
                             &hex(&m.content_hash)[..16],
                             source_note(m),

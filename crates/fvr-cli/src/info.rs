@@ -209,7 +209,6 @@ fn store_info(path: &Path) -> Result<Fields> {
 /// checksums are verified, the bricks' when they are read).
 fn spectrum_info(path: &Path) -> Result<Fields> {
     let m = fvr_store::read_manifest(path)?;
-    let bands: Vec<fvr_spectrum::Band> = m.bands.clone();
     let file_bytes = std::fs::metadata(path)?.len();
     // Complex samples of every band: two reals of the stored precision each.
     let raw_bytes = m.row_len
@@ -246,7 +245,7 @@ fn spectrum_info(path: &Path) -> Result<Fields> {
         "value_exponent" => m.value_exponent,
         "bands" => m.bands.len(),
         "band_groups" => m.group_ranges().iter().map(|r| r.len()).collect::<Vec<_>>(),
-        "bands_summary" => crate::cache::bands_summary(&bands),
+        "bands_summary" => crate::cache::bands_summary(&m),
         "gradient" => m.gradient,
         "precision" => m.precision.to_string(),
         "codec" => format!("{}{}", m.codec, if m.shuffle { " + byte shuffle" } else { "" }),
