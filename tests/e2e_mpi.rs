@@ -274,11 +274,25 @@ fn two_ranks_prepare_the_turntable_store_of_one_process() {
             2,
             &d,
             &[&["prepare", "v.nrrd", "-o", "two/t.fvrs"][..], &shape].concat(),
-            &[],
+            &[("FVR_PROGRESS_INTERVAL", "0")],
         ),
         "mpirun -n 2 fvr prepare --turntable",
     );
     assert!(log.contains("span 9 of the mode's 45 bands"), "{log}");
+    // Progress, from rank 0 only: plain lines for each of the three steps.
+    for step in [
+        "distributed 1/3: x, y FFTs of this rank's",
+        "distributed 2/3: all-to-all of 9 band(s) over 2 rank(s): done in",
+        "distributed 3/3: z FFTs done,",
+    ] {
+        assert!(log.contains(step), "{step}: {log}");
+    }
+    assert_eq!(
+        log.matches("distributed 2/3: all-to-all of 9 band(s) over 2 rank(s): done in")
+            .count(),
+        1,
+        "{log}"
+    );
     assert!(
         bricks_and_index(&one.join("t.fvrs")) == bricks_and_index(&two.join("t.fvrs")),
         "the two-rank turntable store's bricks differ from the single-process store's"

@@ -109,7 +109,12 @@ fn prepare_on(comm: &Mpi, mut a: PrepareArgs) -> Result<(), Failure> {
             format_size(opts.memory)
         );
     }
-    match fvr::prepare_distributed(comm, &source, &opts, &out) {
+    // Rank 0's progress (its share of each step): plain lines, mpirun's stderr being a pipe.
+    let bars = crate::progress::Bars::new(a.quiet).map_err(Failure::Collective)?;
+    let prepared = fvr_volume::with_progress(bars, || {
+        fvr::prepare_distributed(comm, &source, &opts, &out)
+    });
+    match prepared {
         Ok(r) => {
             if rank == 0 {
                 if !a.quiet {

@@ -497,6 +497,12 @@ pub fn prepare_distributed(
         let clock = Instant::now();
         let mut out = try_filled((zs * nb * plane_len) as u64, ZERO, "the plane transforms")?;
         let mut side = try_filled((zs * nb * side_len) as u64, ZERO, "the mirrored columns")?;
+        // Progress (where a caller installed it: rank 0 of `fvr prepare` under mpirun) is
+        // this rank's share, the ranks' shares being of one size within a plane.
+        let step = fvr_volume::progress::Step::begin(
+            &format!("distributed 1/3: x, y FFTs of this rank's {zs} plane(s) of {nb} band(s)"),
+            (zs * nb) as u64,
+        );
         transform_slab(
             &pt,
             z.start,
@@ -505,8 +511,9 @@ pub fn prepare_distributed(
             &mut out,
             &mut side,
             &plan.mirror_cols,
-            |_| {},
+            |n| step.advance(n),
         );
+        drop(step);
         secs.plane_fft = clock.elapsed().as_secs_f64();
         injected_fault(rank)?;
         Ok((out, side))
@@ -531,6 +538,10 @@ pub fn prepare_distributed(
         .collect();
     let mut send = vec![ZERO; send_counts.iter().sum::<usize>() / 2];
     let mut recv = vec![ZERO; recv_counts.iter().sum::<usize>() / 2];
+    let step = fvr_volume::progress::Step::begin(
+        &format!("distributed 2/3: all-to-all of {nb} band(s) over {ranks} rank(s)"),
+        nb as u64,
+    );
     for b in 0..nb {
         let clock = Instant::now();
         let mut at = 0;
@@ -576,7 +587,9 @@ pub fn prepare_distributed(
             }
         }
         secs.pack += clock.elapsed().as_secs_f64();
+        step.advance(1);
     }
+    drop(step);
     drop((out, side, send, recv));
 
     // Step 3: z transforms, bricks at their slots.
@@ -613,6 +626,13 @@ pub fn prepare_distributed(
                 .collect()
         };
         let inflight = 2 * rayon::current_num_threads().max(1);
+        let step = fvr_volume::progress::Step::begin(
+            &format!(
+                "distributed 3/3: z FFTs done, this rank's {} brick(s) encoded and written",
+                ids.len()
+            ),
+            ids.len() as u64,
+        );
         for chunk in ids.chunks(inflight) {
             let clock = Instant::now();
             let groups = &groups;
@@ -654,7 +674,9 @@ pub fn prepare_distributed(
                 ));
             }
             secs.write += clock.elapsed().as_secs_f64();
+            step.advance(chunk.len() as u64);
         }
+        drop(step);
         let clock = Instant::now();
         file.sync_data().map_err(|e| StoreError::io(&tmp, e))?;
         secs.write += clock.elapsed().as_secs_f64();
