@@ -760,7 +760,17 @@ fn background(
                     .and_then(|o| {
                         fvr::with_progress(stage.clone(), || Spectra::obtain(&input, &bands, &o))
                     })
-                    .and_then(|s| s.check_serves(&mode.for_view(&basis), &basis).map(|()| s));
+                    .and_then(|s| s.check_serves(&mode.for_view(&basis), &basis).map(|()| s))
+                    .and_then(|s| match s.combination() {
+                        // The viewer turns to any view; such a store serves a few.
+                        Some(c) => Err(fvr::Error::Invalid(format!(
+                            "the store holds {} bands combined for a set of views (a \
+                             turntable's), and the viewer renders any view: give the volume, \
+                             or a store prepared without --turntable / --views",
+                            c.rank()
+                        ))),
+                        None => Ok(s),
+                    });
                 match obtained {
                     Ok(s) => {
                         for q in s.quarantined() {

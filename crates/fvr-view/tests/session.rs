@@ -188,6 +188,48 @@ fn switching_modes_obtains_their_stores_in_the_background() {
     s.close(false);
 }
 
+/// A store shaped by a turntable serves its views only: the viewer, which turns to any view,
+/// refuses it with a message naming the file, before any frame.
+#[test]
+fn a_store_shaped_by_views_is_refused_with_a_message() {
+    let dir = TempDir::new("view-turntable-store");
+    let volume = fvr_phantom::shepp_logan([24; 3], [1.0; 3]).unwrap();
+    let exact = fvr::AccuracyRequest::Quality(fvr::Quality::Exact)
+        .resolve()
+        .unwrap();
+    let mode = fvr::ModeRequest::new(ModeKind::Contour).resolve().unwrap();
+    let views = fvr::turntable(24, [0.0, 0.0, 1.0], 0.0).unwrap();
+    let c = fvr::combination_for(&mode, &views).expect("a turntable's few bands");
+    let store = dir.join("turntable.fvrs");
+    let opts = fvr_store::PrepareOptions {
+        pad: exact.pad,
+        kernel: exact.kernel,
+        bands: c.bands(),
+        combination: Some(c),
+        ..Default::default()
+    };
+    fvr::prepare(
+        &fvr::Input::from_volume(volume),
+        &opts,
+        &fvr::StoreTarget::File(store.clone()),
+    )
+    .unwrap();
+    let mut o = SessionOptions::new("turntable.fvrs");
+    o.cache = fvr::Cache::Dir(dir.join("cache"));
+    let mut s = Session::start(fvr::open(&store).unwrap(), state(ModeKind::Contour, 41), o);
+    let t0 = Instant::now();
+    while s.failure().is_none() && t0.elapsed() < Duration::from_secs(60) {
+        let t = s.tick(Instant::now(), Duration::from_millis(5));
+        assert!(t.frame.is_none(), "a frame from a turntable store");
+    }
+    let why = s.failure().expect("refused").to_string();
+    assert!(
+        why.contains("turntable.fvrs") && why.contains("combined for a set of views"),
+        "{why}"
+    );
+    s.close(false);
+}
+
 #[test]
 fn a_mode_the_input_store_cannot_serve_falls_back_to_the_mode_on_screen() {
     let dir = TempDir::new("view-store-input");
