@@ -281,14 +281,15 @@ fn two_ranks_prepare_the_turntable_store_of_one_process() {
     assert!(log.contains("span 9 of the mode's 45 bands"), "{log}");
     // Progress, from rank 0 only: plain lines for each of the three steps.
     for step in [
-        "distributed 1/3: x, y FFTs of this rank's",
-        "distributed 2/3: all-to-all of 9 band(s) over 2 rank(s): done in",
-        "distributed 3/3: z FFTs done,",
+        "distributed 1/4: x, y FFTs of this rank's",
+        "distributed 3/4: z FFTs of this rank's",
+        "distributed 2/4: all-to-all of 9 band(s) over 2 rank(s): done in",
+        "distributed 4/4: this rank's",
     ] {
         assert!(log.contains(step), "{step}: {log}");
     }
     assert_eq!(
-        log.matches("distributed 2/3: all-to-all of 9 band(s) over 2 rank(s): done in")
+        log.matches("distributed 2/4: all-to-all of 9 band(s) over 2 rank(s): done in")
             .count(),
         1,
         "{log}"

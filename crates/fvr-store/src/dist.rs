@@ -500,7 +500,7 @@ pub fn prepare_distributed(
         // Progress (where a caller installed it: rank 0 of `fvr prepare` under mpirun) is
         // this rank's share, the ranks' shares being of one size within a plane.
         let step = fvr_volume::progress::Step::begin(
-            &format!("distributed 1/3: x, y FFTs of this rank's {zs} plane(s) of {nb} band(s)"),
+            &format!("distributed 1/4: x, y FFTs of this rank's {zs} plane(s) of {nb} band(s)"),
             (zs * nb) as u64,
         );
         transform_slab(
@@ -539,7 +539,7 @@ pub fn prepare_distributed(
     let mut send = vec![ZERO; send_counts.iter().sum::<usize>() / 2];
     let mut recv = vec![ZERO; recv_counts.iter().sum::<usize>() / 2];
     let step = fvr_volume::progress::Step::begin(
-        &format!("distributed 2/3: all-to-all of {nb} band(s) over {ranks} rank(s)"),
+        &format!("distributed 2/4: all-to-all of {nb} band(s) over {ranks} rank(s)"),
         nb as u64,
     );
     for b in 0..nb {
@@ -603,8 +603,15 @@ pub fn prepare_distributed(
      -> Result<()> {
         let clock = Instant::now();
         let fft_z = rustfft::FftPlanner::<f32>::new().plan_fft_forward(n2);
+        let step = fvr_volume::progress::Step::begin(
+            &format!("distributed 3/4: z FFTs of this rank's {yn} row(s) of {nb} band(s)"),
+            2,
+        );
         fft_pencils(&mut a, hx, n2, fft_z.as_ref());
+        step.advance(1);
         fft_pencils(&mut mb, m, n2, fft_z.as_ref());
+        step.advance(1);
+        drop(step);
         secs.z_fft = clock.elapsed().as_secs_f64();
         let p = Pencils {
             a: &a,
@@ -628,7 +635,7 @@ pub fn prepare_distributed(
         let inflight = 2 * rayon::current_num_threads().max(1);
         let step = fvr_volume::progress::Step::begin(
             &format!(
-                "distributed 3/3: z FFTs done, this rank's {} brick(s) encoded and written",
+                "distributed 4/4: this rank's {} brick(s) encoded and written",
                 ids.len()
             ),
             ids.len() as u64,
