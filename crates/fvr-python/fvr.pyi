@@ -230,7 +230,7 @@ def prepare(
 ) -> Spectra:
     """The spectra the modes need, as ``fvr render`` obtains them: a cached store reused or
     prepared (``cache=True``, the default; a path: that cache folder), in memory only
-    (``cache=False``), or prepared into the file ``store``. ``views``: how many views will be
+    (``cache=False``), or prepared into the file ``store`` (not with ``cache=False``). ``views``: how many views will be
     rendered, if known (the store is then read as the CLI reads it for them), or the views
     themselves (e.g. ``turntable(72)``): for one contour or shaded mode whose views' weights
     span few dimensions the store then holds just those combined bands, as ``fvr render

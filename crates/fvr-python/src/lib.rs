@@ -1113,7 +1113,7 @@ fn accuracy(
 /// cache in that folder), within `memory` bytes (an int or "4GiB"; default a quarter of RAM;
 /// out of core when needed); `cache=False` transforms in memory for this handle only (as
 /// `--no-cache`). `store="x.fvrs"` prepares the store into that file instead (as `fvr
-/// prepare -o`) and renders from it. `views`: how many views will be rendered, if known, as
+/// prepare -o`; refused with `cache=False`) and renders from it. `views`: how many views will be rendered, if known, as
 /// `fvr render` knows it (1 for a single view), or the views themselves (e.g.
 /// `fvr.turntable(72)`): a store is then read as the CLI reads it for them (for one view
 /// lazily, decoding only the bricks its slice touches; else whole when it fits `memory`), and
@@ -1207,6 +1207,12 @@ fn prepare(
         return value_err(
             "input is a spectrum store already, read as it is: cache=False and store= \
              apply to volumes",
+        );
+    }
+    if cache == Cache::Off && store.is_some() {
+        return value_err(
+            "cache=False builds the spectra in memory, store= prepares them into a file: give \
+             one of them",
         );
     }
     // A count of views, or the views (which may shape the store, as render's do).

@@ -132,6 +132,9 @@ def test_prepare_given_a_turntable_shapes_the_store_as_the_cli_does(tmp_path):
     assert len(general.bands) == 45
     with pytest.raises(ValueError, match="views: give at least one view"):
         fvr.prepare(fvr.open(vol), views=[], cache=False)
+    with pytest.raises(ValueError, match="give one of them"):
+        fvr.prepare(fvr.open(vol), cache=False, store=tmp_path / "never.fvrs")
+    assert not (tmp_path / "never.fvrs").exists()
 
 
 def test_frame_write_is_the_cli_file(tmp_path):
