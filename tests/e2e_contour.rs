@@ -435,6 +435,7 @@ fn prepare_shapes_a_store_by_its_views() {
         ]
         .concat(),
     );
+    assert!(log.contains("48 view(s) do not shape a store"), "{log}");
     assert!(log.contains("the general store serves them"), "{log}");
     assert!(log.contains("prepared 45 band(s)"), "{log}");
 }

@@ -155,8 +155,8 @@ impl PrepareArgs {
             match &c {
                 Some(c) => eprintln!("fvr: {}", fvr::combination_note(c, views.len())),
                 None => eprintln!(
-                    "fvr: the {} views' weights span every band of the mode: the general \
-                     store serves them",
+                    "fvr: {} view(s) do not shape a store of at most half the mode's bands (a \
+                     single view, or weights spanning more): the general store serves them",
                     views.len()
                 ),
             }
