@@ -188,35 +188,56 @@ fn switching_modes_obtains_their_stores_in_the_background() {
     s.close(false);
 }
 
-/// A store shaped by a turntable serves its views only: the viewer, which turns to any view,
-/// refuses it with a message naming the file, before any frame.
-#[test]
-fn a_store_shaped_by_views_is_refused_with_a_message() {
-    let dir = TempDir::new("view-turntable-store");
-    let volume = fvr_phantom::shepp_logan([24; 3], [1.0; 3]).unwrap();
+/// A session whose input is the store `name` in `dir`, prepared from a Shepp–Logan phantom of
+/// `size`³ with `opts` at the exact setting's kernel and pad.
+fn session_on_store(
+    dir: &TempDir,
+    size: usize,
+    name: &str,
+    opts: fvr_store::PrepareOptions,
+    state: ViewState,
+) -> Session {
+    let volume = fvr_phantom::shepp_logan([size; 3], [1.0; 3]).unwrap();
     let exact = fvr::AccuracyRequest::Quality(fvr::Quality::Exact)
         .resolve()
         .unwrap();
-    let mode = fvr::ModeRequest::new(ModeKind::Contour).resolve().unwrap();
-    let views = fvr::turntable(24, [0.0, 0.0, 1.0], 0.0).unwrap();
-    let c = fvr::combination_for(&mode, &views).expect("a turntable's few bands");
-    let store = dir.join("turntable.fvrs");
     let opts = fvr_store::PrepareOptions {
         pad: exact.pad,
         kernel: exact.kernel,
-        bands: c.bands(),
-        combination: Some(c),
-        ..Default::default()
+        ..opts
     };
+    let store = dir.join(name);
     fvr::prepare(
         &fvr::Input::from_volume(volume),
         &opts,
         &fvr::StoreTarget::File(store.clone()),
     )
     .unwrap();
-    let mut o = SessionOptions::new("turntable.fvrs");
+    let mut o = SessionOptions::new(name);
     o.cache = fvr::Cache::Dir(dir.join("cache"));
-    let mut s = Session::start(fvr::open(&store).unwrap(), state(ModeKind::Contour, 41), o);
+    Session::start(fvr::open(&store).unwrap(), state, o)
+}
+
+/// A store shaped by a turntable serves its views only: the viewer, which turns to any view,
+/// refuses it with a message naming the file, before any frame.
+#[test]
+fn a_store_shaped_by_views_is_refused_with_a_message() {
+    let dir = TempDir::new("view-turntable-store");
+    let mode = fvr::ModeRequest::new(ModeKind::Contour).resolve().unwrap();
+    let views = fvr::turntable(24, [0.0, 0.0, 1.0], 0.0).unwrap();
+    let c = fvr::combination_for(&mode, &views).expect("a turntable's few bands");
+    let opts = fvr_store::PrepareOptions {
+        bands: c.bands(),
+        combination: Some(c),
+        ..Default::default()
+    };
+    let mut s = session_on_store(
+        &dir,
+        24,
+        "turntable.fvrs",
+        opts,
+        state(ModeKind::Contour, 41),
+    );
     let t0 = Instant::now();
     while s.failure().is_none() && t0.elapsed() < Duration::from_secs(60) {
         let t = s.tick(Instant::now(), Duration::from_millis(5));
@@ -233,27 +254,11 @@ fn a_store_shaped_by_views_is_refused_with_a_message() {
 #[test]
 fn a_mode_the_input_store_cannot_serve_falls_back_to_the_mode_on_screen() {
     let dir = TempDir::new("view-store-input");
-    let volume = fvr_phantom::shepp_logan([40; 3], [1.0; 3]).unwrap();
-    let store = dir.join("xray.fvrs");
-    let exact = fvr::AccuracyRequest::Quality(fvr::Quality::Exact)
-        .resolve()
-        .unwrap();
     let opts = fvr_store::PrepareOptions {
-        pad: exact.pad,
-        kernel: exact.kernel,
         bands: vec![fvr::Band::Density],
         ..Default::default()
     };
-    fvr::prepare(
-        &fvr::Input::from_volume(volume),
-        &opts,
-        &fvr::StoreTarget::File(store.clone()),
-    )
-    .unwrap();
-    let input = fvr::open(&store).unwrap();
-    let mut o = SessionOptions::new("xray.fvrs");
-    o.cache = fvr::Cache::Dir(dir.join("cache"));
-    let mut s = Session::start(input, state(ModeKind::Xray, 71), o);
+    let mut s = session_on_store(&dir, 40, "xray.fvrs", opts, state(ModeKind::Xray, 71));
     run_until(&mut s, |f| f.tier == Tier::Still);
     s.input(
         &Event::Key(fvr_view::Key::Mode(ModeKind::Contour)),
