@@ -1113,8 +1113,8 @@ fn accuracy(
 /// cache in that folder), within `memory` bytes (an int or "4GiB"; default a quarter of RAM;
 /// out of core when needed); `cache=False` transforms in memory for this handle only (as
 /// `--no-cache`). `store="x.fvrs"` prepares the store into that file instead (as `fvr
-/// prepare -o`; refused with `cache=False`) and renders from it. `views`: how many views will be rendered, if known, as
-/// `fvr render` knows it (1 for a single view), or the views themselves (e.g.
+/// prepare -o`; refused with `cache=False`) and renders from it. `views`: how many views will
+/// be rendered, if known, as `fvr render` knows it (1 for a single view), or the views (e.g.
 /// `fvr.turntable(72)`): a store is then read as the CLI reads it for them (for one view
 /// lazily, decoding only the bricks its slice touches; else whole when it fits `memory`), and
 /// views of one contour or shaded mode whose weights span few dimensions get the store of
