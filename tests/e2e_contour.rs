@@ -440,6 +440,69 @@ fn prepare_shapes_a_store_by_its_views() {
     assert!(log.contains("prepared 45 band(s)"), "{log}");
 }
 
+/// Shaded views with a fixed light all weigh the bands alike: `prepare --light` shapes a store
+/// of one combined band for them, whose frames are the general store's. `--light` without a
+/// view set is refused (the shaded bands do not depend on it).
+#[test]
+fn a_fixed_light_turntable_needs_one_band() {
+    let dir = scratch("e2e-prepare-light");
+    let vol = dir.join("sl.nrrd");
+    phantom(&vol, "shepp-logan", &["--size", "20"]);
+    let shading = ["--lmax", "2", "--light", "1,0.5,-0.3"];
+    let turntable = ["--turntable", "12", "--elevation", "20"];
+    let store = dir.join("lit.fvrs");
+    let log = stderr_of(
+        &[
+            &["prepare", s(&vol), "-o", s(&store), "--modes", "shaded"][..],
+            &shading,
+            &turntable,
+        ]
+        .concat(),
+    );
+    assert!(log.contains("span 1 of the mode's"), "{log}");
+    assert!(log.contains("prepared 1 band(s)"), "{log}");
+    let render = |input: &std::path::Path, out: &str, extra: &[&str]| {
+        let out = dir.join(out);
+        let args = [
+            &["render", s(input), "-o", s(&out), "--mode", "shaded"][..],
+            &shading,
+            &turntable,
+            extra,
+        ]
+        .concat();
+        run_ok(&args);
+        dir.join(out.file_stem().unwrap())
+    };
+    let (shaped, general) = (
+        render(&store, "a.exr", &[]),
+        render(&vol, "b.exr", &["--general-store"]),
+    );
+    for i in [0, 4, 11] {
+        let frame = |stem: &std::path::Path| {
+            let p = format!("{}.{i:04}.exr", stem.display());
+            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap().0.data
+        };
+        let (a, b) = (frame(&shaped), frame(&general));
+        let err = fvr_testkit::rel_l2(&a, &b);
+        assert!(
+            err < 1e-5 && b.iter().any(|&v| v != 0.0),
+            "frame {i}: {err:e}"
+        );
+    }
+    let out = dir.join("refused.fvrs");
+    let r = run(&[
+        &["prepare", s(&vol), "-o", s(&out), "--modes", "shaded"][..],
+        &shading,
+    ]
+    .concat());
+    let err = stderr(&r);
+    assert!(
+        !r.status.success() && err.contains("--light shapes only"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
+
 /// `fvr bench` reports the slab combine's achieved memory rate for a multi-band view (the
 /// bytes it moved over its time), and none where no slab ran (one X-ray band).
 #[test]

@@ -53,6 +53,11 @@ pub struct PrepareArgs {
     // several modes are refused; weights of full rank prepare the general store (said so).
     #[command(flatten)]
     pub view_set: crate::render::ViewSetArgs,
+    /// Direction toward the light, X,Y,Z, of the shaded views a store is shaped for (with
+    /// --turntable or --views; default: a headlight, −dir of each view). A fixed light gives
+    /// every view the same weights: a store of one combined band.
+    #[arg(long, allow_hyphen_values = true)]
+    pub light: Option<String>,
     /// The kernel the spectrum is deapodized for and its pad: --quality, --max-error, or
     /// --interp and --pad (as `render`).
     #[command(flatten)]
@@ -120,11 +125,23 @@ impl PrepareArgs {
                 PrepareMode::Shaded => fvr::ModeKind::Shaded,
             })
             .collect();
+        let light = self
+            .light
+            .as_deref()
+            .map(|l| fvr_geometry::parse_vec3(l, "--light"))
+            .transpose()?;
+        if light.is_some() && self.view_set.turntable.is_none() && self.view_set.views.is_none() {
+            anyhow::bail!(
+                "--light shapes only a store made for a set of views (--turntable or --views): \
+                 the shaded bands themselves do not depend on the light"
+            );
+        }
         let params = fvr::ModeParams {
             k: self.k,
             lmax: self.degree.lmax,
             tolerance: self.degree.tolerance,
             gradient: self.gradient,
+            light,
             ..Default::default()
         };
         params
