@@ -103,7 +103,8 @@ class Frame:
         """float32 (H, W), row 0 at the top."""
     @property
     def attributes(self) -> dict[str, object]:
-        """The view's EXR header attributes (formats/exr.md): fvrMode, fvrDir, ..."""
+        """The EXR header attributes ``write`` writes (formats/exr.md): the view's (fvrMode,
+        fvrDir, ...) and its provenance (fvrInput, fvrStore, fvrCombinedBands, ...)."""
     def write(
         self,
         path: _Path,

@@ -632,11 +632,14 @@ impl Frame {
         image_array(py, &self.frame.image)
     }
 
-    /// The header attributes of the view (`fvrMode`, `fvrDir`, ...) as Python values.
+    /// The header attributes `write` writes, as Python values: the view's (`fvrMode`,
+    /// `fvrDir`, ...) and its provenance (`fvrInput`, `fvrStore`, `fvrCombinedBands`, ...).
     #[getter]
     fn attributes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
-        for (k, v) in self.frame.attributes.to_exr() {
+        let mut attributes = self.frame.attributes.to_exr();
+        attributes.extend(self.provenance.to_exr());
+        for (k, v) in attributes {
             d.set_item(k, attr_value(py, &v)?)?;
         }
         Ok(d)

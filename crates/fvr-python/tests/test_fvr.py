@@ -117,9 +117,12 @@ def test_prepare_given_a_turntable_shapes_the_store_as_the_cli_does(tmp_path):
         want = read_exr(tmp_path / f"t.{i:04d}.exr")[0]["Y"]
         assert np.array_equal(stack[i], want), f"frame {i}"
     # Its frames' headers say so (fvrCombinedBands: 6 combinations of the mode's 45 bands).
-    spectra.render_frame(turn[3], mode="contour").write(tmp_path / "f3.exr")
+    frame = spectra.render_frame(turn[3], mode="contour")
+    frame.write(tmp_path / "f3.exr")
     header = read_exr(tmp_path / "f3.exr")[1]
     assert tuple(header["fvrCombinedBands"]) == (6, 45), header
+    assert frame.attributes["fvrCombinedBands"] == (6, 45)
+    assert frame.attributes["fvrStore"] == str(spectra.store)
     # Such a handle serves its views only: a batch holding another is refused whole.
     with pytest.raises(ValueError, match="view 1 of 2 .*not among them"):
         spectra.render_views([turn[0], (0, 0, -1)], mode="contour")
