@@ -7,6 +7,12 @@ fn stderr_of(args: &[&str]) -> String {
     String::from_utf8_lossy(&run_ok(args).stderr).into_owned()
 }
 
+/// Frame `i` of the sequence written as `STEM.####.exr`: its image and header attributes.
+fn frame(stem: &std::path::Path, i: usize) -> (fvr_exr::Image, Vec<(String, fvr_exr::AttrValue)>) {
+    let p = format!("{}.{i:04}.exr", stem.display());
+    fvr_exr::read_exr(std::path::Path::new(&p)).unwrap()
+}
+
 /// f_l0 of sin^16 θ (k = 8) for l = 0, 2, …, 8, and its energy F (ERRATA.md item 2).
 const K8_COEFFS: [f64; 5] = [
     1.0618358752497,
@@ -286,12 +292,8 @@ fn a_turntable_gets_a_store_of_combined_bands() {
     assert!(!log.contains("combined bands serves"), "{log}");
     assert!(log.contains("spectra of 45 band(s)"), "{log}");
     for i in [0, 7, 23] {
-        let frame = |stem: &std::path::Path| {
-            let p = format!("{}.{i:04}.exr", stem.display());
-            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap().0.data
-        };
-        let (a, b) = (frame(&combined), frame(&general));
-        let err = fvr_testkit::rel_l2(&a, &b);
+        let ((a, _), (b, _)) = (frame(&combined, i), frame(&general, i));
+        let err = fvr_testkit::rel_l2(&a.data, &b.data);
         assert!(err < 1e-5, "frame {i}: {err:e}");
     }
 }
@@ -339,11 +341,7 @@ fn prepare_shapes_a_store_by_its_views() {
     let (log, general) = render(&vol, "g.exr", &["--general-store"]);
     assert!(log.contains("spectra of 45 band(s)"), "{log}");
     for i in [0, 5, 23] {
-        let read = |stem: &std::path::Path| {
-            let p = format!("{}.{i:04}.exr", stem.display());
-            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap()
-        };
-        let ((a, attrs), (b, general_attrs)) = (read(&shaped), read(&general));
+        let ((a, attrs), (b, general_attrs)) = (frame(&shaped, i), frame(&general, i));
         let err = fvr_testkit::rel_l2(&a.data, &b.data);
         assert!(err < 1e-5, "frame {i}: {err:e}");
         // The header says the store was shaped by views, and of how many bands.
@@ -478,14 +476,10 @@ fn a_fixed_light_turntable_needs_one_band() {
         render(&vol, "b.exr", &["--general-store"]),
     );
     for i in [0, 4, 11] {
-        let frame = |stem: &std::path::Path| {
-            let p = format!("{}.{i:04}.exr", stem.display());
-            fvr_exr::read_exr(std::path::Path::new(&p)).unwrap().0.data
-        };
-        let (a, b) = (frame(&shaped), frame(&general));
-        let err = fvr_testkit::rel_l2(&a, &b);
+        let ((a, _), (b, _)) = (frame(&shaped, i), frame(&general, i));
+        let err = fvr_testkit::rel_l2(&a.data, &b.data);
         assert!(
-            err < 1e-5 && b.iter().any(|&v| v != 0.0),
+            err < 1e-5 && b.data.iter().any(|&v| v != 0.0),
             "frame {i}: {err:e}"
         );
     }

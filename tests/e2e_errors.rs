@@ -195,7 +195,7 @@ fn a_mode_flag_no_mode_reads_is_refused() {
             "-o",
             store_s,
         ],
-        "--gradient applies to --mode contour or shaded only",
+        "--gradient applies to --modes contour or shaded only",
         &store,
     );
     let o = run(&render(&[

@@ -145,7 +145,7 @@ impl PrepareArgs {
             ..Default::default()
         };
         params
-            .requests(&kinds, fvr::ParamStyle::Flag, false)?
+            .requests(&kinds, fvr::ParamStyle::ModesFlag, false)?
             .iter()
             .map(|r| Ok(r.resolve()?))
             .collect()

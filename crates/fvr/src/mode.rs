@@ -118,6 +118,7 @@ impl ModeParam {
         let asked: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
         let (name, mode) = match style {
             ParamStyle::Flag => (self.flag(), "--mode "),
+            ParamStyle::ModesFlag => (self.flag(), "--modes "),
             ParamStyle::Keyword => (self.keyword(), "mode="),
         };
         invalid(format!(
@@ -128,10 +129,13 @@ impl ModeParam {
     }
 }
 
-/// How [`refuse_unread_as`] names a parameter: as the CLI's flag or the Python keyword.
+/// How [`refuse_unread_as`] names a parameter: as the CLI's flag (the modes given by
+/// `--mode`, or by `--modes` in `fvr prepare`) or the Python keyword (`mode=`, `modes`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ParamStyle {
     Flag,
+    /// The CLI's flags, the modes given by `--modes` (`fvr prepare`).
+    ModesFlag,
     Keyword,
 }
 
@@ -227,6 +231,7 @@ impl ModeParams {
     ) -> Result<Vec<ModeRequest>> {
         let what = match style {
             ParamStyle::Flag => "--mode",
+            ParamStyle::ModesFlag => "--modes",
             ParamStyle::Keyword => "modes",
         };
         if kinds.is_empty() {
