@@ -4,7 +4,6 @@ use crate::common::AccuracyArgs;
 use crate::common::{check_output_path, DegreeArgs, INPUT_FORMATS};
 use anyhow::{Context, Result};
 use fvr_sh::GradientOperator;
-use fvr_spectrum::Band;
 use fvr_store::{
     format_size, parse_size, Precision, PrepareOptions, PrepareReport, Transform, DEFAULT_BRICK,
     DEFAULT_ZSTD_LEVEL,
@@ -50,7 +49,8 @@ pub struct PrepareArgs {
     // FILE): for one contour or shaded mode whose views' weights span few dimensions, the
     // store holds only those combinations of the bands (e.g. L + 1 of the (L + 1)(L + 2)/2
     // contour bands for a turntable at elevation 0), and serves those views only. X-ray or
-    // several modes are refused; weights of full rank prepare the general store (said so).
+    // several modes are refused; views that do not shape a store of at most half the bands
+    // (one view, or random directions) prepare the general store (said so).
     #[command(flatten)]
     pub view_set: crate::render::ViewSetArgs,
     /// Direction toward the light, X,Y,Z, of the shaded views a store is shaped for (with
@@ -156,18 +156,13 @@ impl PrepareArgs {
         self.gradient.unwrap_or_default()
     }
 
-    /// The union of the modes' bands.
-    pub fn bands(&self) -> Result<Vec<Band>> {
-        Ok(fvr_store::canonical_bands(&fvr::bands_of(&self.modes()?)))
-    }
-
-    /// The combined bands the views of --turntable / --views need (None: no views given, or
-    /// their weights have full rank).
-    pub fn combination(&self) -> Result<Option<fvr::Combination>> {
+    /// The combined bands the views of --turntable / --views need for `modes` (None: no views
+    /// given, or views that do not shape a store of at most half the bands).
+    fn combination(&self, modes: &[fvr::ResolvedMode]) -> Result<Option<fvr::Combination>> {
         let Some(views) = self.view_set.views()? else {
             return Ok(None);
         };
-        let c = fvr::combination_to_prepare(&self.modes()?, &views)?;
+        let c = fvr::combination_to_prepare(modes, &views)?;
         if !self.quiet {
             match &c {
                 Some(c) => eprintln!("fvr: {}", fvr::combination_note(c, views.len())),
@@ -185,13 +180,15 @@ impl PrepareArgs {
     pub fn options(&self) -> Result<PrepareOptions> {
         let choice = self.accuracy.resolve(self.quiet)?;
         self.gradient().validate().context("--gradient")?;
-        let combination = self.combination()?;
+        let modes = self.modes()?;
+        let combination = self.combination(&modes)?;
         Ok(PrepareOptions {
             pad: choice.pad,
             kernel: choice.kernel,
+            // The union of the modes' bands, or their combinations for the views.
             bands: match &combination {
                 Some(c) => c.bands(),
-                None => self.bands()?,
+                None => fvr_store::canonical_bands(&fvr::bands_of(&modes)),
             },
             combination,
             gradient: self.gradient(),
