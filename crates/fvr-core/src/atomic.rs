@@ -657,9 +657,15 @@ mod tests {
                     Ok(b.len())
                 })
                 .unwrap();
+            // Over the limit however the free and cached memory it follows moves while the
+            // test runs (other tests allocate and free): the limit is at most half of
+            // dirty_background_ratio % (≤ 100 %) of free + cached memory, so below half of
+            // all memory, or a fixed dirty_background_bytes / 2.
+            let total = crate::alloc::meminfo("MemTotal").unwrap_or(0);
+            let over = limit.max(total / 2) + 1;
             let big = wb
                 .append_mapped(
-                    usize::try_from(limit + 1).unwrap(),
+                    usize::try_from(over).unwrap(),
                     |_: &mut [u8]| -> std::io::Result<()> { panic!("mapped over the limit") },
                 )
                 .unwrap();
